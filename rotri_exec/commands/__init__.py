@@ -1,0 +1,1 @@
+"""Subcommands of ``rotri-exec`` (one module each: ``add_parser`` and ``run``)."""

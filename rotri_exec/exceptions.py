@@ -1,0 +1,79 @@
+"""The one exceptions module of rotri_exec.
+
+Expected infeasibility (a collision, an unreachable target) is reported as a status in
+a result object, never raised. These exceptions are for broken contracts: bad shapes,
+NaN, unknown names, malformed files. Each carries the offending field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class RotriError(Exception):
+    """Base class of every error raised by rotri_exec."""
+
+
+class InvalidInput(RotriError, ValueError):
+    """An input does not satisfy its contract.
+
+    Attributes:
+        field: dotted path of the offending field, e.g. ``"dense.left.pose[3]"``.
+    """
+
+    def __init__(self, field: str, message: str):
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+class ShapeError(InvalidInput):
+    def __init__(self, field: str, expected: str, got: tuple):
+        super().__init__(field, f"expected shape {expected}, got {tuple(got)}")
+        self.expected = expected
+        self.got = tuple(got)
+
+
+class NonFiniteError(InvalidInput):
+    def __init__(self, field: str, index: tuple | None = None):
+        where = f" at index {index}" if index is not None else ""
+        super().__init__(field, f"contains NaN or infinite values{where}")
+        self.index = index
+
+
+class QuaternionError(InvalidInput):
+    """A quaternion is zero or too far from unit norm to be normalised safely."""
+
+
+class FormatVersionError(InvalidInput):
+    def __init__(self, field: str, expected: str, got):
+        super().__init__(field, f"expected format {expected!r}, got {got!r}")
+
+
+class NotFound(RotriError, KeyError):
+    """A named thing (frame, joint, object, arm) does not exist; lists the valid names."""
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str]):
+        valid = sorted(valid)
+        msg = f"unknown {kind} {name!r}; valid: {', '.join(valid) if valid else '(none)'}"
+        super().__init__(msg)
+        self.kind = kind
+        self.name = name
+        self.valid = valid
+
+    def __str__(self) -> str:  # KeyError quotes its message otherwise
+        return self.args[0]
+
+
+class FrameNotFound(NotFound):
+    def __init__(self, name: str, valid: Iterable[str]):
+        super().__init__("frame", name, valid)
+
+
+class ObjectNotFound(NotFound):
+    def __init__(self, name: str, valid: Iterable[str]):
+        super().__init__("object", name, valid)
+
+
+class ConfigError(RotriError, ValueError):
+    """A configuration value is out of range; the message names it and gives the value."""

@@ -1,0 +1,318 @@
+"""Trajectory IK: TCP targets of both arms over T waypoints -> joint trajectory q[T, 12].
+
+All 2T problems (T waypoints x 2 arms) are solved together by a batched damped
+Newton (Levenberg-Marquardt) iteration on the analytic 6x6 TCP Jacobian, with joint
+limits enforced by projection. Every waypoint starts from the measured state (or from
+a given initial trajectory); a waypoint whose solution jumps away from its neighbour
+(a branch flip) is solved again from the neighbour's solution, so the result is
+continuous. Problems that do not converge are restarted from random in-limit
+configurations; what still fails is reported ``UNREACHABLE``, never returned as a
+silent best effort.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotri_exec.exceptions import ConfigError, ShapeError
+from rotri_exec.kinematics import ArmKinematics
+from rotri_exec.model import DualArmModel
+from rotri_exec.spatial import matrix_to_quat, pose_to_matrix
+from rotri_exec.types import as_array, as_poses
+
+log = logging.getLogger(__name__)
+
+
+class IKStatus(enum.IntEnum):
+    SUCCESS = 0
+    UNREACHABLE = 1  # no in-limit configuration reaches the target within tolerance
+    DISCONTINUOUS = 2  # solved, but only on another IK branch than the neighbouring waypoint
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Tolerances and budgets of the trajectory IK.
+
+    Attributes:
+        pos_tol: position error accepted as success [m].
+        rot_tol: rotation error accepted as success [rad].
+        max_iter: Newton iterations per attempt.
+        restarts: random restarts for problems that did not converge.
+        damping: Levenberg-Marquardt damping floor (lambda^2).
+        max_step: largest joint step per iteration [rad] (2-norm).
+        max_jump: largest joint change between neighbouring waypoints before the
+            waypoint is solved again from its neighbour [rad] (inf-norm).
+        seed: seed of the random restarts.
+    """
+
+    pos_tol: float = 1e-4
+    rot_tol: float = 1e-3
+    max_iter: int = 40
+    restarts: int = 40
+    damping: float = 1e-10
+    max_step: float = 0.6
+    max_jump: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("pos_tol", "rot_tol", "max_step", "max_jump"):
+            v = getattr(self, name)
+            if not v > 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        if self.max_iter < 1 or self.restarts < 0:
+            raise ConfigError(f"`max_iter` must be >= 1 and `restarts` >= 0. Got {self.max_iter}, {self.restarts}")
+
+
+@dataclass
+class IKResult:
+    """Joint trajectory and per-waypoint, per-arm residuals and statuses."""
+
+    q: np.ndarray  # [T, 12]
+    status: np.ndarray  # [T, 2] IKStatus
+    pos_err: np.ndarray  # [T, 2] m
+    rot_err: np.ndarray  # [T, 2] rad
+    iterations: int = 0
+    time_ms: float = 0.0
+    restarts_used: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return bool(np.all(self.status == IKStatus.SUCCESS))
+
+    @property
+    def unreachable(self) -> np.ndarray:
+        """[K, 2] (waypoint, arm) indices that are unreachable."""
+        return np.argwhere(self.status == IKStatus.UNREACHABLE)
+
+    def summary(self) -> str:
+        n = self.status.size
+        bad = int(np.sum(self.status != IKStatus.SUCCESS))
+        return (f"IK: {n - bad}/{n} arm-waypoints solved, max position error "
+                f"{1e3 * self.pos_err.max():.4f} mm, max rotation error {self.rot_err.max():.2e} rad, "
+                f"{self.iterations} iterations, {self.time_ms:.2f} ms")
+
+
+def _rot_error(Rt: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector of Rt R^T, batched [B, 3, 3] -> [B, 3]."""
+    E = Rt @ R.transpose(0, 2, 1)
+    v = 0.5 * np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], -1)
+    s = np.linalg.norm(v, axis=-1)
+    c = 0.5 * (E[:, 0, 0] + E[:, 1, 1] + E[:, 2, 2] - 1.0)
+    th = np.arctan2(s, c)
+    k = np.where(s > 1e-9, th / np.maximum(s, 1e-300), 1.0)
+    # near pi the skew part vanishes: push along the axis of largest diagonal
+    flip = (c < -0.99) & (s < 1e-6)
+    if np.any(flip):
+        d = np.argmax(np.stack([E[:, 0, 0], E[:, 1, 1], E[:, 2, 2]], -1), -1)
+        v[flip] = np.eye(3)[d[flip]]
+        k[flip] = np.pi
+    return v * k[:, None]
+
+
+class BatchIK:
+    """Batched damped-Newton IK for one xArm6 kinematic chain (targets in its base frame)."""
+
+    def __init__(self, config: IKConfig = IKConfig()):
+        self.cfg = config
+        self.kin = ArmKinematics()
+        self.lower = self.kin.lower
+        self.upper = self.kin.upper
+
+    def errors(self, q, Rt, pt):
+        R, p, J = self.kin.jacobian_fast(q)
+        e = np.concatenate([pt - p, _rot_error(Rt, R)], axis=-1)
+        return e, J
+
+    def iterate(self, q: np.ndarray, Rt: np.ndarray, pt: np.ndarray, max_iter: int):
+        """Run Newton steps on all problems until each converges (tight tolerances)."""
+        cfg = self.cfg
+        q = q.copy()
+        active = np.arange(len(q))
+        its = 0
+        eye = np.eye(6)
+        tight_p, tight_r = 1e-3 * cfg.pos_tol, 1e-3 * cfg.rot_tol
+        for its in range(1, max_iter + 1):
+            e, J = self.errors(q[active], Rt[active], pt[active])
+            ep = np.linalg.norm(e[:, :3], axis=-1)
+            er = np.linalg.norm(e[:, 3:], axis=-1)
+            done = (ep < tight_p) & (er < tight_r)
+            if np.all(done):
+                break
+            keep = ~done
+            active, e, J = active[keep], e[keep], J[keep]
+            en2 = np.sum(e * e, axis=-1)
+            lam = cfg.damping + 1e-3 * en2
+            A = J @ J.transpose(0, 2, 1) + lam[:, None, None] * eye
+            y = np.linalg.solve(A, e[:, :, None])
+            dq = (J.transpose(0, 2, 1) @ y)[:, :, 0]
+            n = np.linalg.norm(dq, axis=-1, keepdims=True)
+            dq *= np.minimum(1.0, cfg.max_step / np.maximum(n, 1e-300))
+            q[active] = np.clip(q[active] + dq, self.lower, self.upper)
+        return q, its
+
+    def residuals(self, q, Rt, pt):
+        R, p, _ = self.kin.jacobian_fast(q)
+        return np.linalg.norm(pt - p, axis=-1), np.linalg.norm(_rot_error(Rt, R), axis=-1)
+
+    def solve(self, q0: np.ndarray, Rt: np.ndarray, pt: np.ndarray, rng: np.random.Generator):
+        """Solve with restarts. Returns q [B, 6], success [B], pos_err, rot_err, iterations, restarts."""
+        cfg = self.cfg
+        q, its = self.iterate(q0, Rt, pt, cfg.max_iter)
+        ep, er = self.residuals(q, Rt, pt)
+        ok = (ep <= cfg.pos_tol) & (er <= cfg.rot_tol)
+        restarts = 0
+        # random restarts within +-pi on the multi-turn joints (avoids far branches)
+        lo = np.maximum(self.lower, -np.pi)
+        hi = np.minimum(self.upper, np.pi)
+        while not np.all(ok) and restarts < cfg.restarts:
+            restarts += 1
+            bad = np.flatnonzero(~ok)
+            qr = rng.uniform(lo, hi, size=(len(bad), 6))
+            qn, k = self.iterate(qr, Rt[bad], pt[bad], cfg.max_iter)
+            its += k
+            epn, ern = self.residuals(qn, Rt[bad], pt[bad])
+            okn = (epn <= cfg.pos_tol) & (ern <= cfg.rot_tol)
+            better = okn | ((epn + 0.1 * ern) < (ep[bad] + 0.1 * er[bad]))
+            idx = bad[better]
+            q[idx], ep[idx], er[idx] = qn[better], epn[better], ern[better]
+            ok[bad[okn]] = True
+        return q, ok, ep, er, its, restarts
+
+
+class TrajectoryIK:
+    """IK for TCP targets of both arms over a trajectory, continuous and limit-respecting.
+
+    Args:
+        model: the dual-arm model (base placements, limits).
+        config: tolerances and budgets.
+    """
+
+    def __init__(self, model: DualArmModel, config: IKConfig = IKConfig()):
+        self.model = model
+        self.cfg = config
+        self.batch = BatchIK(config)
+        self.base_inv = {arm: np.linalg.inv(model.base_placements[arm]) for arm in ("left", "right")}
+
+    def _local_targets(self, targets: np.ndarray):
+        """World TCP targets [T, 2, 7] -> per-problem base-frame R [2T, 3, 3], p [2T, 3]."""
+        M = pose_to_matrix(targets)  # [T, 2, 4, 4]
+        loc = np.stack([self.base_inv["left"] @ M[:, 0], self.base_inv["right"] @ M[:, 1]], axis=0)
+        loc = loc.reshape(-1, 4, 4)  # arm-major: [left T..., right T...]
+        return loc[:, :3, :3].copy(), loc[:, :3, 3].copy()
+
+    def solve(self, targets, q_start, q_init=None) -> IKResult:
+        """Solve IK along a trajectory.
+
+        Args:
+            targets: [T, 2, 7] world TCP poses (left, right) per waypoint.
+            q_start: [12] current joint state (warm start, and reference for continuity).
+            q_init: optional [T, 12] initial guess (e.g. the previous plan).
+
+        Returns:
+            IKResult with q [T, 12] and per-waypoint statuses and residuals.
+        """
+        t0 = time.perf_counter()
+        targets = np.asarray(targets, float)
+        if targets.ndim != 3 or targets.shape[1:] != (2, 7):
+            raise ShapeError("targets", "[T, 2, 7]", targets.shape)
+        T = targets.shape[0]
+        as_poses(targets.reshape(-1, 7), "targets")
+        q_start = as_array(q_start, "q_start", (12,))
+        if q_init is None:
+            q0 = np.concatenate([np.repeat(q_start[None, :6], T, 0), np.repeat(q_start[None, 6:], T, 0)])
+        else:
+            qi = as_array(q_init, "q_init", (T, 12))
+            q0 = np.concatenate([qi[:, :6], qi[:, 6:]])
+        q0 = np.clip(q0, self.batch.lower, self.batch.upper)
+        Rt, pt = self._local_targets(targets)
+        rng = np.random.default_rng(self.cfg.seed)
+        q, ok, ep, er, its, restarts = self.batch.solve(q0, Rt, pt, rng)
+        status = np.where(ok, int(IKStatus.SUCCESS), int(IKStatus.UNREACHABLE))
+        q, status, ep, er, extra = self._make_continuous(q, status, ep, er, Rt, pt, q_start, T)
+        res = IKResult(
+            q=np.concatenate([q[:T], q[T:]], axis=1),
+            status=np.stack([status[:T], status[T:]], axis=1),
+            pos_err=np.stack([ep[:T], ep[T:]], axis=1),
+            rot_err=np.stack([er[:T], er[T:]], axis=1),
+            iterations=its + extra, restarts_used=restarts,
+            time_ms=1e3 * (time.perf_counter() - t0),
+        )
+        if not res.ok:
+            log.info("trajectory IK: %s", res.summary())
+        return res
+
+    def _make_continuous(self, q, status, ep, er, Rt, pt, q_start, T):
+        """Re-solve waypoints that jump away from their predecessor, from the predecessor."""
+        extra = 0
+        unreachable = int(IKStatus.UNREACHABLE)
+        for arm in range(2):
+            o = arm * T
+            qa = q[o:o + T]
+            prev_all = np.vstack([q_start[None, 6 * arm:6 * arm + 6], qa[:-1]])
+            jumps = np.max(np.abs(qa - prev_all), axis=1) > self.cfg.max_jump
+            if not np.any(jumps):
+                continue
+            first = int(np.argmax(jumps))
+            prev = prev_all[first]
+            for t in range(first, T):  # sequential from the first jump on
+                i = o + t
+                if status[i] == unreachable:
+                    continue
+                if np.max(np.abs(q[i] - prev)) > self.cfg.max_jump:
+                    qn, k = self.batch.iterate(prev[None], Rt[i:i + 1], pt[i:i + 1], self.cfg.max_iter)
+                    extra += k
+                    epn, ern = self.batch.residuals(qn, Rt[i:i + 1], pt[i:i + 1])
+                    if epn[0] <= self.cfg.pos_tol and ern[0] <= self.cfg.rot_tol:
+                        q[i], ep[i], er[i] = qn[0], epn[0], ern[0]
+                    if np.max(np.abs(q[i] - prev)) > self.cfg.max_jump and t > 0:
+                        status[i] = int(IKStatus.DISCONTINUOUS)
+                prev = q[i]
+        return q, status, ep, er, extra
+
+    def solve_poses(self, arm: str, poses, q0=None) -> IKResult:
+        """Independent IK problems for one arm (no continuity): poses [N, 7] -> IKResult.
+
+        The result's q holds the arm's 6 joints in q[:, :6] and its statuses in column 0.
+        """
+        sl = self.model.arm_slice(arm)
+        P = as_poses(poses, "poses")
+        M = self.base_inv[arm] @ pose_to_matrix(P)
+        q0 = self.model.home[sl] if q0 is None else as_array(q0, "q0", (6,))
+        rng = np.random.default_rng(self.cfg.seed)
+        t0 = time.perf_counter()
+        q, ok, ep, er, its, restarts = self.batch.solve(
+            np.repeat(q0[None], len(P), 0), M[:, :3, :3].copy(), M[:, :3, 3].copy(), rng)
+        st = np.where(ok, int(IKStatus.SUCCESS), int(IKStatus.UNREACHABLE))
+        return IKResult(q=np.concatenate([q, np.zeros_like(q)], 1), status=np.stack([st, st * 0], 1),
+                        pos_err=np.stack([ep, ep * 0], 1), rot_err=np.stack([er, er * 0], 1),
+                        iterations=its, restarts_used=restarts, time_ms=1e3 * (time.perf_counter() - t0))
+
+    def solve_pose(self, arm: str, pose, q0=None) -> tuple[np.ndarray, IKStatus, float, float]:
+        """Single-arm IK for one world TCP pose. Returns (q [6], status, pos_err, rot_err)."""
+        sl = self.model.arm_slice(arm)
+        p = as_poses([pose], "pose")[0]
+        M = self.base_inv[arm] @ pose_to_matrix(p)
+        q0 = self.model.home[sl] if q0 is None else as_array(q0, "q0", (6,))
+        rng = np.random.default_rng(self.cfg.seed)
+        q, ok, ep, er, _, _ = self.batch.solve(q0[None].copy(), M[None, :3, :3], M[None, :3, 3], rng)
+        return q[0], IKStatus.SUCCESS if ok[0] else IKStatus.UNREACHABLE, float(ep[0]), float(er[0])
+
+
+def tcp_poses(model: DualArmModel, q: np.ndarray) -> np.ndarray:
+    """World TCP poses [T, 2, 7] of joint trajectories q [T, 12] (batched numpy FK)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    kin = ArmKinematics()
+    out = []
+    for arm, sl in (("left", slice(0, 6)), ("right", slice(6, 12))):
+        R, p, _ = kin.jacobian_fast(q[:, sl])
+        B = model.base_placements[arm]
+        Rw = B[:3, :3] @ R
+        pw = p @ B[:3, :3].T + B[:3, 3]
+        out.append(np.concatenate([pw, matrix_to_quat(Rw)], -1))
+    return np.stack(out, axis=1)
