@@ -13,8 +13,12 @@ import logging
 import pkgutil
 import sys
 
-import rotri_exec.commands as commands_pkg
 from rotri_exec.exceptions import RotriError
+
+# Command packages: the executor's own, then the policy's (train, eval, demos). The CLI
+# is the application layer: it finds the policy's commands by name at run time, so the
+# rotri_exec library itself never imports policy or torch.
+COMMAND_PACKAGES = ("rotri_exec.commands", "policy.commands")
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -29,12 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv: debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for info in sorted(pkgutil.iter_modules(commands_pkg.__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
+    for pkg_name in COMMAND_PACKAGES:
+        try:
+            pkg = importlib.import_module(pkg_name)
+        except ImportError:
             continue
-        mod = importlib.import_module(f"rotri_exec.commands.{info.name}")
-        p = mod.add_parser(sub)
-        p.set_defaults(_run=mod.run)
+        for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda m: m.name):
+            if info.name.startswith("_"):
+                continue
+            mod = importlib.import_module(f"{pkg_name}.{info.name}")
+            p = mod.add_parser(sub)
+            p.set_defaults(_run=mod.run)
     return parser
 
 
