@@ -77,3 +77,7 @@ class ObjectNotFound(NotFound):
 
 class ConfigError(RotriError, ValueError):
     """A configuration value is out of range; the message names it and gives the value."""
+
+
+class EpisodeFormatError(InvalidInput):
+    """An episode file is unreadable, truncated, not ``rotri-episode/1``, or misses a field."""
