@@ -1,0 +1,93 @@
+"""One validated configuration for the whole executor, loadable from YAML.
+
+The YAML holds limits, margins, resolution, rates and budgets only (style.md: configs
+are dataclasses; YAML holds data). Example (every key optional)::
+
+    checks:   {resolution: 0.005, margin: 0.01}
+    timing:   {velocity: 2.14, acceleration: 10.0, rate_hz: 100}
+    ik:       {pos_tol: 1.0e-4, rot_tol: 1.0e-3}
+    projection: {max_iterations: 10}
+    planning: {time_budget_s: 1.0}
+    budget_s: 5.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rotri_exec.exceptions import ConfigError
+from rotri_exec.ik import IKConfig
+
+
+def _lazy_default(module: str, name: str):
+    def make():
+        mod = __import__(module, fromlist=[name])
+        return getattr(mod, name)()
+    return make
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """Configuration of :class:`rotri_exec.pipeline.Executor`.
+
+    Attributes:
+        ik, checks, projection, planning, timing: the stages' own configs.
+        budget_s: wall-clock budget for one plan [s]; the fallback planner gets what is left.
+        max_steps: longest accepted dense trajectory.
+        workspace_radius: a target farther than this from its arm's shoulder is bad input [m].
+        replan: allow the OMPL fallback.
+    """
+
+    ik: IKConfig = field(default_factory=IKConfig)
+    checks: Any = field(default_factory=_lazy_default("rotri_exec.checks", "CheckConfig"))
+    projection: Any = field(default_factory=_lazy_default("rotri_exec.projection", "ProjectionConfig"))
+    planning: Any = field(default_factory=_lazy_default("rotri_exec.planning", "PlannerConfig"))
+    timing: Any = field(default_factory=_lazy_default("rotri_exec.timing", "TimingConfig"))
+    budget_s: float = 5.0
+    max_steps: int = 2000
+    workspace_radius: float = 1.0
+    replan: bool = True
+
+    def __post_init__(self):
+        if not self.budget_s > 0:
+            raise ConfigError(f"`budget_s` must be > 0. Got {self.budget_s}")
+        if not self.max_steps >= 1:
+            raise ConfigError(f"`max_steps` must be >= 1. Got {self.max_steps}")
+        if not self.workspace_radius > 0:
+            raise ConfigError(f"`workspace_radius` must be > 0. Got {self.workspace_radius}")
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "ExecutorConfig":
+        d = dict(d or {})
+        base = cls()
+        kwargs: dict[str, Any] = {}
+        for key in ("ik", "checks", "projection", "planning", "timing"):
+            if key in d:
+                sub = d.pop(key) or {}
+                if not isinstance(sub, dict):
+                    raise ConfigError(f"`{key}` must be a mapping. Got {sub!r}")
+                default = getattr(base, key)
+                names = {f.name for f in dataclasses.fields(default)}
+                unknown = set(sub) - names
+                if unknown:
+                    raise ConfigError(f"unknown keys in `{key}`: {sorted(unknown)}; valid: {sorted(names)}")
+                kwargs[key] = dataclasses.replace(default, **sub)
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ConfigError(f"unknown config keys {sorted(unknown)}; valid: {sorted(names)}")
+        kwargs.update(d)
+        return cls(**kwargs)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "ExecutorConfig":
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"cannot read config {path}: {exc}") from exc
+        return cls.from_dict(data)

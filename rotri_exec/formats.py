@@ -1,0 +1,196 @@
+"""Wire formats: ``rotri-proposal/1`` in, ``rotri-plan/1`` and ``rotri-report/1`` out.
+
+JSON Schemas for each live in ``rotri_exec/schemas/``; examples in ``examples/``. These
+functions turn the JSON dicts into validated :mod:`rotri_exec.types` objects and back.
+Errors are :class:`~rotri_exec.exceptions.InvalidInput` naming the field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rotri_exec.exceptions import FormatVersionError, InvalidInput
+from rotri_exec.types import (ARMS, ArmTrajectory, Keyposes, Proposal, RobotStateIn, Scene, as_array,
+                              as_gripper)
+
+PROPOSAL_FORMAT = "rotri-proposal/1"
+PLAN_FORMAT = "rotri-plan/1"
+REPORT_FORMAT = "rotri-report/1"
+SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
+
+
+def _require(d: dict, key: str, field: str):
+    if not isinstance(d, dict):
+        raise InvalidInput(field, f"expected an object, got {type(d).__name__}")
+    if key not in d:
+        raise InvalidInput(f"{field}.{key}" if field else key, "missing required field")
+    return d[key]
+
+
+def _reject_constants(name: str):
+    raise InvalidInput("json", f"{name} is not a valid number (NaN and infinities are rejected)")
+
+
+def loads(text: str | bytes) -> Any:
+    """Parse JSON strictly: NaN / Infinity literals are errors, not floats."""
+    try:
+        return json.loads(text, parse_constant=_reject_constants)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput("json", f"malformed JSON: {exc}") from None
+
+
+def load_file(path: str | Path) -> Any:
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InvalidInput("file", f"cannot read {path}: {exc}") from None
+    return loads(text)
+
+
+def proposal_from_dict(d: Any) -> Proposal:
+    """``rotri-proposal/1`` dict -> :class:`Proposal` (validated)."""
+    if not isinstance(d, dict):
+        raise InvalidInput("proposal", f"expected a JSON object, got {type(d).__name__}")
+    fmt = d.get("format")
+    if fmt != PROPOSAL_FORMAT:
+        raise FormatVersionError("format", PROPOSAL_FORMAT, fmt)
+    robot = d.get("robot", "dual_xarm6")
+    if robot != "dual_xarm6":
+        raise InvalidInput("robot", f"unknown robot {robot!r}; valid: dual_xarm6")
+    st = _require(d, "state", "")
+    state = RobotStateIn.create(_require(st, "q", "state"), st.get("gripper", {"left": 1.0, "right": 1.0}))
+    dense = _require(d, "dense", "")
+    arms = {}
+    for arm in ARMS:
+        a = _require(dense, arm, "dense")
+        arms[arm] = ArmTrajectory.create(_require(a, "pose", f"dense.{arm}"),
+                                         _require(a, "gripper", f"dense.{arm}"), f"dense.{arm}")
+    keyposes = None
+    if d.get("keyposes") is not None:
+        kd = d["keyposes"]
+        kp = {}
+        for arm in ARMS:
+            a = _require(kd, arm, "keyposes")
+            kp[arm] = ArmTrajectory.create(_require(a, "pose", f"keyposes.{arm}"),
+                                           _require(a, "gripper", f"keyposes.{arm}"), f"keyposes.{arm}")
+        if len(kp["left"]) != len(kp["right"]):
+            raise InvalidInput("keyposes", "left and right must have the same number of keyposes")
+        idx = as_array(_require(kd, "index", "keyposes"), "keyposes.index", (len(kp["left"]),))
+        if np.any(idx != np.round(idx)):
+            raise InvalidInput("keyposes.index", "indices must be integers")
+        keyposes = Keyposes(kp["left"], kp["right"], idx.astype(int))
+    scene = Scene.from_dict(d["scene"], "scene") if d.get("scene") is not None else None
+    rotri = None
+    if d.get("rotri") is not None:
+        rotri = as_array(d["rotri"], "rotri", (len(arms["left"]), 21))
+    pointflow = None
+    if d.get("pointflow") is not None:
+        pointflow = as_array(d["pointflow"], "pointflow", (None, None, 3))
+    dt = d.get("dt")
+    if dt is not None:
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+            raise InvalidInput("dt", f"expected a number, got {dt!r}")
+    obj = d.get("object")
+    if obj is not None and not isinstance(obj, str):
+        raise InvalidInput("object", f"expected an object name, got {obj!r}")
+    return Proposal(state=state, left=arms["left"], right=arms["right"], dt=None if dt is None else float(dt),
+                    keyposes=keyposes, scene=scene, object=obj, rotri=rotri, pointflow=pointflow, robot=robot)
+
+
+def proposal_to_dict(p: Proposal) -> dict:
+    d: dict[str, Any] = {
+        "format": PROPOSAL_FORMAT,
+        "robot": p.robot,
+        "state": {"q": p.state.q.tolist(), "gripper": {"left": float(p.state.gripper[0]),
+                                                       "right": float(p.state.gripper[1])}},
+        "dense": {arm: {"pose": getattr(p, arm).pose.tolist(), "gripper": getattr(p, arm).gripper.tolist()}
+                  for arm in ARMS},
+    }
+    if p.dt is not None:
+        d["dt"] = p.dt
+    if p.keyposes is not None:
+        d["keyposes"] = {arm: {"pose": getattr(p.keyposes, arm).pose.tolist(),
+                               "gripper": getattr(p.keyposes, arm).gripper.tolist()} for arm in ARMS}
+        d["keyposes"]["index"] = p.keyposes.index.tolist()
+    if p.scene is not None:
+        d["scene"] = p.scene.to_dict()
+    if p.object is not None:
+        d["object"] = p.object
+    if p.rotri is not None:
+        d["rotri"] = p.rotri.tolist()
+    if p.pointflow is not None:
+        d["pointflow"] = p.pointflow.tolist()
+    return d
+
+
+def to_jsonable(x: Any) -> Any:
+    """numpy-aware conversion for json.dumps; non-finite floats become None."""
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def dumps(x: Any, indent: int | None = None) -> str:
+    return json.dumps(to_jsonable(x), indent=indent, allow_nan=False)
+
+
+# ---- PerAct2 bimanual action layout -------------------------------------------------
+# 18-D per step, RIGHT arm first: per arm [x, y, z, qx, qy, qz, qw, gripper_open, ignore_collisions].
+PERACT2_DIM = 18
+
+
+def to_peract2(left_pose, left_gripper, right_pose, right_gripper, ignore_collisions=(0.0, 0.0)) -> np.ndarray:
+    """Per-arm poses [T, 7] and openness [T] -> PerAct2 actions [T, 18] (right arm first)."""
+    lp, rp = np.atleast_2d(left_pose), np.atleast_2d(right_pose)
+    lg, rg = np.atleast_1d(left_gripper), np.atleast_1d(right_gripper)
+    T = len(lp)
+    ic_l = np.full(T, float(ignore_collisions[0]))
+    ic_r = np.full(T, float(ignore_collisions[1]))
+    return np.concatenate([rp, (rg > 0.5)[:, None].astype(float), ic_r[:, None],
+                           lp, (lg > 0.5)[:, None].astype(float), ic_l[:, None]], axis=1)
+
+
+def from_peract2(actions) -> dict[str, dict[str, np.ndarray]]:
+    """PerAct2 actions [T, 18] -> {"left": {"pose", "gripper", "ignore_collisions"}, "right": ...}."""
+    a = as_array(actions, "actions", (None, PERACT2_DIM))
+    out = {}
+    for arm, o in (("right", 0), ("left", 9)):
+        pose = a[:, o:o + 7].copy()
+        from rotri_exec.spatial import normalize_quat
+
+        pose[:, 3:] = normalize_quat(pose[:, 3:], f"actions.{arm}.quaternion", strict=True)
+        out[arm] = {"pose": pose, "gripper": as_gripper(a[:, o + 7], f"actions.{arm}.gripper"),
+                    "ignore_collisions": a[:, o + 8] > 0.5}
+    return out
+
+
+def proposal_to_arrays(p: Proposal) -> dict[str, np.ndarray]:
+    """Plain numpy arrays: q0 [12], targets [T, 2, 7], gripper [T, 2], rotri [T, 21] if any."""
+    out = {"q0": p.state.q, "gripper0": p.state.gripper, "targets": p.targets(), "gripper": p.grippers()}
+    if p.rotri is not None:
+        out["rotri"] = p.rotri
+    if p.keyposes is not None:
+        out["keypose_index"] = p.keyposes.index
+        out["keypose_targets"] = np.stack([p.keyposes.left.pose, p.keyposes.right.pose], axis=1)
+    return out
+
+
+def load_schema(name: str) -> dict:
+    """The JSON Schema of a format: 'proposal', 'plan' or 'report'."""
+    return json.loads((SCHEMA_DIR / f"rotri-{name}-1.schema.json").read_text())

@@ -1,0 +1,256 @@
+"""The executor: the only module that knows the stage order.
+
+``Executor.plan(proposal, state, scene) -> Plan`` runs
+
+    1. ik          TCP targets -> joint path q[T, 12] (warm-started, continuous)
+    2. checks      limits, reachability, swept collisions, RoTri -> report_before
+    3. projection  SQP (proxsuite) -> nearest feasible joint path
+    4. planning    OMPL fallback where the projection cannot remove a collision
+    5. timing      TOPPRA -> timed trajectory at the controller rate
+    6. final check the sampled trajectory at the controller rate -> report_after
+
+Expected infeasibility is a status with a reason; broken contracts (bad shapes, NaN,
+unknown names, a start outside the limits or in collision, targets far outside the
+workspace) raise :class:`~rotri_exec.exceptions.InvalidInput`. Nothing reaches a backend
+without passing the final check.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+from rotri_exec.config import ExecutorConfig
+from rotri_exec.exceptions import InvalidInput
+from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.plan import InfeasibleReason, Plan, PlanStatus
+from rotri_exec.types import JointTrajectory, Proposal, RobotStateIn, Scene, SceneObject, Shape
+
+log = logging.getLogger(__name__)
+
+
+def default_scene(model: DualArmModel) -> Scene:
+    """The movable objects of the robot's scene file (nothing held)."""
+    objs = tuple(SceneObject(o["name"], Shape.from_dict(o["shape"]), np.asarray(o["pose"], float))
+                 for o in model.scene_data.get("objects", []))
+    return Scene(objs, {"left": None, "right": None})
+
+
+class _Clock:
+    def __init__(self):
+        self.ms: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.ms[name] = self.ms.get(name, 0.0) + 1e3 * (time.perf_counter() - t0)
+
+
+class Executor:
+    """Keypose/dense proposals -> checked, projected, timed plans.
+
+    Args:
+        model: the dual-arm model (default: ``DualArmModel.load()``).
+        config: one validated :class:`ExecutorConfig`.
+    """
+
+    def __init__(self, model: DualArmModel | None = None, config: ExecutorConfig | None = None):
+        from rotri_exec.checks import FeasibilityChecker
+        from rotri_exec.planning import FallbackPlanner
+        from rotri_exec.projection import Projector
+        from rotri_exec.timing import TimeParameterizer
+
+        self.model = model or DualArmModel.load()
+        self.config = config or ExecutorConfig()
+        c = self.config
+        self.ik = TrajectoryIK(self.model, c.ik)
+        self.checker = FeasibilityChecker(self.model, c.checks)
+        self.projector = Projector(self.model, c.projection)
+        self.planner = FallbackPlanner(self.model, c.planning)
+        self.timer = TimeParameterizer(self.model, c.timing)
+        self._shoulders = {arm: self.model.base_placements[arm][:3, 3] + np.array([0, 0, 0.267])
+                           for arm in ("left", "right")}
+
+    # ---- input validation (broken contracts raise) ---------------------------------
+    def _validate(self, proposal: Proposal, state: RobotStateIn, scene: Scene) -> None:
+        if proposal.T > self.config.max_steps:
+            raise InvalidInput("dense", f"{proposal.T} steps exceed the limit of {self.config.max_steps}")
+        q = state.q
+        m = self.model
+        if not m.within_limits(q, 1e-9):
+            j = int(np.argmax((q < m.lower - 1e-9) | (q > m.upper + 1e-9)))
+            raise InvalidInput(f"state.q[{j}]", f"{m.description.joint_names[j]} = {q[j]:.4f} rad is outside "
+                               f"[{m.lower[j]:.4f}, {m.upper[j]:.4f}]")
+        targets = proposal.targets()
+        for a, arm in enumerate(("left", "right")):
+            d = np.linalg.norm(targets[:, a, :3] - self._shoulders[arm], axis=1)
+            if np.any(d > self.config.workspace_radius):
+                i = int(np.argmax(d))
+                raise InvalidInput(f"dense.{arm}.pose[{i}]", f"target {np.round(targets[i, a, :3], 3).tolist()} is "
+                                   f"{d[i]:.2f} m from the {arm} shoulder: outside the workspace "
+                                   f"(radius {self.config.workspace_radius} m)")
+        if proposal.keyposes is not None:
+            for arm in ("left", "right"):
+                kp = getattr(proposal.keyposes, arm).pose
+                d = np.linalg.norm(kp[:, :3] - self._shoulders[arm], axis=1)
+                if np.any(d > self.config.workspace_radius):
+                    i = int(np.argmax(d))
+                    raise InvalidInput(f"keyposes.{arm}.pose[{i}]", f"keypose is {d[i]:.2f} m from the {arm} "
+                                       "shoulder: outside the workspace")
+        start = self.checker.evaluate(JointTrajectory(q[None], state.gripper[None], None), scene, None)
+        col = start.check("collision")
+        if col is not None and not col.passed:
+            raise InvalidInput("state.q", f"the start configuration is in collision: {col.where} "
+                               f"(distance {col.worst:.4f} {col.unit})")
+
+    # ---- the stages ---------------------------------------------------------------
+    def plan(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None,
+             q_init: np.ndarray | None = None) -> Plan:
+        """Plan a proposal.
+
+        Args:
+            proposal: the policy's proposal (dense TCP targets per arm, keyposes optional).
+            state: measured start state (default: the proposal's).
+            scene: objects and what is held (default: the proposal's, else the robot's scene).
+            q_init: optional [T, 12] warm start for the IK (e.g. the previous plan).
+        """
+        t_start = time.perf_counter()
+        clock = _Clock()
+        state = state or proposal.state
+        scene = scene or proposal.scene or default_scene(self.model)
+        if proposal.object is not None:
+            scene.object(proposal.object)
+        with clock.stage("validate"):
+            self._validate(proposal, state, scene)
+        grip = proposal.grippers()
+
+        with clock.stage("ik"):
+            ik = self.ik.solve(proposal.targets(), state.q, q_init)
+        if np.any(ik.status == IKStatus.UNREACHABLE):
+            t, a = ik.unreachable[0]
+            arm = ("left", "right")[a]
+            return Plan(PlanStatus.INFEASIBLE, f"the {arm} target at step {t} is unreachable "
+                        f"(IK residual {1e3 * ik.pos_err[t, a]:.1f} mm)", InfeasibleReason.UNREACHABLE,
+                        timings_ms=clock.ms)
+        path = JointTrajectory(ik.q, grip, proposal.dt)
+        with clock.stage("checks"):
+            before = self.checker.evaluate(path, scene, proposal)
+        status = PlanStatus.UNCHANGED
+        plan_kw: dict = {}
+        if not before.feasible:
+            with clock.stage("projection"):
+                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q)
+            if proj.status.name == "PROJECTED":
+                path = proj.traj
+                status = PlanStatus.PROJECTED
+                plan_kw.update(max_ee_deviation=float(proj.max_ee_deviation), deviation_step=proj.where)
+            elif self.config.replan and self._collision_only(proj):
+                left = self.config.budget_s - (time.perf_counter() - t_start)
+                with clock.stage("planning"):
+                    rp = self._replan(path, proj, scene, proposal, budget_s=max(0.05, left))
+                if rp is None or not rp[0]:
+                    why = rp[1] if rp else "no collision-free path was found"
+                    code = InfeasibleReason.PLANNER_TIMEOUT if "timeout" in why.lower() else InfeasibleReason.PROJECTION_FAILED
+                    return Plan(PlanStatus.INFEASIBLE, why, code, path=path.q, report_before=before,
+                                timings_ms=clock.ms)
+                path, planner = rp[2], rp[3]
+                status = PlanStatus.REPLANNED
+                plan_kw.update(planner=planner)
+            else:
+                code = (InfeasibleReason.CLOSURE_IMPOSSIBLE if proj.reason and "closure" in proj.reason
+                        else InfeasibleReason.PROJECTION_FAILED)
+                return Plan(PlanStatus.INFEASIBLE, proj.reason or "projection failed", code, path=path.q,
+                            report_before=before, timings_ms=clock.ms)
+
+        with clock.stage("timing"):
+            timing = self.timer.parameterize(path)
+        if timing.status.name != "OK":
+            return Plan(PlanStatus.INFEASIBLE, f"time parameterization failed: {timing.status.name}"
+                        f" (TOPPRA code {getattr(timing, 'toppra_code', None)})", InfeasibleReason.TIMING_FAILED,
+                        path=path.q, report_before=before, timings_ms=clock.ms)
+        timed = timing.timed
+        with clock.stage("final_check"):
+            after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
+        if not after.feasible:
+            failed = ", ".join(c.name for c in after.checks if not c.passed)
+            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed})",
+                        InfeasibleReason.FINAL_CHECK_FAILED, path=path.q, report_before=before,
+                        report_after=after, timings_ms=clock.ms)
+        if status == PlanStatus.REPLANNED or "max_ee_deviation" not in plan_kw:
+            dev = self._deviation(path.q, proposal)
+            if status != PlanStatus.UNCHANGED:
+                plan_kw.update(max_ee_deviation=dev[0], deviation_step=dev[1])
+        reason = None
+        if status == PlanStatus.PROJECTED:
+            reason = "projected onto the feasible set: " + ", ".join(c.name for c in before.checks if not c.passed)
+        elif status == PlanStatus.REPLANNED:
+            reason = "a colliding segment was replanned around the obstacle"
+        return Plan(status, reason, None, timed=timed, path=path.q, gripper_path=path.gripper,
+                    report_before=before, report_after=after, timings_ms=clock.ms, **plan_kw)
+
+    @staticmethod
+    def _collision_only(proj) -> bool:
+        rep = getattr(proj, "report", None)
+        if rep is None:
+            return True
+        failed = {c.name for c in rep.checks if not c.passed}
+        return failed <= {"collision", "reachability"}
+
+    def _deviation(self, q: np.ndarray, proposal: Proposal) -> tuple[float, int | None]:
+        got = tcp_poses(self.model, q)
+        d = np.linalg.norm(got[..., :3] - proposal.targets()[..., :3], axis=-1).max(axis=1)
+        i = int(np.argmax(d))
+        return float(d[i]), i
+
+    def _replan(self, path: JointTrajectory, proj, scene: Scene, proposal: Proposal, budget_s: float):
+        """Replace the colliding stretch of the path by an OMPL path between the last
+        collision-free waypoint before it and the next keypose (or the first free waypoint after).
+
+        Returns (ok, reason, new_path, planner) or None.
+        """
+        rep = self.checker.evaluate(path, scene, proposal)
+        col = rep.check("collision")
+        if col is None or col.passed:
+            return None
+        values = col.values
+        T = len(path)
+        bad = np.flatnonzero(values < 0) if values is not None and len(values) == T else np.array([col.where.get("step", 0)])
+        if len(bad) == 0:
+            bad = np.array([int(col.where.get("step", 0))])
+        first, last = int(bad.min()), int(bad.max())
+        a = max(0, first - 1)
+        b = min(T - 1, last + 1)
+        if proposal.keyposes is not None:
+            later = [int(k) for k in proposal.keyposes.index if k > last]
+            if later:
+                b = min(later)
+        if a == b or b <= a:
+            return False, "the start configuration is in collision", None, None
+        held = self._held_at(path, scene, a)
+        res = self.planner.plan(path.q[a], path.q[b], scene=scene, held=held, time_budget_s=budget_s)
+        if res.status.name != "SOLVED":
+            return False, f"fallback planner: {res.status.name.lower()}", None, None
+        seg = np.asarray(res.path)
+        q_new = np.vstack([path.q[:a], seg, path.q[b + 1:]])
+        g_seg = np.repeat(path.gripper[a][None], len(seg), 0)
+        g_new = np.vstack([path.gripper[:a], g_seg, path.gripper[b + 1:]])
+        new = JointTrajectory(q_new, g_new, path.dt)
+        check = self.checker.evaluate(new, scene, None)
+        if not check.feasible:
+            failed = ", ".join(c.name for c in check.checks if not c.passed)
+            return False, f"the replanned path fails the checks ({failed})", None, None
+        return True, None, new, getattr(res, "planner", "RRTConnect")
+
+    def _held_at(self, path: JointTrajectory, scene: Scene, step: int):
+        from rotri_exec.checks import grasp_schedule
+
+        sched = grasp_schedule(self.model, path, scene)
+        held_fn = getattr(sched, "held_at", None)
+        return held_fn(step) if held_fn is not None else None

@@ -1,0 +1,181 @@
+"""Pydantic models of the wire formats: the single source of the JSON Schemas and OpenAPI.
+
+``python -m rotri_exec.service.models`` writes ``rotri_exec/schemas/*.schema.json`` from
+these models; a test checks that the committed files are current. The HTTP service
+uses the same models, so its OpenAPI schema and the JSON Schemas cannot drift apart.
+Deep validation (unit quaternions, shapes against T, object names) is done after by
+:func:`rotri_exec.formats.proposal_from_dict`, which names the failing field.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Float = Annotated[float, Field(allow_inf_nan=False)]
+Pose = Annotated[list[Float], Field(min_length=7, max_length=7, description="[x, y, z, qx, qy, qz, qw], world frame [m]")]
+Openness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False, description="gripper openness: 1 open, 0 closed")]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="allow", ser_json_inf_nan="null")
+
+
+class GripperState(_Model):
+    left: Openness = 1.0
+    right: Openness = 1.0
+
+
+class State(_Model):
+    q: Annotated[list[Float], Field(min_length=12, max_length=12,
+                                    description="left joint1..6 then right joint1..6 [rad]")]
+    gripper: GripperState = GripperState()
+
+
+class ArmSequence(_Model):
+    pose: Annotated[list[Pose], Field(min_length=1)]
+    gripper: Annotated[list[Openness], Field(min_length=1)]
+
+
+class Dense(_Model):
+    left: ArmSequence
+    right: ArmSequence
+
+
+class KeyposeSet(_Model):
+    left: ArmSequence
+    right: ArmSequence
+    index: list[Annotated[int, Field(ge=0)]] = Field(description="dense step of each keypose")
+
+
+class Box(_Model):
+    type: Literal["box"]
+    size: Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
+
+
+class Cylinder(_Model):
+    type: Literal["cylinder"]
+    radius: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    length: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class Sphere(_Model):
+    type: Literal["sphere"]
+    radius: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class SceneObject(_Model):
+    name: Annotated[str, Field(min_length=1)]
+    shape: Annotated[Union[Box, Cylinder, Sphere], Field(discriminator="type")]
+    pose: Pose
+
+
+class Held(_Model):
+    left: str | None = None
+    right: str | None = None
+
+
+class Scene(_Model):
+    objects: list[SceneObject] = []
+    held: Held = Held()
+
+
+class Proposal(_Model):
+    """rotri-proposal/1: what a policy sends."""
+
+    format: Literal["rotri-proposal/1"]
+    robot: Literal["dual_xarm6"] = "dual_xarm6"
+    state: State
+    dense: Dense
+    dt: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    keyposes: KeyposeSet | None = None
+    scene: Scene | None = None
+    object: str | None = None
+    rotri: list[Annotated[list[Float], Field(min_length=21, max_length=21)]] | None = None
+    pointflow: list[list[Annotated[list[Float], Field(min_length=3, max_length=3)]]] | None = None
+
+
+class Where(_Model):
+    step: int | None = None
+    substep: int | None = None
+    pair: list[str] | None = None
+    arm: str | None = None
+
+
+class Check(_Model):
+    name: str
+    passed: bool
+    worst: float | None = None
+    unit: str | None = None
+    where: dict[str, Any] | None = None
+    margin: float | None = None
+
+
+class Report(_Model):
+    """rotri-report/1: the checker's verdict."""
+
+    format: Literal["rotri-report/1"]
+    feasible: bool
+    checks: list[Check]
+    near_misses: list[dict[str, Any]] = []
+
+
+class Plan(_Model):
+    """rotri-plan/1: what the executor returns."""
+
+    format: Literal["rotri-plan/1"]
+    status: Literal["unchanged", "projected", "replanned", "infeasible"]
+    reason: str | None = None
+    reason_code: str | None = None
+    rate_hz: float | None = None
+    t: list[float]
+    q: list[list[float]]
+    qd: list[list[float]]
+    qdd: list[list[float]]
+    gripper: list[list[float]]
+    report_before: Report | None = None
+    report_after: Report | None = None
+    timings_ms: dict[str, float] = {}
+
+
+class Health(_Model):
+    status: Literal["ok"]
+    version: str
+    busy: int
+
+
+class RobotInfo(_Model):
+    name: str
+    joint_names: list[str]
+    lower: list[float]
+    upper: list[float]
+    velocity: list[float]
+    frames: list[str]
+    tcp_frames: list[str]
+
+
+SCHEMAS = {"proposal": Proposal, "plan": Plan, "report": Report}
+SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"
+
+
+def schema_text(name: str) -> str:
+    model = SCHEMAS[name]
+    schema = model.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["$id"] = f"rotri-{name}-1.schema.json"
+    return json.dumps(schema, indent=2, sort_keys=True) + "\n"
+
+
+def main() -> None:
+    SCHEMA_DIR.mkdir(exist_ok=True)
+    for name in SCHEMAS:
+        path = SCHEMA_DIR / f"rotri-{name}-1.schema.json"
+        path.write_text(schema_text(name))
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
