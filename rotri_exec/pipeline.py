@@ -110,6 +110,17 @@ class Executor:
             raise InvalidInput("state.q", f"the start configuration is in collision: {col.where} "
                                f"(distance {col.worst:.4f} {col.unit})")
 
+    def check(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None):
+        """IK the proposal and run every check (no projection): a ``FeasibilityReport``.
+
+        An unreachable target is reported by the reachability check, not raised.
+        """
+        state = state or proposal.state
+        scene = scene or proposal.scene or default_scene(self.model)
+        self._validate(proposal, state, scene)
+        ik = self.ik.solve(proposal.targets(), state.q)
+        return self.checker.evaluate(JointTrajectory(ik.q, proposal.grippers(), proposal.dt), scene, proposal)
+
     # ---- the stages ---------------------------------------------------------------
     def plan(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None,
              q_init: np.ndarray | None = None) -> Plan:
@@ -254,3 +265,4 @@ class Executor:
         sched = grasp_schedule(self.model, path, scene)
         held_fn = getattr(sched, "held_at", None)
         return held_fn(step) if held_fn is not None else None
+
