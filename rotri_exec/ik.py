@@ -130,31 +130,42 @@ class BatchIK:
         return e, J
 
     def iterate(self, q: np.ndarray, Rt: np.ndarray, pt: np.ndarray, max_iter: int):
-        """Run Newton steps on all problems until each converges (tight tolerances)."""
+        """Newton steps on all problems until each converges (tolerances / 20).
+
+        Returns q [B, 6], the iterations run, and the residuals (position [m], rotation
+        [rad]) at the returned q, so no extra FK pass is needed.
+        """
         cfg = self.cfg
         q = q.copy()
-        active = np.arange(len(q))
-        its = 0
+        B = len(q)
+        ep_all = np.empty(B)
+        er_all = np.empty(B)
+        active = np.arange(B)
         eye = np.eye(6)
-        tight_p, tight_r = 1e-3 * cfg.pos_tol, 1e-3 * cfg.rot_tol
-        for its in range(1, max_iter + 1):
+        tight_p, tight_r = 0.05 * cfg.pos_tol, 0.05 * cfg.rot_tol
+        its = 0
+        for its in range(1, max_iter + 2):
             e, J = self.errors(q[active], Rt[active], pt[active])
-            ep = np.linalg.norm(e[:, :3], axis=-1)
-            er = np.linalg.norm(e[:, 3:], axis=-1)
+            ep = np.sqrt(np.einsum("ij,ij->i", e[:, :3], e[:, :3]))
+            er = np.sqrt(np.einsum("ij,ij->i", e[:, 3:], e[:, 3:]))
+            ep_all[active] = ep
+            er_all[active] = er
             done = (ep < tight_p) & (er < tight_r)
-            if np.all(done):
+            if its > max_iter or done.all():
                 break
-            keep = ~done
-            active, e, J = active[keep], e[keep], J[keep]
-            en2 = np.sum(e * e, axis=-1)
-            lam = cfg.damping + 1e-3 * en2
-            A = J @ J.transpose(0, 2, 1) + lam[:, None, None] * eye
-            y = np.linalg.solve(A, e[:, :, None])
-            dq = (J.transpose(0, 2, 1) @ y)[:, :, 0]
-            n = np.linalg.norm(dq, axis=-1, keepdims=True)
-            dq *= np.minimum(1.0, cfg.max_step / np.maximum(n, 1e-300))
+            if done.any():
+                keep = ~done
+                active, e, J = active[keep], e[keep], J[keep]
+            Jt = J.transpose(0, 2, 1)
+            lam = cfg.damping + 1e-3 * np.einsum("ij,ij->i", e, e)
+            A = J @ Jt
+            A += lam[:, None, None] * eye
+            dq = (Jt @ np.linalg.solve(A, e[:, :, None]))[:, :, 0]
+            n = np.sqrt(np.einsum("ij,ij->i", dq, dq))
+            if n.max() > cfg.max_step:
+                dq *= np.minimum(1.0, cfg.max_step / np.maximum(n, 1e-300))[:, None]
             q[active] = np.clip(q[active] + dq, self.lower, self.upper)
-        return q, its
+        return q, its - 1, ep_all, er_all
 
     def residuals(self, q, Rt, pt):
         R, p, _ = self.kin.jacobian_fast(q)
@@ -163,8 +174,7 @@ class BatchIK:
     def solve(self, q0: np.ndarray, Rt: np.ndarray, pt: np.ndarray, rng: np.random.Generator):
         """Solve with restarts. Returns q [B, 6], success [B], pos_err, rot_err, iterations, restarts."""
         cfg = self.cfg
-        q, its = self.iterate(q0, Rt, pt, cfg.max_iter)
-        ep, er = self.residuals(q, Rt, pt)
+        q, its, ep, er = self.iterate(q0, Rt, pt, cfg.max_iter)
         ok = (ep <= cfg.pos_tol) & (er <= cfg.rot_tol)
         restarts = 0
         # random restarts within +-pi on the multi-turn joints (avoids far branches)
@@ -174,9 +184,8 @@ class BatchIK:
             restarts += 1
             bad = np.flatnonzero(~ok)
             qr = rng.uniform(lo, hi, size=(len(bad), 6))
-            qn, k = self.iterate(qr, Rt[bad], pt[bad], cfg.max_iter)
+            qn, k, epn, ern = self.iterate(qr, Rt[bad], pt[bad], cfg.max_iter)
             its += k
-            epn, ern = self.residuals(qn, Rt[bad], pt[bad])
             okn = (epn <= cfg.pos_tol) & (ern <= cfg.rot_tol)
             better = okn | ((epn + 0.1 * ern) < (ep[bad] + 0.1 * er[bad]))
             idx = bad[better]
@@ -224,13 +233,13 @@ class TrajectoryIK:
         T = targets.shape[0]
         as_poses(targets.reshape(-1, 7), "targets")
         q_start = as_array(q_start, "q_start", (12,))
+        Rt, pt = self._local_targets(targets)
         if q_init is None:
-            q0 = np.concatenate([np.repeat(q_start[None, :6], T, 0), np.repeat(q_start[None, 6:], T, 0)])
+            q0 = self._predict(q_start, Rt, pt, T)
         else:
             qi = as_array(q_init, "q_init", (T, 12))
             q0 = np.concatenate([qi[:, :6], qi[:, 6:]])
         q0 = np.clip(q0, self.batch.lower, self.batch.upper)
-        Rt, pt = self._local_targets(targets)
         rng = np.random.default_rng(self.cfg.seed)
         q, ok, ep, er, its, restarts = self.batch.solve(q0, Rt, pt, rng)
         status = np.where(ok, int(IKStatus.SUCCESS), int(IKStatus.UNREACHABLE))
@@ -246,6 +255,29 @@ class TrajectoryIK:
         if not res.ok:
             log.info("trajectory IK: %s", res.summary())
         return res
+
+    def _predict(self, q_start: np.ndarray, Rt: np.ndarray, pt: np.ndarray, T: int) -> np.ndarray:
+        """First-order warm start: q_t = q_start + J(q_start)^+ e_t for every waypoint.
+
+        One FK and one Jacobian per arm (at the measured state) predict all waypoints;
+        the batched Newton iterations then start close to the branch of the start.
+        """
+        qs = np.stack([q_start[:6], q_start[6:]])  # [2, 6]
+        R, p, J = self.batch.kin.jacobian_fast(qs)
+        idx = np.repeat([0, 1], T)
+        e = np.concatenate([pt - p[idx], _rot_error(Rt, R[idx])], axis=-1)  # [2T, 6]
+        lam = self.cfg.damping + 1e-3 * np.sum(e * e, axis=-1)
+        out = np.empty((2 * T, 6))
+        for a in range(2):
+            Ja = J[a]
+            sl = slice(a * T, (a + 1) * T)
+            A = Ja @ Ja.T
+            y = np.linalg.solve(A[None] + lam[sl, None, None] * np.eye(6), e[sl, :, None])[:, :, 0]
+            dq = y @ Ja  # rows: J^T y
+            n = np.linalg.norm(dq, axis=-1, keepdims=True)
+            dq *= np.minimum(1.0, self.cfg.max_step / np.maximum(n, 1e-300))
+            out[sl] = qs[a] + dq
+        return out
 
     def _make_continuous(self, q, status, ep, er, Rt, pt, q_start, T):
         """Re-solve waypoints that jump away from their predecessor, from the predecessor."""
@@ -265,9 +297,9 @@ class TrajectoryIK:
                 if status[i] == unreachable:
                     continue
                 if np.max(np.abs(q[i] - prev)) > self.cfg.max_jump:
-                    qn, k = self.batch.iterate(prev[None], Rt[i:i + 1], pt[i:i + 1], self.cfg.max_iter)
+                    qn, k, epn, ern = self.batch.iterate(prev[None], Rt[i:i + 1], pt[i:i + 1],
+                                                         self.cfg.max_iter)
                     extra += k
-                    epn, ern = self.batch.residuals(qn, Rt[i:i + 1], pt[i:i + 1])
                     if epn[0] <= self.cfg.pos_tol and ern[0] <= self.cfg.rot_tol:
                         q[i], ep[i], er[i] = qn[0], epn[0], ern[0]
                     if np.max(np.abs(q[i] - prev)) > self.cfg.max_jump and t > 0:
