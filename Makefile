@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test test-slow bench venv system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -14,11 +14,24 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# Debian's chromium for the browser tests (meshcat page, audit report). Installed where
+# missing and possible (root + apt-get); the tests skip with a reason where it cannot exist.
+system-deps:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing chromium (browser tests)"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	      || echo "warning: chromium could not be installed; browser tests will be skipped"; \
+	  else echo "warning: chromium missing and not installable here; browser tests will be skipped"; fi; }
+
 demo: $(STAMP)
 	$(BIN)/rotri-exec demo
 
-test: $(STAMP)
+test: $(STAMP) system-deps
 	$(BIN)/python -m pytest
+
+test-slow: $(STAMP) system-deps
+	$(BIN)/python -m pytest -m slow
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

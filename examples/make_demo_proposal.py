@@ -98,9 +98,12 @@ def build(bump: float = BUMP, drift: float = DRIFT) -> dict:
 
 
 def main() -> None:
-    out = Path(__file__).resolve().parent / "proposal_tray_lift.json"
-    out.write_text(json.dumps(build()) + "\n")
-    print(f"wrote {out}")
+    text = json.dumps(build()) + "\n"
+    root = Path(__file__).resolve().parents[1]
+    # the example, and the copy bundled in the package for `rotri-exec demo`
+    for out in (root / "examples" / "proposal_tray_lift.json", root / "rotri_exec" / "data" / "proposal_tray_lift.json"):
+        out.write_text(text)
+        print(f"wrote {out}")
 
 
 if __name__ == "__main__":

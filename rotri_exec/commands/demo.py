@@ -1,40 +1,90 @@
-"""``rotri-exec demo``: the main job on the embedded default scene."""
+"""``rotri-exec demo``: the main job on the embedded default scene.
+
+The bundled proposal (rotri_exec/data/proposal_tray_lift.json, made by
+examples/make_demo_proposal.py) lifts the default scene's tray with both arms; as
+proposed, the arms graze each other and the closure drifts by 5 mm. The demo runs it
+through the executor and the kinematic simulation and prints what was wrong, what the
+executor changed, the plan's duration and stage timings, and whether the tray was lifted.
+No server or network is needed.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+
+DATA = Path(__file__).resolve().parent.parent / "data" / "proposal_tray_lift.json"
 
 
 def add_parser(sub):
-    p = sub.add_parser("demo", help="run the executor on the embedded default scene and print a report")
-    p.add_argument("--out", default="out/demo", help="folder for the plan JSON and the HTML page")
+    p = sub.add_parser("demo", help="run the bundled tray-lift proposal through the executor and the simulation",
+                       description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="out/demo", help="folder for plan.json and plan.html (default out/demo)")
+    p.add_argument("--proposal", default=str(DATA), help="another rotri-proposal/1 file to run instead")
+    p.add_argument("--no-html", action="store_true", help="do not write the meshcat HTML page")
     return p
 
 
-def run(args) -> int:
-    from rotri_exec.ik import TrajectoryIK, tcp_poses
-    from rotri_exec.model import DualArmModel
-    from rotri_exec.state import RobotState
+def _failed_lines(report) -> list[str]:
+    lines = []
+    for c in report.checks:
+        if not c.passed:
+            where = ", ".join(f"{k} {v}" for k, v in (c.where or {}).items() if v is not None)
+            lines.append(f"    - {c.name}: worst {c.worst:.4g} {c.unit} ({where})")
+    return lines
 
-    model = DualArmModel.load()
-    state = RobotState(model)
-    home_tcp = state.tcp_poses()
-    print("rotri-exec demo: dual xArm6 on the default scene")
-    print(f"  collision model: {len(model.geom_model.geometryObjects)} primitives, {model.n_pairs} pairs "
-          + ", ".join(f"{k} {len(v.pairs)}" for k, v in model.groups.items()))
-    for a, arm in enumerate(("left", "right")):
-        print(f"  {arm:5s} TCP at home: {np.round(home_tcp[a, :3], 3).tolist()} m")
-    d = state.compute_distances()
-    print(f"  min distance at home: {d.min() * 100:.1f} cm ({' / '.join(model.pair_names(int(np.argmin(d))))})")
-    # a 50-waypoint move of both TCPs towards the shared region in front
-    T = 50
-    s = np.linspace(0.0, 1.0, T)
-    targets = np.repeat(home_tcp[None], T, 0)
-    targets[:, 0, 1] -= 0.15 * s
-    targets[:, 1, 1] += 0.15 * s
-    targets[:, :, 2] -= 0.1 * s[:, None]
-    res = TrajectoryIK(model).solve(targets, model.home)
-    print("  " + res.summary())
-    got = tcp_poses(model, res.q)
-    print(f"  final TCPs: left {np.round(got[-1, 0, :3], 3).tolist()}, right {np.round(got[-1, 1, :3], 3).tolist()}")
-    return 0 if res.ok else 1
+
+def run(args) -> int:
+    from rotri_exec.backends import KinematicSim
+    from rotri_exec.formats import dumps, load_file, proposal_from_dict
+    from rotri_exec.pipeline import Executor, default_scene
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    proposal = proposal_from_dict(load_file(args.proposal))
+    executor = Executor()
+    scene = proposal.scene or default_scene(executor.model)
+    print("rotri-exec demo: dual xArm6, default scene, bimanual tray lift")
+    print(f"  proposal: {proposal.T} dense steps at dt = {proposal.dt} s, "
+          f"{0 if proposal.keyposes is None else len(proposal.keyposes.index)} keyposes, object '{proposal.object}'")
+    plan = executor.plan(proposal, scene=scene)
+    before = plan.report_before
+    print("  what was wrong with the proposal:")
+    bad = _failed_lines(before) if before is not None else []
+    print("\n".join(bad) if bad else "    nothing: it was feasible as proposed")
+    print(f"  what the executor did: {plan.status.value}" + (f" - {plan.reason}" if plan.reason else ""))
+    if plan.status.value in ("projected", "replanned"):
+        print(f"    max TCP deviation from the proposal: {1e3 * plan.max_ee_deviation:.1f} mm"
+              + (f" (step {plan.deviation_step})" if plan.deviation_step is not None else ""))
+    if plan.report_after is not None:
+        col = plan.report_after.check("collision")
+        clo = plan.report_after.check("rotri_closure")
+        if col is not None:
+            print(f"    after: min distance {1e3 * col.worst:.1f} mm ({'free' if col.passed else 'COLLIDING'})")
+        if clo is not None:
+            print(f"    after: closure drift {clo.worst:.3g} {clo.unit} ({'rigid' if clo.passed else 'DRIFTING'})")
+    (out / "plan.json").write_text(dumps(plan.to_dict()))
+    print(f"  plan: {out / 'plan.json'}")
+    if not plan.feasible:
+        print(plan.summary())
+        return 1
+    print(f"  duration {plan.duration:.2f} s at {plan.timed.rate_hz:g} Hz; stage timings: "
+          + ", ".join(f"{k} {v:.1f} ms" for k, v in plan.timings_ms.items()))
+    with KinematicSim(executor.model, scene) as sim:
+        rep = sim.execute(plan.timed)
+    z0 = float(scene.object(proposal.object).pose[2]) if proposal.object else 0.0
+    z1 = float(np.asarray(rep.final_object_poses[proposal.object])[2]) if proposal.object else 0.0
+    lifted = z1 - z0
+    events = ", ".join(f"{e.kind} {e.object} by {e.arm} at {e.t:.2f} s" for e in rep.events) or "none"
+    print(f"  simulation: events: {events}")
+    print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if lifted > 0.15 else 'FAILED'}")
+    if not args.no_html:
+        try:
+            from rotri_exec.viz import export_plan_html
+        except ImportError:
+            export_plan_html = None
+        if export_plan_html is not None:
+            path = export_plan_html(executor.model, plan, proposal, scene, out / "plan.html")
+            print(f"  meshcat page: {path}")
+    return 0 if lifted > 0.15 else 1
