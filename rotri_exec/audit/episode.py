@@ -1,0 +1,256 @@
+"""The audit of one episode: read it, IK where only TCP poses are given, run every check.
+
+``EpisodeAuditor(config).audit(ref) -> EpisodeAudit`` never raises for a bad episode:
+an unreadable file, a missing field or a NaN becomes a ``read`` finding with the field
+and step; an IK failure an ``ik`` finding; an unexpected exception (a bug) an
+``audit_error`` finding with status ``error``. Nothing is skipped silently.
+
+Checks: those of :class:`rotri_exec.checks.FeasibilityChecker` (joint limits, joint
+velocity, reachability, swept collisions, RoTri closure and prediction) on the joint
+path at the episode's rate, plus the joint acceleration at that rate against the xArm6
+limits (:mod:`rotri_exec.audit.metrics`) where the checker does not check it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from rotri_exec import episodes
+from rotri_exec.audit.findings import AuditStatus, EpisodeAudit, Finding, Severity
+from rotri_exec.audit import metrics as M
+from rotri_exec.exceptions import ConfigError, InvalidInput, NonFiniteError
+from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, RobotStateIn
+
+log = logging.getLogger(__name__)
+
+PER_STEP_FIELDS = ("q", "tcp", "gripper", "held", "rotri")
+
+
+@dataclass(frozen=True)
+class AuditConfig:
+    """What an audit checks and against which limits.
+
+    Attributes:
+        checks: the checker's ``CheckConfig`` (None: its defaults: 5 mm swept
+            resolution, 1 cm near-miss margin, hardware velocity limits, 2 mm / 1 deg
+            closure tolerance).
+        accel_planned: planned joint acceleration limit [rad/s^2] (the vendor's motion
+            planning default); above it is a warning.
+        accel_limit: hard joint acceleration limit [rad/s^2] (the SDK's clamp); above it
+            is an error.
+        plan: also run the full executor and report what projection would change.
+    """
+
+    checks: Any = None
+    accel_planned: float = M.ACCEL_PLANNED
+    accel_limit: float = M.ACCEL_SDK
+    plan: bool = False
+
+    def __post_init__(self):
+        if not (np.isfinite(self.accel_planned) and self.accel_planned > 0):
+            raise ConfigError(f"`accel_planned` must be > 0. Got {self.accel_planned}")
+        if not (np.isfinite(self.accel_limit) and self.accel_limit >= self.accel_planned):
+            raise ConfigError(f"`accel_limit` must be >= `accel_planned` ({self.accel_planned}). "
+                              f"Got {self.accel_limit}")
+
+    def to_dict(self) -> dict:
+        c = self.checks
+        cd = None
+        if c is not None:
+            import dataclasses
+
+            cd = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(c).items()}
+        return {"checks": cd, "accel_planned": self.accel_planned, "accel_limit": self.accel_limit,
+                "plan": self.plan}
+
+
+def default_checker_factory(model, check_config):
+    """The project's checker (rotri_exec.checks); raises ImportError where it is missing."""
+    from rotri_exec.checks import CheckConfig, FeasibilityChecker
+
+    return FeasibilityChecker(model, check_config or CheckConfig())
+
+
+def finding_from_check(c) -> Finding:
+    """A checker ``CheckReport`` as a finding with a severity."""
+    if c.passed:
+        sev = Severity.NEAR_MISS if getattr(c, "near_miss", False) else Severity.PASS
+    elif c.name == "collision":
+        sev = Severity.CRITICAL
+    elif getattr(c, "advisory", False):
+        sev = Severity.WARNING
+    else:
+        sev = Severity.ERROR
+    where = dict(c.where or {})
+    step = where.pop("step", None)
+    worst = None if c.worst is None else float(c.worst)
+    state = "passed" if c.passed else ("advisory failure" if getattr(c, "advisory", False) else "FAILED")
+    msg = f"{c.name} {state}" + ("" if worst is None else f": worst margin {worst:.4g} {c.unit}") + \
+        ("" if step is None else f" at step {step}")
+    return Finding(check=c.name, passed=bool(c.passed), severity=sev, worst=worst, unit=c.unit,
+                   step=None if step is None else int(step), where=where,
+                   details=dict(getattr(c, "details", {}) or {}), message=msg, source="checker")
+
+
+class _Clock:
+    def __init__(self):
+        self.ms: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        t = time.perf_counter()
+        self.ms[name] = self.ms.get(name, 0.0) + 1e3 * (t - self._t)
+        self._t = t
+
+
+class EpisodeAuditor:
+    """Audits episodes one at a time; holds the models and checkers (one per scene).
+
+    Args:
+        config: limits and options.
+        checker_factory: ``(model, check_config) -> checker`` with
+            ``evaluate(JointTrajectory, Scene, proposal) -> FeasibilityReport``;
+            default: :class:`rotri_exec.checks.FeasibilityChecker`.
+    """
+
+    def __init__(self, config: AuditConfig = AuditConfig(),
+                 checker_factory: Callable | None = None):
+        self.config = config
+        self.checker_factory = checker_factory or default_checker_factory
+        self._tools: dict[str, dict] = {}
+
+    def tools(self, scene: dict | None) -> dict:
+        """Model, checker, IK (and executor) for a scene (cached by its JSON)."""
+        key = json.dumps(scene, sort_keys=True) if scene is not None else ""
+        if key not in self._tools:
+            from rotri_exec.ik import TrajectoryIK
+            from rotri_exec.model import DualArmModel
+
+            model = DualArmModel.load(scene=scene)
+            tools = {"model": model, "checker": self.checker_factory(model, self.config.checks),
+                     "ik": TrajectoryIK(model), "executor": None}
+            if self.config.plan:
+                from rotri_exec.pipeline import Executor
+
+                tools["executor"] = Executor(model)
+            self._tools[key] = tools
+        return self._tools[key]
+
+    # ---- one episode ------------------------------------------------------------
+    def audit(self, ref: episodes.EpisodeRef) -> EpisodeAudit:
+        clock = _Clock()
+        try:
+            ep = episodes.load(ref)
+        except (InvalidInput, OSError) as exc:
+            clock.lap("load")
+            return self._unreadable(ref, exc, clock)
+        except Exception as exc:  # the reader itself broke: report, never skip
+            clock.lap("load")
+            return self._error(ref, exc, clock, "load")
+        clock.lap("load")
+        try:
+            return self._audit_episode(ref, ep, clock)
+        except Exception as exc:
+            log.exception("audit of %s failed", ref.id)
+            return self._error(ref, exc, clock, "audit", T=ep.T, rate_hz=ep.rate_hz)
+
+    def _audit_episode(self, ref, ep: episodes.Episode, clock: _Clock) -> EpisodeAudit:
+        out = EpisodeAudit(ref.id, ref.path, AuditStatus.PASSED, T=ep.T, rate_hz=ep.rate_hz)
+        if ep.robot != "dual_xarm6":
+            out.status = AuditStatus.UNREADABLE
+            out.findings.append(Finding("read", False, Severity.ERROR, where={"field": "robot"},
+                                        message=f"unknown robot {ep.robot!r}; valid: dual_xarm6", source="reader"))
+            return out
+        tools = self.tools(ep.scene)
+        model = tools["model"]
+        clock.lap("model")
+        q = ep.q
+        if q is None:
+            q0 = ep.q_start if ep.q_start is not None else model.home
+            res = tools["ik"].solve(ep.tcp, q0)
+            clock.lap("ik")
+            out.metrics["ik_max_pos_err_mm"] = 1e3 * float(res.pos_err.max())
+            if not res.ok:
+                bad = np.argwhere(res.status != 0)
+                step, arm = int(bad[0, 0]), ("left", "right")[int(bad[0, 1])]
+                out.status = AuditStatus.IK_FAILED
+                out.findings.append(Finding(
+                    "ik", False, Severity.ERROR, worst=-float(res.pos_err[step, bad[0, 1]]), unit="m", step=step,
+                    where={"arm": arm, "n_failed": int(len(bad))}, source="ik",
+                    message=f"no IK solution for the {arm} TCP at step {step} ({len(bad)} arm-steps fail)"))
+                out.timings_ms = clock.ms
+                return out
+            q = res.q
+        traj = JointTrajectory(q, ep.gripper, ep.dt)
+        scene = ep.scene_at(0)
+        proposal = self._proposal(ep, q, model) if (ep.tcp is not None or ep.rotri is not None
+                                                    or self.config.plan) else None
+        report = tools["checker"].evaluate(traj, scene, proposal)
+        clock.lap("checks")
+        out.findings.extend(finding_from_check(c) for c in report.checks)
+        names = {c.name for c in report.checks}
+        if "joint_acceleration" not in names:
+            f, amax = M.acceleration_finding(q, ep.dt, self.config.accel_planned, self.config.accel_limit)
+            out.findings.append(f)
+        out.metrics.update(M.episode_metrics(model, q, ep, report))
+        clock.lap("metrics")
+        if tools["executor"] is not None:
+            out.plan = self._plan(tools["executor"], proposal, q)
+            clock.lap("plan")
+        if any(not f.passed for f in out.findings):
+            out.status = AuditStatus.FAILED
+        out.timings_ms = clock.ms
+        return out
+
+    @staticmethod
+    def _proposal(ep: episodes.Episode, q: np.ndarray, model) -> Proposal:
+        """The episode as a proposal: its TCP poses (or FK of q), grippers, rate, scene."""
+        from rotri_exec.ik import tcp_poses
+
+        tcp = ep.tcp if ep.tcp is not None else tcp_poses(model, q)
+        q0 = ep.q_start if ep.q_start is not None else q[0]
+        kp = None
+        if len(ep.keyposes):
+            k = ep.keyposes
+            kp = Keyposes(ArmTrajectory(tcp[k, 0], ep.gripper[k, 0]), ArmTrajectory(tcp[k, 1], ep.gripper[k, 1]), k)
+        return Proposal(state=RobotStateIn(q0, ep.gripper[0]), left=ArmTrajectory(tcp[:, 0], ep.gripper[:, 0]),
+                        right=ArmTrajectory(tcp[:, 1], ep.gripper[:, 1]), dt=ep.dt, keyposes=kp,
+                        scene=ep.scene_at(0), object=ep.object, rotri=ep.rotri, robot=ep.robot)
+
+    @staticmethod
+    def _plan(executor, proposal: Proposal, q: np.ndarray) -> dict:
+        plan = executor.plan(proposal, q_init=q)
+        d = {"status": plan.status.value, "reason": plan.reason,
+             "reason_code": plan.reason_code.value if plan.reason_code else None,
+             "max_ee_deviation_mm": 1e3 * float(plan.max_ee_deviation), "deviation_step": plan.deviation_step,
+             "planner": plan.planner, "duration_s": plan.duration,
+             "feasible_after": None if plan.report_after is None else bool(plan.report_after.feasible),
+             "timings_ms": dict(plan.timings_ms)}
+        if plan.path is not None and plan.path.shape == q.shape:
+            dq = np.abs(plan.path - q)
+            d["max_joint_change_rad"] = float(dq.max())
+            d["max_joint_change_step"] = int(np.unravel_index(np.argmax(dq), dq.shape)[0])
+        return d
+
+    # ---- failures ---------------------------------------------------------------
+    @staticmethod
+    def _unreadable(ref, exc: Exception, clock: _Clock) -> EpisodeAudit:
+        fld = getattr(exc, "field", None)
+        step = None
+        if isinstance(exc, NonFiniteError) and exc.index and (fld in PER_STEP_FIELDS or "/pose" in str(fld)):
+            step = int(exc.index[0])
+        f = Finding("read", False, Severity.ERROR, step=step, where={"field": fld, "error": type(exc).__name__},
+                    message=str(exc), source="reader")
+        return EpisodeAudit(ref.id, ref.path, AuditStatus.UNREADABLE, [f], timings_ms=clock.ms)
+
+    @staticmethod
+    def _error(ref, exc: Exception, clock: _Clock, stage: str, T: int = 0, rate_hz=None) -> EpisodeAudit:
+        f = Finding("audit_error", False, Severity.ERROR, where={"stage": stage, "error": type(exc).__name__},
+                    message=f"{type(exc).__name__}: {exc}", source="audit")
+        return EpisodeAudit(ref.id, ref.path, AuditStatus.ERROR, [f], T=T, rate_hz=rate_hz, timings_ms=clock.ms)
