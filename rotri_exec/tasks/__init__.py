@@ -1,0 +1,11 @@
+"""Bimanual tasks, scripted experts and demonstration data for the dual xArm6 (numpy only).
+
+``get_task(name)`` returns a task; ``run_expert(task, task.sample(seed), model)`` runs its
+scripted expert on the kinematic world; :mod:`rotri_exec.tasks.recording` renders the
+observations and writes the ``rotri-episode/1`` HDF5 file.
+"""
+
+from rotri_exec.tasks.base import Coordination, Segment, Task, TaskInstance
+from rotri_exec.tasks.registry import get_task, task_names
+
+__all__ = ["Coordination", "Segment", "Task", "TaskInstance", "get_task", "task_names"]

@@ -1,0 +1,160 @@
+"""Run a task's scripted expert: plan each segment, simulate the world, collect the record.
+
+:func:`run_expert` drives the script (a generator of :class:`~rotri_exec.tasks.base.Segment`)
+segment by segment: the segment's Cartesian path is planned by
+:class:`~rotri_exec.tasks.motion.SegmentPlanner` from the current joint state, executed
+sample by sample in the :class:`~rotri_exec.tasks.world.World` at the controller rate,
+and a gripper change is held for ``1 + dwell`` recording periods with the arms at rest.
+The result holds the controller-rate trajectory and the recording-rate frames, the
+script's own keypose frames, the world's events and the success predicate.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotri_exec.ik import tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.tasks.base import Segment, Task, TaskInstance
+from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
+from rotri_exec.tasks.world import Event, World, WorldConfig
+
+log = logging.getLogger(__name__)
+
+
+class RolloutStatus(enum.Enum):
+    SUCCESS = "success"
+    PLANNING_FAILED = "planning_failed"  # a segment had no feasible motion
+    TASK_FAILED = "task_failed"  # all motions executed, the success predicate is false
+
+
+@dataclass
+class Rollout:
+    """An expert episode before recording.
+
+    Frames are at ``record_hz``; ``fine_*`` arrays at the controller rate.
+    """
+
+    status: RolloutStatus
+    reason: str
+    instance: TaskInstance
+    record_hz: float
+    q: np.ndarray  # [T, 12] rad
+    qd: np.ndarray  # [T, 12] rad/s
+    gripper: np.ndarray  # [T, 2] commanded openness (left, right)
+    tcp: np.ndarray  # [T, 2, 7]
+    body_poses: dict[str, np.ndarray]  # body -> [T, 7]
+    held: dict[str, list]  # arm -> [T] body name or None
+    script_keyposes: list[int]  # frame of each script keypose
+    segment_names: list[str]
+    events: list[Event] = field(default_factory=list)
+    time_ms: float = 0.0
+
+    @property
+    def T(self) -> int:
+        return len(self.q)
+
+    @property
+    def success(self) -> bool:
+        return self.status is RolloutStatus.SUCCESS
+
+
+class _Recorder:
+    def __init__(self, world: World, sub: int):
+        self.world, self.sub = world, sub
+        self.q, self.qd, self.g, self.tcp = [], [], [], []
+        self.poses = {k: [] for k in world.bodies}
+        self.held = {"left": [], "right": []}
+        self.n_fine = 0
+
+    def add(self, q, qd, g, tcp):
+        """Feed controller samples [n, ...]; every ``sub``-th one is recorded."""
+        for k in range(len(q)):
+            self.world.step(tcp[k], g[k])
+            if self.n_fine % self.sub == 0:
+                self.q.append(q[k])
+                self.qd.append(qd[k])
+                self.g.append(g[k])
+                self.tcp.append(tcp[k])
+                for name, b in self.world.bodies.items():
+                    self.poses[name].append(b.pose.copy())
+                for arm in ("left", "right"):
+                    self.held[arm].append(self.world.held_by(arm))
+            self.n_fine += 1
+
+    @property
+    def frames(self) -> int:
+        return len(self.q)
+
+
+def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: SegmentPlanner | None = None,
+               motion: MotionConfig = MotionConfig(), world_config: WorldConfig = WorldConfig(),
+               dwell: int = 1, max_segments: int = 40) -> Rollout:
+    """Execute the task's script on its instance; never raises for an infeasible motion."""
+    t0 = time.perf_counter()
+    planner = planner or SegmentPlanner(model, motion)
+    cfg = planner.cfg
+    sub = int(round(cfg.control_hz / cfg.record_hz))
+    world = World(task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
+                  config=world_config)
+    q = model.home.copy()
+    grip = np.ones(2)
+    tcp0 = tcp_poses(model, q[None])[0]
+    world.tcp = tcp0
+    rec = _Recorder(world, sub)
+    rec.add(q[None], np.zeros((1, 12)), grip[None], tcp0[None])
+    keys: list[int] = []
+    names: list[str] = []
+    status, reason = RolloutStatus.SUCCESS, ""
+    script = task.expert(inst, world)
+    for n_seg, seg in enumerate(script):
+        if n_seg >= max_segments:
+            status, reason = RolloutStatus.PLANNING_FAILED, f"script exceeded {max_segments} segments"
+            break
+        start = tcp_poses(model, q[None])[0]
+        target = np.asarray(seg.target, float)
+        moves = seg.path is not None or bool(np.max(np.abs(target - start)) > 1e-3)
+        if not moves:
+            target = start
+        tcps = start[None]
+        if moves or np.all(np.asarray(seg.gripper) == grip):
+            targets = planner.waypoints(start, target, seg.path)
+            targets[0] = start
+            res = planner.plan(q, targets, world, seg.allow)
+            if not res.ok:
+                status = RolloutStatus.PLANNING_FAILED
+                reason = f"segment {n_seg} '{seg.name}': {res.status.value}: {res.reason}"
+                break
+            n = len(res.q)
+            tcps = tcp_poses(model, res.q[1:])
+            rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps)
+            q = res.q[-1].copy()
+        new_grip = np.asarray(seg.gripper, float)
+        if np.any(new_grip != grip):
+            grip = new_grip
+            rec_start = rec.frames
+            m = (1 + dwell) * sub
+            tcp_end = tcps[-1]
+            rec.add(np.repeat(q[None], m, 0), np.zeros((m, 12)), np.repeat(grip[None], m, 0),
+                    np.repeat(tcp_end[None], m, 0))
+            keys.append(rec_start)  # the frame where the gripper command changes
+        else:
+            keys.append(rec.frames - 1)  # the frame where the arms come to rest
+        names.append(seg.name)
+    if status is RolloutStatus.SUCCESS:
+        ok = task.success(world)
+        if not ok:
+            status, reason = RolloutStatus.TASK_FAILED, ok.reason
+        else:
+            reason = ok.reason
+    # the last frame is always a keypose (as in the heuristic)
+    if rec.frames - 1 not in keys:
+        keys.append(rec.frames - 1)
+    return Rollout(status, reason, inst, cfg.record_hz, np.array(rec.q), np.array(rec.qd), np.array(rec.g),
+                   np.array(rec.tcp), {k: np.array(v) for k, v in rec.poses.items()}, rec.held, keys, names,
+                   world.events, 1e3 * (time.perf_counter() - t0))

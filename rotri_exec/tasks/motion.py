@@ -1,0 +1,324 @@
+"""Motion planning of one script segment: TCP path -> IK -> timing -> checks.
+
+The experts' motions go through one function, :meth:`SegmentPlanner.plan`, so that the
+chain can be switched to the project's executor (``rotri_exec.pipeline.Executor``) when
+it exists. Until then the chain is: trajectory IK (``rotri_exec.ik.TrajectoryIK``) on
+the Cartesian path, TOPPRA time-optimal parameterisation (seidel solver,
+``ParametrizeConstAccel``) under scaled joint velocity / acceleration limits, the
+duration rounded up to a whole number of recording periods (so that every segment ends
+on a recorded frame, at rest), and checks at every controller sample: joint limits,
+self / inter-arm / table distances (Pinocchio + Coal), distances to the task's bodies
+(Coal; the segment's ``allow`` list and held bodies excepted) and deviation from the
+Cartesian path.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import toppra as ta
+import toppra.algorithm as ta_algo
+import toppra.constraint as ta_constraint
+
+from robots import xarm6_description as xd
+from rotri_exec.exceptions import ConfigError
+from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
+from rotri_exec.model import TABLE, DualArmModel
+from rotri_exec.spatial import quat_to_matrix
+from rotri_exec.state import RobotState
+
+log = logging.getLogger(__name__)
+
+
+class MotionStatus(enum.Enum):
+    OK = "ok"
+    IK_UNREACHABLE = "ik_unreachable"
+    IK_DISCONTINUOUS = "ik_discontinuous"
+    TIMING_FAILED = "timing_failed"
+    JOINT_LIMITS = "joint_limits"
+    ROBOT_COLLISION = "robot_collision"  # self, inter-arm or table
+    OBJECT_COLLISION = "object_collision"
+    PATH_DEVIATION = "path_deviation"
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Limits and margins of the experts' motions.
+
+    Attributes:
+        velocity: joint speed limit [rad/s] (vendor planning value 2.14).
+        acceleration: joint acceleration limit [rad/s^2] (vendor planning value 10).
+        control_hz: controller rate of the timed trajectory [Hz].
+        record_hz: recording rate; segment durations are whole recording periods [Hz].
+        waypoint_spacing: Cartesian distance between IK waypoints [m].
+        robot_margin: minimum self / inter-arm / table distance [m].
+        object_margin: minimum distance to bodies not in the segment's allow list [m].
+        max_path_deviation: largest TCP distance from the Cartesian path [m].
+        gridpoints: TOPPRA grid size.
+    """
+
+    velocity: float = 1.2
+    acceleration: float = 5.0
+    control_hz: float = 100.0
+    record_hz: float = 20.0
+    waypoint_spacing: float = 0.01
+    robot_margin: float = 0.005
+    object_margin: float = 0.003
+    max_path_deviation: float = 0.003
+    gridpoints: int = 200
+
+    def __post_init__(self):
+        for name in ("velocity", "acceleration", "control_hz", "record_hz", "waypoint_spacing",
+                     "max_path_deviation"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        if self.velocity > xd.SDK_MAX_VELOCITY or self.acceleration > xd.SDK_MAX_ACCELERATION:
+            raise ConfigError(f"`velocity` / `acceleration` exceed the SDK caps {xd.SDK_MAX_VELOCITY} rad/s, "
+                              f"{xd.SDK_MAX_ACCELERATION} rad/s^2. Got {self.velocity}, {self.acceleration}")
+        ratio = self.control_hz / self.record_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(f"`control_hz` must be a multiple of `record_hz`. Got {self.control_hz}, {self.record_hz}")
+
+
+@dataclass
+class MotionResult:
+    status: MotionStatus
+    reason: str
+    q: np.ndarray  # [N, 12] at control_hz, q[0] = start
+    qd: np.ndarray  # [N, 12]
+    qdd: np.ndarray  # [N, 12]
+    min_robot_distance: float = math.inf  # [m]
+    min_object_distance: float = math.inf  # [m]
+    time_ms: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status is MotionStatus.OK
+
+
+def interpolate_path(start: np.ndarray, target: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Straight line + slerp from start [2, 7] to target [2, 7] at s [N] -> [N, 2, 7]."""
+    from rotri_exec.spatial import quat_exp, quat_log, quat_mul, quat_conj, canonicalize_quat
+
+    p = start[None, :, :3] + s[:, None, None] * (target[None, :, :3] - start[None, :, :3])
+    q0 = start[:, 3:]
+    dq = canonicalize_quat(quat_mul(target[:, 3:], quat_conj(q0)))
+    w = quat_log(dq)  # [2, 3]
+    q = quat_mul(quat_exp(s[:, None, None] * w[None]), q0[None])
+    return np.concatenate([p, q], axis=-1)
+
+
+def _point_polyline_distance(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance of points x [M, 3] to the polyline poly [N, 3] -> [M]."""
+    if len(poly) == 1:
+        return np.linalg.norm(x - poly[0], axis=-1)
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    L2 = np.maximum(np.sum(ab * ab, -1), 1e-18)
+    t = np.clip(np.einsum("mnk,nk->mn", x[:, None] - a[None], ab) / L2, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(x[:, None] - closest, axis=-1), axis=1)
+
+
+def _coal_shape(shape):
+    if shape.type == "box":
+        return coal.Box(*shape.size)
+    if shape.type == "sphere":
+        return coal.Sphere(shape.size[0])
+    return coal.Cylinder(shape.size[0], shape.size[1])
+
+
+class SegmentPlanner:
+    """Plans the experts' segments (IK + TOPPRA + checks) on the dual xArm6."""
+
+    def __init__(self, model: DualArmModel, config: MotionConfig = MotionConfig()):
+        self.model = model
+        self.cfg = config
+        self.ik = TrajectoryIK(model)
+        self.state = RobotState(model)
+        gm = model.geom_model
+        self.robot_geoms = [i for i, g in enumerate(gm.geometryObjects) if g.name != TABLE]
+        self.robot_radius = np.array([self._radius(gm.geometryObjects[i].geometry) for i in self.robot_geoms])
+        self._shape_cache: dict = {}
+        ta.setup_logging("WARNING") if hasattr(ta, "setup_logging") else None
+        logging.getLogger("toppra").setLevel(logging.WARNING)
+
+    @staticmethod
+    def _radius(g) -> float:
+        if isinstance(g, coal.Capsule):
+            return g.radius + g.halfLength
+        if isinstance(g, coal.Box):
+            return float(np.linalg.norm(g.halfSide))
+        if isinstance(g, coal.Sphere):
+            return g.radius
+        if isinstance(g, coal.Cylinder):
+            return float(np.hypot(g.radius, g.halfLength))
+        return 1.0
+
+    def waypoints(self, start: np.ndarray, target: np.ndarray, path=None) -> np.ndarray:
+        """[N, 2, 7] TCP path of a segment (N from the longer arm's distance)."""
+        dist = float(np.max(np.linalg.norm(target[:, :3] - start[:, :3], axis=-1)))
+        if path is not None:
+            probe = path(np.linspace(0.0, 1.0, 21))
+            dist = float(np.max(np.sum(np.linalg.norm(np.diff(probe[..., :3], axis=0), axis=-1), axis=0)))
+        n = max(6, int(math.ceil(dist / self.cfg.waypoint_spacing)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        return path(s) if path is not None else interpolate_path(start, target, s)
+
+    def plan(self, q0: np.ndarray, targets: np.ndarray, world=None, allow: tuple[str, ...] = ()) -> MotionResult:
+        """Plan a rest-to-rest motion from q0 [12] along TCP targets [N, 2, 7] (targets[0] = start)."""
+        t0 = time.perf_counter()
+        empty = np.zeros((0, 12))
+
+        def fail(status, reason):
+            log.info("segment rejected: %s (%s)", status.value, reason)
+            return MotionResult(status, reason, empty, empty, empty, time_ms=1e3 * (time.perf_counter() - t0))
+
+        ik = self.ik.solve(targets, q0)
+        if np.any(ik.status == IKStatus.UNREACHABLE):
+            w, a = ik.unreachable[0]
+            return fail(MotionStatus.IK_UNREACHABLE, f"waypoint {w} of the {('left', 'right')[a]} arm is unreachable")
+        if np.any(ik.status == IKStatus.DISCONTINUOUS):
+            return fail(MotionStatus.IK_DISCONTINUOUS, "IK changed branch along the path")
+        qw = ik.q.copy()
+        qw[0] = q0
+        jumps = np.max(np.abs(np.diff(qw, axis=0)), axis=1)
+        if np.any(jumps > 0.25):
+            return fail(MotionStatus.IK_DISCONTINUOUS, f"joint step of {jumps.max():.2f} rad between waypoints")
+        timed = self._time(qw)
+        if timed is None:
+            return fail(MotionStatus.TIMING_FAILED, "TOPPRA found no parameterisation")
+        q, qd, qdd = timed
+        if not np.all(self.model.within_limits(q)):
+            return fail(MotionStatus.JOINT_LIMITS, "a sample leaves the joint limits")
+        dev = self._path_deviation(q, targets)
+        if dev > self.cfg.max_path_deviation:
+            return fail(MotionStatus.PATH_DEVIATION, f"TCP leaves the Cartesian path by {1e3 * dev:.1f} mm")
+        dmin_robot, dmin_obj, where = self._distances(q, world, allow)
+        if dmin_robot < self.cfg.robot_margin:
+            return fail(MotionStatus.ROBOT_COLLISION, f"robot distance {1e3 * dmin_robot:.1f} mm ({where[0]})")
+        if dmin_obj < self.cfg.object_margin:
+            return fail(MotionStatus.OBJECT_COLLISION, f"object distance {1e3 * dmin_obj:.1f} mm ({where[1]})")
+        return MotionResult(MotionStatus.OK, "", q, qd, qdd, dmin_robot, dmin_obj,
+                            1e3 * (time.perf_counter() - t0))
+
+    def _time(self, qw: np.ndarray):
+        cfg = self.cfg
+        seg = np.linalg.norm(np.diff(qw, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        if s[-1] < 1e-9:  # no motion: one recording period at rest
+            n = int(round(cfg.control_hz / cfg.record_hz)) + 1
+            z = np.zeros((n, 12))
+            return np.repeat(qw[:1], n, 0), z, z.copy()
+        s = s / s[-1]
+        path = ta.SplineInterpolator(s, qw, bc_type="clamped")
+        vl = np.full(12, cfg.velocity)
+        al = np.full(12, cfg.acceleration)
+        cons = [ta_constraint.JointVelocityConstraint(np.stack([-vl, vl], 1)),
+                ta_constraint.JointAccelerationConstraint(
+                    np.stack([-al, al], 1), discretization_scheme=ta_constraint.DiscretizationType.Interpolation)]
+        inst = ta_algo.TOPPRA(cons, path, gridpoints=np.linspace(0.0, 1.0, cfg.gridpoints + 1),
+                              solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
+        jnt = inst.compute_trajectory(0.0, 0.0)
+        if jnt is None:
+            return None
+        T = float(jnt.duration)
+        period = 1.0 / cfg.record_hz
+        n_rec = max(2, int(math.ceil(T / period - 1e-9)))
+        Tp = n_rec * period
+        n = int(round(Tp * cfg.control_hz)) + 1
+        tau = np.linspace(0.0, Tp, n)
+        k = T / Tp  # slow down uniformly so that the motion lasts whole recording periods
+        t = np.clip(tau * k, 0.0, T)
+        q = np.asarray(jnt(t))
+        qd = np.asarray(jnt(t, 1)) * k
+        qdd = np.asarray(jnt(t, 2)) * k * k
+        q[0], q[-1] = qw[0], qw[-1]
+        qd[0] = qd[-1] = 0.0
+        return q, qd, qdd
+
+    def _path_deviation(self, q: np.ndarray, targets: np.ndarray) -> float:
+        tcp = tcp_poses(self.model, q)
+        return max(float(_point_polyline_distance(tcp[:, a, :3], targets[:, a, :3]).max()) for a in range(2))
+
+    def _body_shapes(self, world, allow):
+        """Parts to check: (body, coal shape, world pose [7] or (arm, T_tcp_part), radius, mask).
+
+        A held body (and what rides on it) moves with its holder's TCP and is checked
+        against the other arm only.
+        """
+        from rotri_exec.spatial import pose_mul
+
+        out = []
+        if world is None:
+            return out
+        n_geoms = len(self.robot_geoms)
+        arm_of = np.array([self.model.arm_of(self.model.link_of(g)) or "" for g in self.robot_geoms])
+        skip_all = set(allow)
+        skip_all |= {r for r, (sup, _) in world.riders.items() if sup in skip_all}
+        for name, b in world.bodies.items():
+            if name in skip_all:
+                continue
+            carrier = world.riders.get(name, (None, None))
+            holder_body, rel = (name, None) if world.holders(name) else carrier
+            holders = world.holders(holder_body) if holder_body else ()
+            mask = np.ones(n_geoms, bool)
+            for arm in holders:
+                mask &= arm_of != arm
+            if not mask.any():
+                continue
+            for part, P in zip(b.parts, b.part_poses()):
+                key = (part.name, part.shape)
+                if key not in self._shape_cache:
+                    self._shape_cache[key] = _coal_shape(part.shape)
+                if holders:
+                    a = ("left", "right").index(holders[0])
+                    T_tcp_body = world.grasp[holders[0]][1]
+                    T_body_part = part.offset if rel is None else pose_mul(rel, part.offset)
+                    where = (a, pose_mul(T_tcp_body, T_body_part))
+                else:
+                    where = P
+                out.append((name, self._shape_cache[key], where, part.shape.bounding_radius, mask))
+        return out
+
+    def _distances(self, q: np.ndarray, world, allow):
+        from rotri_exec.spatial import pose_mul
+
+        bodies = self._body_shapes(world, allow)
+        tcp = tcp_poses(self.model, q) if bodies else None
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        dmin_r, dmin_o, where = math.inf, math.inf, ["", ""]
+        gm = self.model.geom_model
+        centres = np.zeros((len(self.robot_geoms), 3))
+        for k in range(len(q)):
+            st = self.state.update(q[k])
+            d = st.compute_distances()
+            i = int(np.argmin(d))
+            if d[i] < dmin_r:
+                dmin_r, where[0] = float(d[i]), "/".join(self.model.pair_names(i))
+            if not bodies:
+                continue
+            oMg = st.geom_data.oMg
+            for j, g in enumerate(self.robot_geoms):
+                centres[j] = oMg[g].translation
+            for name, shape, at, rb, mask in bodies:
+                P = at if isinstance(at, np.ndarray) else pose_mul(tcp[k, at[0]], at[1])
+                near = mask & (np.linalg.norm(centres - P[:3], axis=1) - self.robot_radius - rb < 0.02)
+                if not near.any():
+                    continue
+                Tb = coal.Transform3s(quat_to_matrix(P[3:]), P[:3])
+                for j in np.flatnonzero(near):
+                    g = self.robot_geoms[j]
+                    M = oMg[g]
+                    res.clear()
+                    dist = coal.distance(gm.geometryObjects[g].geometry, coal.Transform3s(M.rotation, M.translation),
+                                         shape, Tb, req, res)
+                    if dist < dmin_o:
+                        dmin_o, where[1] = float(dist), f"{gm.geometryObjects[g].name}/{name}"
+        return dmin_r, dmin_o, where
