@@ -144,6 +144,11 @@ class EpisodeAuditor:
 
     # ---- one episode ------------------------------------------------------------
     def audit(self, ref: episodes.EpisodeRef) -> EpisodeAudit:
+        out = self._audit(ref)
+        out.ref = {"kind": ref.kind, "offset": ref.offset, "line": ref.line}
+        return out
+
+    def _audit(self, ref: episodes.EpisodeRef) -> EpisodeAudit:
         clock = _Clock()
         try:
             ep = episodes.load(ref)

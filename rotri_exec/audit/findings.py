@@ -119,6 +119,7 @@ class EpisodeAudit:
     series: dict[str, np.ndarray] = field(default_factory=dict)
     plan: dict | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
+    ref: dict = field(default_factory=dict)  # how to load it again: kind, offset, line
 
     @property
     def severity(self) -> Severity:
@@ -147,7 +148,8 @@ class EpisodeAudit:
         d = {"id": self.id, "path": self.path, "status": self.status.value, "severity": self.severity.label,
              "score": round(self.score, 6), "T": self.T, "rate_hz": self.rate_hz,
              "findings": [f.to_dict() for f in self.findings], "metrics": _clean(self.metrics),
-             "plan": _clean(self.plan), "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()}}
+             "plan": _clean(self.plan), "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+             "ref": self.ref}
         if series:
             d["series"] = {k: [None if not np.isfinite(x) else round(float(x), 6) for x in v]
                            for k, v in self.series.items()}
@@ -160,7 +162,7 @@ class EpisodeAudit:
                    rate_hz=d.get("rate_hz"), metrics=d.get("metrics") or {},
                    series={k: np.array([np.nan if x is None else x for x in v], float)
                            for k, v in (d.get("series") or {}).items()},
-                   plan=d.get("plan"), timings_ms=d.get("timings_ms") or {})
+                   plan=d.get("plan"), timings_ms=d.get("timings_ms") or {}, ref=d.get("ref") or {})
 
     def summary(self) -> str:
         bad = ", ".join(f"{f.check}@{f.step}" for f in self.failed) or "none"
