@@ -1,0 +1,93 @@
+"""A whole plan or proposal in one call: scene, robot, paths, keyposes, RoTri, highlights.
+
+``show_plan(vis, model, view)`` draws a :class:`~rotri_exec.viz.plan_view.PlanView`
+at one step (by default the step of the first reported collision, else the last step)
+and adds the playback animation. The tree it builds:
+
+``/scene/table``, ``/scene/objects/<name>``, ``/robot/<geometry>``,
+``/paths/{proposed,executed}/{left,right}``, ``/keyposes/<k>/...``, ``/rotri/...``,
+``/highlights/<a>--<b>/...`` (the plan's final report, ``report_after``; for a proposal,
+the report it is given), ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before``,
+drawn where it carries witness points: its steps index the unprojected trajectory,
+which a plan does not contain).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import meshcat
+import numpy as np
+
+from rotri_exec.model import DualArmModel
+from rotri_exec.viz.animate import animate
+from rotri_exec.viz.held import object_trajectories
+from rotri_exec.viz.highlights import HIGHLIGHTS, highlight_pairs, pairs_from_report
+from rotri_exec.viz.overlays import show_keyposes, show_paths, show_rotri_triangle
+from rotri_exec.viz.plan_view import PlanView
+from rotri_exec.viz.robot import show_robot
+from rotri_exec.viz.scene import show_scene
+from rotri_exec.viz.viewer import absolute
+
+log = logging.getLogger(__name__)
+
+
+def default_step(view: PlanView) -> int:
+    """The first reported collision's step in the final report, else the last step."""
+    report = view.reports.get("after") or (view.reports.get("before") if view.kind == "proposal" else None)
+    if report is not None:
+        hits = [h for h in pairs_from_report(report) if h.step is not None]
+        hits.sort(key=lambda h: (h.kind != "collision", h.step))
+        if hits:
+            return int(round(min(max(hits[0].step, 0), view.N - 1)))
+    return view.N - 1
+
+
+def set_camera(vis: meshcat.Visualizer, target=(0.3, 0.0, 0.12), eye=(1.05, -0.75, 0.8)) -> None:
+    """Point meshcat's default camera at ``target`` from ``eye`` (world, z up) [m].
+
+    meshcat's orbit camera looks at the origin of ``/Cameras/default``; its position is
+    the ``rotated/<object>`` child's, in three.js's y-up frame.
+    """
+    T = np.eye(4)
+    T[:3, 3] = target
+    absolute(vis, "/Cameras/default").set_transform(T)
+    e = np.asarray(eye, float) - np.asarray(target, float)
+    absolute(vis, "/Cameras/default/rotated/<object>").set_property("position", [e[0], e[2], -e[1]])
+
+
+def hide_helpers(vis: meshcat.Visualizer, grid: bool = True, axes: bool = True) -> None:
+    """Hide meshcat's own grid and world axes (its red x axis would read as a collision)."""
+    if grid:
+        absolute(vis, "/Grid").set_property("visible", False)
+    if axes:
+        absolute(vis, "/Axes").set_property("visible", False)
+
+
+def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step: int | None = None,
+              collision: bool = True, playback: bool = True, fps: float = 30.0) -> dict:
+    """Draw a plan or a proposal; returns what was drawn (paths, step, pairs)."""
+    step = default_step(view) if step is None else int(np.clip(step, 0, view.N - 1))
+    hide_helpers(vis)
+    set_camera(vis)
+    tcp = view.executed_tcp(model)
+    obj, holder = object_trajectories(view.scene, tcp, view.gripper)
+    show_scene(vis, model, view.scene, poses={n: p[step] for n, p in obj.items()},
+               held={n for k, n in enumerate(view.scene.names) if np.any(holder[:, k] >= 0)})
+    show_robot(vis, model, view.q[step], collision=collision)
+    drawn = {"step": step, "paths": show_paths(vis, view.proposed, tcp if view.kind == "plan" else None)}
+    if view.keyposes is not None and len(view.keyposes):
+        drawn["keyposes"] = show_keyposes(vis, view.keyposes)
+    rotri_object = view.manipulated_object()
+    if rotri_object is not None:
+        show_rotri_triangle(vis, tcp[step, 0], tcp[step, 1], obj[rotri_object][step])
+    drawn["pairs"] = []
+    main = view.reports.get("after") if view.kind == "plan" else view.reports.get("before")
+    if main is not None:
+        drawn["pairs"] = highlight_pairs(vis, model, main, view.q, view.scene, obj, prefix=HIGHLIGHTS)
+    if view.kind == "plan" and view.reports.get("before") is not None:
+        drawn["pairs_before"] = highlight_pairs(vis, model, view.reports["before"], None, view.scene,
+                                                prefix=f"{HIGHLIGHTS}/before")
+    if playback and view.N > 1:
+        drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps)
+    return drawn
