@@ -1,0 +1,157 @@
+"""Attention blocks of RoTri-Diff (the 3D Diffuser Actor / PPI forms).
+
+- :class:`RotaryPositionEncoding3D`: the head dimension is split in thirds for x, y, z;
+  frequencies ``exp(-ln(10000) * 2i / (d/3))``, each duplicated pairwise; applied to
+  queries and keys only, so every logit depends on the relative 3D offset of its two
+  tokens (translating all positions by one vector leaves the output unchanged).
+  Positions are the workspace-normalised coordinates in [-1, 1].
+- :class:`AdaLN`: FiLM as adaptive LayerNorm, SiLU -> Linear(d, 2d) zero-initialised, so
+  a new block starts as plain LayerNorm; conditioned on diffusion timestep + proprioception.
+- :class:`AttentionLayer`: pre-norm block whose queries attend to positional tokens
+  (themselves and a context) with rotary relative attention, *in parallel* with a plain
+  attention to non-positional tokens (language, RoTri); then a FiLM-ed feed-forward.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+class RotaryPositionEncoding3D(nn.Module):
+    def __init__(self, head_dim: int):
+        super().__init__()
+        if head_dim % 6:
+            raise ValueError(f"rotary 3D needs a head dim divisible by 6. Got {head_dim}")
+        d_axis = head_dim // 3
+        inv = torch.exp(-math.log(10000.0) * torch.arange(0, d_axis, 2, dtype=torch.float32) / d_axis)
+        self.register_buffer("inv_freq", inv, persistent=False)  # [d_axis / 2]
+
+    def forward(self, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """pos [B, N, 3] -> (cos, sin) [B, 1, N, head_dim]."""
+        ang = pos[..., :, None] * self.inv_freq  # [B, N, 3, d_axis/2]
+        ang = ang.repeat_interleave(2, dim=-1).flatten(-2)  # pairwise duplicated, x | y | z
+        return ang.cos()[:, None], ang.sin()[:, None]
+
+
+def rotate_pairs(x: torch.Tensor) -> torch.Tensor:
+    """(x0, x1, x2, x3, ...) -> (-x1, x0, -x3, x2, ...)."""
+    x2 = x.unflatten(-1, (-1, 2))
+    return torch.stack([-x2[..., 1], x2[..., 0]], -1).flatten(-2)
+
+
+def apply_rotary(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    return x * cos + rotate_pairs(x) * sin
+
+
+class MultiHeadAttention(nn.Module):
+    """Multi-head attention; with ``rotary`` the 3D positions rotate queries and keys."""
+
+    def __init__(self, d_model: int, n_heads: int, rotary: bool):
+        super().__init__()
+        self.h, self.dh = n_heads, d_model // n_heads
+        self.q = nn.Linear(d_model, d_model)
+        self.kv = nn.Linear(d_model, 2 * d_model)
+        self.o = nn.Linear(d_model, d_model)
+        self.rope = RotaryPositionEncoding3D(self.dh) if rotary else None
+
+    def forward(self, x: torch.Tensor, ctx: torch.Tensor, x_pos: torch.Tensor | None = None,
+                ctx_pos: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """x [B, Nq, d] attends to ctx [B, Nk, d]; mask [B, Nq, Nk] or [B, 1, Nk] bool (True = attend)."""
+        B, Nq, _ = x.shape
+        q = self.q(x).view(B, Nq, self.h, self.dh).transpose(1, 2)
+        k, v = self.kv(ctx).view(B, -1, 2, self.h, self.dh).permute(2, 0, 3, 1, 4)
+        if self.rope is not None:
+            q = apply_rotary(q, *self.rope(x_pos))
+            k = apply_rotary(k, *self.rope(ctx_pos))
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask[:, None])
+        return self.o(out.transpose(1, 2).reshape(B, Nq, -1))
+
+
+class AdaLN(nn.Module):
+    """LayerNorm modulated by a condition: LN(x) * (1 + scale) + shift; zero-initialised."""
+
+    def __init__(self, d_model: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(d_model, elementwise_affine=False)
+        self.mod = nn.Sequential(nn.SiLU(), nn.Linear(d_model, 2 * d_model))
+        nn.init.zeros_(self.mod[1].weight)
+        nn.init.zeros_(self.mod[1].bias)
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """x [B, N, d], cond [B, d]."""
+        scale, shift = self.mod(cond)[:, None].chunk(2, dim=-1)
+        return self.norm(x) * (1 + scale) + shift
+
+
+class AttentionLayer(nn.Module):
+    """Queries attend to positional tokens (rotary, or plain when ``rotary=False``) and, in
+    parallel, to non-positional tokens; FiLM (AdaLN) on the query side; feed-forward."""
+
+    def __init__(self, d_model: int, n_heads: int, ffn_mult: int = 2, rotary: bool = True, parallel: bool = True):
+        super().__init__()
+        self.norm_q = AdaLN(d_model)
+        self.norm_ctx = nn.LayerNorm(d_model)
+        self.attn = MultiHeadAttention(d_model, n_heads, rotary)
+        self.par = MultiHeadAttention(d_model, n_heads, rotary=False) if parallel else None
+        self.norm_par = nn.LayerNorm(d_model) if parallel else None
+        self.norm_ff = AdaLN(d_model)
+        self.ff = nn.Sequential(nn.Linear(d_model, ffn_mult * d_model), nn.GELU(), nn.Linear(ffn_mult * d_model, d_model))
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, x_pos: torch.Tensor | None = None,
+                ctx: torch.Tensor | None = None, ctx_pos: torch.Tensor | None = None,
+                mask: torch.Tensor | None = None, plain: torch.Tensor | None = None,
+                plain_mask: torch.Tensor | None = None, self_attend: bool = True) -> torch.Tensor:
+        """One block.
+
+        Args:
+            x: [B, Nq, d] queries; x_pos [B, Nq, 3] their normalised positions (rotary).
+            cond: [B, d] FiLM condition (timestep + proprioception embedding).
+            ctx / ctx_pos: [B, Nc, d] / [B, Nc, 3] positional context (scene, flow, keyposes).
+            mask: [B, Nq, Nq + Nc] (or broadcastable) over [queries, context] keys.
+            plain / plain_mask: [B, Np, d] non-positional tokens and their mask [B, Nq|1, Np].
+            self_attend: include the queries themselves among the keys.
+        """
+        h = self.norm_q(x, cond)
+        keys, kpos = [], []
+        if self_attend:
+            keys.append(h)
+            kpos.append(x_pos)
+        if ctx is not None:
+            keys.append(self.norm_ctx(ctx))
+            kpos.append(ctx_pos)
+        a = self.attn(h, torch.cat(keys, 1), x_pos,
+                      torch.cat(kpos, 1) if self.attn.rope is not None else None, mask)
+        if self.par is not None and plain is not None:
+            a = a + self.par(h, self.norm_par(plain), mask=plain_mask)
+        x = x + a
+        return x + self.ff(self.norm_ff(x, cond))
+
+
+def mlp(d_in: int, d: int, d_out: int | None = None, layers: int = 3) -> nn.Sequential:
+    """The three-layer MLPs of the observation encoder (proprioception, F0, R0)."""
+    dims = [d_in] + [d] * (layers - 1) + [d_out or d]
+    mods = []
+    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+        mods.append(nn.Linear(a, b))
+        if i < layers - 1:
+            mods.append(nn.GELU())
+    return nn.Sequential(*mods)
+
+
+class SinusoidalEmbedding(nn.Module):
+    """Diffusion timestep -> [B, d] (sinusoid, then a two-layer MLP)."""
+
+    def __init__(self, d_model: int):
+        super().__init__()
+        self.d = d_model
+        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        half = self.d // 2
+        f = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / half)
+        a = t.float()[:, None] * f
+        return self.mlp(torch.cat([a.sin(), a.cos()], -1))

@@ -1,0 +1,1 @@
+"""Observation encoders: PointNet++ (scene), language, optional DINOv2 point features."""

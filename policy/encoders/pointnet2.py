@@ -1,0 +1,98 @@
+"""PointNet++ set abstraction in plain torch (Qi et al. 2017), no compiled extensions.
+
+Farthest point sampling picks centroids, a ball query groups up to K neighbours within
+a radius (the nearest K inside the ball; slots left over repeat the nearest, which is
+the centroid itself), a shared MLP lifts ``[relative xyz / radius, features]`` and a
+max-pool over the group gives one feature per centroid. Two levels (radius 0.04 m, then
+0.08 m, as PPI) compress ~6k scene points into N_s tokens with a latent and a 3D position.
+
+LayerNorm replaces PointNet++'s BatchNorm so that a sample's encoding never depends on the
+rest of its batch (exact DDP equivalence, batch-size-independent inference).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """points [B, N, C], idx [B, ...] -> [B, ..., C]."""
+    B = points.shape[0]
+    flat = idx.reshape(B, -1)
+    out = torch.gather(points, 1, flat[..., None].expand(-1, -1, points.shape[-1]))
+    return out.reshape(idx.shape + (points.shape[-1],))
+
+
+@torch.no_grad()
+def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
+    """[B, N, 3] -> [B, npoint] indices; deterministic (starts at point 0)."""
+    B, N, _ = xyz.shape
+    idx = torch.zeros(B, npoint, dtype=torch.long, device=xyz.device)
+    dist = torch.full((B, N), float("inf"), device=xyz.device, dtype=xyz.dtype)
+    far = torch.zeros(B, dtype=torch.long, device=xyz.device)
+    ar = torch.arange(B, device=xyz.device)
+    for i in range(npoint):
+        idx[:, i] = far
+        d = ((xyz - xyz[ar, far][:, None]) ** 2).sum(-1)
+        dist = torch.minimum(dist, d)
+        far = dist.argmax(-1)
+    return idx
+
+
+@torch.no_grad()
+def ball_query(radius: float, nsample: int, xyz: torch.Tensor, centroids: torch.Tensor) -> torch.Tensor:
+    """Up to ``nsample`` neighbours of each centroid within ``radius``: [B, S, nsample] indices.
+
+    Neighbours are the nearest points inside the ball; missing slots repeat the nearest.
+    """
+    d2 = torch.cdist(centroids, xyz) ** 2  # [B, S, N]
+    k = min(nsample, xyz.shape[1])
+    dk, idx = torch.topk(d2, k, dim=-1, largest=False)
+    idx = torch.where(dk <= radius * radius, idx, idx[..., :1])
+    if k < nsample:
+        idx = torch.cat([idx, idx[..., :1].expand(-1, -1, nsample - k)], -1)
+    return idx
+
+
+class SharedMLP(nn.Sequential):
+    def __init__(self, channels: list[int]):
+        layers = []
+        for a, b in zip(channels[:-1], channels[1:]):
+            layers += [nn.Linear(a, b), nn.LayerNorm(b), nn.ReLU()]
+        super().__init__(*layers)
+
+
+class SetAbstraction(nn.Module):
+    """One PointNet++ level: FPS -> ball query -> shared MLP -> max-pool."""
+
+    def __init__(self, npoint: int, radius: float, nsample: int, in_channels: int, out_channels: int):
+        super().__init__()
+        self.npoint, self.radius, self.nsample = npoint, radius, nsample
+        self.mlp = SharedMLP([in_channels + 3, out_channels // 2, out_channels])
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz [B, N, 3] metres, feats [B, N, C] -> (centroids [B, S, 3], features [B, S, C'])."""
+        c_idx = farthest_point_sample(xyz, self.npoint)
+        centroids = index_points(xyz, c_idx)
+        g_idx = ball_query(self.radius, self.nsample, xyz, centroids)
+        rel = (index_points(xyz, g_idx) - centroids[:, :, None]) / self.radius  # [B, S, K, 3]
+        grouped = torch.cat([rel, index_points(feats, g_idx)], -1)
+        return centroids, self.mlp(grouped).max(dim=2).values
+
+
+class PointNet2Encoder(nn.Module):
+    """Two set-abstraction levels to N_s scene tokens, projected to ``d_model``."""
+
+    def __init__(self, in_features: int, d_model: int, sa1=(256, 0.04, 16), sa2=(64, 0.08, 16),
+                 channels=(32, 64)):
+        super().__init__()
+        self.sa1 = SetAbstraction(*sa1, in_features, channels[0])
+        self.sa2 = SetAbstraction(*sa2, channels[0], channels[1])
+        self.out = nn.Linear(channels[1], d_model)
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz [B, N, 3] metres, feats [B, N, F] -> (positions [B, N_s, 3] metres, tokens [B, N_s, d])."""
+        p1, f1 = self.sa1(xyz, feats)
+        p2, f2 = self.sa2(p1, f1)
+        return p2, self.out(f2)

@@ -1,0 +1,60 @@
+"""The RoTri-Diff training objective (paper, Sec. "Implementation Details").
+
+L = w_c L_c + w_k L_k + w_pf L_pf + w_rotri L_rotri (+ w_time L_time, our timing head),
+all L1: L_c, L_k on the epsilon of the noised continuous / keypose tokens, L_pf on the
+regressed pointflow, L_rotri on the per-step RoTri deltas, all in normalised units.
+Noise and timesteps can be passed in (tests, DDP equivalence); otherwise they are drawn
+from ``generator``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from policy.model import RoTriDiffNet
+
+
+def targets(net: RoTriDiffNet, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Normalised clean tokens: keyposes [B, 2 h_k, 10], dense [B, 2 h_c, 10]."""
+    B = batch["dense_tcp"].shape[0]
+    kp = net.actions(batch["kp_tcp"], batch["kp_gripper"]).reshape(B, -1, 10)
+    dense = net.actions(batch["dense_tcp"], batch["dense_gripper"]).reshape(B, -1, 10)
+    return kp, dense
+
+
+def draw_noise(net: RoTriDiffNet, B: int, generator: torch.Generator | None = None) -> dict:
+    """The random inputs of one loss evaluation: timesteps [B], noise_kp, noise_dense."""
+    c = net.cfg
+    dev = net.kp_emb.device
+    return {"timesteps": torch.randint(0, c.num_train_timesteps, (B,), generator=generator).to(dev),
+            "noise_kp": torch.randn(B, 2 * c.h_k, 10, generator=generator).to(dev),
+            "noise_dense": torch.randn(B, 2 * c.h_c, 10, generator=generator).to(dev)}
+
+
+def compute_losses(net: RoTriDiffNet, batch: dict, noise: dict | None = None,
+                   generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    """-> {'loss', 'L_c', 'L_k', 'L_pf', 'L_rotri', 'L_time'} (scalars; absent terms are 0)."""
+    c, nz = net.cfg, net.normalizer
+    B = batch["dense_tcp"].shape[0]
+    noise = noise or draw_noise(net, B, generator)
+    t = noise["timesteps"]
+    kp0, dense0 = targets(net, batch)
+    cache = net.encode(batch)
+    cond = net.condition(cache, t)
+    g = net.guide(cache, cond if c.guidance_per_step else net.condition(cache, None), batch["kp_offset"],
+                  nz.drotri(batch["drotri"]))
+    x_kp = net.diffusion.add_noise(kp0, noise["noise_kp"], t) if c.keypose_module else None
+    x_dense = net.diffusion.add_noise(dense0, noise["noise_dense"], t)
+    eps_kp, eps_dense = net.denoise(cache, g, x_kp, x_dense, cond)
+    zero = dense0.new_zeros(())
+    out = {
+        "L_c": F.l1_loss(eps_dense, noise["noise_dense"]),
+        "L_k": F.l1_loss(eps_kp, noise["noise_kp"]) if eps_kp is not None else zero,
+        "L_pf": F.l1_loss(g.pointflow, nz.pos(batch["pointflow"])),
+        "L_rotri": F.l1_loss(g.drotri, nz.drotri(batch["drotri"])) if g.drotri is not None else zero,
+        "L_time": F.l1_loss(cache.kp_offset_pred, batch["kp_offset"].float() / c.h_c),
+    }
+    out["loss"] = (c.w_c * out["L_c"] + c.w_k * out["L_k"] + c.w_pf * out["L_pf"] + c.w_rotri * out["L_rotri"]
+                   + c.w_time * out["L_time"])
+    return out

@@ -1,0 +1,282 @@
+"""The RoTri-Diff network: observation encoder, pointflow, autoregressive RoTri, keypose
+and continuous-action denoisers (paper, Sec. "Hierarchical Diffusion Model").
+
+Per observation (cached across denoising steps, :meth:`RoTriDiffNet.encode`):
+PointNet++ scene tokens (latent + 3D position) that attend to themselves (rotary) and to
+language (parallel attention); language tokens; proprioception, F0 and R0 through separate
+three-layer MLPs (R0 after the multi-object aggregator); a keypose-timing head.
+
+Guidance (:meth:`guide`, per denoising step when ``guidance_per_step``, else once):
+(1) pointflow: F0 tokens attend to the scene, an MLP predicts 12-D per point (xyz at the
+h_k keyposes, as an offset from F0), regressed; (2) RoTri: keypose segment by keypose
+segment, the segment's per-step Delta R is predicted from the previous segment's final
+RoTri (R_cur first) attending to the scene, and accumulated R_t = R_{t-1} + Delta R_t.
+
+Denoising (:meth:`denoise`, every step): noised keypose tokens (one per arm and keypose,
+positioned at their noisy xyz) attend to the scene, the pointflow and, per keypose, the
+RoTri token at that keypose's step; noised continuous tokens attend to everything before:
+scene, pointflow, the keypose tokens and the whole RoTri segment. FiLM (AdaLN) from the
+diffusion timestep + proprioception conditions every block.
+
+Our addition (documented deviation): the paper does not say how keypose *times* are known
+at inference, which the segment-wise RoTri needs. A timing head regresses the step offset
+of each keypose (monotone, softplus increments); training segments use the true offsets.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from policy.attention import AttentionLayer, SinusoidalEmbedding, mlp
+from policy.configs import PolicyConfig
+from policy.diffusion import ACTION_DIM, ActionDiffusion
+from policy.encoders.language import CLIPTextEncoder, LearnedTextEncoder
+from policy.encoders.pointnet2 import PointNet2Encoder
+from policy.geometry import pose7_to_pose9
+from policy.normalizer import Normalizer
+from policy.rotri_aggregator import RoTriAggregator
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ObsCache:
+    """Per-observation tokens (normalised units), reused by every denoising step."""
+
+    scene: torch.Tensor  # [B, Ns, d]
+    scene_pos: torch.Tensor  # [B, Ns, 3] in [-1, 1]
+    scene_plain: torch.Tensor  # [B, Ns, d] latent + position embedding (for non-positional queries)
+    lang: torch.Tensor  # [B, L, d]
+    lang_mask: torch.Tensor  # [B, L] bool
+    proprio: torch.Tensor  # [B, d]
+    f0: torch.Tensor  # [B, Nq, d]
+    f0_pos: torch.Tensor  # [B, Nq, 3]
+    r0: torch.Tensor | None  # [B, 1, d]
+    r_cur: torch.Tensor  # [B, 21] metric RoTri at the current step
+    kp_offset_pred: torch.Tensor  # [B, h_k] predicted keypose offsets in units of h_c
+
+
+@dataclass
+class Guidance:
+    pointflow: torch.Tensor  # [B, h_k, Nq, 3] normalised
+    pf_ctx: torch.Tensor  # [B, h_k * P, d]
+    pf_ctx_pos: torch.Tensor  # [B, h_k * P, 3]
+    drotri: torch.Tensor | None  # [B, n_r, 21] normalised deltas
+    rotri: torch.Tensor | None  # [B, n_r, 21] metric RoTri timeline
+    rotri_tokens: torch.Tensor | None  # [B, n_r, d]
+    kp_rotri_tokens: torch.Tensor | None  # [B, h_k, d]
+
+
+def segment_ids(kp_offset: torch.Tensor, stride: int, n_r: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """RoTri timeline segmentation by keyposes.
+
+    Args:
+        kp_offset: [B, h_k] steps from now to each keypose (>= 1).
+    Returns:
+        (seg [B, n_r] segment of each timeline token, 0..h_k;
+         kp_index [B, h_k] timeline index of the RoTri at each keypose, -1 = R_cur).
+    """
+    kp_index = torch.clamp(kp_offset // stride - 1, max=n_r - 1)
+    n = torch.arange(n_r, device=kp_offset.device)
+    seg = (kp_index[:, None, :] < n[None, :, None]).sum(-1)
+    return seg, kp_index
+
+
+def accumulate_rotri(r_cur: torch.Tensor, deltas: torch.Tensor) -> torch.Tensor:
+    """R_n = R_cur + sum_{m <= n} Delta R_m: r_cur [B, 21], deltas [B, n, 21] -> [B, n, 21]."""
+    return r_cur[:, None] + torch.cumsum(deltas, 1)
+
+
+class RoTriDiffNet(nn.Module):
+    def __init__(self, cfg: PolicyConfig):
+        super().__init__()
+        self.cfg = c = cfg
+        d, H = c.d_model, c.n_heads
+        self.normalizer = Normalizer()
+        self.diffusion = ActionDiffusion(c)
+        in_feat = 3
+        if c.feature == "dino":
+            from policy.encoders.dino import DinoPointFeatures
+
+            self.dino = DinoPointFeatures(c.dino_path)
+            in_feat = self.dino.dim
+        self.scene_enc = PointNet2Encoder(in_feat, d, (c.sa1_points, c.sa1_radius, c.sa1_samples),
+                                          (c.sa2_points, c.sa2_radius, c.sa2_samples), c.sa_channels)
+        self.lang = (CLIPTextEncoder(c.clip_path, d, c.max_tokens) if c.language == "clip"
+                     else LearnedTextEncoder(d, c.vocab_size, c.max_tokens, H))
+        self.scene_pos_mlp = mlp(3, d, layers=2)
+        self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_obs_layers))
+        self.proprio_mlp = mlp(2 * ACTION_DIM, d)
+        self.time_emb = SinusoidalEmbedding(d)
+        self.f0_mlp = mlp(3, d)
+        self.pf_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_pf_layers))
+        self.pf_head = mlp(d, d, 3 * c.h_k, layers=2)
+        self.kp_emb = nn.Parameter(0.02 * torch.randn(c.h_k, d))
+        self.arm_emb = nn.Parameter(0.02 * torch.randn(2, d))
+        self.timing_head = mlp(3 * d, d, c.h_k, layers=2)
+        self.register_buffer("pf_ctx_idx", torch.linspace(0, c.n_q - 1, c.pf_context_points).round().long(),
+                             persistent=False)
+        if c.rotri != "off":
+            self.aggregator = RoTriAggregator(d, H, c.n_agg_layers)
+            self.r0_mlp = mlp(21, d)
+            self.r_state_mlp = mlp(21, d)
+            self.rotri_step_emb = nn.Parameter(0.02 * torch.randn(c.n_rotri_tokens, d))
+            self.rotri_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, rotary=False)
+                                              for _ in range(max(c.n_rotri_layers, 1)))
+            self.rotri_head = mlp(d, d, 21, layers=2)
+        if c.keypose_module:
+            self.kp_in = mlp(ACTION_DIM, d, layers=2)
+            self.kp_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_kp_layers))
+            self.kp_head = mlp(d, d, ACTION_DIM, layers=2)
+        self.dense_in = mlp(ACTION_DIM, d, layers=2)
+        self.dense_step_emb = nn.Parameter(0.02 * torch.randn(c.h_c, d))
+        self.dense_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_dense_layers))
+        self.dense_head = mlp(d, d, ACTION_DIM, layers=2)
+
+    # ---- normalisation helpers -------------------------------------------------
+    def actions(self, tcp: torch.Tensor, grip: torch.Tensor) -> torch.Tensor:
+        """tcp [..., 2, 7], grip [..., 2] (metric) -> [..., 2, 10] normalised action tokens."""
+        p9 = pose7_to_pose9(tcp)
+        return torch.cat([self.normalizer.pos(p9[..., :3]), p9[..., 3:], self.normalizer.unit(grip)[..., None]], -1)
+
+    # ---- per observation ---------------------------------------------------------
+    def encode(self, obs: dict) -> ObsCache:
+        """obs: points [B, N, 3], colors [B, N, 3], instruction list[str], tcp [B, 2, 7], gripper [B, 2],
+        f0 [B, Nq, 3], r0 [B, M, 21], r0_mask [B, M], r_cur [B, 21] (metric units)."""
+        c, nz = self.cfg, self.normalizer
+        B = obs["points"].shape[0]
+        feats = self.dino(obs) if c.feature == "dino" else nz.unit(obs["colors"])
+        spos_m, scene = self.scene_enc(obs["points"], feats)
+        spos = nz.pos(spos_m)
+        lang, lmask = self.lang(obs["instruction"])
+        proprio = self.proprio_mlp(self.actions(obs["tcp"], obs["gripper"]).reshape(B, -1))
+        lplain_mask = lmask[:, None]
+        for layer in self.obs_layers:
+            scene = layer(scene, proprio, spos, plain=lang, plain_mask=lplain_mask)
+        f0_pos = nz.pos(obs["f0"])
+        r0 = None
+        if c.rotri != "off":
+            r0 = self.r0_mlp(self.aggregator(nz.rotri(obs["r0"]), obs["r0_mask"].bool()))[:, None]
+        lmean = (lang * lmask[..., None]).sum(1) / lmask.sum(1, keepdim=True).clamp(min=1)
+        timing = torch.cumsum(F.softplus(self.timing_head(torch.cat([scene.mean(1), proprio, lmean], -1))), -1)
+        return ObsCache(scene, spos, scene + self.scene_pos_mlp(spos), lang, lmask, proprio, self.f0_mlp(f0_pos),
+                        f0_pos, r0, obs["r_cur"], timing)
+
+    def kp_offsets_from_timing(self, cache: ObsCache) -> torch.Tensor:
+        """[B, h_k] predicted keypose offsets in steps (>= 1)."""
+        return torch.clamp(torch.round(cache.kp_offset_pred * self.cfg.h_c), min=1).long()
+
+    def _plain(self, cache: ObsCache, extra: list[torch.Tensor]) -> torch.Tensor:
+        return torch.cat([cache.lang] + extra, 1)
+
+    # ---- guidance: pointflow + autoregressive RoTri --------------------------------
+    def guide(self, cache: ObsCache, cond: torch.Tensor, kp_offset: torch.Tensor,
+              gt_drotri: torch.Tensor | None = None) -> Guidance:
+        """Pointflow and RoTri for one denoising step (or once per observation).
+
+        Args:
+            cond: [B, d] FiLM condition.
+            kp_offset: [B, h_k] keypose step offsets (ground truth in training, predicted at inference).
+            gt_drotri: [B, n_r, 21] normalised true deltas: with ``rotri_teacher_forcing`` the segments
+                are conditioned on true starts (one parallel pass); otherwise on their own predictions.
+        """
+        c, nz = self.cfg, self.normalizer
+        B = cache.scene.shape[0]
+        lm = cache.lang_mask[:, None]
+        x = cache.f0
+        for layer in self.pf_layers:
+            x = layer(x, cond, cache.f0_pos, ctx=cache.scene, ctx_pos=cache.scene_pos, plain=cache.lang, plain_mask=lm)
+        off = self.pf_head(x).view(B, c.n_q, c.h_k, 3).permute(0, 2, 1, 3)
+        pf = cache.f0_pos[:, None] + off  # [B, h_k, Nq, 3]
+        idx = self.pf_ctx_idx
+        pf_ctx = (x[:, None, idx] + self.kp_emb[None, :, None]).reshape(B, -1, c.d_model)
+        pf_ctx_pos = pf[:, :, idx].detach().reshape(B, -1, 3)
+        if c.rotri == "off":
+            return Guidance(pf, pf_ctx, pf_ctx_pos, None, None, None, None)
+        seg, kp_index = segment_ids(kp_offset, c.rotri_stride, c.n_rotri_tokens)
+        same = seg[:, :, None] == seg[:, None, :]  # [B, n_r, n_r] self-attention within a segment
+        mask = torch.cat([same, torch.ones(B, c.n_rotri_tokens, cache.scene.shape[1], dtype=torch.bool,
+                                           device=seg.device)], -1)
+        plain = self._plain(cache, [cache.r0])
+        pmask = torch.cat([cache.lang_mask, torch.ones(B, 1, dtype=torch.bool, device=seg.device)], 1)[:, None]
+
+        def run(start_tok: torch.Tensor) -> torch.Tensor:  # start_tok [B, n_r, 21] metric
+            h = self.rotri_step_emb + self.r_state_mlp(nz.rotri(start_tok))
+            for layer in self.rotri_layers:
+                h = layer(h, cond, None, ctx=cache.scene_plain, mask=mask, plain=plain, plain_mask=pmask)
+            return self.rotri_head(h)
+
+        r_cur = cache.r_cur
+        if self.training and c.rotri_teacher_forcing and gt_drotri is not None:
+            gt = accumulate_rotri(r_cur, nz.undrotri(gt_drotri))  # [B, n_r, 21]
+            # start of token n's segment: R after the last token of the previous segments
+            prev = torch.cat([r_cur[:, None], gt], 1)  # prev[:, k] = R after k tokens
+            n_before = (seg[:, None, :] < seg[:, :, None]).sum(-1)  # tokens in earlier segments
+            start = torch.gather(prev, 1, n_before[..., None].expand(-1, -1, 21))
+            drot = run(start)
+        else:
+            drot = torch.zeros(B, c.n_rotri_tokens, 21, device=r_cur.device)
+            start = r_cur
+            for j in range(c.h_k + 1):  # keypose segment by keypose segment
+                in_seg = (seg == j)[..., None]
+                if not bool(in_seg.any()):
+                    continue
+                d_j = run(start[:, None].expand(-1, c.n_rotri_tokens, -1))
+                drot = torch.where(in_seg, d_j, drot)
+                start = start + (nz.undrotri(d_j) * in_seg).sum(1)  # final RoTri of segment j
+        rotri = accumulate_rotri(r_cur, nz.undrotri(drot))
+        rtok = self.r_state_mlp(nz.rotri(rotri)) + self.rotri_step_emb
+        with_cur = torch.cat([r_cur[:, None], rotri], 1)
+        r_kp = torch.gather(with_cur, 1, (kp_index + 1)[..., None].expand(-1, -1, 21))
+        kp_tok = self.r_state_mlp(nz.rotri(r_kp)) + self.kp_emb
+        return Guidance(pf, pf_ctx, pf_ctx_pos, drot, rotri, rtok, kp_tok)
+
+    # ---- denoising ----------------------------------------------------------------
+    def denoise(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
+                cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """Epsilon of the noised tokens.
+
+        Args:
+            x_kp: [B, 2 * h_k, 10] noised keyposes (keypose-major, left then right), or None.
+            x_dense: [B, 2 * h_c, 10] noised continuous actions.
+            cond: [B, d] timestep + proprioception embedding.
+        """
+        c = self.cfg
+        B, dev = x_dense.shape[0], x_dense.device
+        ones = lambda n: torch.ones(B, 1, n, dtype=torch.bool, device=dev)  # noqa: E731
+        ctx = [cache.scene, g.pf_ctx]
+        ctx_pos = [cache.scene_pos, g.pf_ctx_pos]
+        eps_kp = None
+        if c.keypose_module:
+            h = self.kp_in(x_kp) + (self.kp_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
+            plain, pmask = [cache.lang], [cache.lang_mask[:, None].expand(-1, 2 * c.h_k, -1)]
+            if c.rotri != "off":  # R0 and, per keypose, only the RoTri token at that keypose's step
+                own = torch.eye(c.h_k, dtype=torch.bool, device=dev).repeat_interleave(2, 0)  # [2h_k, h_k]
+                plain += [cache.r0, g.kp_rotri_tokens]
+                pmask += [ones(1).expand(-1, 2 * c.h_k, -1), own[None].expand(B, -1, -1)]
+            plain, pmask = torch.cat(plain, 1), torch.cat(pmask, -1)
+            kp_pos = x_kp[..., :3]
+            cctx, cpos = torch.cat(ctx, 1), torch.cat(ctx_pos, 1)
+            for layer in self.kp_layers:
+                h = layer(h, cond, kp_pos, ctx=cctx, ctx_pos=cpos, plain=plain, plain_mask=pmask)
+            eps_kp = self.kp_head(h)
+            ctx, ctx_pos = ctx + [h], ctx_pos + [kp_pos]
+        h = self.dense_in(x_dense) + (self.dense_step_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
+        plain, pmask = [cache.lang], [cache.lang_mask[:, None]]
+        if c.rotri == "full":
+            plain += [cache.r0, g.rotri_tokens]
+            pmask += [ones(1 + c.n_rotri_tokens)]
+        plain, pmask = torch.cat(plain, 1), torch.cat(pmask, -1)
+        cctx, cpos = torch.cat(ctx, 1), torch.cat(ctx_pos, 1)
+        d_pos = x_dense[..., :3]
+        for layer in self.dense_layers:
+            h = layer(h, cond, d_pos, ctx=cctx, ctx_pos=cpos, plain=plain, plain_mask=pmask)
+        return eps_kp, self.dense_head(h)
+
+    def condition(self, cache: ObsCache, t: torch.Tensor | None) -> torch.Tensor:
+        return cache.proprio if t is None else cache.proprio + self.time_emb(t)

@@ -1,0 +1,71 @@
+"""The reverse diffusion of RoTri-Diff: encode once, denoise only the action tokens.
+
+Scene, language, F0 and R0 are encoded once per observation; with
+``guidance_per_step=False`` the pointflow and RoTri segment are computed once too (the
+fast mode; the paper recomputes them in every denoising step, ``guidance_per_step=True``).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from policy.geometry import matrix_to_quat, sixd_to_matrix
+from policy.model import RoTriDiffNet
+
+
+def noise_shape(net: RoTriDiffNet, batch: int = 1) -> tuple[int, int, int]:
+    """[B, 2 h_k + 2 h_c, 10] (keyposes first; no keypose part without the keypose module)."""
+    c = net.cfg
+    return batch, 2 * c.h_k * int(c.keypose_module) + 2 * c.h_c, 10
+
+
+def decode_tokens(net: RoTriDiffNet, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """[B, N, 10] normalised tokens -> (poses [B, N/2, 2, 7] metric, gripper [B, N/2, 2] in [0, 1])."""
+    nz = net.normalizer
+    B = x.shape[0]
+    x = x.reshape(B, -1, 2, 10)
+    quat = matrix_to_quat(sixd_to_matrix(x[..., 3:9]))
+    pose = torch.cat([nz.unpos(x[..., :3]), quat], -1)
+    return pose, nz.ununit(x[..., 9]).clamp(0.0, 1.0)
+
+
+@torch.no_grad()
+def sample(net: RoTriDiffNet, obs: dict, noise: torch.Tensor | None = None,
+           generator: torch.Generator | None = None, scheduler: str | None = None,
+           steps: int | None = None) -> dict[str, torch.Tensor]:
+    """Run the hierarchical reverse process.
+
+    Returns metric tensors: ``kp_pose`` [B, h_k, 2, 7], ``kp_gripper`` [B, h_k, 2], ``kp_offset``
+    [B, h_k] (steps), ``dense_pose`` [B, h_c, 2, 7], ``dense_gripper`` [B, h_c, 2], ``pointflow``
+    [B, h_k, Nq, 3], ``rotri`` [B, n_r, 21] (sign-continuous, not canonicalised) or absent.
+    """
+    c, nz = net.cfg, net.normalizer
+    cache = net.encode(obs)
+    B = cache.scene.shape[0]
+    kp_offset = net.kp_offsets_from_timing(cache)
+    sampler = net.diffusion.sampler(scheduler, steps)
+    shape = noise_shape(net, B)
+    if noise is None:
+        noise = torch.randn(shape, generator=generator)
+    if tuple(noise.shape) != shape:
+        raise ValueError(f"noise must have shape {shape}. Got {tuple(noise.shape)}")
+    noise = noise.to(cache.scene.device, cache.scene.dtype)
+    n_kp = 2 * c.h_k if c.keypose_module else 0
+    x_kp, x_d = (noise[:, :n_kp], noise[:, n_kp:]) if n_kp else (None, noise)
+    g = None if c.guidance_per_step else net.guide(cache, net.condition(cache, None), kp_offset)
+    for t in sampler.timesteps:
+        tb = torch.full((B,), int(t), dtype=torch.long, device=noise.device)
+        cond = net.condition(cache, tb)
+        if c.guidance_per_step:
+            g = net.guide(cache, cond, kp_offset)
+        eps_kp, eps_d = net.denoise(cache, g, x_kp, x_d, cond)
+        if x_kp is not None:
+            x_kp = sampler.step(eps_kp, int(t), x_kp, generator)
+        x_d = sampler.step(eps_d, int(t), x_d, generator)
+    out = {"kp_offset": kp_offset, "pointflow": nz.unpos(g.pointflow)}
+    out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d)
+    if x_kp is not None:
+        out["kp_pose"], out["kp_gripper"] = decode_tokens(net, x_kp)
+    if g.rotri is not None:
+        out["rotri"] = g.rotri
+    return out
