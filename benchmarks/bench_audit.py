@@ -1,0 +1,82 @@
+"""Audit throughput: episodes per second for 200-step episodes, 1 worker vs 2 workers vs Ray.
+
+Check-only audits (no --plan) of a generated dataset (rotri_exec.audit.synthetic: smooth
+joint paths, a bimanual hold, planted faults, unreadable files) of N episodes with
+T = 200 steps at 20 Hz. Baseline: the same audit with 1 worker in this process, in the
+same run. Goal: >= 100 episodes/s per core for check-only audits, and near-linear
+speed-up with workers. Wall times include starting the workers (and Ray), so they
+understate the steady-state rate on short runs; the per-episode CPU time (sum of the
+auditor's own stage timings) gives the per-core rate. This machine's 2 cores are shared
+with other engineers: figures are noisy.
+
+Usage: .venv/bin/python benchmarks/bench_audit.py [N]
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import row  # noqa: E402
+
+from rotri_exec.audit import AuditConfig, AuditRunner  # noqa: E402
+from rotri_exec.audit.synthetic import Generator  # noqa: E402
+from rotri_exec.episodes import write_episode  # noqa: E402
+from rotri_exec.model import DualArmModel  # noqa: E402
+
+
+def make_dataset(root: Path, n: int, T: int = 200) -> None:
+    model = DualArmModel.load()
+    gen = Generator(model, T=T)
+    base = Path(root)
+    gen.write(base / "faults", n_clean=2)  # 11 mixed episodes
+    k = 0
+    while k < n - 11:
+        write_episode(base / f"clean_{k:05d}.h5", gen.clean(k))
+        k += 1
+
+
+def checker_name(factory) -> str:
+    return "stand-in (waypoints only)" if factory is not None else "rotri_exec.checks.FeasibilityChecker"
+
+
+def main():
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 60
+    try:
+        from rotri_exec.checks import FeasibilityChecker  # noqa: F401
+        factory = None
+    except ImportError:
+        from rotri_exec.audit._standin import standin_factory as factory
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        t0 = time.perf_counter()
+        make_dataset(tmp / "data", n)
+        gen_s = time.perf_counter() - t0
+        runs = []
+        for name, kw in (("1 worker (inline)  [baseline]", dict(workers=1)),
+                         ("2 worker processes", dict(workers=2)),
+                         ("Ray, local, 2 actors", dict(workers=2, ray_address="local"))):
+            try:
+                stats = AuditRunner(AuditConfig(), progress=False, checker_factory=factory, chunk=4, **kw).run(
+                    [tmp / "data"], tmp / f"out_{len(runs)}")
+            except Exception as exc:  # e.g. Ray not installed
+                row(name, "n/a", f"{type(exc).__name__}: {exc}")
+                continue
+            cpu_ms = sum(stats.timings_ms.values()) / max(stats.audited, 1)
+            runs.append((name, stats, cpu_ms))
+    print(f"Audit throughput, {n} episodes x 200 steps at 20 Hz, check-only; checker: {checker_name(factory)}")
+    print(f"  (dataset generated in {gen_s:.1f} s; 2 shared cores, noisy)")
+    base = runs[0][1].episodes_per_s if runs else 0.0
+    for name, stats, cpu_ms in runs:
+        stages = ", ".join(f"{k} {v / stats.audited:.2f}" for k, v in sorted(stats.timings_ms.items()))
+        row(name, f"{stats.episodes_per_s:.1f} ep/s",
+            f"wall {stats.wall_s:.2f} s, speed-up x{stats.episodes_per_s / base:.2f}, "
+            f"CPU {cpu_ms:.2f} ms/ep = {1e3 / cpu_ms:.0f} ep/s per core ({stages} ms/ep)")
+    row("goal", ">= 100 ep/s/core", "near-linear speed-up with workers")
+
+
+if __name__ == "__main__":
+    main()
