@@ -43,17 +43,43 @@ def default_step(view: PlanView) -> int:
     return view.N - 1
 
 
-def set_camera(vis: meshcat.Visualizer, target=(0.3, 0.0, 0.12), eye=(1.05, -0.75, 0.8)) -> None:
-    """Point meshcat's default camera at ``target`` from ``eye`` (world, z up) [m].
+CAMERA_FOV_DEG = 75.0  # meshcat's default perspective camera (vertical field of view)
 
-    meshcat's orbit camera looks at the origin of ``/Cameras/default``; its position is
-    the ``rotated/<object>`` child's, in three.js's y-up frame.
+
+def set_camera(vis: meshcat.Visualizer, target=(0.3, 0.0, 0.2), eye=(1.05, -0.75, 0.8)) -> None:
+    """Look at ``target`` from ``eye`` (world, z up) [m].
+
+    meshcat 0.3.2's orbit controls always look at (and orbit) the three.js origin, so the
+    ``/meshcat`` root is shifted by ``-target`` (every node below keeps its world pose
+    relative to the root) and the camera is put at ``eye - target``, in three.js's y-up
+    frame under ``/Cameras/default/rotated``.
     """
+    t = np.asarray(target, float)
     T = np.eye(4)
-    T[:3, 3] = target
-    absolute(vis, "/Cameras/default").set_transform(T)
-    e = np.asarray(eye, float) - np.asarray(target, float)
+    T[:3, 3] = -t
+    vis.set_transform(T)
+    e = np.asarray(eye, float) - t
+    absolute(vis, "/Cameras/default").set_transform(np.eye(4))
     absolute(vis, "/Cameras/default/rotated/<object>").set_property("position", [e[0], e[2], -e[1]])
+
+
+def project(points: np.ndarray, size: tuple[int, int], target=(0.3, 0.0, 0.2), eye=(1.05, -0.75, 0.8),
+            fov_deg: float = CAMERA_FOV_DEG) -> np.ndarray:
+    """Pixel coordinates (column, row) [N, 2] of world points [N, 3] in a page drawn with
+    :func:`set_camera` (same target and eye) and rendered at ``size`` = (width, height)."""
+    P = np.atleast_2d(np.asarray(points, float)) - np.asarray(target, float)
+    e = np.asarray(eye, float) - np.asarray(target, float)
+    f = -e / np.linalg.norm(e)  # forward
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = P - e
+    x, y, z = d @ r, d @ u, d @ f
+    w, h = size
+    k = 1.0 / np.tan(np.radians(fov_deg) / 2.0)
+    ndc_x = k * x / z / (w / h)
+    ndc_y = k * y / z
+    return np.stack([(ndc_x + 1.0) * w / 2.0, (1.0 - ndc_y) * h / 2.0], axis=-1)
 
 
 def hide_helpers(vis: meshcat.Visualizer, grid: bool = True, axes: bool = True) -> None:
