@@ -81,3 +81,8 @@ class ConfigError(RotriError, ValueError):
 
 class EpisodeFormatError(InvalidInput):
     """An episode file is unreadable, truncated, not ``rotri-episode/1``, or misses a field."""
+
+
+class ResultUnavailable(RotriError):
+    """A failed stage's output was accessed (e.g. ``TimingResult.timed`` when the status is
+    not OK); the message gives the status and its reason."""

@@ -1,0 +1,293 @@
+"""Kinematic simulation: the embedded default backend.
+
+It steps a timed trajectory sample by sample with perfect joint tracking and moves the
+scene's objects by simple rules:
+
+* grasp: a gripper closing with an object between its fingers (the line through the TCP
+  along its y axis crosses the object within the open fingers, and the fingers close to
+  less than the object's width there) holds it; the object then moves rigidly with the
+  TCP, and the fingers stop at its width;
+* release: a holding gripper opening wider than the object lets it go;
+* an object that nothing holds falls straight down onto the table (it keeps its x, y and
+  orientation) -- a kinematic rule, not a physics engine;
+* an object held by both grippers is a rigid closed chain: if the relative pose of the
+  two TCPs drifts from the one at the grasp by more than the tolerance (2 mm / 1 degree),
+  or if one gripper opens, the object is dropped.
+
+It records joint states, gripper openness, object poses, what is held, and the events.
+Observers (e.g. a meshcat viewer) can watch every step through :meth:`add_observer`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from rotri_exec.backends.base import (Backend, Event, ExecutionReport, ExecutionStatus,
+                                      validate_timed)
+from rotri_exec.backends.grasp import between_fingers, half_height
+from rotri_exec.exceptions import ConfigError
+from rotri_exec.kinematics import ArmKinematics
+from rotri_exec.model import GRIPPER_MAX_OPENING, DualArmModel
+from rotri_exec.spatial import matrix_to_pose, pose_to_matrix, rotation_angle
+from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory, as_array
+
+log = logging.getLogger(__name__)
+
+Observer = Callable[[int, float, np.ndarray, np.ndarray, dict], None]
+"""observer(step, t, q [12], gripper [2], {object name: 4x4 world placement})"""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rules of the kinematic simulation.
+
+    Attributes:
+        closure_tolerance: drift [m] of the TCP-to-TCP position that drops a bimanual hold.
+        closure_angle_tolerance: drift [rad] of the TCP-to-TCP rotation that drops it.
+        finger_slack: how far [m] beyond the open fingers an object may reach and still
+            count as between them, and how much wider than an object a gripper must open
+            to release it.
+        start_tolerance: largest joint difference [rad] between the simulated state and a
+            plan's first sample (a farther start is refused, as on the real arms).
+        single_hold_after_bimanual: if True, an object held by both grippers stays in the
+            other gripper when one opens; by default it is dropped (a tray needs both).
+        realtime: pace the steps at the plan's rate (for watching), else run at once.
+    """
+
+    closure_tolerance: float = 0.002
+    closure_angle_tolerance: float = float(np.deg2rad(1.0))
+    finger_slack: float = 0.002
+    start_tolerance: float = 0.01
+    single_hold_after_bimanual: bool = False
+    realtime: bool = False
+
+    def __post_init__(self):
+        for name in ("closure_tolerance", "closure_angle_tolerance", "finger_slack", "start_tolerance"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+
+
+@dataclass
+class _Hold:
+    obj: str
+    grasp: np.ndarray  # 4x4 object placement in the TCP frame
+    width: float  # [m] between the fingers
+
+
+class KinematicSim(Backend):
+    """Kinematic dual-arm simulation with grasp, release and drop rules.
+
+    Args:
+        model: the dual-arm model (TCP kinematics, table height).
+        scene: objects and initial holds; default: none.
+        config: the rules; default :class:`SimConfig()`.
+        q0: [12] initial joints; None: adopt the first plan's start.
+        gripper0: [2] initial openness (left, right).
+    """
+
+    name = "sim"
+
+    def __init__(self, model: DualArmModel, scene: Scene | None = None, config: SimConfig | None = None,
+                 q0=None, gripper0=(1.0, 1.0)):
+        super().__init__()
+        self.model = model
+        self.config = config or SimConfig()
+        self._kin = [ArmKinematics(base=model.base_placements[a]) for a in ARMS]
+        self._q = None if q0 is None else as_array(q0, "q0", (12,))
+        self._grip = as_array(gripper0, "gripper0", (2,)).copy()
+        self._observers: list[Observer] = []
+        self._scene = scene or Scene()
+        self._poses: dict[str, np.ndarray] = {}
+        self._holds: list[_Hold | None] = [None, None]
+        self._closure: dict[str, np.ndarray] = {}  # object -> 4x4 left TCP -> right TCP at the grasp
+        self._pending_holds = True
+        self._load_scene(self._scene)
+
+    # ---- Backend -------------------------------------------------------------------
+    def _connect(self) -> None:
+        log.debug("kinematic simulation ready")
+
+    def _disconnect(self) -> None:
+        pass
+
+    def add_observer(self, fn: Observer) -> None:
+        """Call ``fn(step, t, q, gripper, placements)`` after every simulated step."""
+        self._observers.append(fn)
+
+    def current_state(self) -> RobotStateIn:
+        q = self.model.home if self._q is None else self._q
+        return RobotStateIn.create(q, self._grip)
+
+    @property
+    def object_poses(self) -> dict[str, np.ndarray]:
+        """Current world poses [7] of the scene's objects."""
+        return {n: matrix_to_pose(T) for n, T in self._poses.items()}
+
+    @property
+    def held(self) -> dict[str, str | None]:
+        return {a: (h.obj if h else None) for a, h in zip(ARMS, self._holds)}
+
+    def execute(self, timed: TimedTrajectory, scene: Scene | None = None) -> ExecutionReport:
+        """Simulate a timed trajectory. ``scene`` (if given) resets the objects and holds."""
+        validate_timed(timed)
+        self._require_connected()
+        wall0 = time.perf_counter()
+        if scene is not None:
+            self._load_scene(scene)
+        N = len(timed.t)
+        if self._q is not None:
+            gap = float(np.abs(timed.q[0] - self._q).max())
+            if gap > self.config.start_tolerance:
+                return ExecutionReport(ExecutionStatus.REFUSED_START, self.name,
+                                       f"the plan starts {gap:.4f} rad from the simulated state "
+                                       f"(tolerance {self.config.start_tolerance})", steps_planned=N)
+        tcp = self._tcp_placements(timed.q)  # [N, 2, 4, 4]
+        if self._pending_holds:
+            self._init_holds(tcp[0], timed.gripper[0])
+        names = sorted(self._poses)
+        q_out, g_out = timed.q.copy(), np.empty((N, 2))
+        poses = {n: np.empty((N, 7)) for n in names}
+        held = np.full((N, 2), -1, dtype=int)
+        events: list[Event] = []
+        prev_cmd = timed.gripper[0].copy()
+        for k in range(N):
+            t = float(timed.t[k] - timed.t[0])
+            cmd = timed.gripper[k]
+            self._follow(tcp[k])
+            self._check_closure(tcp[k], k, t, events)
+            for a, arm in enumerate(ARMS):
+                if cmd[a] != prev_cmd[a]:
+                    events.append(Event(t, k, "gripper", arm, None, f"{prev_cmd[a]:.3f} -> {cmd[a]:.3f}"))
+                self._gripper_rules(a, cmd[a], prev_cmd[a], tcp[k], k, t, events)
+            prev_cmd = cmd.copy()
+            self._settle_free(k, t, events)
+            self._grip = np.array([max(cmd[a], (h.width / GRIPPER_MAX_OPENING) if h else 0.0)
+                                   for a, h in enumerate(self._holds)])
+            g_out[k] = self._grip
+            for n in names:
+                poses[n][k] = matrix_to_pose(self._poses[n])
+            for a, h in enumerate(self._holds):
+                if h is not None:
+                    held[k, a] = names.index(h.obj)
+            for fn in self._observers:
+                fn(k, t, timed.q[k], self._grip.copy(), dict(self._poses))
+            if self.config.realtime:
+                lag = wall0 + t - time.perf_counter()
+                if lag > 0:
+                    time.sleep(lag)
+        self._q = timed.q[-1].copy()
+        return ExecutionReport(ExecutionStatus.COMPLETED, self.name, None, timed.t - timed.t[0], timed.q.copy(),
+                               timed.gripper.copy(), q_out, g_out, poses, held, events, N,
+                               time.perf_counter() - wall0)
+
+    # ---- rules ---------------------------------------------------------------------
+    def _load_scene(self, scene: Scene) -> None:
+        self._scene = scene
+        self._poses = {o.name: pose_to_matrix(o.pose) for o in scene.objects}
+        self._holds = [None, None]
+        self._closure = {}
+        self._pending_holds = True
+
+    def _shape(self, name: str):
+        return self._scene.object(name).shape
+
+    def _tcp_placements(self, q: np.ndarray) -> np.ndarray:
+        out = np.empty((len(q), 2, 4, 4))
+        for a, arm in enumerate(ARMS):
+            out[:, a] = self._kin[a].fk(q[:, self.model.arm_slice(arm)])
+        return out
+
+    def _init_holds(self, tcp0: np.ndarray, grip0: np.ndarray) -> None:
+        """Holds given by the scene: the grasp transform is taken at the plan's start."""
+        self._pending_holds = False
+        for a, arm in enumerate(ARMS):
+            name = self._scene.held.get(arm)
+            if name is None:
+                continue
+            T = self._poses[name]
+            width = between_fingers(self._shape(name), T, tcp0[a], GRIPPER_MAX_OPENING, self.config.finger_slack)
+            self._holds[a] = _Hold(name, np.linalg.solve(tcp0[a], T),
+                                   width if width is not None else float(grip0[a]) * GRIPPER_MAX_OPENING)
+        both = self._holds[0] and self._holds[1] and self._holds[0].obj == self._holds[1].obj
+        if both:
+            self._closure[self._holds[0].obj] = np.linalg.solve(tcp0[0], tcp0[1])
+
+    def _follow(self, tcp: np.ndarray) -> None:
+        """Held objects move with the first (left before right) gripper holding them."""
+        for a in (1, 0):  # left last, so that it wins for a bimanual hold
+            h = self._holds[a]
+            if h is not None:
+                self._poses[h.obj] = tcp[a] @ h.grasp
+
+    def _holders(self, name: str) -> list[int]:
+        return [a for a, h in enumerate(self._holds) if h is not None and h.obj == name]
+
+    def _gripper_rules(self, a, cmd, prev, tcp, k, t, events) -> None:
+        arm, h = ARMS[a], self._holds[a]
+        opening = cmd * GRIPPER_MAX_OPENING
+        if h is not None:
+            if opening > h.width + self.config.finger_slack:
+                self._release(a, k, t, events)
+            return
+        if cmd >= prev:
+            return
+        # closing: grasp the object between the fingers that the fingers reach
+        best = None
+        for name, T in self._poses.items():
+            width = between_fingers(self._shape(name), T, tcp[a], prev * GRIPPER_MAX_OPENING,
+                                    self.config.finger_slack)
+            if width is not None and width > opening and (best is None or width < best[1]):
+                best = (name, width)
+        if best is None:
+            return
+        name, width = best
+        self._holds[a] = _Hold(name, np.linalg.solve(tcp[a], self._poses[name]), width)
+        events.append(Event(t, k, "grasp", arm, name, f"width {width * 1e3:.1f} mm"))
+        if len(self._holders(name)) == 2:
+            self._closure[name] = np.linalg.solve(tcp[0], tcp[1])
+            events.append(Event(t, k, "grasp", None, name, "bimanual hold: closure recorded"))
+
+    def _release(self, a, k, t, events) -> None:
+        name = self._holds[a].obj
+        self._holds[a] = None
+        events.append(Event(t, k, "release", ARMS[a], name))
+        if name in self._closure:
+            del self._closure[name]
+            other = 1 - a
+            if self._holds[other] is not None and not self.config.single_hold_after_bimanual:
+                self._holds[other] = None
+                events.append(Event(t, k, "drop", ARMS[other], name,
+                                    f"{ARMS[a]} gripper opened during a bimanual hold"))
+
+    def _check_closure(self, tcp, k, t, events) -> None:
+        for name, C0 in list(self._closure.items()):
+            C = np.linalg.solve(tcp[0], tcp[1])
+            dp = float(np.linalg.norm(C[:3, 3] - C0[:3, 3]))
+            dth = float(rotation_angle(matrix_to_pose(C)[3:], matrix_to_pose(C0)[3:]))
+            if dp > self.config.closure_tolerance or dth > self.config.closure_angle_tolerance:
+                del self._closure[name]
+                self._holds = [None if (h is not None and h.obj == name) else h for h in self._holds]
+                events.append(Event(t, k, "drop", None, name,
+                                    f"closure drifted {dp * 1e3:.2f} mm / {np.rad2deg(dth):.2f} deg"))
+
+    def _settle_free(self, k, t, events) -> None:
+        """Objects that nothing holds fall straight down onto the table."""
+        table_z = self.model.table_top_z
+        if not np.isfinite(table_z):
+            return
+        held = {h.obj for h in self._holds if h is not None}
+        for name, T in self._poses.items():
+            if name in held:
+                continue
+            rest = table_z + half_height(self._shape(name), T[:3, :3])
+            if T[2, 3] > rest + 1e-4:
+                events.append(Event(t, k, "land", None, name, f"fell {(T[2, 3] - rest) * 1e3:.1f} mm"))
+                T = T.copy()
+                T[2, 3] = rest
+                self._poses[name] = T
