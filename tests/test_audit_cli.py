@@ -23,7 +23,7 @@ def test_cli_audit_writes_report_and_fails_on_faults(tmp_path, dual_model, capsy
     write_episode(data / "ok.h5", gen.clean(0))
     write_episode(data / "hit.h5", gen.collision())
     out = tmp_path / "rep"
-    rc = main(["audit", str(data), "--out", str(out), "--workers", "1", "--no-progress"])
+    rc = main(["audit", str(data), "--out", str(out), "--workers", "1", "--no-progress", "--no-meshcat"])
     text = capsys.readouterr().out
     assert rc == 1
     assert "audit: 2 episodes" in text and "collision@15" in text and "unreadable episodes: 0" in text
@@ -31,7 +31,8 @@ def test_cli_audit_writes_report_and_fails_on_faults(tmp_path, dual_model, capsy
     assert {e["id"]: e["status"] for e in rep["episodes"]} == {"data/ok.h5": "passed", "data/hit.h5": "failed"}
     assert (out / "report.html").exists()
     # only the clean episode: exit 0
-    rc = main(["audit", str(data / "ok.h5"), "--out", str(tmp_path / "rep2"), "--workers", "1", "--no-progress"])
+    rc = main(["audit", str(data / "ok.h5"), "--out", str(tmp_path / "rep2"), "--workers", "1", "--no-progress",
+               "--no-meshcat"])
     assert rc == 0
 
 

@@ -55,7 +55,7 @@ def audited(dataset, factory, tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     stats = AuditRunner(AuditConfig(), workers=1, progress=False, checker_factory=factory).run([root], out)
     from rotri_exec.audit.episode import EpisodeAuditor
-    summary, text = build_report(out, auditor=EpisodeAuditor(checker_factory=factory), stats=stats)
+    summary, text = build_report(out, worst_k=2, auditor=EpisodeAuditor(checker_factory=factory), stats=stats)
     results = {Path(d["id"]).name: d for d in iter_results(out)}
     return out, results, summary, text, manifest
 
@@ -135,6 +135,9 @@ def test_report_json_lists_every_finding(audited):
     assert rep["summary"]["min_inter_arm_distance"]["id"].endswith("fault_collision.h5")
     for name in ("hist_inter_arm_distance.png", "hist_closure_drift.png", "worst_00.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the worst episode (the collision) has a meshcat page, linked from the HTML
+    assert "meshcat_00.html" in (out / "report.html").read_text()
+    assert "<html" in (out / "meshcat_00.html").read_text()[:2000].lower()
 
 
 def test_html_opens_in_headless_chromium(audited, tmp_path):

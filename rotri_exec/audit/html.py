@@ -77,8 +77,9 @@ def render_html(summary, rows: list[dict], images: dict, series: list[dict], man
     if series:
         out.append("<h2>Worst episodes over time</h2><div class='grid'>")
         for it in series:
+            link = (f" &middot; <a href='{_e(it['meshcat'])}'>meshcat</a>" if it.get("meshcat") else "")
             out.append(f"<figure><img src='{_e(it['file'])}' alt='{_e(it['id'])}'>"
-                       f"<figcaption>{_e(it['id'])}</figcaption></figure>")
+                       f"<figcaption>{_e(it['id'])}{link}</figcaption></figure>")
         out.append("</div>")
     cols = [("episode", False), ("status", False), ("severity", True), ("score", True), ("steps", True),
             ("failed checks (step)", False), ("min inter-arm [cm]", True), ("max drift [mm]", True),
@@ -91,7 +92,8 @@ def render_html(summary, rows: list[dict], images: dict, series: list[dict], man
         failed = "; ".join(f"{f['check']} ({f['step']})" if f["step"] is not None else f["check"]
                            for f in r["failed"])
         tip = " | ".join(f["message"] for f in r["failed"])
-        cells = [(r["id"], _e(r["id"])), (r["status"], _e(r["status"])),
+        name = _e(r["id"]) + (f" <a href='{_e(r['meshcat'])}'>[3D]</a>" if r.get("meshcat") else "")
+        cells = [(r["id"], name), (r["status"], _e(r["status"])),
                  (r["rank"], _e(r["severity"])), _num(r["score"], ".3g"), (r["T"], _e(r["T"])),
                  (failed, _e(failed)), _num(r["min_inter_arm_distance"], ".2f", 100.0),
                  _num(r["max_closure_drift_mm"], ".2f"), _num(r["max_joint_velocity"], ".2f"),

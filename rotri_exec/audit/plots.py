@@ -78,10 +78,6 @@ def worst_series(worst: list[dict], out: Path, auditor=None) -> list[dict]:
     if not worst:
         return []
     plt = _plt()
-    if auditor is None:
-        from rotri_exec.audit.episode import EpisodeAuditor
-
-        auditor = EpisodeAuditor()
     made = []
     for i, row in enumerate(worst):
         s = episode_series(auditor, row)

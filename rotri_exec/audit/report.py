@@ -154,7 +154,7 @@ class _TopK:
 
 
 def build_report(out_dir: str | Path, worst_k: int = 5, table_rows: int = 1000, auditor=None,
-                 stats=None) -> tuple[Summary, str]:
+                 stats=None, meshcat: bool = True) -> tuple[Summary, str]:
     """Write report.json, report.html and the plots into ``out_dir``; return the summary and its text.
 
     Args:
@@ -164,6 +164,7 @@ def build_report(out_dir: str | Path, worst_k: int = 5, table_rows: int = 1000, 
         auditor: an :class:`~rotri_exec.audit.episode.EpisodeAuditor` to recompute the
             series of the worst episodes (default: a new one).
         stats: the :class:`~rotri_exec.audit.runner.RunStats` of the run, for the header.
+        meshcat: write a static meshcat page for each of the worst episodes and link it.
     """
     out = Path(out_dir)
     summary = Summary()
@@ -193,8 +194,20 @@ def build_report(out_dir: str | Path, worst_k: int = 5, table_rows: int = 1000, 
     worst = [r for r in table if r["rank"] >= int(Severity.WARNING)][:worst_k]
     from rotri_exec.audit import plots
 
+    if auditor is None:
+        from rotri_exec.audit.episode import EpisodeAuditor
+
+        auditor = EpisodeAuditor()
     images = plots.histograms(summary, out)
     series_images = plots.worst_series(worst, out, auditor)
+    if meshcat:
+        from rotri_exec.audit.meshcat_pages import episode_page
+
+        pages = {r["id"]: episode_page(auditor, r, out, f"meshcat_{i:02d}.html") for i, r in enumerate(worst)}
+        for it in series_images:
+            it["meshcat"] = pages.get(it["id"])
+        for r in table:
+            r["meshcat"] = pages.get(r["id"])
     (out / "report.html").write_text(render_html(summary, table, images, series_images, manifest, stats),
                                      encoding="utf-8")
     return summary, summary.text(table, out)

@@ -28,6 +28,7 @@ def add_parser(sub):
     p.add_argument("--accel-planned", type=float, default=10.0, help="planned joint acceleration [rad/s^2]")
     p.add_argument("--accel-limit", type=float, default=20.0, help="hard joint acceleration [rad/s^2] (SDK)")
     p.add_argument("--worst", type=int, default=5, help="episodes that get a plot over time")
+    p.add_argument("--no-meshcat", action="store_true", help="no meshcat pages for the worst episodes")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -50,7 +51,7 @@ def run(args) -> int:
         raise ConfigError(f"`--workers` must be >= 1. Got {workers}")
     runner = AuditRunner(config, workers=workers, ray_address=args.ray, progress=not args.no_progress)
     stats = runner.run(args.paths, args.out, restart=args.restart)
-    summary, text = build_report(args.out, worst_k=args.worst, stats=stats)
+    summary, text = build_report(args.out, worst_k=args.worst, stats=stats, meshcat=not args.no_meshcat)
     print(text)
     print(f"  this run: {stats.audited} audited, {stats.resumed} resumed, {stats.wall_s:.1f} s "
           f"({stats.episodes_per_s:.1f} episodes/s, {stats.backend}, {stats.workers} worker(s))")
