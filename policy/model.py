@@ -109,7 +109,6 @@ class RoTriDiffNet(nn.Module):
                                           (c.sa2_points, c.sa2_radius, c.sa2_samples), c.sa_channels)
         self.lang = (CLIPTextEncoder(c.clip_path, d, c.max_tokens) if c.language == "clip"
                      else LearnedTextEncoder(d, c.vocab_size, c.max_tokens, H))
-        self.scene_pos_mlp = mlp(3, d, layers=2)
         self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_obs_layers))
         self.proprio_mlp = mlp(2 * ACTION_DIM, d)
         self.time_emb = SinusoidalEmbedding(d)
@@ -122,6 +121,7 @@ class RoTriDiffNet(nn.Module):
         self.register_buffer("pf_ctx_idx", torch.linspace(0, c.n_q - 1, c.pf_context_points).round().long(),
                              persistent=False)
         if c.rotri != "off":
+            self.scene_pos_mlp = mlp(3, d, layers=2)  # absolute position for the non-positional RoTri queries
             self.aggregator = RoTriAggregator(d, H, c.n_agg_layers)
             self.r0_mlp = mlp(21, d)
             self.r_state_mlp = mlp(21, d)
@@ -164,7 +164,8 @@ class RoTriDiffNet(nn.Module):
             r0 = self.r0_mlp(self.aggregator(nz.rotri(obs["r0"]), obs["r0_mask"].bool()))[:, None]
         lmean = (lang * lmask[..., None]).sum(1) / lmask.sum(1, keepdim=True).clamp(min=1)
         timing = torch.cumsum(F.softplus(self.timing_head(torch.cat([scene.mean(1), proprio, lmean], -1))), -1)
-        return ObsCache(scene, spos, scene + self.scene_pos_mlp(spos), lang, lmask, proprio, self.f0_mlp(f0_pos),
+        plain = scene + self.scene_pos_mlp(spos) if c.rotri != "off" else scene
+        return ObsCache(scene, spos, plain, lang, lmask, proprio, self.f0_mlp(f0_pos),
                         f0_pos, r0, obs["r_cur"], timing)
 
     def kp_offsets_from_timing(self, cache: ObsCache) -> torch.Tensor:
@@ -277,6 +278,12 @@ class RoTriDiffNet(nn.Module):
         for layer in self.dense_layers:
             h = layer(h, cond, d_pos, ctx=cctx, ctx_pos=cpos, plain=plain, plain_mask=pmask)
         return eps_kp, self.dense_head(h)
+
+    def forward(self, batch: dict, noise: dict | None = None, generator: torch.Generator | None = None) -> dict:
+        """The training losses (see :func:`policy.losses.compute_losses`); DDP calls this."""
+        from policy.losses import compute_losses
+
+        return compute_losses(self, batch, noise, generator)
 
     def condition(self, cache: ObsCache, t: torch.Tensor | None) -> torch.Tensor:
         return cache.proprio if t is None else cache.proprio + self.time_emb(t)
