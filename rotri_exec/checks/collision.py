@@ -1,0 +1,105 @@
+"""Swept collision check along a joint trajectory, with held objects and pair groups."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from rotri_exec.types import JointTrajectory
+
+from .config import CheckConfig
+from .geometry import GROUPS
+from .grasp import GraspSchedule
+from .report import CheckReport
+from .sweep import arm_motion_bounds, subdivide, substep_counts
+from .world import CollisionWorld
+
+log = logging.getLogger(__name__)
+
+
+class CollisionCheck:
+    """Minimum signed distance [m] over every checked configuration (positive = free).
+
+    Segments are subdivided so that no point moves more than ``resolution`` between checked
+    configurations (:mod:`.sweep`). Reports the worst pair, step and sub-step, the per-group
+    worst (self_left, self_right, inter_arm, table, object, held), the penetration depth
+    when colliding and a certified lower bound of the distance between checked configurations.
+    """
+
+    name = "collision"
+
+    def __init__(self, world: CollisionWorld, config: CheckConfig):
+        self.world = world
+        self.cfg = config
+
+    def _layouts(self, schedule: GraspSchedule | None, T: int):
+        """Per step: layout id, and the layouts (one per run of constant holding)."""
+        if schedule is None or not schedule.names:
+            return np.zeros(T, np.int64), [self.world.layout()]
+        ids = np.zeros(T, np.int64)
+        layouts = []
+        names = schedule.names
+        for k, (first, last, _phase, _held) in enumerate(schedule.intervals()):
+            held = schedule.held_at(first)
+            free = {n: schedule.object_poses[first, i] for i, n in enumerate(names)}
+            layouts.append(self.world.layout(held, free))
+            ids[first:last + 1] = k
+        return ids, layouts
+
+    def evaluate(self, traj: JointTrajectory, schedule: GraspSchedule | None = None) -> CheckReport:
+        t0 = time.perf_counter()
+        q = traj.q
+        T = len(q)
+        lid, layouts = self._layouts(schedule, T)
+        geo = self.world.geometry
+        levers = np.stack([geo.lever_arms(lay) for lay in layouts])  # [L, 12]
+        seg_lever = levers[lid[:-1]] if T > 1 else levers[:0]
+        counts = substep_counts(q, seg_lever, self.cfg.resolution, self.cfg.max_substeps)
+        Q, step, sub = subdivide(q, counts)
+        cfg_layout = lid[step]
+        N = len(Q)
+        ng = len(GROUPS)
+        dmin = np.full((N, ng), np.inf)
+        arg = np.full((N, ng), -1, np.int64)
+        for k, lay in enumerate(layouts):
+            sel = np.flatnonzero(cfg_layout == k)
+            if len(sel):
+                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
+        dcfg = dmin.min(axis=1)  # [N]
+        gcfg = dmin.argmin(axis=1)
+        per_step = np.full(T, np.inf)
+        np.minimum.at(per_step, step, dcfg)
+        i = int(np.argmin(dcfg))
+        worst = float(dcfg[i])
+        groups = {}
+        for g, gname in enumerate(GROUPS):
+            col = dmin[:, g]
+            if not np.isfinite(col).any():
+                continue
+            j = int(np.argmin(col))
+            groups[gname] = {"worst": float(col[j]), "step": int(step[j]), "substep": int(sub[j]),
+                             "pair": self._pair_names(layouts[cfg_layout[j]], arg[j, g])}
+        where = {"step": int(step[i]), "substep": int(sub[i]),
+                 "pair": self._pair_names(layouts[cfg_layout[i]], arg[i, gcfg[i]]), "group": GROUPS[gcfg[i]]}
+        # certified lower bound between consecutive checked configurations of a segment
+        dq = np.diff(Q, axis=0)
+        lev = levers[cfg_layout[:-1]]
+        b = arm_motion_bounds(dq, lev) if len(dq) else np.zeros((0, 2))
+        delta = 2.0 * b.max(axis=1) if len(b) else np.zeros(0)
+        swept = 0.5 * (dcfg[:-1] + dcfg[1:] - delta)
+        swept_lb = float(swept.min()) if len(swept) else worst
+        details = {"groups": groups, "n_configurations": int(N), "resolution": self.cfg.resolution,
+                   "swept_lower_bound": min(swept_lb, worst), "certified_free": bool(min(swept_lb, worst) > 0),
+                   "colliding_configurations": int(np.sum(dcfg < 0))}
+        if worst < 0:
+            details["penetration_depth"] = -worst
+        return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.margin, per_step, details,
+                           time_ms=1e3 * (time.perf_counter() - t0))
+
+    def _pair_names(self, layout, p: int) -> list[str]:
+        if p < 0:
+            return []
+        a, b = layout.pairs[int(p)]
+        return [self.world.geometry.names[int(a)], self.world.geometry.names[int(b)]]

@@ -1,0 +1,93 @@
+"""`CheckConfig`: every tolerance of the feasibility checker, validated on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rotri_exec.exceptions import ConfigError
+
+CHECK_NAMES = ("joint_limits", "joint_velocity", "reachability", "collision",
+               "rotri_closure", "rotri_prediction")
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"`{name}` must be > 0. Got {value}")
+
+
+def _nonneg(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ConfigError(f"`{name}` must be >= 0. Got {value}")
+
+
+@dataclass(frozen=True)
+class CheckConfig:
+    """Tolerances of :class:`~rotri_exec.checks.FeasibilityChecker`.
+
+    Attributes:
+        resolution: swept checking: the most any point of the robot (or a held object)
+            may move between two checked configurations [m].
+        margin: a collision check that passes with a distance below this is a near miss [m].
+        velocity: joint velocity limits [rad/s], one value for all joints or 12 values
+            (left first). Default: the xArm6 hardware limit, 180 deg/s.
+        limit_tol: joint limit slack accepted as inside [rad].
+        reach_pos_tol, reach_rot_tol: reachability: largest TCP position [m] and rotation
+            [rad] error of a waypoint against its proposed target.
+        closure_pos_tol, closure_rot_tol: RoTri closure: largest drift of a rigid grasp
+            (left TCP -> right TCP while both hold, TCP -> object while one holds) [m], [rad].
+        prediction_pos_tol, prediction_rot_tol: largest disagreement of a predicted RoTri
+            with the executed one [m], [rad].
+        grasp_threshold: gripper openness below which a gripper is closed (grasping).
+        grasp_slack: an object counts as between the fingers when its signed distance to
+            the finger-pad region is at most this [m].
+        advisory: checks that are reported (and flagged) but do not make a report
+            infeasible. Default: the predicted-RoTri comparison, a diagnostic of the policy.
+        max_substeps: most sub-steps per segment before the input is rejected as a jump.
+        fast: use the compiled distance kernel when numba is installed (same answers as
+            the Coal path, which the tests check).
+    """
+
+    resolution: float = 0.005
+    margin: float = 0.01
+    velocity: float | tuple = math.pi
+    limit_tol: float = 1e-9
+    reach_pos_tol: float = 1e-3
+    reach_rot_tol: float = math.radians(0.5)
+    closure_pos_tol: float = 0.002
+    closure_rot_tol: float = math.radians(1.0)
+    prediction_pos_tol: float = 0.01
+    prediction_rot_tol: float = math.radians(5.0)
+    grasp_threshold: float = 0.5
+    grasp_slack: float = 0.005
+    advisory: tuple = ("rotri_prediction",)
+    max_substeps: int = 10_000
+    fast: bool = True
+
+    def __post_init__(self):
+        for name in ("resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
+                     "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol"):
+            _positive(name, getattr(self, name))
+        for name in ("margin", "limit_tol", "grasp_slack"):
+            _nonneg(name, getattr(self, name))
+        if not 0.0 < self.grasp_threshold < 1.0:
+            raise ConfigError(f"`grasp_threshold` must be in (0, 1). Got {self.grasp_threshold}")
+        v = np.asarray(self.velocity, float)
+        if v.shape not in ((), (12,)) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise ConfigError(f"`velocity` must be > 0, one value or 12 (left first). Got {self.velocity}")
+        bad = set(self.advisory) - set(CHECK_NAMES)
+        if bad:
+            raise ConfigError(f"`advisory` has unknown check names {sorted(bad)}; valid: {list(CHECK_NAMES)}")
+        if self.max_substeps < 1:
+            raise ConfigError(f"`max_substeps` must be >= 1. Got {self.max_substeps}")
+        if isinstance(self.velocity, list):
+            object.__setattr__(self, "velocity", tuple(self.velocity))
+        if isinstance(self.advisory, list):
+            object.__setattr__(self, "advisory", tuple(self.advisory))
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """[12] joint velocity limits [rad/s]."""
+        return np.broadcast_to(np.asarray(self.velocity, float), (12,)).copy()

@@ -1,0 +1,217 @@
+"""The collision geometry of robot + table + scene objects as flat arrays.
+
+Every geometry ``g`` is a convex primitive attached to a Pinocchio joint (0 = world):
+its world placement is ``oMi[joint[g]] @ local[g]``. Kinds: capsule (segment along the
+local z axis inflated by a radius; a sphere is a capsule of zero length), box, cylinder
+(along z). Which pairs are checked, and in which group, depends on what is held: a held
+object is re-attached to its TCP's joint and is not checked against the gripper holding it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+
+from rotri_exec.model import TABLE, DualArmModel
+from rotri_exec.spatial import pose_to_matrix
+from rotri_exec.types import ARMS, Scene
+
+from .fk import TCP_JOINT
+from .grasp import coal_shape
+
+CAPSULE, BOX, CYLINDER = 0, 1, 2
+GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held")
+GROUP_ID = {g: i for i, g in enumerate(GROUPS)}
+# Links of an arm that touch what its gripper holds (not checked against the held object).
+HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")
+
+
+def _core(geom: coal.CollisionGeometry) -> tuple[int, tuple[float, float, float], float]:
+    """(kind, params, bounding radius around the local origin) of a coal primitive."""
+    if isinstance(geom, coal.Capsule):
+        return CAPSULE, (geom.radius, geom.halfLength, 0.0), geom.radius + geom.halfLength
+    if isinstance(geom, coal.Sphere):
+        return CAPSULE, (geom.radius, 0.0, 0.0), geom.radius
+    if isinstance(geom, coal.Box):
+        h = np.asarray(geom.halfSide, float)
+        return BOX, tuple(h), float(np.linalg.norm(h))
+    if isinstance(geom, coal.Cylinder):
+        return CYLINDER, (geom.radius, geom.halfLength, 0.0), float(np.hypot(geom.radius, geom.halfLength))
+    raise TypeError(f"unsupported collision geometry {type(geom).__name__}")
+
+
+@dataclass
+class Layout:
+    """Geometry attachments and checked pairs for one holding state.
+
+    Attributes:
+        joint: [G] joint each geometry is attached to (0 = world).
+        local: [G, 3, 4] placement in that joint's frame.
+        pairs: [P, 2] geometry indices; group: [P] index into GROUPS.
+        frame: [G] Pinocchio frame id of the carrying link, -1 for world-fixed.
+    """
+
+    joint: np.ndarray
+    local: np.ndarray
+    pairs: np.ndarray
+    group: np.ndarray
+    frame: np.ndarray
+
+
+class GeometrySet:
+    """Robot (29 primitives incl. the table) + one primitive per scene object."""
+
+    def __init__(self, model: DualArmModel, scene: Scene | None = None):
+        self.model = model
+        self.scene = scene or Scene()
+        gm = model.geom_model
+        names, geoms, kind, prm, rad, joint, local, frame, link = [], [], [], [], [], [], [], [], []
+        for g in gm.geometryObjects:
+            k, p, r = _core(g.geometry)
+            names.append(g.name)
+            geoms.append(g.geometry)
+            kind.append(k)
+            prm.append(p)
+            rad.append(r)
+            joint.append(g.parentJoint)
+            local.append(g.placement.homogeneous[:3])
+            lk = model.link_of(len(names) - 1)
+            link.append(lk)
+            frame.append(-1 if lk == TABLE else g.parentFrame)
+        self.n_robot = len(names)
+        self.object_names = tuple(sorted(self.scene.names))
+        self.object_index = {}
+        for n in self.object_names:
+            o = self.scene.object(n)
+            cg = coal_shape(o.shape)
+            k, p, r = _core(cg)
+            self.object_index[n] = len(names)
+            names.append(n)
+            geoms.append(cg)
+            kind.append(k)
+            prm.append(p)
+            rad.append(r)
+            joint.append(0)
+            local.append(pose_to_matrix(o.pose)[:3])
+            frame.append(-1)
+            link.append(n)
+        self.names = tuple(names)
+        self.geoms = geoms
+        self.kind = np.array(kind, dtype=np.int64)
+        self.params = np.array(prm, dtype=float).reshape(-1, 3)
+        self.radius = np.array(rad, dtype=float)
+        self.joint0 = np.array(joint, dtype=np.int64)
+        self.local0 = np.array(local, dtype=float).reshape(-1, 3, 4)
+        self.frame0 = np.array(frame, dtype=np.int64)
+        self.links = tuple(link)
+        self.arm = tuple(model.arm_of(lk) for lk in link[:self.n_robot]) + (None,) * len(self.object_names)
+        self.table = names.index(TABLE) if TABLE in names else -1
+        # robot pairs and their groups, from the model
+        rp = np.array([[cp.first, cp.second] for cp in gm.collisionPairs], dtype=np.int64)
+        rg = np.zeros(len(rp), dtype=np.int64)
+        for gname, pg in model.groups.items():
+            rg[pg.pairs] = GROUP_ID[gname]
+        self.robot_pairs, self.robot_groups = rp, rg
+        self._layouts: dict = {}
+        tcp = model.model.frames[model.tcp_frame_ids[0]].placement.homogeneous
+        self.tcp_in_joint6 = tcp
+
+    def robot_geoms(self, arm: str | None = None, exclude_holding: bool = False) -> list[int]:
+        out = []
+        for g in range(self.n_robot):
+            if g == self.table or (arm is not None and self.arm[g] != arm):
+                continue
+            if exclude_holding and self.links[g].split("_", 1)[1] in HOLDING_LINKS:
+                continue
+            out.append(g)
+        return out
+
+    def layout(self, held: dict | None = None, object_poses: dict | None = None) -> Layout:
+        """Attachments and pairs for a holding state.
+
+        Args:
+            held: ``{"left": (name, T_tcp_obj [4, 4]) | None, "right": ...}``.
+            object_poses: world poses (4x4) of free objects that moved (released ones);
+                others stay at their scene pose.
+        """
+        held = held or {}
+        joint = self.joint0.copy()
+        local = self.local0.copy()
+        frame = self.frame0.copy()
+        holders: dict[str, list[str]] = {}
+        for arm in ARMS:
+            h = held.get(arm)
+            if h is None:
+                continue
+            name, T = h
+            if name not in self.object_index:
+                from rotri_exec.exceptions import ObjectNotFound
+
+                raise ObjectNotFound(name, self.object_names)
+            holders.setdefault(name, []).append(arm)
+        for name, (idx) in self.object_index.items():
+            if name in holders:
+                arm = holders[name][0]
+                T = np.asarray(held[arm][1], float)
+                joint[idx] = TCP_JOINT[arm]
+                local[idx] = (self.tcp_in_joint6 @ T)[:3]
+                frame[idx] = self.model.tcp_frame_ids[ARMS.index(arm)]
+            elif object_poses and name in object_poses:
+                local[idx] = np.asarray(object_poses[name], float)[:3]
+        key = tuple(sorted((n, tuple(a)) for n, a in holders.items()))
+        if key not in self._layouts:
+            self._layouts[key] = self._pairs(holders)
+        pairs, group = self._layouts[key]
+        return Layout(joint, local, pairs, group, frame)
+
+    def _pairs(self, holders: dict) -> tuple[np.ndarray, np.ndarray]:
+        pairs = [self.robot_pairs]
+        groups = [self.robot_groups]
+        extra, eg = [], []
+        held_names = set(holders)
+        for name, idx in self.object_index.items():
+            if name in held_names:
+                arms = holders[name]
+                for arm in ARMS:
+                    for g in self.robot_geoms(arm, exclude_holding=arm in arms):
+                        extra.append((g, idx))
+                        eg.append(GROUP_ID["held"])
+                if self.table >= 0:
+                    extra.append((self.table, idx))
+                    eg.append(GROUP_ID["held"])
+                for other, j in self.object_index.items():
+                    if other != name and (other not in held_names or other > name):
+                        extra.append((idx, j))
+                        eg.append(GROUP_ID["held"])
+            else:
+                for g in self.robot_geoms():
+                    extra.append((g, idx))
+                    eg.append(GROUP_ID["object"])
+        if extra:
+            pairs.append(np.array(extra, dtype=np.int64))
+            groups.append(np.array(eg, dtype=np.int64))
+        return np.concatenate(pairs), np.concatenate(groups)
+
+    def lever_arms(self, layout: Layout) -> np.ndarray:
+        """[12] per joint: an upper bound of the distance from its axis to any point beyond it.
+
+        Configuration independent: by the triangle inequality, the distance from joint i's
+        origin to a point of geometry g on joint k >= i is at most the sum of the joint
+        offsets from i to k plus |g's centre in joint k| plus g's bounding radius.
+        """
+        from robots import xarm6_description as xd
+
+        offs = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # offset of joint i from i-1
+        lever = np.zeros(12)
+        for g in range(len(self.names)):
+            k = int(layout.joint[g])
+            if k == 0:
+                continue
+            a, kk = divmod(k - 1, 6)  # arm, joint index 0..5
+            reach = np.linalg.norm(layout.local[g][:, 3]) + self.radius[g]
+            for i in range(kk, -1, -1):
+                lever[6 * a + i] = max(lever[6 * a + i], reach)
+                reach += offs[i]  # from joint i to joint i-1... (offset of joint i from its parent)
+        return lever

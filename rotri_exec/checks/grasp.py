@@ -1,0 +1,193 @@
+"""Grasp phases along a joint trajectory: which object each gripper holds, and how.
+
+An arm grasps when its gripper closes (openness falls below ``grasp_threshold``) with an
+object between its fingers (the object's signed distance to the finger-pad region is at
+most ``grasp_slack``); it releases when the gripper opens again. The grasp transform
+``T_tcp_obj = TCP^-1 * object`` is fixed at grasp time: the object then follows the TCP.
+When both arms hold the same object the chain is closed (bimanual hold); the object
+follows the left TCP and the right arm's drift is what the RoTri closure check measures.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+
+from rotri_exec.exceptions import InvalidInput, ObjectNotFound, ShapeError
+from rotri_exec.model import DualArmModel
+from rotri_exec.spatial import pose_to_matrix
+from rotri_exec.types import ARMS, JointTrajectory, Scene, Shape
+
+from .fk import JointFK
+
+log = logging.getLogger(__name__)
+
+# Region between the finger pads in the TCP frame (fingers of robots/xarm6_description.py:
+# pads 86 mm apart, 20 mm wide, from 0.10 to 0.18 m along the flange z; the TCP is at 0.172).
+PAD_REGION_CENTER = np.array([0.0, 0.0, -0.032])
+PAD_REGION_HALF = np.array([0.01, 0.043, 0.04])
+
+
+class GraspPhase(enum.IntEnum):
+    NONE = 0  # nothing held
+    LEFT = 1  # only the left gripper holds an object
+    RIGHT = 2  # only the right gripper holds an object
+    BOTH = 3  # both hold the same object: a closed kinematic chain
+    SEPARATE = 4  # each gripper holds a different object
+
+
+def coal_shape(shape: Shape) -> coal.CollisionGeometry:
+    if shape.type == "box":
+        return coal.Box(*shape.size)
+    if shape.type == "cylinder":
+        return coal.Cylinder(shape.size[0], shape.size[1])
+    return coal.Sphere(shape.size[0])
+
+
+def _tf(T: np.ndarray) -> coal.Transform3s:
+    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+@dataclass
+class GraspSchedule:
+    """Per step: what each arm holds and the grasp transforms.
+
+    Attributes:
+        names: object names, sorted (indices below refer to this order, as in episodes).
+        held: [T, 2] index of the object held by (left, right), -1 for none.
+        grasp: [T, 2, 4, 4] TCP^-1 * object of the current hold (identity where none).
+        object_poses: [T, N, 4, 4] world pose of every object at every step.
+        phase: [T] :class:`GraspPhase`.
+        events: ``{"step", "arm", "event": "grasp"|"release", "object"}`` in order.
+    """
+
+    names: tuple[str, ...]
+    held: np.ndarray
+    grasp: np.ndarray
+    object_poses: np.ndarray
+    phase: np.ndarray
+    events: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.held)
+
+    def held_at(self, t: int) -> dict:
+        """``{"left": (name, T_tcp_obj [4, 4]) | None, "right": ...}`` at step t."""
+        out = {}
+        for a, arm in enumerate(ARMS):
+            k = int(self.held[t, a])
+            out[arm] = None if k < 0 else (self.names[k], self.grasp[t, a].copy())
+        return out
+
+    def intervals(self) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
+        """Maximal runs of constant holding: (first step, last step, phase, held pair)."""
+        runs = []
+        start = 0
+        for t in range(1, len(self) + 1):
+            if t == len(self) or np.any(self.held[t] != self.held[start]) or np.any(
+                    self.grasp[t] != self.grasp[start]):
+                runs.append((start, t - 1, GraspPhase(int(self.phase[start])),
+                             (int(self.held[start, 0]), int(self.held[start, 1]))))
+                start = t
+        return runs
+
+    def object_pose(self, name: str, t: int) -> np.ndarray:
+        if name not in self.names:
+            raise ObjectNotFound(name, self.names)
+        return self.object_poses[t, self.names.index(name)].copy()
+
+
+def _phase(left: int, right: int) -> GraspPhase:
+    if left < 0 and right < 0:
+        return GraspPhase.NONE
+    if right < 0:
+        return GraspPhase.LEFT
+    if left < 0:
+        return GraspPhase.RIGHT
+    return GraspPhase.BOTH if left == right else GraspPhase.SEPARATE
+
+
+def object_between_fingers(tcp: np.ndarray, shapes: list, poses: np.ndarray, slack: float) -> int:
+    """Index of the object deepest in the finger-pad region of a TCP (4x4), or -1."""
+    region = coal.Box(*(2.0 * PAD_REGION_HALF))
+    Tr = tcp.copy()
+    Tr[:3, 3] = tcp[:3, :3] @ PAD_REGION_CENTER + tcp[:3, 3]
+    best, best_d = -1, np.inf
+    for k, (shp, P) in enumerate(zip(shapes, poses)):
+        res = coal.DistanceResult()
+        d = coal.distance(region, _tf(Tr), shp, _tf(P), coal.DistanceRequest(), res)
+        if d <= slack and d < best_d:
+            best, best_d = k, d
+    return best
+
+
+def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | None,
+                   threshold: float = 0.5, slack: float = 0.005) -> GraspSchedule:
+    """Grasp phases of a trajectory in a scene (see the module docstring).
+
+    Raises:
+        ObjectNotFound: ``scene.held`` names an object that is not in the scene.
+        InvalidInput: a held object at the start while that gripper is open; bad gripper data.
+    """
+    scene = scene or Scene()
+    q = np.asarray(traj.q, float)
+    g = np.asarray(traj.gripper, float)
+    T = len(q)
+    if g.shape != (T, 2):
+        raise ShapeError("trajectory.gripper", f"[{T}, 2]", g.shape)
+    if not np.all(np.isfinite(g)):
+        raise InvalidInput("trajectory.gripper", "contains NaN or infinite values")
+    names = tuple(sorted(scene.names))
+    objs = [scene.object(n) for n in names]
+    shapes = [coal_shape(o.shape) for o in objs]
+    pose = np.stack([pose_to_matrix(o.pose) for o in objs]) if objs else np.zeros((0, 4, 4))
+    tcp = JointFK(model).tcp(q)  # [T, 2, 4, 4]
+
+    held = [-1, -1]
+    grasp = [np.eye(4), np.eye(4)]
+    for a, arm in enumerate(ARMS):
+        h = (scene.held or {}).get(arm)
+        if h is None:
+            continue
+        if h not in names:
+            raise ObjectNotFound(h, names)
+        if g[0, a] >= threshold:
+            raise InvalidInput(f"scene.held.{arm}", f"{arm} holds {h!r} at the start but its gripper is "
+                               f"open ({g[0, a]:g} >= grasp threshold {threshold:g})")
+        k = names.index(h)
+        held[a] = k
+        grasp[a] = np.linalg.inv(tcp[0, a]) @ pose[k]
+        if object_between_fingers(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
+            log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
+
+    H = np.full((T, 2), -1, dtype=int)
+    G = np.tile(np.eye(4), (T, 2, 1, 1))
+    P = np.zeros((T, len(names), 4, 4))
+    phase = np.zeros(T, dtype=int)
+    events = []
+    for t in range(T):
+        # held objects follow their TCP (the left one in a bimanual hold)
+        for a in (1, 0):
+            if held[a] >= 0:
+                pose[held[a]] = tcp[t, a] @ grasp[a]
+        if t > 0:
+            for a, arm in enumerate(ARMS):
+                was, now = g[t - 1, a] < threshold, g[t, a] < threshold
+                if was and not now and held[a] >= 0:
+                    events.append({"step": t, "arm": arm, "event": "release", "object": names[held[a]]})
+                    held[a], grasp[a] = -1, np.eye(4)
+                elif now and not was:
+                    k = object_between_fingers(tcp[t, a], shapes, pose, slack)
+                    if k >= 0:
+                        held[a] = k
+                        grasp[a] = np.linalg.inv(tcp[t, a]) @ pose[k]
+                        events.append({"step": t, "arm": arm, "event": "grasp", "object": names[k]})
+        H[t] = held
+        G[t, 0], G[t, 1] = grasp
+        P[t] = pose
+        phase[t] = _phase(*held)
+    return GraspSchedule(names, H, G, P, phase, events)

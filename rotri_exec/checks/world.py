@@ -1,0 +1,183 @@
+"""`CollisionWorld`: signed distances between robot, table, scene and held objects.
+
+Two engines give the same answers: the compiled kernel of :mod:`.kernels` (numba;
+exact segment-segment distances for capsules, GJK for boxes and cylinders, bounding-sphere
+culling of far pairs) and Coal (``coal.distance`` per pair), which is also what the kernel
+falls back to for penetrating boxes (penetration depth by EPA). Distances are signed:
+positive = free, negative = penetration depth.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+
+from rotri_exec.exceptions import InvalidInput
+from rotri_exec.model import DualArmModel
+from rotri_exec.types import Scene, as_array
+
+from .config import CheckConfig
+from .fk import JointFK
+from .geometry import GROUPS, GeometrySet, Layout
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PairProximity:
+    """Nearest points of one pair (world frame [m]); ``normal`` is the unit vector a -> b.
+
+    ``frame_a``/``frame_b``: Pinocchio frame id of the link carrying the geometry (a held
+    object: its holder's TCP frame), None for world-fixed ones (table, free objects).
+    ``point_b - point_a == distance * normal``.
+    """
+
+    name_a: str
+    name_b: str
+    frame_a: int | None
+    frame_b: int | None
+    distance: float
+    point_a: np.ndarray
+    point_b: np.ndarray
+    normal: np.ndarray
+    group: str = ""
+
+
+def _tf(W: np.ndarray) -> coal.Transform3s:
+    return coal.Transform3s(np.ascontiguousarray(W[:, :3]), np.ascontiguousarray(W[:, 3]))
+
+
+def geometry_placements(J: np.ndarray, layout: Layout) -> np.ndarray:
+    """Joint placements [B, 13, 3, 4] -> geometry placements [B, G, 3, 4]."""
+    Jg = J[:, layout.joint]  # [B, G, 3, 4]
+    R = Jg[..., :3] @ layout.local[None, :, :, :3]
+    t = Jg[..., :3] @ layout.local[None, :, :, 3:4] + Jg[..., 3:4]
+    return np.concatenate([R, t], axis=-1)
+
+
+class CollisionWorld:
+    """Robot + table + scene objects (+ held objects) of one scene.
+
+    Args:
+        model: the dual-arm model.
+        scene: movable objects (None: none).
+        config: uses ``fast`` (compiled kernel when numba is available).
+    """
+
+    def __init__(self, model: DualArmModel, scene: Scene | None = None, config: CheckConfig | None = None):
+        self.model = model
+        self.cfg = config or CheckConfig()
+        self.geometry = GeometrySet(model, scene)
+        self.fk = JointFK(model)
+        self._kernel = None
+        if self.cfg.fast:
+            try:
+                from . import kernels
+                self._kernel = kernels
+            except ImportError:  # numba missing: the Coal engine gives the same answers
+                log.info("numba not available: collision distances use the Coal engine")
+
+    @property
+    def fast(self) -> bool:
+        return self._kernel is not None
+
+    def layout(self, held: dict | None = None, object_poses: dict | None = None) -> Layout:
+        return self.geometry.layout(held, object_poses)
+
+    # ---- exact distances -------------------------------------------------------------
+    def pair_distance(self, W: np.ndarray, a: int, b: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """Coal distance of geometries a, b at placements W [G, 3, 4]: (d, p_a, p_b, normal)."""
+        g = self.geometry.geoms
+        res = coal.DistanceResult()
+        req = coal.DistanceRequest()
+        d = coal.distance(g[a], _tf(W[a]), g[b], _tf(W[b]), req, res)
+        pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+        n = np.array(res.normal, float)
+        nn = np.linalg.norm(n)
+        if abs(d) > 1e-12:
+            n = (pb - pa) / d
+        elif nn > 0:
+            n = n / nn
+        return float(d), pa, pb, n
+
+    def group_minima(self, q: np.ndarray, layout: Layout, engine: str | None = None):
+        """Per configuration and pair group, the exact minimum signed distance.
+
+        Args:
+            q: [B, 12] configurations.
+            layout: attachments and pairs (see :meth:`layout`).
+            engine: ``"kernel"``, ``"coal"`` or None (kernel when available).
+        Returns:
+            dmin [B, len(GROUPS)] (inf where a group has no pairs) and
+            argmin [B, len(GROUPS)] (index into ``layout.pairs``, -1 where none).
+        """
+        q = np.asarray(q, float)
+        use_kernel = self._kernel is not None if engine is None else engine == "kernel"
+        if not use_kernel:
+            return self._coal_group_minima(geometry_placements(self.fk.joints(q), layout), layout)
+        if self._kernel is None:
+            raise InvalidInput("engine", "the compiled kernel needs numba, which is not installed")
+        g = self.geometry
+        dmin, arg, fb = self._kernel.group_minima(q, self.fk.bases, self.fk.origins, layout.joint, layout.local,
+                                                  g.kind, g.params, g.radius, layout.pairs, layout.group,
+                                                  len(GROUPS))
+        if len(fb):  # pairs whose cores intersect: penetration depth from Coal (EPA)
+            W = geometry_placements(self.fk.joints(q[np.unique(fb[:, 0])]), layout)
+            row = {b: k for k, b in enumerate(np.unique(fb[:, 0]))}
+            for b, p in fb:
+                a, c = layout.pairs[p]
+                d = self.pair_distance(W[row[b]], int(a), int(c))[0]
+                grp = layout.group[p]
+                if d < dmin[b, grp] or arg[b, grp] == p:
+                    dmin[b, grp], arg[b, grp] = d, p
+        return dmin, arg
+
+    def _coal_group_minima(self, W: np.ndarray, layout: Layout):
+        B = W.shape[0]
+        ng = len(GROUPS)
+        dmin = np.full((B, ng), np.inf)
+        arg = np.full((B, ng), -1, dtype=np.int64)
+        r = self.geometry.radius
+        pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+        for b in range(B):
+            lb = np.linalg.norm(W[b, pa, :, 3] - W[b, pb, :, 3], axis=-1) - r[pa] - r[pb]
+            for p in np.argsort(lb):
+                grp = layout.group[p]
+                if lb[p] >= dmin[b, grp]:
+                    continue
+                d = self.pair_distance(W[b], int(pa[p]), int(pb[p]))[0]
+                if d < dmin[b, grp]:
+                    dmin[b, grp], arg[b, grp] = d, p
+        return dmin, arg
+
+    def all_distances(self, q: np.ndarray, held: dict | None = None) -> tuple[np.ndarray, Layout]:
+        """Coal signed distance of every checked pair at one configuration q [12]: ([P], layout)."""
+        q = as_array(q, "q", (12,))
+        layout = self.layout(held)
+        W = geometry_placements(self.fk.joints(q[None]), layout)[0]
+        d = np.array([self.pair_distance(W, int(a), int(b))[0] for a, b in layout.pairs])
+        return d, layout
+
+    def nearest_pairs(self, q: np.ndarray, held: dict | None = None, threshold: float = 0.05,
+                      object_poses: dict | None = None) -> list[PairProximity]:
+        """Every checked pair closer than ``threshold`` [m] at q [12], nearest first."""
+        q = as_array(q, "q", (12,))
+        layout = self.layout(held, object_poses)
+        W = geometry_placements(self.fk.joints(q[None]), layout)[0]
+        r = self.geometry.radius
+        pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
+        out = []
+        names = self.geometry.names
+        for p in np.flatnonzero(lb < threshold):
+            a, b = int(pa[p]), int(pb[p])
+            d, xa, xb, n = self.pair_distance(W, a, b)
+            if d < threshold:
+                fa, fb = int(layout.frame[a]), int(layout.frame[b])
+                out.append(PairProximity(names[a], names[b], None if fa < 0 else fa, None if fb < 0 else fb,
+                                         d, xa, xb, n, GROUPS[int(layout.group[p])]))
+        out.sort(key=lambda x: x.distance)
+        return out
