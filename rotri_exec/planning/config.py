@@ -1,0 +1,58 @@
+"""Configuration of the OMPL fallback planner (validated on construction, frozen)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rotri_exec.exceptions import ConfigError
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Resolution, margins and budgets of :class:`~rotri_exec.planning.FallbackPlanner`.
+
+    Attributes:
+        margin: states closer than this to a collision are invalid while planning [m]
+            (the slack that lets the swept re-check pass between checked states).
+        segment_resolution: longest joint-space segment (2-norm) that OMPL's motion
+            validator leaves unchecked [rad]; set explicitly as a fraction of the space's
+            extent (OMPL's default, 1 % of the extent, is ~0.3 rad here: far too coarse).
+        swept_resolution: point motion between configurations of the re-check [m].
+        padding: the planning box is the hull of start and goal widened by this, within
+            the joint limits [rad].
+        range: RRTConnect's extension length [rad] (0: OMPL's default).
+        simplify: shortcut the path (greedy vertex reduction with segment checks at
+            ``segment_resolution``, midpoints first; OMPL's PathSimplifier took ~6x the
+            solve time here).
+        output_step: the returned path is interpolated so that no joint moves more than
+            this between consecutive states [rad].
+        attempts: planning attempts within the budget when a re-check fails.
+        hold_ik_jump: largest right-arm joint change between consecutive states of a
+            bimanual-hold path derived through the closure [rad] (a larger jump is an IK
+            branch switch).
+        seed: OMPL's random seed (deterministic plans).
+    """
+
+    margin: float = 0.01
+    segment_resolution: float = 0.01
+    swept_resolution: float = 0.005
+    padding: float = 1.2
+    range: float = 0.0
+    simplify: bool = True
+    output_step: float = 0.05
+    attempts: int = 3
+    hold_ik_jump: float = 0.2
+    seed: int = 1
+
+    def __post_init__(self):
+        for name in ("segment_resolution", "swept_resolution", "padding", "output_step", "hold_ik_jump"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise ConfigError(f"`margin` must be >= 0. Got {self.margin}")
+        if not (math.isfinite(self.range) and self.range >= 0):
+            raise ConfigError(f"`range` must be >= 0. Got {self.range}")
+        if not (isinstance(self.attempts, int) and self.attempts >= 1):
+            raise ConfigError(f"`attempts` must be an int >= 1. Got {self.attempts}")

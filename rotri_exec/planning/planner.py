@@ -1,0 +1,267 @@
+"""The OMPL fallback: RRTConnect in joint space where the projection meets a local minimum.
+
+* Free motion: plan in the 12-D joint space (a box around start and goal within the
+  limits) with a validity checker on the collision geometry (a margin of clearance);
+  OMPL's longest valid segment is set explicitly (``segment_resolution`` in rad), the
+  path is simplified within the budget, interpolated and re-checked at the swept
+  resolution; a path that fails the re-check is discarded and planning is retried
+  with a larger margin.
+* Bimanual hold: plan the left arm's 6 joints and derive the right arm through the
+  closure (``T_right = T_left T_lr0``) and IK inside the validity checker, so that every
+  planned state satisfies the closure. OMPL's constrained state spaces would be the
+  textbook tool, but from Python their states can be neither read nor written
+  (anchors.md), and projecting a 12-D sample onto the closure costs an IK solve anyway.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from rotri_exec.exceptions import InvalidInput
+from rotri_exec.model import DualArmModel
+from rotri_exec.planning.config import PlannerConfig
+from rotri_exec.planning.recheck import interpolate, swept_min_distance
+from rotri_exec.planning.result import PlanningResult, PlanningStatus
+from rotri_exec.planning.validity import HoldClosure, StateValidity
+from rotri_exec.projection.proximity import make_proximity
+from rotri_exec.types import NQ, as_array
+
+log = logging.getLogger(__name__)
+
+
+_SEEDED = False
+
+
+def _ompl(seed: int):
+    """OMPL's modules; its global seed can be set once per process (before any sampling)."""
+    global _SEEDED
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+    if not _SEEDED:
+        ou.RNG.setSeed(int(seed))
+        _SEEDED = True
+    return ob, og, ou
+
+
+def _bisection_order(n: int) -> np.ndarray:
+    """0..n-1 in van der Corput order (midpoint first): collisions are found early."""
+    if n <= 0:
+        return np.zeros(0, int)
+    order, seen = [], set()
+    k = 1
+    while len(order) < n:
+        for i in range(1, k, 2):
+            j = int(i * n / k)
+            if j not in seen and j < n:
+                seen.add(j)
+                order.append(j)
+        k *= 2
+        if k > 4 * n:
+            order.extend(j for j in range(n) if j not in seen)
+    return np.array(order[:n])
+
+
+def segment_valid(validity, a: np.ndarray, b: np.ndarray, resolution: float) -> bool:
+    """Every state on a -> b at ``resolution`` (joint 2-norm) is valid (midpoints first)."""
+    n = int(np.ceil(np.linalg.norm(b - a) / resolution))
+    for k in _bisection_order(n - 1) + 1 if n > 1 else []:
+        if not validity(a + (k / n) * (b - a)):
+            return False
+    return True
+
+
+def shortcut(path: np.ndarray, valid_segment) -> np.ndarray:
+    """Greedy vertex reduction: from each kept vertex jump to the farthest one reachable
+    by a valid straight segment (``valid_segment(a, b) -> bool``)."""
+    out = [path[0]]
+    i = 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and not valid_segment(path[i], path[j]):
+            j -= 1
+        out.append(path[j])
+        i = j
+    return np.array(out)
+
+
+def _bimanual(held) -> tuple[str, np.ndarray] | None:
+    """(object, T_lr0) when both arms hold the same object, else None."""
+    if not held or held.get("left") is None or held.get("right") is None:
+        return None
+    (nl, gl), (nr, gr) = held["left"], held["right"]
+    if nl != nr:
+        return None
+    return nl, np.asarray(gl, float) @ np.linalg.inv(np.asarray(gr, float))
+
+
+class FallbackPlanner:
+    """RRTConnect between two configurations, re-checked at the swept resolution.
+
+    Args:
+        model: the dual-arm model.
+        config: resolution, margins, budgets.
+        check_config: the checks' config (for scene objects).
+    """
+
+    def __init__(self, model: DualArmModel, config: PlannerConfig | None = None, check_config=None):
+        self.model = model
+        self.cfg = config or PlannerConfig()
+        self.check_config = check_config
+
+    def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0) -> PlanningResult:
+        """Plan from ``q_from`` [12] to ``q_to`` [12].
+
+        Args:
+            scene: objects to avoid; held: ``{"left": (name, T_tcp_obj) | None, "right": ...}``
+                (both the same object: a bimanual hold, planned under the closure).
+            time_budget_s: wall-clock budget for everything, re-check included [s].
+        """
+        t0 = time.perf_counter()
+        q_from = as_array(q_from, "q_from", (NQ,))
+        q_to = as_array(q_to, "q_to", (NQ,))
+        if not time_budget_s > 0:
+            raise InvalidInput("time_budget_s", f"must be > 0. Got {time_budget_s}")
+        cfg = self.cfg
+        hold = _bimanual(held)
+        proximity = make_proximity(self.model, scene, self.check_config)
+
+        def done(status, reason=None, **kw):
+            return PlanningResult(status, time_ms=1e3 * (time.perf_counter() - t0), reason=reason, **kw)
+
+        closure = None
+        if hold is not None:
+            closure = HoldClosure(self.model, hold[1], q_from[6:])
+            err = max(self._closure_error(closure, q) for q in (q_from, q_to))
+            if err > 1e-3:
+                return done(PlanningStatus.CLOSURE_IMPOSSIBLE,
+                            f"start or goal violates the closure of the hold by {1e3 * err:.1f} mm")
+
+        margin = cfg.margin
+        validity = StateValidity(self.model, margin, scene, held, self.check_config)
+        if not validity(q_from):
+            return done(PlanningStatus.START_INVALID, "the start is in collision or outside the limits")
+        if not validity(q_to):
+            return done(PlanningStatus.GOAL_INVALID, "the goal is in collision or outside the limits")
+
+        # the straight segment may already be free
+        if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
+            straight = interpolate(np.stack([q_from, q_to]), cfg.output_step)
+            d, _, _ = swept_min_distance(proximity, straight, cfg.swept_resolution, held)
+            if d > 0.0:
+                return done(PlanningStatus.SOLVED, path=straight, planner="straight", min_distance=d)
+
+        solve_ms = simplify_ms = recheck_ms = 0.0
+        attempts = 0
+        for attempt in range(cfg.attempts):
+            left = time_budget_s - (time.perf_counter() - t0)
+            if left <= 0:
+                break
+            attempts += 1
+            validity = StateValidity(self.model, margin, scene, held, self.check_config)
+            ts = time.perf_counter()
+            raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt)
+            solve_ms += 1e3 * (time.perf_counter() - ts) - simp_ms
+            simplify_ms += simp_ms
+            if raw is None:
+                break
+            tr = time.perf_counter()
+            path = self._densify(raw, closure)
+            if path is not None:
+                d, seg, _ = swept_min_distance(proximity, path, cfg.swept_resolution, held)
+                recheck_ms += 1e3 * (time.perf_counter() - tr)
+                if d > 0.0:
+                    return done(PlanningStatus.SOLVED, path=path, min_distance=d, solve_ms=solve_ms,
+                                simplify_ms=simplify_ms, recheck_ms=recheck_ms, attempts=attempts,
+                                waypoints=len(raw))
+                log.info("planned path collides at segment %d (%.1f mm) on re-check; retrying", seg, 1e3 * d)
+            else:
+                recheck_ms += 1e3 * (time.perf_counter() - tr)
+                log.info("the hold path switches IK branch; retrying")
+            margin *= 1.5
+        return done(PlanningStatus.TIMEOUT, f"no path passed the swept re-check within {time_budget_s:.2f} s "
+                    f"({attempts} attempts)", solve_ms=solve_ms, simplify_ms=simplify_ms,
+                    recheck_ms=recheck_ms, attempts=attempts)
+
+    # ---- parts ------------------------------------------------------------------------
+    @staticmethod
+    def _closure_error(closure: HoldClosure, q: np.ndarray) -> float:
+        qr = closure.right(q[:6], q[6:])
+        return np.inf if qr is None else float(np.abs(qr - q[6:]).max())
+
+    def _bounds(self, q_from, q_to, dims: slice):
+        lo = np.maximum(np.minimum(q_from, q_to) - self.cfg.padding, self.model.lower)[dims]
+        hi = np.minimum(np.maximum(q_from, q_to) + self.cfg.padding, self.model.upper)[dims]
+        return lo, hi
+
+    def _rrt(self, q_from, q_to, validity, closure, budget_s: float, seed: int):
+        """Raw (simplified) RRTConnect path [N, 12] or None, and the simplification time [ms]."""
+        ob, og, ou = _ompl(seed)
+        dims = slice(0, 6) if closure is not None else slice(0, NQ)
+        n = dims.stop - dims.start
+        lo, hi = self._bounds(q_from, q_to, dims)
+        space = ob.RealVectorStateSpace(n)
+        b = ob.RealVectorBounds(n)
+        for i in range(n):
+            b.setLow(i, float(lo[i]))
+            b.setHigh(i, float(hi[i]))
+        space.setBounds(b)
+        ss = og.SimpleSetup(space)
+        if closure is None:
+            def valid_array(q) -> bool:
+                return bool(validity(q))
+        else:
+            def valid_array(ql) -> bool:
+                q = closure.full(ql)
+                return bool(q is not None and validity(q))
+
+        def valid(s) -> bool:
+            return valid_array(np.array([s[i] for i in range(n)]))
+        ss.setStateValidityChecker(valid)
+        si = ss.getSpaceInformation()
+        si.setStateValidityCheckingResolution(min(0.5, self.cfg.segment_resolution / space.getMaximumExtent()))
+        planner = og.RRTConnect(si)
+        if self.cfg.range > 0:
+            planner.setRange(self.cfg.range)
+        ss.setPlanner(planner)
+        start, goal = space.allocState(), space.allocState()
+        for i in range(n):
+            start[i] = float(q_from[dims][i])
+            goal[i] = float(q_to[dims][i])
+        ss.setStartAndGoalStates(start, goal)
+        t0 = time.perf_counter()
+        status = ss.solve(float(budget_s))
+        if not ss.haveExactSolutionPath():
+            log.info("RRTConnect: %s", status.asString() if hasattr(status, "asString") else status)
+            return None, 0.0
+        p = ss.getSolutionPath()
+        raw = np.array([[p.getState(k)[i] for i in range(n)] for k in range(p.getStateCount())])
+        simp_ms = 0.0
+        if self.cfg.simplify and len(raw) > 2:
+            ts = time.perf_counter()
+            res = self.cfg.segment_resolution
+            raw = shortcut(raw, lambda a, b: segment_valid(valid_array, a, b, res))
+            simp_ms = 1e3 * (time.perf_counter() - ts)
+        if closure is not None:
+            raw = np.hstack([raw, np.zeros((len(raw), 6))])
+        return raw, simp_ms
+
+    def _densify(self, raw: np.ndarray, closure: HoldClosure | None) -> np.ndarray | None:
+        """Interpolate to ``output_step``; for a hold, derive the right arm step by step."""
+        if closure is None:
+            return interpolate(raw, self.cfg.output_step)
+        left = interpolate(raw[:, :6], self.cfg.output_step)
+        seed = closure.seed
+        out = np.empty((len(left), NQ))
+        for k, ql in enumerate(left):
+            qr = closure.right(ql, seed)
+            if qr is None or np.abs(qr - seed).max() > self.cfg.hold_ik_jump:
+                return None
+            out[k, :6], out[k, 6:] = ql, qr
+            seed = qr
+        return out

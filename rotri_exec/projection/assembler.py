@@ -1,0 +1,166 @@
+"""Stacks costs and constraints into one proxsuite dense QP; builds it once, then updates.
+
+The assembler never looks at what a term is: it calls ``compute_qp_objective``,
+``compute_qp_box``, ``compute_qp_inequalities`` and ``compute_qp_equalities`` on the
+lists it is given and stacks the results (pink's ``build_ik`` / ``solve_ik`` split:
+:meth:`QPAssembler.build` returns the exact problem, which can be dumped for an audit).
+
+The proxsuite object is created for a given (n, n_eq, n_in capacity) with box
+constraints and reused: later iterations call ``update`` and solve with
+``WARM_START_WITH_PREVIOUS_RESULT``. Inequality rows are padded to a capacity (zero rows
+with infinite bounds) so that a changing number of collision rows does not rebuild the
+solver; the capacity doubles when it is exceeded.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+
+log = logging.getLogger(__name__)
+
+_INF = 1e20
+
+
+class QPStatus(enum.IntEnum):
+    SOLVED = 0
+    PRIMAL_INFEASIBLE = 1
+    MAX_ITER = 2
+    OTHER = 3
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """``min 0.5 x^T H x + g^T x  s.t.  A x = b,  l <= C x <= u,  l_box <= x <= u_box``."""
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    l_box: np.ndarray
+    u_box: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.g)
+
+    def max_violation(self, x: np.ndarray) -> float:
+        """Largest constraint violation at x (equality, inequality, box)."""
+        v = [0.0]
+        if len(self.b):
+            v.append(float(np.max(np.abs(self.A @ x - self.b))))
+        if len(self.u):
+            y = self.C @ x
+            v.append(float(np.max(np.maximum(y - self.u, self.l - y))))
+        v.append(float(np.max(np.maximum(x - self.u_box, self.l_box - x))))
+        return max(v)
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    x: np.ndarray
+    status: QPStatus
+    iterations: int
+    solve_ms: float
+    warm: bool
+
+
+class QPAssembler:
+    """Builds and solves the projection QP.
+
+    Args:
+        eps_abs: proxsuite absolute accuracy.
+        max_iter: proxsuite iteration cap.
+    """
+
+    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 10_000):
+        self.eps_abs = eps_abs
+        self.max_iter = max_iter
+        self._qp = None
+        self._key = None
+        self.builds = 0
+
+    @staticmethod
+    def build(state, costs=(), boxes=(), inequalities=(), equalities=()) -> QPProblem:
+        n = state.n
+        H = np.zeros((n, n))
+        g = np.zeros(n)
+        for c in costs:
+            qc = c.compute_qp_objective(state)
+            H += qc.H
+            g += qc.g
+        l_box, u_box = np.full(n, -_INF), np.full(n, _INF)
+        for b in boxes:
+            bb = b.compute_qp_box(state)
+            l_box = np.maximum(l_box, bb.lower)
+            u_box = np.minimum(u_box, bb.upper)
+        ins = [c.compute_qp_inequalities(state) for c in inequalities]
+        ins = [i for i in ins if i.rows]
+        eqs = [c.compute_qp_equalities(state) for c in equalities]
+        eqs = [e for e in eqs if e.rows]
+        C = np.vstack([i.G for i in ins]) if ins else np.zeros((0, n))
+        u = np.concatenate([i.h for i in ins]) if ins else np.zeros(0)
+        lo = np.concatenate([i.lower() for i in ins]) if ins else np.zeros(0)
+        A = np.vstack([e.A for e in eqs]) if eqs else np.zeros((0, n))
+        b = np.concatenate([e.b for e in eqs]) if eqs else np.zeros(0)
+        return QPProblem(0.5 * (H + H.T), g, A, b, C, np.maximum(lo, -_INF), np.minimum(u, _INF), l_box, u_box)
+
+    def _padded(self, p: QPProblem, cap: int):
+        m = len(p.u)
+        C = np.zeros((cap, p.n))
+        C[:m] = p.C
+        l = np.full(cap, -_INF)
+        u = np.full(cap, _INF)
+        l[:m], u[:m] = p.l, p.u
+        return C, l, u
+
+    def reset(self) -> None:
+        """Forget the solver (the next solve builds a new one)."""
+        self._qp = None
+        self._key = None
+
+    def solve(self, p: QPProblem) -> QPSolution:
+        t0 = time.perf_counter()
+        m = len(p.u)
+        key = None if self._key is None else self._key
+        warm = key is not None and key[0] == p.n and key[1] == len(p.b) and key[2] >= m
+        if warm:
+            cap = key[2]
+            C, l, u = self._padded(p, cap)
+            self._qp.update(H=p.H, g=p.g, A=p.A, b=p.b, C=C, l=l, u=u, l_box=p.l_box, u_box=p.u_box)
+            self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        else:
+            cap = max(16, 1 << int(np.ceil(np.log2(max(m, 1)))))
+            if key is not None and key[0] == p.n and key[1] == len(p.b):
+                cap = max(cap, 2 * key[2])
+            C, l, u = self._padded(p, cap)
+            qp = proxsuite.proxqp.dense.QP(p.n, len(p.b), cap, True)
+            qp.settings.eps_abs = self.eps_abs
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = self.max_iter
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+            qp.init(p.H, p.g, p.A, p.b, C, l, u, p.l_box, p.u_box)
+            self._qp, self._key = qp, (p.n, len(p.b), cap)
+            self.builds += 1
+        self._qp.solve()
+        info = self._qp.results.info
+        st = info.status
+        S = proxsuite.proxqp.QPSolverOutput
+        if st == S.PROXQP_SOLVED:
+            status = QPStatus.SOLVED
+        elif st == S.PROXQP_PRIMAL_INFEASIBLE:
+            status = QPStatus.PRIMAL_INFEASIBLE
+        elif st == S.PROXQP_MAX_ITER_REACHED:
+            status = QPStatus.MAX_ITER
+        else:
+            status = QPStatus.OTHER
+        x = np.array(self._qp.results.x)
+        return QPSolution(x, status, int(info.iter), 1e3 * (time.perf_counter() - t0), warm)

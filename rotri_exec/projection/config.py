@@ -1,0 +1,74 @@
+"""Configuration of the QP projection (validated on construction, frozen)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from robots import xarm6_description as xd
+from rotri_exec.exceptions import ConfigError
+
+
+@dataclass(frozen=True)
+class ProjectionConfig:
+    """Weights, limits and budgets of the sequential-QP projection.
+
+    Attributes:
+        w_position: weight of the TCP position error [1/m^2].
+        w_rotation: weight of the TCP rotation error [1/rad^2].
+        w_smooth: weight of the second differences of the correction q - q_ik [1/rad^2].
+        w_ik: weight of the distance to the IK solution [1/rad^2] (also the regulariser
+            that keeps the QP strictly convex).
+        margin: signed distance every collision pair must keep after projection [m].
+        trigger: pairs closer than this get a collision row [m] (>= margin).
+        damper_gain: velocity-damper gain in (0, 1]: a pair farther than ``margin`` may
+            close at most this fraction of its gap per SQP step (mink/pink's damper).
+        max_push: deepest penetration removed in one SQP step [m] (deeper ones take
+            several steps, so that the trust region keeps the rows satisfiable).
+        velocity: joint speed limit of the per-step rows [rad/s] (default the hardware
+            limit, as ``CheckConfig.velocity``). No velocity rows when neither the
+            trajectory nor the proposal has a ``dt``.
+        limit_margin: joint limits are tightened by this [rad].
+        max_step: trust region: largest joint change per SQP iteration [rad] (inf-norm).
+        max_iterations: SQP iteration budget.
+        closure_tol: accepted closure drift after projection [m] (rotation: rad/0.1 m).
+        anchor_start: the proposal's measured state is the fixed predecessor of step 0
+            for the velocity rows.
+        swept_resolution: largest point motion between collision samples on flagged
+            segments [m].
+        qp_eps_abs: proxsuite absolute accuracy.
+    """
+
+    w_position: float = 1.0
+    w_rotation: float = 0.1
+    w_smooth: float = 1e-2
+    w_ik: float = 1e-4
+    margin: float = 0.01
+    trigger: float = 0.04
+    damper_gain: float = 0.5
+    max_push: float = 0.05
+    velocity: float = xd.HW_MAX_VELOCITY
+    limit_margin: float = 1e-3
+    max_step: float = 0.15
+    max_iterations: int = 10
+    closure_tol: float = 5e-4
+    anchor_start: bool = True
+    swept_resolution: float = 0.005
+    qp_eps_abs: float = 1e-7
+
+    def __post_init__(self):
+        for name in ("w_position", "w_rotation", "w_smooth", "velocity", "max_push", "max_step", "closure_tol",
+                     "swept_resolution", "qp_eps_abs", "trigger", "w_ik"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        for name in ("margin", "limit_margin"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"`{name}` must be >= 0. Got {v}")
+        if self.trigger < self.margin:
+            raise ConfigError(f"`trigger` must be >= `margin` ({self.margin}). Got {self.trigger}")
+        if not 0 < self.damper_gain <= 1:
+            raise ConfigError(f"`damper_gain` must be in (0, 1]. Got {self.damper_gain}")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise ConfigError(f"`max_iterations` must be an int >= 1. Got {self.max_iterations}")

@@ -1,0 +1,71 @@
+"""Bimanual holds of a trajectory: which steps are a closed chain, and its grasp-time pose."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from rotri_exec.exceptions import InvalidInput
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Both grippers hold the same object on steps ``first..last`` (inclusive).
+
+    Attributes:
+        T_lr0: [4, 4] right TCP in the left TCP frame at grasp time (kept fixed).
+    """
+
+    first: int
+    last: int
+    T_lr0: np.ndarray
+    object: str | None = None
+
+    @property
+    def steps(self) -> range:
+        return range(self.first, self.last + 1)
+
+    def validate(self, T: int) -> None:
+        if not (0 <= self.first <= self.last < T):
+            raise InvalidInput("holds", f"hold steps must satisfy 0 <= first <= last < {T}. "
+                               f"Got {self.first}..{self.last}")
+        if np.shape(self.T_lr0) != (4, 4):
+            raise InvalidInput("holds.T_lr0", f"expected a 4x4 matrix. Got shape {np.shape(self.T_lr0)}")
+
+
+def schedule_for(model, traj, scene, check_config=None):
+    """The checks' grasp schedule of a trajectory, or None without a scene or the checks."""
+    if scene is None:
+        return None
+    try:
+        from rotri_exec.checks import grasp_schedule
+    except ImportError:
+        log.debug("rotri_exec.checks is not available: no grasp schedule")
+        return None
+    kw = {}
+    if check_config is not None:
+        kw = {"threshold": check_config.grasp_threshold, "slack": check_config.grasp_slack}
+    return grasp_schedule(model, traj, scene, **kw)
+
+
+def holds_from_schedule(schedule) -> list[Hold]:
+    """Runs where both arms hold the same object; T_lr0 = (L^-1 O)(R^-1 O)^-1 at grasp time."""
+    if schedule is None:
+        return []
+    out = []
+    for first, last, phase, (il, ir) in schedule.intervals():
+        if il >= 0 and il == ir:
+            gl, gr = schedule.grasp[first, 0], schedule.grasp[first, 1]
+            out.append(Hold(first, last, gl @ np.linalg.inv(gr), schedule.names[il]))
+    return out
+
+
+def held_per_step(schedule, T: int):
+    """[T] held-object dicts for the collision world (None without a schedule)."""
+    if schedule is None:
+        return None
+    return [schedule.held_at(t) for t in range(T)]

@@ -1,0 +1,129 @@
+"""Kinematics of a whole joint trajectory at the current SQP linearisation point.
+
+``TrajectoryState.update(q)`` computes, once per SQP iteration, every step's TCP
+placements and world-aligned TCP Jacobians and, at every collision sample, the pairs
+closer than the trigger distance with their distance gradients. Constraints and costs
+read the state; none of them touches Pinocchio data (pink's ``Configuration``).
+
+A collision sample is a configuration on the segment between steps ``t0`` and ``t1``:
+``q_s = (1 - alpha) q[t0] + alpha q[t1]`` (waypoints are ``alpha = 0``, ``t0 = t1``), so a
+collision between two waypoints (found by the swept check) is linearised where it
+happens and its row acts on both neighbouring steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from rotri_exec.model import DualArmModel
+from rotri_exec.projection.proximity import distance_gradient
+from rotri_exec.types import NQ
+
+
+@dataclass(frozen=True)
+class SampleRows:
+    """Close pairs at one collision sample."""
+
+    t0: int
+    t1: int
+    alpha: float
+    distance: np.ndarray  # [k] m
+    gradient: np.ndarray  # [k, 12] d distance / d q_s
+    pairs: tuple  # k (name_a, name_b)
+
+
+class TrajectoryState:
+    """Per-step kinematics of q [T, 12] and the close pairs at the collision samples.
+
+    Args:
+        model: the dual-arm model.
+        proximity: object with ``nearest_pairs(q, held, threshold)`` (see proximity.py).
+        trigger: pairs closer than this are reported [m].
+        held: optional per-step held-object dicts (``held[t]`` -> {"left": ..., "right": ...}).
+    """
+
+    def __init__(self, model: DualArmModel, proximity, trigger: float, held=None):
+        self.model = model
+        self.proximity = proximity
+        self.trigger = trigger
+        self.held = held
+        self.data = model.model.createData()
+        self.q = np.zeros((0, NQ))
+        self.tcp = np.zeros((0, 2, 4, 4))  # [T, 2, 4, 4] world
+        self.tcp_jacobian = np.zeros((0, 2, 6, NQ))  # [T, 2, 6, 12] rows v, w (world-aligned)
+        self.samples: list[SampleRows] = []
+        from rotri_exec.kinematics import ArmKinematics
+
+        self._kin = [ArmKinematics(base=model.base_placements[a]) for a in ("left", "right")]
+
+    @property
+    def T(self) -> int:
+        return len(self.q)
+
+    @property
+    def n(self) -> int:
+        return self.q.size
+
+    def _kinematics(self, q: np.ndarray) -> None:
+        pin.computeJointJacobians(self.model.model, self.data, q)
+        pin.updateFramePlacements(self.model.model, self.data)
+
+    def _batch_rows(self, t0s, t1s, alphas, Q: np.ndarray) -> list[SampleRows]:
+        if hasattr(self.proximity, "nearest_pairs_batch"):
+            held = None if self.held is None else [self.held[t] for t in t0s]
+            all_pairs = self.proximity.nearest_pairs_batch(Q, held, self.trigger)
+        else:
+            all_pairs = [self.proximity.nearest_pairs(q, None if self.held is None else self.held[t], self.trigger)
+                         for t, q in zip(t0s, Q)]
+        out = []
+        for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs):
+            if pairs:
+                self._kinematics(q)
+                grad = np.array([distance_gradient(self.model.model, self.data, p) for p in pairs])
+            else:
+                grad = np.zeros((0, NQ))
+            out.append(SampleRows(int(t0), int(t1), float(a), np.array([p.distance for p in pairs], float),
+                                  grad, tuple((p.name_a, p.name_b) for p in pairs)))
+        return out
+
+    def update(self, q: np.ndarray, extra_samples=()) -> "TrajectoryState":
+        """Linearise at q [T, 12] (waypoints), plus ``extra_samples`` (see :meth:`add_samples`)."""
+        self.q = np.array(q, float)
+        T = len(self.q)
+        tcp = np.zeros((T, 2, 4, 4))
+        J = np.zeros((T, 2, 6, NQ))
+        for a, kin in enumerate(self._kin):
+            sl = slice(6 * a, 6 * a + 6)
+            R, p, Jl = kin.jacobian_fast(self.q[:, sl])  # world (the base is in kin)
+            tcp[:, a, :3, :3] = R
+            tcp[:, a, :3, 3] = p
+            tcp[:, a, 3, 3] = 1.0
+            J[:, a, :, sl] = Jl
+        t = np.arange(T)
+        self.tcp, self.tcp_jacobian = tcp, J
+        self.samples = self._batch_rows(t, t, np.zeros(T), self.q)
+        return self.add_samples(extra_samples)
+
+    def add_samples(self, extra_samples) -> "TrajectoryState":
+        """Add collision samples (t, alpha) on the segments t -> t+1 of the current q."""
+        if len(extra_samples) == 0:
+            return self
+        T = self.T
+        t0 = np.array([int(t) for t, _ in extra_samples])
+        a = np.array([float(al) for _, al in extra_samples])
+        t1 = np.minimum(t0 + 1, T - 1)
+        Q = (1.0 - a)[:, None] * self.q[t0] + a[:, None] * self.q[t1]
+        self.samples.extend(self._batch_rows(t0, t1, a, Q))
+        return self
+
+    def waypoint_distances(self) -> np.ndarray:
+        """[T] smallest distance at each waypoint (the trigger where no pair is under it)."""
+        return np.array([s.distance.min() if len(s.distance) else self.trigger for s in self.samples[:self.T]])
+
+    def min_distance(self) -> float:
+        """Smallest distance over all samples (inf when no pair is under the trigger)."""
+        ds = [s.distance.min() for s in self.samples if len(s.distance)]
+        return float(min(ds)) if ds else np.inf

@@ -1,0 +1,44 @@
+"""Per-step joint velocity limits for the nominal time step, as two-sided rows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rotri_exec.projection.linear import LinearInequality
+from rotri_exec.types import NQ
+
+
+class VelocityLimit:
+    """``|q[t+1] - q[t]| <= v_max * dt`` for every joint and step.
+
+    Args:
+        v_max: [12] or scalar joint speed limit [rad/s].
+        dt: nominal time step [s].
+        q_before: optional [12] fixed configuration before step 0 (the measured state).
+    """
+
+    def __init__(self, v_max, dt: float, q_before: np.ndarray | None = None):
+        self.step = np.broadcast_to(np.asarray(v_max, float) * dt, (NQ,)).copy()  # [12] rad
+        self.q_before = None if q_before is None else np.asarray(q_before, float)
+
+    def compute_qp_inequalities(self, state) -> LinearInequality:
+        q = state.q  # [T, 12]
+        T = len(q)
+        n = T * NQ
+        first = 0 if self.q_before is not None else 1
+        m = (T - first) * NQ
+        G = np.zeros((m, n))
+        diff = np.empty((T - first, NQ))
+        r = np.arange(NQ)
+        for k, t in enumerate(range(first, T)):
+            rows = k * NQ + r
+            G[rows, t * NQ + r] = 1.0
+            if t > 0:
+                G[rows, (t - 1) * NQ + r] = -1.0
+                diff[k] = q[t] - q[t - 1]
+            else:
+                diff[k] = q[0] - self.q_before
+        lim = np.tile(self.step, T - first)
+        d = diff.ravel()
+        # the current violation may exceed the limit: the rows then demand it be removed
+        return LinearInequality(G, lim - d, -lim - d)
