@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, pose_mul, quat_mul
+from rotri_exec.tasks.world import REST_GAP
 from rotri_exec.tasks.base import (DOWN, Body, Coordination, GraspSite, Part, Segment, SuccessResult, Task,
                                    TaskInstance, box, pose, yaw_quat)
 
@@ -34,7 +35,7 @@ class HandoverItem(Task):
     def sample(self, seed: int) -> TaskInstance:
         rng = self.rng(seed)
         w, h = rng.uniform(0.03, 0.045), rng.uniform(0.15, 0.18)
-        xyz = (rng.uniform(0.38, 0.48), rng.uniform(0.12, 0.22), 0.5 * h)
+        xyz = (rng.uniform(0.38, 0.48), rng.uniform(0.12, 0.22), 0.5 * h + REST_GAP)
         yaw = rng.uniform(-0.3, 0.3)
         item = Body("item", (Part("item", box(w, w, h), color=(0.9, 0.3, 0.1)),), pose(xyz, yaw_quat(yaw)),
                     sites=(GraspSite("top", pose((0.0, 0.0, 0.5 * h - TOP_GRASP_DEPTH), DOWN)),

@@ -30,6 +30,7 @@ from rotri_exec.tasks.base import Body, Task, yaw_quat
 log = logging.getLogger(__name__)
 ARMS = ("left", "right")
 CLOSED_BELOW = 0.5  # openness below this counts as closed
+REST_GAP = 0.001  # [m] a resting body floats this far above its support (contacts stay non-penetrating)
 
 
 @dataclass(frozen=True)
@@ -228,7 +229,7 @@ class World:
         b = self.bodies[body]
         bottom = b.pose[2] - b.bottom
         sup, z = self.support_height(b.pose[:2], bottom + 0.005, exclude=(body,) + ((exclude,) if exclude else ()))
-        b.pose = np.concatenate([[b.pose[0], b.pose[1], z + b.bottom], yaw_quat(yaw_of(b.pose[3:]))])
+        b.pose = np.concatenate([[b.pose[0], b.pose[1], z + REST_GAP + b.bottom], yaw_quat(yaw_of(b.pose[3:]))])
         self.emit("drop", body, detail=f"onto {sup}")
         if sup != "table":
             self.riders[body] = (sup, pose_mul(pose_inv(self.bodies[sup].pose), b.pose))
@@ -237,5 +238,5 @@ class World:
         """At the start, a body lying on another's support face rides on it."""
         b = self.bodies[name]
         sup, z = self.support_height(b.pose[:2], b.pose[2] - b.bottom + 0.002, exclude=(name,))
-        if sup != "table" and abs(b.pose[2] - b.bottom - z) < 0.003:
+        if sup != "table" and abs(b.pose[2] - b.bottom - z) < 0.003 and self.bodies[sup].movable:
             self.riders[name] = (sup, relative_pose(self.bodies[sup].pose, b.pose))

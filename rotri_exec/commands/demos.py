@@ -1,0 +1,59 @@
+"""``rotri-exec demos``: scripted-expert demonstrations of a task, as HDF5 episodes + a dataset card."""
+
+from __future__ import annotations
+
+import sys
+
+
+def add_parser(sub):
+    p = sub.add_parser("demos", help="generate scripted-expert demonstrations of a bimanual task (HDF5 + card)")
+    p.add_argument("--task", required=True, help="task name (see --list)")
+    p.add_argument("--episodes", type=int, default=10, help="number of episodes (seeds SEED .. SEED+N-1)")
+    p.add_argument("--out", default=None, help="output folder (default: data/<task>)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    p.add_argument("--obs-every", type=int, default=0,
+                   help="also render every n-th step (default 0: the first step and the keyposes only)")
+    p.add_argument("--image-size", type=int, default=128, help="camera resolution [px]")
+    p.add_argument("--keep-failed", action="store_true", help="also write episodes whose expert failed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args) -> int:
+    from rotri_exec.exceptions import ConfigError
+    from rotri_exec.tasks.dataset import GenerateConfig, generate
+    from rotri_exec.tasks.registry import get_task
+
+    get_task(args.task)  # NotFound (exit 2) lists the tasks
+    if args.episodes < 1:
+        raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
+    cfg = GenerateConfig(workers=args.workers, keep_failed=args.keep_failed, obs_every=args.obs_every,
+                         image_size=args.image_size)
+    out = args.out or f"data/{args.task}"
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.episodes, desc=args.task, unit="ep", file=sys.stderr)
+    n_ok = [0]
+
+    def progress(r):
+        n_ok[0] += int(r.success)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(success=f"{n_ok[0]}/{bar.n}")
+
+    card = generate(args.task, args.episodes, out, seed=args.seed, cfg=cfg, progress=progress)
+    if bar is not None:
+        bar.close()
+    s = card["expert_success"]
+    kp = card["keypose_heuristic"]
+    print(f"{args.task}: {s['succeeded']}/{card['count']} expert successes, {card['written']} episodes written "
+          f"to {out} ({card['sizes']['bytes_total'] / 1e6:.1f} MB), keypose heuristic precision "
+          f"{kp['precision_mean'] if kp['precision_mean'] is not None else float('nan'):.3f} recall "
+          f"{kp['recall_mean'] if kp['recall_mean'] is not None else float('nan'):.3f}, "
+          f"{card['generation']['episodes_per_s']:.2f} episodes/s")
+    for seed, reason in s["failed"].items():
+        print(f"  seed {seed}: {reason}")
+    return 0 if s["succeeded"] == card["count"] else 1
