@@ -66,11 +66,11 @@ class TimingConfig:
     acceleration: float | np.ndarray = xd.PLAN_ACCELERATION
     rate_hz: float = 100.0
     tcp_speed: float | None = None
-    gridpoints_per_interval: int = 4
+    gridpoints_per_interval: int = 6
     min_gridpoints: int = 20
     corrections: int = 1
     slowdown_threshold: float = 0.005
-    limit_margin: float = 0.001
+    limit_margin: float = 0.0
     limit_tolerance: float = 0.005
     merge_tolerance: float = 1e-5
     corner_angle: float = float(np.deg2rad(60.0))
