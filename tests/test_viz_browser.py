@@ -1,0 +1,107 @@
+"""viz in a real browser: headless Chromium renders the exported demo page.
+
+Three pages with the same camera: the demo plan (A), the same scene and robot at the
+same step without overlays (B), and an empty scene (C). Pixels are compared at places
+projected from the world with the camera model: the robot is where B differs from C,
+the paths are where A differs from B, and red appears in A (only) around the
+highlighted collision's witness points. Chromium is installed by the Makefile
+(`make browser`) / CI; the test is skipped only where no Chromium exists.
+"""
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from rotri_exec.ik import tcp_poses
+from rotri_exec.state import RobotState
+from rotri_exec.viz import export_html, from_plan_dict, offline_viewer, show_plan, show_robot, show_scene
+from rotri_exec.viz.browser import find_chromium, screenshot
+from rotri_exec.viz.demo import demo_plan, demo_proposal
+from rotri_exec.viz.draw import hide_helpers, project, set_camera
+
+pytestmark = pytest.mark.skipif(find_chromium() is None, reason=(
+    "no Chromium on this machine (Debian: `apt-get install chromium`, or `make browser`; "
+    "or set ROTRI_CHROMIUM to its path)"))
+
+SIZE = (960, 600)
+
+
+def is_red(img: np.ndarray) -> np.ndarray:
+    return (img[..., 0] > 0.8) & (img[..., 1] < 0.25) & (img[..., 2] < 0.25)
+
+
+def patch_diff(a: np.ndarray, b: np.ndarray, uv: np.ndarray, r: int = 2) -> float:
+    """Largest colour difference in a (2r+1)^2 patch around pixel uv (column, row)."""
+    c, w = int(round(uv[0])), int(round(uv[1]))
+    return float(np.abs(a[w - r:w + r + 1, c - r:c + r + 1, :3] - b[w - r:w + r + 1, c - r:c + r + 1, :3]).max())
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory, dual_model):
+    d = tmp_path_factory.mktemp("browser")
+    plan = demo_plan(dual_model)
+    view = from_plan_dict(plan, dual_model, demo_proposal(dual_model))
+    step = plan["report_after"]["checks"][0]["where"]["step"]
+    pages = {}
+    vis = offline_viewer()
+    show_plan(vis, dual_model, view)  # A
+    pages["A"] = export_html(vis, d / "a.html")
+    vis = offline_viewer()  # B: scene + robot only
+    hide_helpers(vis)
+    set_camera(vis)
+    show_scene(vis, dual_model, view.scene)
+    show_robot(vis, dual_model, view.q[step])
+    pages["B"] = export_html(vis, d / "b.html")
+    vis = offline_viewer()  # C: nothing
+    hide_helpers(vis)
+    set_camera(vis)
+    pages["C"] = export_html(vis, d / "c.html")
+    imgs = {k: mpimg.imread(screenshot(p, d / f"{k}.png", SIZE))[..., :3] for k, p in pages.items()}
+    return plan, view, step, imgs, d
+
+
+def test_screenshot_has_the_window_size(shots):
+    *_, imgs, _ = shots
+    for img in imgs.values():
+        assert img.shape[:2] == (SIZE[1], SIZE[0])
+
+
+def test_robot_is_drawn_where_the_camera_sees_it(shots, dual_model):
+    plan, view, step, imgs, _ = shots
+    st = RobotState(dual_model, view.q[step])
+    names = [g.name for g in dual_model.geom_model.geometryObjects]
+    pts = [st.geom_data.oMg[names.index(n)].translation
+           for n in ("left_link2_capsule0", "right_link2_capsule0", "left_link3_capsule1", "right_link3_capsule1")]
+    uv = project(np.array(pts), SIZE)
+    assert np.all((uv > 10) & (uv < np.array(SIZE) - 10))
+    for p in uv:
+        assert patch_diff(imgs["B"], imgs["C"], p) > 0.08, f"nothing drawn at {p}"
+    # away from everything (top-left corner: sky) B equals the empty page
+    assert patch_diff(imgs["B"], imgs["C"], np.array([20, 20])) < 0.02
+
+
+def test_paths_are_drawn(shots, dual_model):
+    plan, view, step, imgs, _ = shots
+    tcp = tcp_poses(dual_model, view.q)
+    # the executed/proposed paths before the arms converge (not hidden behind the grippers)
+    hits = total = 0
+    for arm in (0, 1):
+        for i in range(5, 30, 3):
+            total += 1
+            hits += patch_diff(imgs["A"], imgs["B"], project(tcp[i, arm, :3], SIZE)[0]) > 0.08
+    assert hits >= 0.7 * total, f"paths visible at {hits}/{total} sampled points"
+
+
+def test_collision_is_red_around_its_witness_points_and_nowhere_else(shots):
+    plan, view, step, imgs, _ = shots
+    red_a, red_b = is_red(imgs["A"]), is_red(imgs["B"])
+    assert red_b.sum() == 0  # nothing else in the palette reads as red
+    assert red_a.sum() > 200
+    w = np.array(plan["report_after"]["checks"][0]["where"]["witness"]).mean(axis=0)
+    uv = project(w, SIZE)[0]
+    rows, cols = np.nonzero(red_a)
+    dist = np.hypot(cols - uv[0], rows - uv[1])
+    assert np.median(dist) < 60, f"red pixels centred {np.median(dist):.0f} px from the collision"
+    # and the near miss is orange
+    orange = (imgs["A"][..., 0] > 0.85) & (np.abs(imgs["A"][..., 1] - 0.55) < 0.12) & (imgs["A"][..., 2] < 0.15)
+    assert orange.sum() > 20
