@@ -158,6 +158,7 @@ class EpisodeDataset(Dataset):
         self.episodes, self.cfg, self.seed = episodes, cfg, seed
         self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(max(ep.T - 1, 1))]
         self._files: dict[int, object] = {}
+        self._sa_cache: dict[int, dict] = {}  # FPS / ball-query indices depend only on the points
 
     def __len__(self) -> int:
         return len(self.index)
@@ -181,12 +182,31 @@ class EpisodeDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         e, t = self.index[i]
-        return make_sample(self.episodes[e], t, self.cfg, *self._obs(e, t))
+        s = make_sample(self.episodes[e], t, self.cfg, *self._obs(e, t))
+        sa = self._sa_cache.get(i)
+        if sa is None:
+            sa = self._sa_cache[i] = scene_indices(s["points"], self.cfg)
+        s.update(sa)
+        return s
 
     def __getstate__(self):  # h5py handles do not pickle (DataLoader workers)
         s = self.__dict__.copy()
         s["_files"] = {}
         return s
+
+    def precompute(self) -> None:
+        """Fill the per-sample FPS / ball-query cache (otherwise filled during the first epoch)."""
+        for i in range(len(self)):
+            self[i]
+
+
+def scene_indices(points: np.ndarray, cfg: PolicyConfig) -> dict[str, np.ndarray]:
+    """PointNet++ FPS / ball-query indices of one sample's points [N, 3] (cached per sample)."""
+    from policy.encoders.pointnet2 import set_abstraction_indices
+
+    idx = set_abstraction_indices(torch.as_tensor(points)[None], (cfg.sa1_points, cfg.sa1_radius, cfg.sa1_samples),
+                                  (cfg.sa2_points, cfg.sa2_radius, cfg.sa2_samples))
+    return {k: v[0].numpy() for k, v in idx.items()}
 
 
 def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray, colors: np.ndarray) -> dict:

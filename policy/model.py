@@ -37,6 +37,8 @@ from policy.configs import PolicyConfig
 from policy.diffusion import ACTION_DIM, ActionDiffusion
 from policy.encoders.language import CLIPTextEncoder, LearnedTextEncoder
 from policy.encoders.pointnet2 import PointNet2Encoder
+
+SA_KEYS = ("sa1_centroids", "sa1_groups", "sa2_centroids", "sa2_groups")
 from policy.geometry import pose7_to_pose9
 from policy.normalizer import Normalizer
 from policy.rotri_aggregator import RoTriAggregator
@@ -151,7 +153,8 @@ class RoTriDiffNet(nn.Module):
         c, nz = self.cfg, self.normalizer
         B = obs["points"].shape[0]
         feats = self.dino(obs) if c.feature == "dino" else nz.unit(obs["colors"])
-        spos_m, scene = self.scene_enc(obs["points"], feats)
+        idx = {k: obs[k] for k in SA_KEYS} if all(k in obs for k in SA_KEYS) else None
+        spos_m, scene = self.scene_enc(obs["points"], feats, idx)
         spos = nz.pos(spos_m)
         lang, lmask = self.lang(obs["instruction"])
         proprio = self.proprio_mlp(self.actions(obs["tcp"], obs["gripper"]).reshape(B, -1))
@@ -191,7 +194,8 @@ class RoTriDiffNet(nn.Module):
         lm = cache.lang_mask[:, None]
         x = cache.f0
         for layer in self.pf_layers:
-            x = layer(x, cond, cache.f0_pos, ctx=cache.scene, ctx_pos=cache.scene_pos, plain=cache.lang, plain_mask=lm)
+            x = layer(x, cond, cache.f0_pos, ctx=cache.scene, ctx_pos=cache.scene_pos, plain=cache.lang, plain_mask=lm,
+                      self_attend=False)  # F0 tokens attend to the scene
         off = self.pf_head(x).view(B, c.n_q, c.h_k, 3).permute(0, 2, 1, 3)
         pf = cache.f0_pos[:, None] + off  # [B, h_k, Nq, 3]
         idx = self.pf_ctx_idx

@@ -71,11 +71,18 @@ class SetAbstraction(nn.Module):
         self.npoint, self.radius, self.nsample = npoint, radius, nsample
         self.mlp = SharedMLP([in_channels + 3, out_channels // 2, out_channels])
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """xyz [B, N, 3] metres, feats [B, N, C] -> (centroids [B, S, 3], features [B, S, C'])."""
+    def indices(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(centroid indices [B, S], group indices [B, S, K]): depend on the points only."""
         c_idx = farthest_point_sample(xyz, self.npoint)
+        return c_idx, ball_query(self.radius, self.nsample, xyz, index_points(xyz, c_idx))
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor,
+                idx: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz [B, N, 3] metres, feats [B, N, C] -> (centroids [B, S, 3], features [B, S, C']).
+
+        ``idx``: precomputed :meth:`indices` (the dataset caches them per sample)."""
+        c_idx, g_idx = idx if idx is not None else self.indices(xyz)
         centroids = index_points(xyz, c_idx)
-        g_idx = ball_query(self.radius, self.nsample, xyz, centroids)
         rel = (index_points(xyz, g_idx) - centroids[:, :, None]) / self.radius  # [B, S, K, 3]
         grouped = torch.cat([rel, index_points(feats, g_idx)], -1)
         return centroids, self.mlp(grouped).max(dim=2).values
@@ -91,8 +98,24 @@ class PointNet2Encoder(nn.Module):
         self.sa2 = SetAbstraction(*sa2, channels[0], channels[1])
         self.out = nn.Linear(channels[1], d_model)
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """xyz [B, N, 3] metres, feats [B, N, F] -> (positions [B, N_s, 3] metres, tokens [B, N_s, d])."""
-        p1, f1 = self.sa1(xyz, feats)
-        p2, f2 = self.sa2(p1, f1)
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor,
+                idx: dict | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz [B, N, 3] metres, feats [B, N, F] -> (positions [B, N_s, 3] metres, tokens [B, N_s, d]).
+
+        ``idx``: the output of :func:`set_abstraction_indices` for these points (optional)."""
+        i1 = (idx["sa1_centroids"], idx["sa1_groups"]) if idx else None
+        i2 = (idx["sa2_centroids"], idx["sa2_groups"]) if idx else None
+        p1, f1 = self.sa1(xyz, feats, i1)
+        p2, f2 = self.sa2(p1, f1, i2)
         return p2, self.out(f2)
+
+
+@torch.no_grad()
+def set_abstraction_indices(xyz: torch.Tensor, sa1: tuple, sa2: tuple) -> dict[str, torch.Tensor]:
+    """FPS and ball-query indices of both levels for points [B, N, 3]; sa = (npoint, radius, nsample)."""
+    c1 = farthest_point_sample(xyz, sa1[0])
+    p1 = index_points(xyz, c1)
+    g1 = ball_query(sa1[1], sa1[2], xyz, p1)
+    c2 = farthest_point_sample(p1, sa2[0])
+    g2 = ball_query(sa2[1], sa2[2], p1, index_points(p1, c2))
+    return {"sa1_centroids": c1, "sa1_groups": g1, "sa2_centroids": c2, "sa2_groups": g2}

@@ -1,0 +1,35 @@
+"""Helpers of the policy tests (imported by conftest and the test modules)."""
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import torch  # noqa: E402
+
+from policy.configs import get_config  # noqa: E402
+from policy.data import EpisodeDataset, collate, fit_arrays  # noqa: E402
+from policy.model import RoTriDiffNet  # noqa: E402
+from policy.normalizer import Normalizer  # noqa: E402
+
+torch.set_num_threads(2)
+
+# a small variant of tiny for the fast tests (same code paths, fewer points and channels)
+SMALL = dict(n_points=256, sa1_points=64, sa2_points=32, d_model=48, n_heads=2, pf_context_points=16)
+
+
+def small_config(ablation: str = "full", **kw):
+    return get_config("tiny", ablation, **{**SMALL, **kw})
+
+
+
+
+def fitted_net(cfg, episodes, seed: int = 0) -> RoTriDiffNet:
+    torch.manual_seed(seed)
+    net = RoTriDiffNet(cfg)
+    net.normalizer.load_state_dict(Normalizer.fit(*fit_arrays(episodes, cfg)).state_dict())
+    return net
+
+
+def make_batch(cfg, episodes, idx=(0, 17, 33, 58)) -> dict:
+    ds = EpisodeDataset(episodes, cfg)
+    return collate([ds[i] for i in idx])

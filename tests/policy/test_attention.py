@@ -1,0 +1,73 @@
+"""Rotary 3D relative attention, AdaLN and the parallel attention block."""
+
+import torch
+
+from policy.attention import AdaLN, AttentionLayer, MultiHeadAttention, RotaryPositionEncoding3D, apply_rotary
+
+
+def test_rotary_frequencies_follow_3d_diffuser_actor():
+    rope = RotaryPositionEncoding3D(24)  # 8 dims per axis -> 4 frequencies, each duplicated
+    expected = torch.exp(-torch.log(torch.tensor(10000.0)) * torch.arange(0, 8, 2) / 8)
+    assert torch.allclose(rope.inv_freq, expected)
+    pos = torch.tensor([[[0.5, 0.0, 0.0]]])
+    cos, sin = rope(pos)
+    # x occupies the first third, pairwise duplicated; y and z are at angle 0
+    assert torch.allclose(cos[0, 0, 0, :8], torch.cos(0.5 * expected).repeat_interleave(2))
+    assert torch.allclose(cos[0, 0, 0, 8:], torch.ones(16)) and torch.allclose(sin[0, 0, 0, 8:], torch.zeros(16))
+
+
+def test_rotary_logits_depend_only_on_relative_offset():
+    torch.manual_seed(0)
+    rope = RotaryPositionEncoding3D(24)
+    q, k = torch.randn(1, 1, 5, 24), torch.randn(1, 1, 7, 24)
+    pq, pk = torch.rand(1, 5, 3) * 2 - 1, torch.rand(1, 7, 3) * 2 - 1
+    logits = apply_rotary(q, *rope(pq)) @ apply_rotary(k, *rope(pk)).transpose(-1, -2)
+    shift = torch.tensor([0.7, -1.3, 2.1])
+    logits2 = apply_rotary(q, *rope(pq + shift)) @ apply_rotary(k, *rope(pk + shift)).transpose(-1, -2)
+    assert torch.allclose(logits, logits2, atol=1e-5)
+    # and they do depend on the offset: move one key
+    pk3 = pk.clone()
+    pk3[0, 0] += 0.5
+    logits3 = apply_rotary(q, *rope(pq)) @ apply_rotary(k, *rope(pk3)).transpose(-1, -2)
+    assert (logits3[..., 0] - logits[..., 0]).abs().max() > 1e-2
+
+
+def test_attention_output_invariant_to_translating_all_positions():
+    torch.manual_seed(1)
+    attn = MultiHeadAttention(48, 2, rotary=True).eval()
+    x, ctx = torch.randn(2, 6, 48), torch.randn(2, 9, 48)
+    px, pc = torch.rand(2, 6, 3) * 2 - 1, torch.rand(2, 9, 3) * 2 - 1
+    shift = torch.tensor([0.31, -0.77, 0.52])
+    out = attn(x, ctx, px, pc)
+    out2 = attn(x, ctx, px + shift, pc + shift)
+    assert torch.allclose(out, out2, atol=1e-5)
+    assert (attn(x, ctx, px, pc + shift) - out).abs().max() > 1e-3  # moving only the keys changes it
+
+
+def test_full_layer_invariant_to_translation_with_context_and_language():
+    torch.manual_seed(2)
+    layer = AttentionLayer(48, 2).eval()
+    for p in layer.parameters():  # leave the zero-initialised FiLM non-trivial
+        torch.nn.init.normal_(p, std=0.2)
+    x, ctx, lang, cond = torch.randn(1, 8, 48), torch.randn(1, 20, 48), torch.randn(1, 5, 48), torch.randn(1, 48)
+    px, pc = torch.rand(1, 8, 3), torch.rand(1, 20, 3)
+    shift = torch.tensor([-0.4, 0.25, 0.9])
+    out = layer(x, cond, px, ctx=ctx, ctx_pos=pc, plain=lang)
+    out2 = layer(x, cond, px + shift, ctx=ctx, ctx_pos=pc + shift, plain=lang)
+    assert torch.allclose(out, out2, atol=1e-5)
+
+
+def test_adaln_starts_as_plain_layernorm():
+    ada = AdaLN(24)
+    x, cond = torch.randn(3, 4, 24), torch.randn(3, 24)
+    assert torch.equal(ada(x, cond), torch.nn.functional.layer_norm(x, (24,)))
+
+
+def test_attention_mask_blocks_keys():
+    torch.manual_seed(3)
+    attn = MultiHeadAttention(24, 1, rotary=False)
+    x, ctx = torch.randn(1, 2, 24), torch.randn(1, 4, 24)
+    mask = torch.tensor([[[True, True, False, False]]])
+    ctx2 = ctx.clone()
+    ctx2[:, 2:] = torch.randn(1, 2, 24)  # masked keys change: output must not
+    assert torch.allclose(attn(x, ctx, mask=mask), attn(x, ctx2, mask=mask), atol=1e-6)
