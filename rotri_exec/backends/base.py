@@ -98,6 +98,11 @@ class ExecutionReport:
     def steps_sent(self) -> int:
         return len(self.t)
 
+    @property
+    def final_object_poses(self) -> dict[str, np.ndarray]:
+        """Object name -> [7] world pose after the last sample (simulation)."""
+        return {n: p[-1].copy() for n, p in self.objects.items() if len(p)}
+
     def events_of(self, kind: str) -> list:
         return [e for e in self.events if e.kind == kind]
 

@@ -8,8 +8,10 @@ scene's objects by simple rules:
   less than the object's width there) holds it; the object then moves rigidly with the
   TCP, and the fingers stop at its width;
 * release: a holding gripper opening wider than the object lets it go;
-* an object that nothing holds falls straight down onto the table (it keeps its x, y and
-  orientation) -- a kinematic rule, not a physics engine;
+* an object that was held and is let go (released or dropped) falls straight down onto
+  the table (it keeps its x, y and orientation) -- a kinematic rule, not a physics engine;
+  objects that were never moved stay where the scene puts them (on the table, or on a
+  support the scene does not model, such as a stand);
 * an object held by both grippers is a rigid closed chain: if the relative pose of the
   two TCPs drifts from the one at the grasp by more than the tolerance (2 mm / 1 degree),
   or if one gripper opens, the object is dropped.
@@ -192,6 +194,7 @@ class KinematicSim(Backend):
         self._poses = {o.name: pose_to_matrix(o.pose) for o in scene.objects}
         self._holds = [None, None]
         self._closure = {}
+        self._moved: set[str] = set()  # objects held at some point: unsupported once let go
         self._pending_holds = True
 
     def _shape(self, name: str):
@@ -214,6 +217,7 @@ class KinematicSim(Backend):
             width = between_fingers(self._shape(name), T, tcp0[a], GRIPPER_MAX_OPENING, self.config.finger_slack)
             self._holds[a] = _Hold(name, np.linalg.solve(tcp0[a], T),
                                    width if width is not None else float(grip0[a]) * GRIPPER_MAX_OPENING)
+            self._moved.add(name)
         both = self._holds[0] and self._holds[1] and self._holds[0].obj == self._holds[1].obj
         if both:
             self._closure[self._holds[0].obj] = np.linalg.solve(tcp0[0], tcp0[1])
@@ -248,6 +252,7 @@ class KinematicSim(Backend):
             return
         name, width = best
         self._holds[a] = _Hold(name, np.linalg.solve(tcp[a], self._poses[name]), width)
+        self._moved.add(name)
         events.append(Event(t, k, "grasp", arm, name, f"width {width * 1e3:.1f} mm"))
         if len(self._holders(name)) == 2:
             self._closure[name] = np.linalg.solve(tcp[0], tcp[1])
@@ -277,13 +282,13 @@ class KinematicSim(Backend):
                                     f"closure drifted {dp * 1e3:.2f} mm / {np.rad2deg(dth):.2f} deg"))
 
     def _settle_free(self, k, t, events) -> None:
-        """Objects that nothing holds fall straight down onto the table."""
+        """Objects let go (held before, held by nothing now) fall straight down onto the table."""
         table_z = self.model.table_top_z
         if not np.isfinite(table_z):
             return
         held = {h.obj for h in self._holds if h is not None}
         for name, T in self._poses.items():
-            if name in held:
+            if name in held or name not in self._moved:
                 continue
             rest = table_z + half_height(self._shape(name), T[:3, :3])
             if T[2, 3] > rest + 1e-4:
