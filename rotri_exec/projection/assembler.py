@@ -86,10 +86,13 @@ class QPAssembler:
         self.max_iter = max_iter
         self._qp = None
         self._key = None
+        self._cold = True
         self.builds = 0
 
     @staticmethod
-    def build(state, costs=(), boxes=(), inequalities=(), equalities=()) -> QPProblem:
+    def build(state, costs=(), boxes=(), inequalities=(), equalities=(), active=None) -> QPProblem:
+        """Stack the terms; ``active`` (variable indices) keeps only those variables, the
+        others fixed at 0 (rows without an active variable are dropped)."""
         n = state.n
         H = np.zeros((n, n))
         g = np.zeros(n)
@@ -111,6 +114,14 @@ class QPAssembler:
         lo = np.concatenate([i.lower() for i in ins]) if ins else np.zeros(0)
         A = np.vstack([e.A for e in eqs]) if eqs else np.zeros((0, n))
         b = np.concatenate([e.b for e in eqs]) if eqs else np.zeros(0)
+        if active is not None:
+            idx = np.asarray(active, int)
+            H, g, l_box, u_box = H[np.ix_(idx, idx)], g[idx], l_box[idx], u_box[idx]
+            C, A = C[:, idx], A[:, idx]
+            keep = np.any(C != 0.0, axis=1)
+            C, u, lo = C[keep], u[keep], lo[keep]
+            keep = np.any(A != 0.0, axis=1)
+            A, b = A[keep], b[keep]
         return QPProblem(0.5 * (H + H.T), g, A, b, C, np.maximum(lo, -_INF), np.minimum(u, _INF), l_box, u_box)
 
     def _padded(self, p: QPProblem, cap: int):
@@ -127,6 +138,11 @@ class QPAssembler:
         self._qp = None
         self._key = None
 
+    def new_problem(self) -> None:
+        """The next solve starts cold (no warm start from another problem's result) but
+        reuses the solver's memory when the dimensions match."""
+        self._cold = True
+
     def solve(self, p: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
         m = len(p.u)
@@ -136,7 +152,9 @@ class QPAssembler:
             cap = key[2]
             C, l, u = self._padded(p, cap)
             self._qp.update(H=p.H, g=p.g, A=p.A, b=p.b, C=C, l=l, u=u, l_box=p.l_box, u_box=p.u_box)
-            self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._qp.settings.initial_guess = (proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS if self._cold else
+                                               proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+            warm = not self._cold
         else:
             cap = max(16, 1 << int(np.ceil(np.log2(max(m, 1)))))
             if key is not None and key[0] == p.n and key[1] == len(p.b):
@@ -151,6 +169,7 @@ class QPAssembler:
             self._qp, self._key = qp, (p.n, len(p.b), cap)
             self.builds += 1
         self._qp.solve()
+        self._cold = False
         info = self._qp.results.info
         st = info.status
         S = proxsuite.proxqp.QPSolverOutput

@@ -37,6 +37,12 @@ class ProjectionConfig:
         swept_resolution: largest point motion between collision samples on flagged
             segments [m].
         qp_eps_abs: proxsuite absolute accuracy.
+        window: only steps within this many steps of a step that needs fixing (a pair
+            inside the margin, a hold, a limit) are variables; the others stay as they
+            are (None: every step is a variable). Rows of fixed steps are satisfied and
+            stay so; the correction-smoothness term decays within a few steps, so the
+            answer is nearly the same and the QP much smaller (bench_projection.py
+            measures both).
     """
 
     w_position: float = 1.0
@@ -55,6 +61,7 @@ class ProjectionConfig:
     anchor_start: bool = True
     swept_resolution: float = 0.005
     qp_eps_abs: float = 1e-7
+    window: int | None = 6
 
     def __post_init__(self):
         for name in ("w_position", "w_rotation", "w_smooth", "velocity", "max_push", "max_step", "closure_tol",
@@ -70,5 +77,7 @@ class ProjectionConfig:
             raise ConfigError(f"`trigger` must be >= `margin` ({self.margin}). Got {self.trigger}")
         if not 0 < self.damper_gain <= 1:
             raise ConfigError(f"`damper_gain` must be in (0, 1]. Got {self.damper_gain}")
+        if self.window is not None and not (isinstance(self.window, int) and self.window >= 0):
+            raise ConfigError(f"`window` must be None or an int >= 0. Got {self.window}")
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
             raise ConfigError(f"`max_iterations` must be an int >= 1. Got {self.max_iterations}")

@@ -35,36 +35,32 @@ class EETracking:
         self.W = np.array([w_position] * 3 + [w_rotation] * 3)
 
     def residuals(self, state) -> np.ndarray:
-        """[T, 2, 6] current errors."""
-        T = state.T
-        return np.array([[tcp_error(self.targets[t, a], state.tcp[t, a]) for a in range(2)]
-                         for t in range(T)])
+        """[T, 2, 6] current errors (batched :func:`tcp_error`)."""
+        from rotri_exec.spatial import matrix_to_quat, quat_log
+
+        dp = self.targets[..., :3, 3] - state.tcp[..., :3, 3]
+        dR = self.targets[..., :3, :3] @ np.swapaxes(state.tcp[..., :3, :3], -1, -2)
+        return np.concatenate([dp, quat_log(matrix_to_quat(dR))], axis=-1)
 
     def compute_qp_objective(self, state) -> QuadraticCost:
-        n = state.n
+        T, n = state.T, state.n
+        e = self.residuals(state)  # [T, 2, 6]
+        J = state.tcp_jacobian  # [T, 2, 6, 12]
+        WJ = self.W[None, None, :, None] * J
+        Hb = 2.0 * np.einsum("taki,takj->tij", J, WJ)  # [T, 12, 12]
+        gb = -2.0 * np.einsum("taki,tak->ti", WJ, e)  # [T, 12]
         H = np.zeros((n, n))
-        g = np.zeros(n)
-        e = self.residuals(state)
-        for t in range(state.T):
-            sl = slice(t * NQ, (t + 1) * NQ)
-            Hb = np.zeros((NQ, NQ))
-            gb = np.zeros(NQ)
-            for a in range(2):
-                J = state.tcp_jacobian[t, a]  # [6, 12]
-                WJ = self.W[:, None] * J
-                Hb += J.T @ WJ
-                gb -= WJ.T @ e[t, a]
-            H[sl, sl] += 2.0 * Hb
-            g[sl] += 2.0 * gb
-        return QuadraticCost(H, g)
+        for t in range(T):
+            H[t * NQ:(t + 1) * NQ, t * NQ:(t + 1) * NQ] = Hb[t]
+        return QuadraticCost(H, gb.ravel())
 
 
 def second_difference(T: int) -> np.ndarray:
-    """[(T - 2) * 12, T * 12] second-difference operator on a flattened trajectory."""
+    """[T - 2, T] second-difference operator over steps (apply per joint)."""
     D = np.zeros((max(T - 2, 0), T))
     for t in range(T - 2):
         D[t, t:t + 3] = (1.0, -2.0, 1.0)
-    return np.kron(D, np.eye(NQ))
+    return D
 
 
 class CorrectionSmoothness:
@@ -83,7 +79,7 @@ class CorrectionSmoothness:
         self.q_ref = np.asarray(q_ref, float)
         self.weight = weight
         D = second_difference(len(self.q_ref))
-        self._DtD = D.T @ D
+        self._DtD = np.kron(D.T @ D, np.eye(NQ))  # [T*12, T*12]
 
     def compute_qp_objective(self, state) -> QuadraticCost:
         c = (state.q - self.q_ref).ravel()

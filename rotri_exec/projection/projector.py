@@ -157,6 +157,8 @@ class Projector:
             inequalities.append(VelocityLimit(cfg.velocity, dt, q_before))
 
         q = np.array(traj.q, float)
+        self.qp.new_problem()
+        active_steps = np.zeros(0, int)
         forced: set[int] = set()  # segments the checker flagged: sampled densely
         qp_ms, qp_its, history = 0.0, 0, []
         failure, reason = None, None
@@ -192,15 +194,19 @@ class Projector:
                 continue
             if it >= cfg.max_iterations:
                 break
-            problem = self.qp.build(state, costs, boxes, inequalities, closures)
+            active_steps = self._active_steps(state, closures, dt, proposal, active_steps)
+            active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
+            problem = self.qp.build(state, costs, boxes, inequalities, closures, active)
             sol = self.qp.solve(problem)
             qp_ms += sol.solve_ms
             qp_its += sol.iterations
             it += 1
             if sol.status == QPStatus.PRIMAL_INFEASIBLE:
-                failure, reason = self._why_infeasible(state, costs, boxes, inequalities, closures)
+                failure, reason = self._why_infeasible(state, costs, boxes, inequalities, closures, active)
                 break
-            q = q + sol.x.reshape(T, NQ)
+            step = np.zeros(T * NQ)
+            step[active] = sol.x
+            q = q + step.reshape(T, NQ)
 
         # budget spent or the QP failed: say what still fails
         dmin = state.min_distance()
@@ -253,9 +259,36 @@ class Projector:
                 best, where = float(s.distance.min()), s.t0
         return where
 
-    def _why_infeasible(self, state, costs, boxes, inequalities, closures):
+    def _active_steps(self, state: TrajectoryState, closures, dt, proposal, previous: np.ndarray) -> np.ndarray:
+        """Steps that are QP variables: those with a row to satisfy, widened by the window."""
+        T = state.T
+        if self.cfg.window is None:
+            return np.arange(T)
+        need = np.zeros(T, bool)
+        need[list(previous)] = True
+        for s in state.samples:  # pairs inside the margin (rows elsewhere are satisfied and stay)
+            if len(s.distance) and s.distance.min() < self.cfg.margin:
+                need[s.t0] = need[s.t1] = True
+        for c in closures:
+            need[c.steps] = True
+        q, m = state.q, self.model
+        need |= np.any((q < m.lower + self.cfg.limit_margin) | (q > m.upper - self.cfg.limit_margin), axis=1)
+        if dt is not None and T > 1:
+            fast = np.any(np.abs(np.diff(q, axis=0)) > 0.9 * self.cfg.velocity * dt, axis=1)
+            need[:-1] |= fast
+            need[1:] |= fast
+            if proposal is not None and self.cfg.anchor_start:
+                need[0] |= bool(np.any(np.abs(q[0] - proposal.state.q) > 0.9 * self.cfg.velocity * dt))
+        w = self.cfg.window
+        idx = np.flatnonzero(need)
+        wide = np.zeros(T, bool)
+        for i in idx:
+            wide[max(0, i - w):i + w + 1] = True
+        return np.flatnonzero(wide)
+
+    def _why_infeasible(self, state, costs, boxes, inequalities, closures, active=None):
         if closures:
-            p = self.qp.build(state, costs, boxes, inequalities, [])
+            p = self.qp.build(state, costs, boxes, inequalities, [], active)
             probe = QPAssembler(self.cfg.qp_eps_abs).solve(p)
             if probe.status != QPStatus.PRIMAL_INFEASIBLE:
                 return (ProjectionFailure.CLOSURE_IMPOSSIBLE,
