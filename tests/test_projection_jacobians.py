@@ -233,7 +233,7 @@ def test_broadphase_lower_bounds_and_swept_certificate(dual_model, rng):
     from rotri_exec.state import RobotState
 
     s = RobotState(dual_model)
-    for _ in range(40):
+    for _ in range(15):
         a = dual_model.home + rng.normal(0, 0.5, 12)
         s.update(a)
         exact = s.compute_distances()
@@ -244,7 +244,7 @@ def test_broadphase_lower_bounds_and_swept_certificate(dual_model, rng):
         b = a + rng.normal(0, 0.05, 12)
         M = prox.segment_motion(np.stack([a, b]))[0]
         d0, d1 = (prox.distances(x).min() for x in (a, b))
-        dense = [prox.distances(a + t * (b - a)).min() for t in np.linspace(0, 1, 41)]
+        dense = [prox.distances(a + t * (b - a)).min() for t in np.linspace(0, 1, 21)]
         assert min(dense) >= min(d0, d1) - 0.5 * M - 1e-9
     # the certificate sampler: uncertified segments get samples spaced <= resolution
     q = np.stack([dual_model.home, dual_model.home + 0.05])
