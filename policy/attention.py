@@ -91,10 +91,11 @@ class AttentionLayer(nn.Module):
     """Queries attend to positional tokens (rotary, or plain when ``rotary=False``) and, in
     parallel, to non-positional tokens; FiLM (AdaLN) on the query side; feed-forward."""
 
-    def __init__(self, d_model: int, n_heads: int, ffn_mult: int = 2, rotary: bool = True, parallel: bool = True):
+    def __init__(self, d_model: int, n_heads: int, ffn_mult: int = 2, rotary: bool = True, parallel: bool = True,
+                 context: bool = True):
         super().__init__()
         self.norm_q = AdaLN(d_model)
-        self.norm_ctx = nn.LayerNorm(d_model)
+        self.norm_ctx = nn.LayerNorm(d_model) if context else None
         self.attn = MultiHeadAttention(d_model, n_heads, rotary)
         self.par = MultiHeadAttention(d_model, n_heads, rotary=False) if parallel else None
         self.norm_par = nn.LayerNorm(d_model) if parallel else None
@@ -121,7 +122,7 @@ class AttentionLayer(nn.Module):
             keys.append(h)
             kpos.append(x_pos)
         if ctx is not None:
-            keys.append(self.norm_ctx(ctx))
+            keys.append(self.norm_ctx(ctx) if self.norm_ctx is not None else ctx)
             kpos.append(ctx_pos)
         a = self.attn(h, torch.cat(keys, 1), x_pos,
                       torch.cat(kpos, 1) if self.attn.rope is not None else None, mask)

@@ -111,7 +111,7 @@ class RoTriDiffNet(nn.Module):
                                           (c.sa2_points, c.sa2_radius, c.sa2_samples), c.sa_channels)
         self.lang = (CLIPTextEncoder(c.clip_path, d, c.max_tokens) if c.language == "clip"
                      else LearnedTextEncoder(d, c.vocab_size, c.max_tokens, H))
-        self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_obs_layers))
+        self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, context=False) for _ in range(c.n_obs_layers))
         self.proprio_mlp = mlp(2 * ACTION_DIM, d)
         self.time_emb = SinusoidalEmbedding(d)
         self.f0_mlp = mlp(3, d)

@@ -1,0 +1,1 @@
+"""CLI plug-ins of the policy (discovered by rotri_exec.cli)."""

@@ -1,0 +1,134 @@
+"""Output shapes for every config and ablation; determinism; exact save/load round trip."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from policy.checkpoint import load_checkpoint, save_checkpoint
+from policy.configs import ABLATIONS, get_config
+from policy.inference import Observation, RoTriDiffPolicy
+from policy.losses import compute_losses, draw_noise
+from policy.sampling import noise_shape, sample
+from rotri_exec.exceptions import ConfigError, InvalidInput
+from rotri_exec.types import Proposal, RobotStateIn
+
+from _policy_helpers import fitted_net, make_batch, small_config
+
+
+def _observation(b: dict, i: int = 0) -> Observation:
+    return Observation.create(points=b["points"][i].numpy(), colors=b["colors"][i].numpy(),
+                              instruction=b["instruction"][i], state=RobotStateIn.create(np.zeros(12), [1.0, 1.0]),
+                              tcp=b["tcp"][i].numpy(), f0=b["f0"][i].numpy(), r0=b["r0"][i, :1].numpy(),
+                              rotri=b["r_cur"][i].numpy(), object="box")
+
+
+@pytest.mark.parametrize("ablation", ABLATIONS)
+def test_losses_and_outputs_have_the_right_shapes(ablation, syn_episodes):
+    cfg = small_config(ablation)
+    net = fitted_net(cfg, syn_episodes)
+    b = make_batch(cfg, syn_episodes)
+    L = compute_losses(net, b, generator=torch.Generator().manual_seed(0))
+    assert set(L) == {"loss", "L_c", "L_k", "L_pf", "L_rotri", "L_time"}
+    assert all(torch.isfinite(v) and v.ndim == 0 for v in L.values())
+    assert (float(L["L_k"].detach()) == 0.0) == (not cfg.keypose_module)
+    assert (float(L["L_rotri"].detach()) == 0.0) == (cfg.rotri == "off")
+    L["loss"].backward()
+    assert all(p.grad is not None for p in net.parameters() if p.requires_grad)  # every parameter is used
+    net.eval()
+    out = sample(net, b, steps=2, generator=torch.Generator().manual_seed(0))
+    B, c = 4, cfg
+    assert out["dense_pose"].shape == (B, c.h_c, 2, 7) and out["dense_gripper"].shape == (B, c.h_c, 2)
+    assert out["pointflow"].shape == (B, c.h_k, c.n_q, 3) and out["kp_offset"].shape == (B, c.h_k)
+    assert ("kp_pose" in out) == c.keypose_module
+    if c.keypose_module:
+        assert out["kp_pose"].shape == (B, c.h_k, 2, 7) and out["kp_gripper"].shape == (B, c.h_k, 2)
+    assert ("rotri" in out) == (c.rotri != "off")
+    if c.rotri != "off":
+        assert out["rotri"].shape == (B, c.n_rotri_tokens, 21)
+    q = out["dense_pose"][..., 3:]
+    assert torch.allclose(q.norm(dim=-1), torch.ones(()), atol=1e-5)
+    assert torch.all((out["dense_gripper"] >= 0) & (out["dense_gripper"] <= 1))
+    prop = RoTriDiffPolicy(net).propose(_observation(b), steps=2)
+    assert isinstance(prop, Proposal) and prop.T == c.h_c
+    assert (prop.rotri is None) == (c.rotri == "off")
+    if prop.rotri is not None:
+        assert prop.rotri.shape == (c.h_c, 21) and np.all(prop.rotri[:, [6, 13, 20]] >= 0)
+    if prop.keyposes is not None:
+        assert prop.pointflow.shape == (len(prop.keyposes.index), c.n_q, 3)
+
+
+@pytest.mark.parametrize("base", ["tiny", "paper"])
+def test_full_size_configs_build_and_sample(base, syn_episodes):
+    cfg = get_config(base)
+    net = fitted_net(cfg, syn_episodes).eval()
+    b = make_batch(cfg, syn_episodes, idx=(3,))
+    out = sample(net, b, scheduler="ddim", steps=1)
+    assert out["dense_pose"].shape == (1, 50, 2, 7) and out["pointflow"].shape == (1, 4, 200, 3)
+    assert out["rotri"].shape == (1, 50, 21)
+    n_params = sum(p.numel() for p in net.parameters())
+    assert (n_params > 5e6) == (base == "paper")
+
+
+def test_config_validation_messages():
+    with pytest.raises(ConfigError, match="`rotri_stride` must be a divisor of h_c=50. Got 7"):
+        get_config("tiny").replace(rotri_stride=7)
+    with pytest.raises(ConfigError, match="unknown ablation"):
+        get_config("tiny", "nothing")
+    with pytest.raises(ConfigError, match="divisible by 6"):
+        get_config("tiny").replace(d_model=64, n_heads=4)
+
+
+def test_injected_noise_gives_identical_proposals(syn_episodes):
+    cfg = small_config()
+    net = fitted_net(cfg, syn_episodes)
+    pol = RoTriDiffPolicy(net)
+    obs = _observation(make_batch(cfg, syn_episodes))
+    noise = torch.randn(pol.noise_shape, generator=torch.Generator().manual_seed(1))
+    for sched, steps in (("ddim", 3), ("ddpm", 4)):  # DDPM draws per-step noise from a seeded generator
+        a = pol.predict(obs, noise=noise, scheduler=sched, steps=steps)
+        b = pol.predict(obs, noise=noise.clone(), scheduler=sched, steps=steps)
+        assert np.array_equal(a.dense_pose, b.dense_pose) and np.array_equal(a.kp_pose, b.kp_pose)
+        assert np.array_equal(a.rotri, b.rotri) and np.array_equal(a.pointflow, b.pointflow)
+    other = pol.predict(obs, noise=noise + 0.5, scheduler="ddim", steps=3)
+    assert not np.allclose(other.dense_pose, pol.predict(obs, noise, "ddim", 3).dense_pose)
+    with pytest.raises(InvalidInput, match="noise"):
+        pol.predict(obs, noise=torch.zeros(3, 10))
+    assert pol.noise_shape == noise_shape(net)[1:] == (2 * 4 + 2 * 50, 10)
+
+
+def test_save_load_round_trip_is_bit_exact(tmp_path, syn_episodes):
+    cfg = small_config()
+    net = fitted_net(cfg, syn_episodes)
+    b = make_batch(cfg, syn_episodes)
+    with torch.no_grad():  # perturb every weight so zero-initialised layers matter too
+        for p in net.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    save_checkpoint(net, tmp_path / "ckpt", meta={"note": "test"})
+    net2 = load_checkpoint(tmp_path / "ckpt")
+    net.eval()
+    for (k, v), (k2, v2) in zip(net.state_dict().items(), net2.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2), k
+    noise = draw_noise(net, 4, torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        assert torch.equal(net(b, noise)["loss"], net2(b, noise)["loss"])
+    x = torch.randn(noise_shape(net, 4), generator=torch.Generator().manual_seed(4))
+    o1, o2 = sample(net, b, noise=x, steps=3), sample(net2, b, noise=x, steps=3)
+    assert all(torch.equal(o1[k], o2[k]) for k in o1)
+    norm = json.loads((tmp_path / "ckpt" / "normalizer.json").read_text())
+    assert np.allclose(norm["pos_min"], net.normalizer.pos_min.numpy())
+
+
+def test_corrupt_normaliser_fails_on_load(tmp_path, syn_episodes):
+    from safetensors.torch import load_file, save_file
+
+    net = fitted_net(small_config(), syn_episodes)
+    d = save_checkpoint(net, tmp_path / "ckpt")
+    sd = load_file(str(d / "model.safetensors"))
+    sd["normalizer.rotri_std"][3] = float("inf")
+    save_file(sd, str(d / "model.safetensors"))
+    with pytest.raises(InvalidInput, match="rotri_std"):
+        load_checkpoint(d)
+    with pytest.raises(InvalidInput, match="not a RoTri-Diff checkpoint"):
+        load_checkpoint(tmp_path)
