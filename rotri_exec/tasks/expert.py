@@ -142,6 +142,8 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: Seg
             tcp_end = tcps[-1]
             rec.add(np.repeat(q[None], m, 0), np.zeros((m, 12)), np.repeat(grip[None], m, 0),
                     np.repeat(tcp_end[None], m, 0))
+            if not moves and keys and keys[-1] == rec_start - 1:
+                keys.pop()  # a gripper change right after a stop: the change is the keypose
             keys.append(rec_start)  # the frame where the gripper command changes
         else:
             keys.append(rec.frames - 1)  # the frame where the arms come to rest

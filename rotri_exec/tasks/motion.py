@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import coal
 import numpy as np
+import pinocchio as pin
 import toppra as ta
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
@@ -93,8 +94,8 @@ class MotionResult:
     q: np.ndarray  # [N, 12] at control_hz, q[0] = start
     qd: np.ndarray  # [N, 12]
     qdd: np.ndarray  # [N, 12]
-    min_robot_distance: float = math.inf  # [m]
-    min_object_distance: float = math.inf  # [m]
+    min_robot_distance: float = math.inf  # [m]; inf: never below the robot margin
+    min_object_distance: float = math.inf  # [m]; inf: no body near the robot
     time_ms: float = 0.0
 
     @property
@@ -142,6 +143,10 @@ class SegmentPlanner:
         self.cfg = config
         self.ik = TrajectoryIK(model)
         self.state = RobotState(model)
+        self._data = model.model.createData()
+        self._gdata = pin.GeometryData(model.geom_model)
+        for r in self._gdata.collisionRequests:
+            r.security_margin = config.robot_margin
         gm = model.geom_model
         self.robot_geoms = [i for i, g in enumerate(gm.geometryObjects) if g.name != TABLE]
         self.robot_radius = np.array([self._radius(gm.geometryObjects[i].geometry) for i in self.robot_geoms])
@@ -288,37 +293,58 @@ class SegmentPlanner:
         return out
 
     def _distances(self, q: np.ndarray, world, allow):
+        """(min robot distance, min object distance, where) over the samples q [N, 12].
+
+        Robot pairs go through Pinocchio's ``computeCollisions`` with the margin as Coal's
+        security margin (a boolean per sample, fast); the distances are computed only for
+        samples that come closer than the margin (then the robot distance reported is the
+        true minimum there; otherwise it is +inf, meaning ">= margin").
+        """
         from rotri_exec.spatial import pose_mul
 
         bodies = self._body_shapes(world, allow)
-        tcp = tcp_poses(self.model, q) if bodies else None
+        moving = {}
+        if bodies:
+            tcp = tcp_poses(self.model, q)
+            for e, (_, _, at, _, _) in enumerate(bodies):
+                if not isinstance(at, np.ndarray):
+                    P = pose_mul(tcp[:, at[0]], at[1][None])
+                    moving[e] = (P[:, :3], quat_to_matrix(P[:, 3:]))
         req, res = coal.DistanceRequest(), coal.DistanceResult()
         dmin_r, dmin_o, where = math.inf, math.inf, ["", ""]
-        gm = self.model.geom_model
+        gm, m, d, gd = self.model.geom_model, self.model.model, self._data, self._gdata
         centres = np.zeros((len(self.robot_geoms), 3))
+        static_tf = {e: coal.Transform3s(quat_to_matrix(at[3:]), at[:3])
+                     for e, (_, _, at, _, _) in enumerate(bodies) if isinstance(at, np.ndarray)}
+        E = len(bodies)
+        if E:
+            static_p = np.array([at[:3] if isinstance(at, np.ndarray) else np.zeros(3) for _, _, at, _, _ in bodies])
+            radii = np.array([rb for _, _, _, rb, _ in bodies])
+            masks = np.stack([mask for _, _, _, _, mask in bodies], axis=1)  # [G, E]
         for k in range(len(q)):
-            st = self.state.update(q[k])
-            d = st.compute_distances()
-            i = int(np.argmin(d))
-            if d[i] < dmin_r:
-                dmin_r, where[0] = float(d[i]), "/".join(self.model.pair_names(i))
-            if not bodies:
+            if pin.computeCollisions(m, d, gm, gd, q[k], False):
+                pin.computeDistances(gm, gd)
+                dist = np.array([r.min_distance for r in gd.distanceResults])
+                i = int(np.argmin(dist))
+                if dist[i] < dmin_r:
+                    dmin_r, where[0] = float(dist[i]), "/".join(self.model.pair_names(i))
+            if not E:
                 continue
-            oMg = st.geom_data.oMg
+            oMg = gd.oMg
             for j, g in enumerate(self.robot_geoms):
                 centres[j] = oMg[g].translation
-            for name, shape, at, rb, mask in bodies:
-                P = at if isinstance(at, np.ndarray) else pose_mul(tcp[k, at[0]], at[1])
-                near = mask & (np.linalg.norm(centres - P[:3], axis=1) - self.robot_radius - rb < 0.02)
-                if not near.any():
-                    continue
-                Tb = coal.Transform3s(quat_to_matrix(P[3:]), P[:3])
-                for j in np.flatnonzero(near):
-                    g = self.robot_geoms[j]
-                    M = oMg[g]
-                    res.clear()
-                    dist = coal.distance(gm.geometryObjects[g].geometry, coal.Transform3s(M.rotation, M.translation),
-                                         shape, Tb, req, res)
-                    if dist < dmin_o:
-                        dmin_o, where[1] = float(dist), f"{gm.geometryObjects[g].name}/{name}"
+            P = static_p.copy()
+            for e, (pm, _) in moving.items():
+                P[e] = pm[k]
+            gap = np.linalg.norm(centres[:, None] - P[None], axis=2) - self.robot_radius[:, None] - radii[None]
+            for j, e in np.argwhere(masks & (gap < 0.02)):
+                name, shape = bodies[e][0], bodies[e][1]
+                Tb = coal.Transform3s(moving[e][1][k], P[e]) if e in moving else static_tf[e]
+                g = self.robot_geoms[j]
+                M = oMg[g]
+                res.clear()
+                dd = coal.distance(gm.geometryObjects[g].geometry, coal.Transform3s(M.rotation, M.translation),
+                                   shape, Tb, req, res)
+                if dd < dmin_o:
+                    dmin_o, where[1] = float(dd), f"{gm.geometryObjects[g].name}/{name}"
         return dmin_r, dmin_o, where

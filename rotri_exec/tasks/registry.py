@@ -27,8 +27,8 @@ def _tasks() -> dict[str, type[Task]]:
     except ImportError:
         pass
     try:
-        from rotri_exec.tasks.pick_plate import PickPlate
-        classes.append(PickPlate)
+        from rotri_exec.tasks.lift_lid import LiftLid
+        classes.append(LiftLid)
     except ImportError:
         pass
     return {c.name: c for c in classes}

@@ -23,9 +23,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rotri_exec.exceptions import ConfigError
-from rotri_exec.rotri import relative_pose
-from rotri_exec.spatial import pose_inv, pose_mul, quat_rotate, rotation_angle
 from rotri_exec.tasks.base import Body, Task, yaw_quat
+from rotri_exec.tasks.fastpose import angle as rotation_angle
+from rotri_exec.tasks.fastpose import pinv as pose_inv
+from rotri_exec.tasks.fastpose import pmul as pose_mul
+from rotri_exec.tasks.fastpose import prel as relative_pose
+from rotri_exec.tasks.fastpose import qrot as quat_rotate
+from rotri_exec.tasks.fastpose import tilt as _tilt
 
 log = logging.getLogger(__name__)
 ARMS = ("left", "right")
@@ -64,8 +68,7 @@ class Event:
 
 def tilt(q: np.ndarray) -> float:
     """Angle [rad] between a body's z axis and world z."""
-    z = quat_rotate(q, np.array([0.0, 0.0, 1.0]))
-    return float(np.arccos(np.clip(z[2], -1.0, 1.0)))
+    return _tilt(q)
 
 
 def yaw_of(q: np.ndarray) -> float:
