@@ -215,8 +215,18 @@ class Executor:
         return failed <= {"collision", "reachability"}
 
     def _deviation(self, q: np.ndarray, proposal: Proposal) -> tuple[float, int | None]:
-        got = tcp_poses(self.model, q)
-        d = np.linalg.norm(got[..., :3] - proposal.targets()[..., :3], axis=-1).max(axis=1)
+        """Largest TCP position deviation from the proposal [m] and its step.
+
+        A replanned path has another number of waypoints: each proposed target is then
+        compared with the nearest TCP position of the path.
+        """
+        got = tcp_poses(self.model, q)[..., :3]  # [N, 2, 3]
+        want = proposal.targets()[..., :3]  # [T, 2, 3]
+        if len(got) == len(want):
+            d = np.linalg.norm(got - want, axis=-1).max(axis=1)
+        else:
+            diff = np.linalg.norm(want[:, None] - got[None], axis=-1)  # [T, N, 2]
+            d = diff.min(axis=1).max(axis=1)
         i = int(np.argmax(d))
         return float(d[i]), i
 
