@@ -296,3 +296,53 @@ def test_cli_view_html(tmp_path, dual_model, plan, proposal):
     r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "view", str(bad), "--html", str(out)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "q" in r.stderr
+
+
+def test_highlighted_pairs_match_the_checkers_report(dual_model):
+    """The real checker (issue 3) on the demo trajectory: every colliding group's pair is
+    highlighted in red at the checker's step, with the checker's distance."""
+    checks = pytest.importorskip("rotri_exec.checks")
+    from rotri_exec.types import JointTrajectory
+    from rotri_exec.viz.demo import demo_trajectory
+    from rotri_exec.viz.held import default_scene
+
+    q = demo_trajectory(dual_model)
+    scene = default_scene(dual_model)
+    report = checks.FeasibilityChecker(dual_model, checks.CheckConfig()).evaluate(
+        JointTrajectory.create(q, dt=0.02), scene, None).to_dict()
+    col = next(c for c in report["checks"] if c["name"] == "collision")
+    assert not col["passed"]
+    want = {frozenset(col["where"]["pair"])}
+    want |= {frozenset(g["pair"]) for g in col["details"]["groups"].values() if g["worst"] < 0}
+    want_near = {frozenset(n["where"]["pair"]) for n in report["near_misses"] if n["where"].get("pair")}
+    vis = offline_viewer()
+    hits = highlight_pairs(vis, dual_model, report, q, scene)
+    assert {frozenset((h.a, h.b)) for h in hits if h.kind == "collision"} == want
+    assert {frozenset((h.a, h.b)) for h in hits if h.kind == "near_miss"} == want_near - want
+    worst = next(h for h in hits if frozenset((h.a, h.b)) == frozenset(col["where"]["pair"]))
+    assert worst.step == col["where"]["step"]
+    d, _ = _pinocchio_pair(dual_model, q[col["where"]["step"]], worst.a, worst.b)
+    assert abs(d - col["worst"]) < 1e-6
+    paths = scene_paths(vis)
+    assert f"/highlights/{worst.key}/a" in paths and f"/highlights/{worst.key}/witness/line" in paths
+
+
+def test_infeasible_plan_draws_its_path_and_the_report_before(dual_model, plan):
+    """The executor's infeasible plan has no timed q; its ``path`` (what report_before
+    indexes) is drawn and report_before highlighted on it."""
+    d = dict(plan, q=[], t=[], qd=[], qdd=[], gripper=[], path=plan["q"], report_after=None,
+             status="infeasible")
+    vis = offline_viewer()
+    out = show_plan(vis, dual_model, from_plan_dict(d, dual_model))
+    col = plan["report_before"]["checks"][0]
+    assert out["step"] == col["where"]["step"]
+    a, b = col["where"]["pair"]
+    assert {f"/highlights/{a}--{b}/a", f"/highlights/{a}--{b}/b"} <= scene_paths(vis)
+    # both reports: the one before goes under /highlights/before, with ghosts at the path's step
+    d2 = dict(plan, path=plan["q"])
+    vis2 = offline_viewer()
+    out2 = show_plan(vis2, dual_model, from_plan_dict(d2, dual_model))
+    assert f"/highlights/before/{a}--{b}/a" in scene_paths(vis2)
+    assert {h.key for h in out2["pairs_before"]} == {h.key for h in out2["pairs"]}
+    with pytest.raises(InvalidInput, match="nothing to draw"):
+        from_plan_dict(dict(plan, q=[], t=[], path=None), dual_model)

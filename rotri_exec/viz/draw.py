@@ -6,10 +6,11 @@ and adds the playback animation. The tree it builds:
 
 ``/scene/table``, ``/scene/objects/<name>``, ``/robot/<geometry>``,
 ``/paths/{proposed,executed}/{left,right}``, ``/keyposes/<k>/...``, ``/rotri/...``,
-``/highlights/<a>--<b>/...`` (the plan's final report, ``report_after``; for a proposal,
-the report it is given), ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before``,
-drawn where it carries witness points: its steps index the unprojected trajectory,
-which a plan does not contain).
+``/highlights/<a>--<b>/...`` (the plan's final report, ``report_after``, on the timed
+trajectory; without one -- an infeasible plan, or a proposal -- ``report_before`` on the
+joint path), ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before`` beside its
+``report_after``: ghosts at the plan's ``path``, which its steps index, or only the
+witness points when the plan has no path).
 """
 
 from __future__ import annotations
@@ -33,8 +34,10 @@ log = logging.getLogger(__name__)
 
 
 def default_step(view: PlanView) -> int:
-    """The first reported collision's step in the final report, else the last step."""
-    report = view.reports.get("after") or (view.reports.get("before") if view.kind == "proposal" else None)
+    """The first reported collision's step (final report, else the one before), else the last step."""
+    report = view.reports.get("after")
+    if report is None and (view.kind == "proposal" or view.path is view.q):
+        report = view.reports.get("before")
     if report is not None:
         hits = [h for h in pairs_from_report(report) if h.step is not None]
         hits.sort(key=lambda h: (h.kind != "collision", h.step))
@@ -108,12 +111,48 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
     if rotri_object is not None:
         show_rotri_triangle(vis, tcp[step, 0], tcp[step, 1], obj[rotri_object][step])
     drawn["pairs"] = []
-    main = view.reports.get("after") if view.kind == "plan" else view.reports.get("before")
-    if main is not None:
-        drawn["pairs"] = highlight_pairs(vis, model, main, view.q, view.scene, obj, prefix=HIGHLIGHTS)
-    if view.kind == "plan" and view.reports.get("before") is not None:
-        drawn["pairs_before"] = highlight_pairs(vis, model, view.reports["before"], None, view.scene,
-                                                prefix=f"{HIGHLIGHTS}/before")
+    after, before = view.reports.get("after"), view.reports.get("before")
+    q_before = view.path if view.path is not None else (view.q if view.kind == "proposal" else None)
+    if after is not None:
+        drawn["pairs"] = highlight_pairs(vis, model, after, view.q, view.scene, obj, prefix=HIGHLIGHTS)
+        if before is not None:
+            drawn["pairs_before"] = highlight_pairs(vis, model, before, q_before, view.scene,
+                                                    prefix=f"{HIGHLIGHTS}/before")
+    elif before is not None:
+        same = q_before is view.q or (q_before is not None and q_before.shape == view.q.shape
+                                      and np.array_equal(q_before, view.q))
+        drawn["pairs"] = highlight_pairs(vis, model, before, q_before, view.scene, obj if same else None,
+                                         prefix=HIGHLIGHTS)
     if playback and view.N > 1:
         drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps)
     return drawn
+
+
+def export_plan_html(model: DualArmModel, plan, proposal=None, scene=None, path="plan.html", step: int | None = None,
+                     fps: float = 30.0):
+    """Write the static page of a :class:`rotri_exec.plan.Plan` (or a ``rotri-plan/1`` dict).
+
+    Args:
+        model: the dual-arm model.
+        plan: the executor's Plan (``to_dict()`` is used) or its dict.
+        proposal: the :class:`~rotri_exec.types.Proposal` it was planned from (proposed
+            paths, keyposes, object), or None.
+        scene: the scene it was planned in (default: the proposal's, else the robot's).
+        path: the HTML file to write.
+
+    Returns:
+        The path written.
+    """
+    from rotri_exec.viz.plan_view import from_plan_dict
+    from rotri_exec.viz.viewer import close_viewer, export_html, offline_viewer
+
+    d = plan.to_dict() if hasattr(plan, "to_dict") else plan
+    view = from_plan_dict(d, model, proposal)
+    if scene is not None:
+        view.scene = scene
+    vis = offline_viewer()
+    try:
+        show_plan(vis, model, view, step=step, fps=fps)
+        return export_html(vis, path)
+    finally:
+        close_viewer(vis)

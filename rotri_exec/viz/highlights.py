@@ -10,8 +10,8 @@ an entry of ``near_misses``: orange) this draws, under ``/highlights/<a>--<b>``:
   ``witness_points``, ``nearest_points``, ``points`` as [2, 3], or ``point_a`` and
   ``point_b``, in the entry or its ``where``); otherwise they are computed with
   ``coal.distance`` at the step's configuration. A ``where`` with a ``substep`` (swept
-  checking between step i and i+1) is searched over that segment; a pair without a step
-  over the whole trajectory.
+  checking between step i and i+1) is searched over that segment (``substep`` 0 is the
+  step itself); a pair without a step over the whole trajectory.
 
 Accepted entries: the checker's ``{"name", "passed", "worst", "where": {"step",
 "substep", "pair"}, "details": {"groups": {g: {"worst", "pair"}}}}`` (every group whose
@@ -94,7 +94,7 @@ def _hit(entry: dict, kind: str) -> PairHit | None:
     dist = next((entry[k] for k in ("distance", "worst", "value") if entry.get(k) is not None), None)
     return PairHit(kind, pair[0], pair[1], None if step is None else float(step),
                    None if dist is None else float(dist), _witness(entry), str(entry.get("name", "")),
-                   swept=where.get("substep") is not None)
+                   swept=bool(where.get("substep")))  # substep 0 is the step itself
 
 
 def pairs_from_report(report: dict) -> list[PairHit]:
@@ -114,7 +114,8 @@ def pairs_from_report(report: dict) -> list[PairHit]:
         entries.append((c, "collision"))
         for g in ((c.get("details") or {}).get("groups") or {}).values():
             if isinstance(g, dict) and g.get("pair") and g.get("worst") is not None and g["worst"] < 0:
-                entries.append(({"name": c.get("name", ""), "worst": g["worst"], "pair": g["pair"]}, "collision"))
+                where = {k: g[k] for k in ("step", "substep", "pair") if g.get(k) is not None}
+                entries.append(({"name": c.get("name", ""), "worst": g["worst"], "where": where}, "collision"))
     entries += [(c, "near_miss") for c in report.get("near_misses", [])]
     for entry, kind in entries:
         h = _hit(entry, kind)

@@ -41,6 +41,8 @@ class PlanView:
         object: the manipulated object (RoTri triangle), or None.
         status, reason: a plan's status and reason (None for a proposal).
         kind: "plan" or "proposal".
+        path: [T, 12] a plan's joint path before timing (what ``report_before``'s steps
+            index), or None.
     """
 
     q: np.ndarray
@@ -55,6 +57,7 @@ class PlanView:
     status: str | None = None
     reason: str | None = None
     kind: str = "plan"
+    path: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -114,8 +117,9 @@ def from_proposal(proposal: Proposal, model: DualArmModel, ik_result=None) -> Pl
 def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = None) -> PlanView:
     """A ``rotri-plan/1`` dict (plus, optionally, the proposal it was planned from).
 
-    Optional fields read beyond design.md's list: ``scene`` (rotri-proposal/1 scene),
-    ``object``, ``proposed`` ([T][2][7]), ``keyposes`` (as in a proposal).
+    Optional fields read beyond design.md's list: ``path`` ([T][12], the joint path before
+    timing, which ``report_before`` indexes; drawn when an infeasible plan has no timed
+    ``q``), ``scene`` (rotri-proposal/1 scene), ``object``, ``proposed`` ([T][2][7]).
     """
     if not isinstance(d, dict):
         raise InvalidInput("plan", f"expected a JSON object, got {type(d).__name__}")
@@ -124,12 +128,20 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
     for key in ("q", "t"):
         if key not in d:
             raise InvalidInput(key, "missing required field")
-    q = as_array(d["q"], "q", (None, NQ))
+    path = None
+    if d.get("path") is not None and len(d["path"]):
+        path = as_array(d["path"], "path", (None, NQ))
+    q = as_array(d["q"], "q", (None, NQ)) if len(d["q"]) else np.zeros((0, NQ))
     N = len(q)
-    if N == 0:
-        raise InvalidInput("q", "empty trajectory: nothing to draw")
-    t = as_array(d["t"], "t", (N,))
-    grip = as_array(d["gripper"], "gripper", (N, 2)) if d.get("gripper") is not None else np.ones((N, 2))
+    if N == 0 and path is None:
+        raise InvalidInput("q", "empty trajectory and no `path`: nothing to draw")
+    if N == 0:  # an infeasible plan: draw the untimed joint path
+        q, t = path, None
+        N = len(q)
+        grip = np.ones((N, 2))
+    else:
+        t = as_array(d["t"], "t", (N,))
+        grip = as_array(d["gripper"], "gripper", (N, 2)) if d.get("gripper") is not None else np.ones((N, 2))
     reports = {}
     for k in ("before", "after"):
         r = d.get(f"report_{k}")
@@ -138,7 +150,8 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
                 raise FormatVersionError(f"report_{k}.format", "rotri-report/1",
                                          r.get("format") if isinstance(r, dict) else r)
             reports[k] = r
-    view = PlanView(q=q, gripper=grip, t=t, reports=reports, status=d.get("status"), reason=d.get("reason"))
+    view = PlanView(q=q, gripper=grip, t=t, reports=reports, status=d.get("status"), reason=d.get("reason"),
+                    path=path)
     if proposal is not None:
         for k, v in _proposal_parts(proposal, model).items():
             setattr(view, k, v)
