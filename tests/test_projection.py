@@ -88,8 +88,8 @@ def test_closure_impossible_is_reported(dual_model):
     res = Projector(dual_model, checker=False).project(case.traj, case.proposal,
                                                         holds=[Hold(0, len(case.traj) - 1, T_lr0)])
     assert res.status is ProjectionStatus.INFEASIBLE
-    assert res.failure in (ProjectionFailure.CLOSURE_IMPOSSIBLE, ProjectionFailure.QP_INFEASIBLE)
-    assert "closure" in res.reason or res.failure is ProjectionFailure.QP_INFEASIBLE
+    assert res.failure is ProjectionFailure.CLOSURE_IMPOSSIBLE
+    assert "closure" in res.reason
 
 
 def test_windowed_and_full_qp_agree(dual_model):

@@ -20,7 +20,7 @@ def interpolate(path: np.ndarray, max_step: float) -> np.ndarray:
     path = np.asarray(path, float)
     out = [path[:1]]
     for a, b in zip(path[:-1], path[1:]):
-        n = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+        n = max(1, int(np.ceil(np.abs(b - a).max() / max_step - 1e-9)))
         s = np.arange(1, n + 1)[:, None] / n
         out.append(a + s * (b - a))
     return np.vstack(out)

@@ -1,0 +1,109 @@
+"""The OMPL fallback: the go-around case, statuses, the hold under the closure, path tools."""
+
+import numpy as np
+import pytest
+
+from rotri_exec.checks import FeasibilityChecker
+from rotri_exec.ik import tcp_poses
+from rotri_exec.planning import FallbackPlanner, PlannerConfig, PlanningStatus, StateValidity, interpolate
+from rotri_exec.planning.planner import segment_valid, shortcut
+from rotri_exec.projection.cases import go_around_case, hold_case
+from rotri_exec.rotri import relative_pose
+from rotri_exec.types import JointTrajectory
+
+
+@pytest.fixture(scope="module")
+def around(dual_model):
+    return go_around_case(dual_model)
+
+
+@pytest.fixture(scope="module")
+def checker(dual_model):
+    return FeasibilityChecker(dual_model)
+
+
+def test_go_around_is_solved_and_passes_every_check(dual_model, around, checker):
+    q0, q1 = around.traj.q[0], around.traj.q[-1]
+    straight = JointTrajectory.create(interpolate(np.stack([q0, q1]), 0.05))
+    assert not checker.evaluate(straight).check("collision").passed  # the premise: a local minimum
+    res = FallbackPlanner(dual_model).plan(q0, q1, time_budget_s=5.0)
+    assert res.status is PlanningStatus.SOLVED, res.reason
+    assert res.planner == "RRTConnect"
+    np.testing.assert_allclose(res.path[0], q0, atol=1e-9)
+    np.testing.assert_allclose(res.path[-1], q1, atol=1e-9)
+    assert np.abs(np.diff(res.path, axis=0)).max() <= 0.05 + 1e-9
+    report = checker.evaluate(JointTrajectory.create(res.path), None)  # swept at 5 mm
+    assert report.feasible, report.summary()
+    assert report.check("collision").worst == pytest.approx(res.min_distance, abs=0.03) or res.min_distance >= 0.03
+
+
+def test_straight_segment_when_free(dual_model, around):
+    q0 = around.traj.q[0]
+    q1 = q0.copy()
+    q1[:6] += 0.05
+    res = FallbackPlanner(dual_model).plan(q0, q1, time_budget_s=1.0)
+    assert res.status is PlanningStatus.SOLVED and res.planner == "straight"
+
+
+def test_start_and_goal_invalid(dual_model, around):
+    bad = around.traj.q[5]  # the grippers overlap here
+    planner = FallbackPlanner(dual_model)
+    assert planner.plan(bad, around.traj.q[-1]).status is PlanningStatus.START_INVALID
+    assert planner.plan(around.traj.q[0], bad).status is PlanningStatus.GOAL_INVALID
+    outside = around.traj.q[0].copy()
+    outside[2] = dual_model.upper[2] + 0.1
+    assert planner.plan(outside, around.traj.q[-1]).status is PlanningStatus.START_INVALID
+
+
+def test_tiny_budget_times_out(dual_model, around):
+    res = FallbackPlanner(dual_model).plan(around.traj.q[0], around.traj.q[-1], time_budget_s=1e-4)
+    assert res.status is PlanningStatus.TIMEOUT
+    assert len(res.path) == 0 and res.reason
+
+
+def test_bimanual_hold_is_planned_under_the_closure(dual_model):
+    """Both arms hold the bar: every state of the path keeps the grasp-time relative pose."""
+    case = hold_case(dual_model, drift=0.0, travel=0.08)
+    q0, q1 = case.traj.q[0], case.traj.q[-1]
+    tcp = tcp_poses(dual_model, np.stack([q0, q1]))
+    from rotri_exec.spatial import pose_to_matrix
+
+    T_l, T_r = pose_to_matrix(tcp[0, 0]), pose_to_matrix(tcp[0, 1])
+    bar = pose_to_matrix(case.scene.object("bar").pose)
+    held = {"left": ("bar", np.linalg.inv(T_l) @ bar), "right": ("bar", np.linalg.inv(T_r) @ bar)}
+    res = FallbackPlanner(dual_model).plan(q0, q1, held=held, time_budget_s=10.0)
+    assert res.status is PlanningStatus.SOLVED, res.reason
+    out = tcp_poses(dual_model, res.path)
+    rel = relative_pose(out[:, 0], out[:, 1])
+    ref = relative_pose(tcp[0, 0], tcp[0, 1])
+    assert np.linalg.norm(rel[:, :3] - ref[:3], axis=1).max() <= 2e-4  # the IK tolerance
+    np.testing.assert_allclose(res.path[-1], q1, atol=2e-3)
+    # a goal that breaks the closure is reported as such
+    broken = q1.copy()
+    broken[6] += 0.1
+    res = FallbackPlanner(dual_model).plan(q0, broken, held=held, time_budget_s=1.0)
+    assert res.status is PlanningStatus.CLOSURE_IMPOSSIBLE
+
+
+def test_shortcut_and_segment_check(dual_model, around):
+    validity = StateValidity(dual_model, 0.01)
+    q0 = around.traj.q[0]
+    mid = q0.copy()
+    mid[0] += 0.02
+    q1 = q0.copy()
+    q1[0] += 0.04
+    path = np.stack([q0, mid, q1])
+    out = shortcut(path, lambda a, b: segment_valid(validity, a, b, 0.01))
+    assert len(out) == 2  # collinear free vertices collapse
+    assert not segment_valid(validity, around.traj.q[0], around.traj.q[-1], 0.01)
+    dense = interpolate(np.stack([q0, q1]), 0.005)
+    assert len(dense) == 9 and np.abs(np.diff(dense, axis=0)).max() <= 0.005 + 1e-12
+
+
+def test_config_validation():
+    from rotri_exec.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="segment_resolution"):
+        PlannerConfig(segment_resolution=0.0)
+    with pytest.raises(ConfigError, match="attempts"):
+        PlannerConfig(attempts=0)
