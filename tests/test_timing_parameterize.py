@@ -272,3 +272,40 @@ def test_bad_input_is_a_typed_error(timer, dual_model):
         timer.parameterize(JointTrajectory(np.full((3, 12), np.nan), np.ones((3, 2))))
     with pytest.raises(InvalidInput):
         timer.parameterize(JointTrajectory.create(np.zeros((3, 12))), start_velocity=np.zeros(5))
+
+
+@pytest.mark.parametrize("seed, sd0", [(0, 0.0), (1, 0.0), (2, 0.3)])
+def test_compiled_solver_agrees_with_toppra_seidel(dual_model, seed, sd0):
+    """The compiled TOPP-RA solves the very problem handed to toppra: same path speeds."""
+    from rotri_exec.timing.toppra_solve import SegmentLimits, _solve_once
+
+    path = SegmentPath(wiggly_path(dual_model.home, seed=seed), 3)
+    gp = path.gridpoints
+    ps, pss = path.d1(gp), path.d2(gp)
+    xmax = np.min((V / np.maximum(np.abs(ps), 1e-12)) ** 2, axis=1)
+    scale = np.linspace(1.0, 1.3, len(gp))  # per-gridpoint tightening, as the corrections use
+    lim = SegmentLimits(np.full(12, V), np.full(12, A), None)
+    a = _solve_once(path, gp, ps, pss, xmax, lim, scale, sd0, "toppra")
+    b = _solve_once(path, gp, ps, pss, xmax, lim, scale, sd0, "compiled")
+    assert a.ok and b.ok
+    np.testing.assert_allclose(b.sd, a.sd, rtol=0, atol=1e-6 * a.sd.max())
+    assert b.duration == pytest.approx(a.duration, rel=1e-6)
+
+
+def test_both_solvers_report_an_uncontrollable_start(dual_model):
+    from rotri_exec.timing.toppra_solve import SegmentLimits, _solve_once
+
+    path = SegmentPath(dual_model.home + np.linspace(0, 1, 3)[:, None] * np.eye(12)[0] * 0.02)
+    gp = path.gridpoints
+    lim = SegmentLimits(np.full(12, V), np.full(12, A), None)
+    codes = {_solve_once(path, gp, path.d1(gp), path.d2(gp), np.full(len(gp), 1e8), lim, np.ones(len(gp)),
+                         2.0, solver).code.name for solver in ("toppra", "compiled")}
+    assert codes == {"FailUncontrollable"}
+
+
+def test_default_and_toppra_solver_give_the_same_timing(dual_model, wiggly):
+    a = TimeParameterizer(dual_model, TimingConfig(solver="toppra")).parameterize(wiggly)
+    b = TimeParameterizer(dual_model).parameterize(wiggly)
+    assert a.ok and b.ok
+    assert b.duration == pytest.approx(a.duration, rel=1e-6)
+    np.testing.assert_allclose(b.timed.q, a.timed.q, atol=1e-6)

@@ -14,6 +14,7 @@ from rotri_exec.timing.segments import corner_indices, gripper_events, merge_dup
     ({"rate_hz": 0.0}, "rate_hz"), ({"rate_hz": 300.0}, "rate_hz"), ({"tcp_speed": 1.5}, "tcp_speed"),
     ({"velocity": [1.0] * 5}, "12 values"), ({"gridpoints_per_interval": 0}, "gridpoints"),
     ({"gripper_dwell": 0.1, "gripper_settle": 0.2}, "gripper_dwell"), ({"path_tolerance": 0.0}, "path_tolerance"),
+    ({"solver": "qpoases"}, "solver"),
 ])
 def test_config_rejects_out_of_range_values(kwargs, match):
     with pytest.raises(ConfigError, match=match):

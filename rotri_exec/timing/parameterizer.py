@@ -118,11 +118,11 @@ class TimeParameterizer:
             sd0 = 0.0
             motion, info_extra = 0.0, (len(seg.q), 0, 0, 1.0, None, 0.0)
             if seg.moves:
-                path = self._fit(seg)
+                path, dev = self._fit(seg)
                 if k == 0 and v0 is not None:
                     sd0 = self._start_speed(path, v0)
                 prof = self._solve(path, sd0)
-                deviation = max(deviation, float(path.deviation().max()))
+                deviation = max(deviation, dev)
                 pieces.append(Piece(t, prof.duration, seg.gripper, path=path, profile=prof))
                 motion = prof.duration
                 info_extra = (len(path.q), len(path.gridpoints), prof.solves,
@@ -142,14 +142,14 @@ class TimeParameterizer:
             pieces.append(Piece(0.0, 0.0, segments[0].gripper, q=segments[0].q[-1]))
         return pieces, infos, deviation
 
-    def _fit(self, seg: Segment) -> SegmentPath:
+    def _fit(self, seg: Segment) -> tuple[SegmentPath, float]:
         cfg = self.config
         wp = seg.q
         for _ in range(DENSIFY_ROUNDS + 1):
             path = SegmentPath(wp, cfg.gridpoints_per_interval, cfg.min_gridpoints)
             dev = path.deviation()
             if dev.max() <= cfg.path_tolerance:
-                return path
+                return path, float(dev.max())
             wp = densify(wp, dev > cfg.path_tolerance)
         raise _Failure(TimingStatus.PATH_DEVIATION,
                        f"segment {seg.first}-{seg.last}: the spline leaves the input path by "
@@ -173,7 +173,8 @@ class TimeParameterizer:
         lim = SegmentLimits(cfg.vel, cfg.acc, cfg.tcp_speed, rate)
         corrections = max(cfg.corrections, START_CORRECTIONS) if sd0 > 0 else cfg.corrections
         prof = solve_segment(path, lim, corrections, cfg.limit_margin, sd0,
-                             allow_slowdown=sd0 == 0.0, slowdown_threshold=cfg.slowdown_threshold)
+                             allow_slowdown=sd0 == 0.0, slowdown_threshold=cfg.slowdown_threshold,
+                             solver=cfg.solver)
         if not prof.ok:
             if sd0 > 0 and prof.code == ParameterizationReturnCode.FailUncontrollable:
                 raise _Failure(TimingStatus.START_UNCONTROLLABLE,

@@ -35,6 +35,10 @@ class SegmentPath(AbstractGeometricPath):
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self.gridpoints = self._make_gridpoints(int(gridpoints_per_interval), int(min_gridpoints))
+        # the spline interval of every TOPPRA stage (gridpoints subdivide the intervals)
+        self.stage_interval = np.clip(np.searchsorted(self.knots, self.gridpoints[:-1], side="right") - 1,
+                                      0, len(self.knots) - 2)
+        self.coefficients = np.ascontiguousarray(self._spline.c)  # [4, n-1, 12]
 
     def _make_gridpoints(self, per: int, n_min: int) -> np.ndarray:
         n_int = len(self.knots) - 1

@@ -55,6 +55,8 @@ class Segment:
 def merge_duplicates(q: np.ndarray, tol: float) -> np.ndarray:
     """Indices of the waypoints kept: a waypoint within ``tol`` (inf-norm) of the last kept
     one is dropped; the last waypoint is always kept (it replaces its near-duplicate)."""
+    if len(q) < 2 or np.all(np.abs(np.diff(q, axis=0)).max(axis=1) > tol):
+        return np.arange(len(q))  # nothing to merge (the common case)
     keep = [0]
     for i in range(1, len(q)):
         if np.abs(q[i] - q[keep[-1]]).max() > tol:

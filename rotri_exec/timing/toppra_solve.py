@@ -1,5 +1,5 @@
-"""TOPPRA on one segment: seidel solver, constant-acceleration parametrization, and a
-measured correction of TOPPRA's overshoot between gridpoints.
+"""TOPPRA on one segment: seidel solver (or its compiled twin), constant-acceleration
+parametrization, and a measured correction of TOPPRA's overshoot between gridpoints.
 
 TOPPRA enforces the limits at its gridpoints only; between them the path derivatives
 change, and the sampled joint acceleration overshoots (measured here on a wiggly 12-DOF
@@ -21,6 +21,7 @@ import toppra.algorithm as talgo
 from toppra.constraint import DiscretizationType
 from toppra.constraint.linear_constraint import LinearConstraint, canlinear_colloc_to_interpolate
 
+from rotri_exec.timing import reach
 from rotri_exec.timing.path import SegmentPath
 
 log = logging.getLogger(__name__)
@@ -139,6 +140,10 @@ class SegmentLimits:
 def _stage_ratios(path: SegmentPath, prof: Profile, lim: SegmentLimits):
     """Worst velocity / acceleration / TCP ratio in each stage, on a sub-grid [N] each."""
     N = len(prof.us)
+    if lim.tcp_speed is None:  # the compiled kernel (same sub-grid, same formulas)
+        rv, ra = reach.stage_ratios(path.coefficients, path.knots, path.stage_interval, prof.ss, prof.sd,
+                                    prof.us, lim.vel, lim.acc, SUBSAMPLES)
+        return rv, ra, np.zeros(N)
     theta = np.linspace(0.0, 1.0, SUBSAMPLES)
     ds = np.diff(prof.ss)
     s = (prof.ss[:-1, None] + ds[:, None] * theta[None]).ravel()  # [N * M]
@@ -157,7 +162,21 @@ def _stage_ratios(path: SegmentPath, prof: Profile, lim: SegmentLimits):
     return rv, ra, rt
 
 
-def _solve_once(path: SegmentPath, gp, ps, pss, xmax, lim: SegmentLimits, acc_scale, sd_start):
+_CODES = {reach.OK: RETURN_OK, reach.FAIL_UNCONTROLLABLE: talgo.ParameterizationReturnCode.FailUncontrollable,
+          reach.ERR_UNKNOWN: talgo.ParameterizationReturnCode.ErrUnknown}
+
+
+def _solve_once(path: SegmentPath, gp, ps, pss, xmax, lim: SegmentLimits, acc_scale, sd_start, solver):
+    if solver == "compiled":
+        A, B = reach.interpolation_rows(ps, pss, gp, lim.acc, acc_scale)
+        code, xs, _ = reach.reachability(A, B, xmax, np.diff(gp), float(sd_start) ** 2, 0.0)
+        code = _CODES[code]
+        if code != RETURN_OK:
+            return Profile(gp, np.full(len(gp), np.nan), np.full(len(gp) - 1, np.nan),
+                           np.full(len(gp), np.nan), code)
+        sd = np.sqrt(np.maximum(xs, 0.0))
+        sd[-1] = 0.0
+        return Profile.from_velocities(gp, sd)
     cons = [_PathVelocityBound(xmax), _PrecomputedAcceleration(ps, pss, lim.acc, acc_scale, gp)]
     inst = talgo.TOPPRA(cons, path, gridpoints=gp, solver_wrapper="seidel",
                         parametrizer="ParametrizeConstAccel")
@@ -174,7 +193,7 @@ def _solve_once(path: SegmentPath, gp, ps, pss, xmax, lim: SegmentLimits, acc_sc
 
 def solve_segment(path: SegmentPath, lim: SegmentLimits, corrections: int, margin: float,
                   sd_start: float = 0.0, allow_slowdown: bool = True,
-                  slowdown_threshold: float = 0.005) -> Profile:
+                  slowdown_threshold: float = 0.005, solver: str = "toppra") -> Profile:
     """Time-optimal parametrization of one segment path, from rest (or ``sd_start``) to rest.
 
     After each TOPPRA solve the velocity, acceleration and TCP ratios are measured on a
@@ -192,6 +211,8 @@ def solve_segment(path: SegmentPath, lim: SegmentLimits, corrections: int, margi
         sd_start: path speed at the start (0 = at rest).
         allow_slowdown: False when the start speed must be kept (the slow-down scales it).
         slowdown_threshold: largest relative slow-down accepted without a re-solve.
+        solver: ``"toppra"`` (toppra's TOPPRA with the seidel solver wrapper) or
+            ``"compiled"`` (:mod:`rotri_exec.timing.reach`, the same problem compiled).
     Returns:
         A :class:`Profile` whose ``code`` is TOPPRA's return code.
     """
@@ -206,7 +227,7 @@ def solve_segment(path: SegmentPath, lim: SegmentLimits, corrections: int, margi
     acc_scale = np.full(len(gp), 1.0 / target)
     prof, k = None, 1.0
     for attempt in range(corrections + 1):
-        prof = _solve_once(path, gp, ps, pss, xmax, lim, acc_scale, sd_start)
+        prof = _solve_once(path, gp, ps, pss, xmax, lim, acc_scale, sd_start, solver)
         prof.solves = attempt + 1
         if not prof.ok:
             return prof

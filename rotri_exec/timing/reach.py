@@ -1,0 +1,204 @@
+"""A compiled TOPP-RA for box constraints: the same discretized problem as toppra's.
+
+toppra's reachability analysis spends ~15-30 us of Python per stage and pass (measured
+here: 3.5 ms for 98 stages, 30 ms for 980), which is what keeps a 50-waypoint path above
+a few milliseconds. This module solves exactly the problem that ``toppra_solve`` hands
+to toppra (per stage: |a_ij u + b_ij x| <= 1 in the interpolation scheme, x <= xmax_i,
+rest or a given speed at the start, rest at the end), with the same two passes:
+
+1. backward: controllable sets K_i = [lo_i, hi_i], the x from which stage i+1's set is
+   reachable within the constraints. In the (u, x) plane a stage is a 2-D polytope; its
+   projection on x is computed exactly by Fourier-Motzkin elimination of u (every pair
+   of a lower and an upper bound on u gives one bound on x);
+2. forward: from x_0, the greatest u that keeps x_{i+1} = x_i + 2 D_i u in K_{i+1}.
+
+Return codes are toppra's ``ParameterizationReturnCode`` values, so that callers see one
+set of codes whichever solver ran. The tests check that both solvers agree.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+OK, FAIL_UNCONTROLLABLE, ERR_UNKNOWN = 0, 1, 2
+TINY_A = 1e-12
+
+
+@nb.njit(cache=True)
+def _stage_lines(A, B, i, upper_c, upper_d, lower_c, lower_d):
+    """u-bounds u <= c + d x (upper) and u >= c + d x (lower) of stage i's rows |a u + b x| <= 1.
+
+    Returns (n_upper, n_lower, x_lo, x_hi) where x_lo, x_hi come from rows without u.
+    """
+    nu = 0
+    nl = 0
+    x_lo = 0.0
+    x_hi = np.inf
+    for j in range(A.shape[1]):
+        a = A[i, j]
+        b = B[i, j]
+        if abs(a) < TINY_A:
+            if b > 0.0:
+                x_hi = min(x_hi, 1.0 / b)
+            elif b < 0.0:
+                x_hi = min(x_hi, -1.0 / b)
+            continue
+        # a u + b x <= 1  and  a u + b x >= -1
+        ia = 1.0 / a
+        if a > 0.0:
+            upper_c[nu] = ia
+            upper_d[nu] = -b * ia
+            lower_c[nl] = -ia
+            lower_d[nl] = -b * ia
+        else:
+            upper_c[nu] = -ia
+            upper_d[nu] = -b * ia
+            lower_c[nl] = ia
+            lower_d[nl] = -b * ia
+        nu += 1
+        nl += 1
+    return nu, nl, x_lo, x_hi
+
+
+@nb.njit(cache=True)
+def _project(upper_c, upper_d, nu, lower_c, lower_d, nl, x_lo, x_hi):
+    """[lo, hi] of the x for which some u satisfies every lower <= u <= upper line."""
+    lo = x_lo
+    hi = x_hi
+    for l in range(nl):
+        for k in range(nu):
+            dd = lower_d[l] - upper_d[k]
+            cc = upper_c[k] - lower_c[l]
+            if dd > 0.0:
+                v = cc / dd
+                if v < hi:
+                    hi = v
+            elif dd < 0.0:
+                v = cc / dd
+                if v > lo:
+                    lo = v
+            elif cc < 0.0:
+                return 1.0, -1.0
+    return lo, hi
+
+
+@nb.njit(cache=True)
+def reachability(A, B, xmax, deltas, x_start, x_end):
+    """Time-optimal x = sdot^2 at the gridpoints.
+
+    Args:
+        A, B: [N+1, m] rows |A u + B x| <= 1 per stage (limits divided out).
+        xmax: [N+1] upper bounds on x (velocity limits).
+        deltas: [N] gridpoint spacing.
+        x_start, x_end: squared path speed at the ends.
+    Returns:
+        (code, xs [N+1], K [N+1, 2]).
+    """
+    N = deltas.shape[0]
+    m = A.shape[1]
+    K = np.empty((N + 1, 2))
+    xs = np.full(N + 1, np.nan)
+    uc = np.empty(m + 1)
+    ud = np.empty(m + 1)
+    lc = np.empty(m + 1)
+    ld = np.empty(m + 1)
+    K[N, 0] = x_end
+    K[N, 1] = x_end
+    for i in range(N - 1, -1, -1):
+        nu, nl, x_lo, x_hi = _stage_lines(A, B, i, uc, ud, lc, ld)
+        two_d = 2.0 * deltas[i]
+        # x + 2 D u <= K[i+1, 1]  and  >= K[i+1, 0]
+        uc[nu] = K[i + 1, 1] / two_d
+        ud[nu] = -1.0 / two_d
+        lc[nl] = K[i + 1, 0] / two_d
+        ld[nl] = -1.0 / two_d
+        lo, hi = _project(uc, ud, nu + 1, lc, ld, nl + 1, x_lo, min(x_hi, xmax[i]))
+        lo = max(lo, 0.0)
+        if not hi >= lo:
+            return FAIL_UNCONTROLLABLE, xs, K
+        K[i, 0] = lo
+        K[i, 1] = hi
+    if x_start > K[0, 1] * (1.0 + 1e-9) + 1e-12 or x_start < K[0, 0] - 1e-12:
+        return FAIL_UNCONTROLLABLE, xs, K
+    xs[0] = x_start
+    for i in range(N):
+        nu, nl, x_lo, x_hi = _stage_lines(A, B, i, uc, ud, lc, ld)
+        x = xs[i]
+        u = (K[i + 1, 1] - x) / (2.0 * deltas[i])
+        for k in range(nu):
+            v = uc[k] + ud[k] * x
+            if v < u:
+                u = v
+        x_next = x + 2.0 * deltas[i] * u
+        x_next = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+        xs[i + 1] = x_next
+    for i in range(N + 1):
+        if not np.isfinite(xs[i]):
+            return ERR_UNKNOWN, xs, K
+    return OK, xs, K
+
+
+def interpolation_rows(ps: np.ndarray, pss: np.ndarray, gridpoints: np.ndarray, alim: np.ndarray,
+                       scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows |A u + B x_i| <= 1 of the joint acceleration limits, interpolation scheme.
+
+    Stage i constrains the acceleration at s_i (q'_i u + q''_i x_i) and at s_{i+1} with the
+    stage's u (q'_{i+1} u + q''_{i+1} (x_i + 2 D_i u)), as toppra's
+    ``canlinear_colloc_to_interpolate``; the last gridpoint repeats its own row.
+
+    Args:
+        ps, pss: [N+1, d] path derivatives at the gridpoints.
+        alim: [d] limits; scale: [N+1] tightening factors (>= 1).
+    """
+    deltas = np.diff(gridpoints)
+    w = scale[:, None] / alim[None]
+    a0, b0 = ps * w, pss * w
+    a1, b1 = np.empty_like(a0), np.empty_like(b0)
+    a1[:-1] = (ps[1:] + 2.0 * deltas[:, None] * pss[1:]) * w[1:]
+    b1[:-1] = pss[1:] * w[1:]
+    a1[-1], b1[-1] = a0[-1], b0[-1]
+    return np.ascontiguousarray(np.hstack([a0, a1])), np.ascontiguousarray(np.hstack([b0, b1]))
+
+
+@nb.njit(cache=True)
+def stage_ratios(coef, knots, interval, ss, sd, us, vel, acc, n_sub):
+    """Worst |qd| / vel and |qdd| / acc in every stage, on n_sub points per stage.
+
+    Args:
+        coef: [4, n-1, d] cubic spline coefficients (scipy PPoly: c0 t^3 + c1 t^2 + c2 t + c3).
+        knots: [n] breakpoints; interval: [N] the spline interval of each stage.
+        ss, sd: [N+1] gridpoints and path speeds; us: [N] path accelerations.
+        vel, acc: [d] limits.
+    Returns:
+        (rv [N], ra [N]).
+    """
+    N = us.shape[0]
+    d = coef.shape[2]
+    rv = np.zeros(N)
+    ra = np.zeros(N)
+    for i in range(N):
+        j = interval[i]
+        ds = ss[i + 1] - ss[i]
+        x0 = sd[i] * sd[i]
+        u = us[i]
+        for k in range(n_sub):
+            th = k / (n_sub - 1)
+            s = ss[i] + th * ds
+            x = x0 + 2.0 * u * th * ds
+            if x < 0.0:
+                x = 0.0
+            sdot = np.sqrt(x)
+            t = s - knots[j]
+            for q in range(d):
+                c0 = coef[0, j, q]
+                c1 = coef[1, j, q]
+                d1 = (3.0 * c0 * t + 2.0 * c1) * t + coef[2, j, q]
+                d2 = 6.0 * c0 * t + 2.0 * c1
+                v = abs(d1) * sdot / vel[q]
+                a = abs(d1 * u + d2 * x) / acc[q]
+                if v > rv[i]:
+                    rv[i] = v
+                if a > ra[i]:
+                    ra[i] = a
+    return rv, ra
