@@ -72,6 +72,7 @@ class Projector:
             checker = default_checker(model, check_config)
         self.checker = checker or None
         self.qp = QPAssembler(self.cfg.qp_eps_abs)
+        self._robot_proximity = None
 
     # ---- helpers --------------------------------------------------------------------
     def _targets(self, traj: JointTrajectory, proposal) -> np.ndarray:
@@ -94,6 +95,12 @@ class Projector:
         return self.checker.evaluate(traj, scene, None)
 
     @staticmethod
+    def _projectable_failures(report) -> bool:
+        """True when the report was made without the proposal (no reachability verdict)."""
+        rc = report.check("reachability")
+        return rc is None or rc.worst is None
+
+    @staticmethod
     def _collision_steps(report) -> list[int]:
         """Steps the checker's collision check flags (values < 0, else its worst step)."""
         if report is None:
@@ -110,8 +117,15 @@ class Projector:
         return [] if step is None else [int(step)]
 
     # ---- the projection ---------------------------------------------------------------
+    def _proximity(self, scene):
+        if scene is None:
+            if self._robot_proximity is None:
+                self._robot_proximity = make_proximity(self.model, None)
+            return self._robot_proximity
+        return make_proximity(self.model, scene, self.check_config)
+
     def project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
-                holds: list[Hold] | None = None) -> ProjectionResult:
+                holds: list[Hold] | None = None, report=None) -> ProjectionResult:
         """Project a joint trajectory.
 
         Args:
@@ -121,6 +135,8 @@ class Projector:
             scene: objects and what is held (for collisions and the grasp schedule).
             q_ik: [T, 12] reference of the closeness and smoothness terms (default traj.q).
             holds: explicit bimanual holds (default: from the checks' grasp schedule).
+            report: the checker's report of ``traj`` when the caller has it (saves a check;
+                it must come from ``checker.evaluate(traj, scene, None)`` or with the proposal).
         """
         t_start = time.perf_counter()
         cfg = self.cfg
@@ -139,14 +155,17 @@ class Projector:
             h.validate(T)
         closures = [ClosureEquality(h.steps, h.T_lr0) for h in holds]
 
-        report = self._check(traj, scene)
+        if report is None or self.checker is None:
+            report = self._check(traj, scene)
+        elif not self._projectable_failures(report):
+            report = self._check(traj, scene)  # a report with reachability etc.: check what we fix
         if report is not None and report.feasible:
             dev, rot, where = self._deviation(traj.q, targets)
             return ProjectionResult(ProjectionStatus.UNCHANGED, traj, dev, rot, where, 0,
                                     1e3 * (time.perf_counter() - t_start), report=report)
 
         dt = traj.dt or (proposal.dt if proposal is not None else None)
-        proximity = make_proximity(self.model, scene, self.check_config)
+        proximity = self._proximity(scene)
         state = TrajectoryState(self.model, proximity, cfg.trigger, held_per_step(schedule, T))
         costs = [EETracking(targets, cfg.w_position, cfg.w_rotation),
                  CorrectionSmoothness(q_ik, cfg.w_smooth), IKProximity(q_ik, cfg.w_ik)]

@@ -86,6 +86,7 @@ class RobotProximity:
                 if len(sel):
                     self._box_pairs.append((sel, oth[sel], M, half))
         self._kin = [ArmKinematics(base=model.base_placements[a]) for a in ("left", "right")]
+        self.arm_kinematics = self._kin
 
     def _joint_frames(self, Q: np.ndarray) -> np.ndarray:
         N = len(Q)
@@ -188,6 +189,7 @@ class WorldProximity:
 
     def __init__(self, world):
         self.world = world
+        self.arm_kinematics = None
 
     def nearest_pairs(self, q: np.ndarray, held=None, threshold: float = np.inf):
         return self.world.nearest_pairs(q, held=held or {"left": None, "right": None}, threshold=threshold)

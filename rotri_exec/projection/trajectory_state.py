@@ -13,8 +13,6 @@ happens and its row acts on both neighbouring steps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pinocchio as pin
 
@@ -23,16 +21,36 @@ from rotri_exec.projection.proximity import distance_gradient
 from rotri_exec.types import NQ
 
 
-@dataclass(frozen=True)
 class SampleRows:
-    """Close pairs at one collision sample."""
+    """Close pairs at one collision sample; distance gradients computed on first use.
 
-    t0: int
-    t1: int
-    alpha: float
-    distance: np.ndarray  # [k] m
-    gradient: np.ndarray  # [k, 12] d distance / d q_s
-    pairs: tuple  # k (name_a, name_b)
+    Attributes:
+        t0, t1, alpha: the sample is ``(1 - alpha) q[t0] + alpha q[t1]``.
+        distance: [k] signed distances [m]; pairs: k (name_a, name_b).
+        gradient: [k, 12] d distance / d q_s (lazy: only an iteration that solves a QP
+            needs it).
+    """
+
+    def __init__(self, t0: int, t1: int, alpha: float, q: np.ndarray, proximities: list, state):
+        self.t0, self.t1, self.alpha = t0, t1, alpha
+        self.q = q
+        self.proximities = proximities
+        self.distance = np.array([p.distance for p in proximities], float)
+        self.pairs = tuple((p.name_a, p.name_b) for p in proximities)
+        self._state = state
+        self._gradient = None
+
+    @property
+    def gradient(self) -> np.ndarray:
+        if self._gradient is None:
+            if self.proximities:
+                st = self._state
+                st._kinematics(self.q)
+                self._gradient = np.array([distance_gradient(st.model.model, st.data, p)
+                                           for p in self.proximities])
+            else:
+                self._gradient = np.zeros((0, NQ))
+        return self._gradient
 
 
 class TrajectoryState:
@@ -55,9 +73,12 @@ class TrajectoryState:
         self.tcp = np.zeros((0, 2, 4, 4))  # [T, 2, 4, 4] world
         self.tcp_jacobian = np.zeros((0, 2, 6, NQ))  # [T, 2, 6, 12] rows v, w (world-aligned)
         self.samples: list[SampleRows] = []
-        from rotri_exec.kinematics import ArmKinematics
+        kin = getattr(proximity, "arm_kinematics", None)
+        if kin is None:
+            from rotri_exec.kinematics import ArmKinematics
 
-        self._kin = [ArmKinematics(base=model.base_placements[a]) for a in ("left", "right")]
+            kin = [ArmKinematics(base=model.base_placements[a]) for a in ("left", "right")]
+        self._kin = kin
 
     @property
     def T(self) -> int:
@@ -78,16 +99,8 @@ class TrajectoryState:
         else:
             all_pairs = [self.proximity.nearest_pairs(q, None if self.held is None else self.held[t], self.trigger)
                          for t, q in zip(t0s, Q)]
-        out = []
-        for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs):
-            if pairs:
-                self._kinematics(q)
-                grad = np.array([distance_gradient(self.model.model, self.data, p) for p in pairs])
-            else:
-                grad = np.zeros((0, NQ))
-            out.append(SampleRows(int(t0), int(t1), float(a), np.array([p.distance for p in pairs], float),
-                                  grad, tuple((p.name_a, p.name_b) for p in pairs)))
-        return out
+        return [SampleRows(int(t0), int(t1), float(a), q, pairs, self)
+                for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs)]
 
     def update(self, q: np.ndarray, extra_samples=()) -> "TrajectoryState":
         """Linearise at q [T, 12] (waypoints), plus ``extra_samples`` (see :meth:`add_samples`)."""
