@@ -12,6 +12,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from toppra.interpolator import AbstractGeometricPath
 
+from rotri_exec.timing.reach import spline_eval
+
 DEVIATION_SAMPLES = 8  # points per waypoint interval at which the deviation is measured
 
 
@@ -32,8 +34,6 @@ class SegmentPath(AbstractGeometricPath):
         chords = np.linalg.norm(np.diff(self.q, axis=0), axis=1)
         self.knots = np.concatenate([[0.0], np.cumsum(chords)])  # [n]
         self._spline = CubicSpline(self.knots, self.q, bc_type="not-a-knot")
-        self._d1 = self._spline.derivative(1)
-        self._d2 = self._spline.derivative(2)
         self.gridpoints = self._make_gridpoints(int(gridpoints_per_interval), int(min_gridpoints))
         # the spline interval of every TOPPRA stage (gridpoints subdivide the intervals)
         self.stage_interval = np.clip(np.searchsorted(self.knots, self.gridpoints[:-1], side="right") - 1,
@@ -49,13 +49,11 @@ class SegmentPath(AbstractGeometricPath):
 
     # ---- AbstractGeometricPath -------------------------------------------------
     def __call__(self, s, order: int = 0):
-        if order == 0:
-            return self._spline(s)
-        if order == 1:
-            return self._d1(s)
-        if order == 2:
-            return self._d2(s)
-        raise ValueError(f"order must be 0, 1 or 2. Got {order}")
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2. Got {order}")
+        scalar = np.ndim(s) == 0
+        out = spline_eval(self.coefficients, self.knots, np.atleast_1d(np.asarray(s, dtype=float)), order)
+        return out[0] if scalar else out
 
     @property
     def dof(self) -> int:
@@ -77,11 +75,11 @@ class SegmentPath(AbstractGeometricPath):
 
     def d1(self, s: np.ndarray) -> np.ndarray:
         """[M, 12] dq/ds."""
-        return self._d1(s)
+        return spline_eval(self.coefficients, self.knots, np.asarray(s, dtype=float), 1)
 
     def d2(self, s: np.ndarray) -> np.ndarray:
         """[M, 12] d2q/ds2."""
-        return self._d2(s)
+        return spline_eval(self.coefficients, self.knots, np.asarray(s, dtype=float), 2)
 
     def linear(self, s: np.ndarray) -> np.ndarray:
         """[M, 12] the piecewise-linear input path at the same chord-length parameter."""
@@ -97,7 +95,7 @@ class SegmentPath(AbstractGeometricPath):
         """
         theta = np.linspace(0.0, 1.0, DEVIATION_SAMPLES + 2)[1:-1]
         s = (self.knots[:-1, None] + np.diff(self.knots)[:, None] * theta[None]).ravel()
-        dev = np.abs(self._spline(s) - self.linear(s)).max(axis=1)
+        dev = np.abs(self(s) - self.linear(s)).max(axis=1)
         return dev.reshape(len(self.knots) - 1, DEVIATION_SAMPLES).max(axis=1)
 
 

@@ -9,7 +9,8 @@ rest or a given speed at the start, rest at the end), with the same two passes:
 1. backward: controllable sets K_i = [lo_i, hi_i], the x from which stage i+1's set is
    reachable within the constraints. In the (u, x) plane a stage is a 2-D polytope; its
    projection on x is computed exactly by Fourier-Motzkin elimination of u (every pair
-   of a lower and an upper bound on u gives one bound on x);
+   of a lower and an upper bound on u gives one bound on x; the rows come in parallel
+   pairs, which halves the work);
 2. forward: from x_0, the greatest u that keeps x_{i+1} = x_i + 2 D_i u in K_{i+1}.
 
 Return codes are toppra's ``ParameterizationReturnCode`` values, so that callers see one
@@ -26,66 +27,14 @@ TINY_A = 1e-12
 
 
 @nb.njit(cache=True)
-def _stage_lines(A, B, i, upper_c, upper_d, lower_c, lower_d):
-    """u-bounds u <= c + d x (upper) and u >= c + d x (lower) of stage i's rows |a u + b x| <= 1.
-
-    Returns (n_upper, n_lower, x_lo, x_hi) where x_lo, x_hi come from rows without u.
-    """
-    nu = 0
-    nl = 0
-    x_lo = 0.0
-    x_hi = np.inf
-    for j in range(A.shape[1]):
-        a = A[i, j]
-        b = B[i, j]
-        if abs(a) < TINY_A:
-            if b > 0.0:
-                x_hi = min(x_hi, 1.0 / b)
-            elif b < 0.0:
-                x_hi = min(x_hi, -1.0 / b)
-            continue
-        # a u + b x <= 1  and  a u + b x >= -1
-        ia = 1.0 / a
-        if a > 0.0:
-            upper_c[nu] = ia
-            upper_d[nu] = -b * ia
-            lower_c[nl] = -ia
-            lower_d[nl] = -b * ia
-        else:
-            upper_c[nu] = -ia
-            upper_d[nu] = -b * ia
-            lower_c[nl] = ia
-            lower_d[nl] = -b * ia
-        nu += 1
-        nl += 1
-    return nu, nl, x_lo, x_hi
-
-
-@nb.njit(cache=True)
-def _project(upper_c, upper_d, nu, lower_c, lower_d, nl, x_lo, x_hi):
-    """[lo, hi] of the x for which some u satisfies every lower <= u <= upper line."""
-    lo = x_lo
-    hi = x_hi
-    for l in range(nl):
-        for k in range(nu):
-            dd = lower_d[l] - upper_d[k]
-            cc = upper_c[k] - lower_c[l]
-            if dd > 0.0:
-                v = cc / dd
-                if v < hi:
-                    hi = v
-            elif dd < 0.0:
-                v = cc / dd
-                if v > lo:
-                    lo = v
-            elif cc < 0.0:
-                return 1.0, -1.0
-    return lo, hi
-
-
-@nb.njit(cache=True)
 def reachability(A, B, xmax, deltas, x_start, x_end):
     """Time-optimal x = sdot^2 at the gridpoints.
+
+    Each row |a u + b x| <= 1 (a != 0) bounds u between two parallel lines,
+    -w + d x <= u <= w + d x with w = 1 / |a|, d = -b / a; rows with a = 0 bound x alone.
+    Eliminating u: a pair of rows j, k gives x <= (w_j + w_k) / |d_j - d_k| (independent of
+    the next stage: the acceleration-limited maximum), and each row against the next
+    stage's set [lo', hi'] (lo' <= x + 2 D u <= hi') gives the bounds below.
 
     Args:
         A, B: [N+1, m] rows |A u + B x| <= 1 per stage (limits divided out).
@@ -99,22 +48,63 @@ def reachability(A, B, xmax, deltas, x_start, x_end):
     m = A.shape[1]
     K = np.empty((N + 1, 2))
     xs = np.full(N + 1, np.nan)
-    uc = np.empty(m + 1)
-    ud = np.empty(m + 1)
-    lc = np.empty(m + 1)
-    ld = np.empty(m + 1)
+    W = np.empty((N + 1, m))
+    D = np.empty((N + 1, m))
+    n_rows = np.zeros(N + 1, dtype=np.int64)
+    x_rows = np.empty(N + 1)  # bounds on x from rows without u
+    for i in range(N + 1):
+        hi = xmax[i]
+        n = 0
+        for j in range(m):
+            a = A[i, j]
+            b = B[i, j]
+            if abs(a) < TINY_A:
+                if b != 0.0:
+                    hi = min(hi, 1.0 / abs(b))
+                continue
+            W[i, n] = 1.0 / abs(a)
+            D[i, n] = -b / a
+            n += 1
+        n_rows[i] = n
+        x_rows[i] = hi
     K[N, 0] = x_end
     K[N, 1] = x_end
     for i in range(N - 1, -1, -1):
-        nu, nl, x_lo, x_hi = _stage_lines(A, B, i, uc, ud, lc, ld)
-        two_d = 2.0 * deltas[i]
-        # x + 2 D u <= K[i+1, 1]  and  >= K[i+1, 0]
-        uc[nu] = K[i + 1, 1] / two_d
-        ud[nu] = -1.0 / two_d
-        lc[nl] = K[i + 1, 0] / two_d
-        ld[nl] = -1.0 / two_d
-        lo, hi = _project(uc, ud, nu + 1, lc, ld, nl + 1, x_lo, min(x_hi, xmax[i]))
-        lo = max(lo, 0.0)
+        n = n_rows[i]
+        hi = x_rows[i]
+        lo = 0.0
+        for j in range(n):  # row against row
+            wj = W[i, j]
+            dj = D[i, j]
+            for k in range(j + 1, n):
+                dd = abs(dj - D[i, k])
+                if dd > 0.0:
+                    v = (wj + W[i, k]) / dd
+                    if v < hi:
+                        hi = v
+        c = 0.5 / deltas[i]
+        klo = K[i + 1, 0] * c
+        khi = K[i + 1, 1] * c
+        for j in range(n):  # rows against the next stage's set
+            wj = W[i, j]
+            dj = D[i, j]
+            den = dj + c  # -w_j + d_j x <= (hi' - x) c
+            if den > 0.0:
+                v = (khi + wj) / den
+                if v < hi:
+                    hi = v
+            den = -c - dj  # (lo' - x) c <= w_j + d_j x
+            num = wj - klo
+            if den > 0.0:
+                v = num / den
+                if v < hi:
+                    hi = v
+            elif den < 0.0:
+                v = num / den
+                if v > lo:
+                    lo = v
+            elif num < 0.0:
+                return FAIL_UNCONTROLLABLE, xs, K
         if not hi >= lo:
             return FAIL_UNCONTROLLABLE, xs, K
         K[i, 0] = lo
@@ -123,16 +113,14 @@ def reachability(A, B, xmax, deltas, x_start, x_end):
         return FAIL_UNCONTROLLABLE, xs, K
     xs[0] = x_start
     for i in range(N):
-        nu, nl, x_lo, x_hi = _stage_lines(A, B, i, uc, ud, lc, ld)
         x = xs[i]
         u = (K[i + 1, 1] - x) / (2.0 * deltas[i])
-        for k in range(nu):
-            v = uc[k] + ud[k] * x
+        for j in range(n_rows[i]):
+            v = W[i, j] + D[i, j] * x
             if v < u:
                 u = v
         x_next = x + 2.0 * deltas[i] * u
-        x_next = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
-        xs[i + 1] = x_next
+        xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
     for i in range(N + 1):
         if not np.isfinite(xs[i]):
             return ERR_UNKNOWN, xs, K
@@ -202,3 +190,29 @@ def stage_ratios(coef, knots, interval, ss, sd, us, vel, acc, n_sub):
                 if a > ra[i]:
                     ra[i] = a
     return rv, ra
+
+
+@nb.njit(cache=True)
+def spline_eval(coef, knots, s, order):
+    """[M, d] value (order 0), first or second derivative of a cubic PPoly at s [M]."""
+    n_int = coef.shape[1]
+    d = coef.shape[2]
+    out = np.empty((s.shape[0], d))
+    for p in range(s.shape[0]):
+        j = np.searchsorted(knots, s[p], side="right") - 1
+        if j < 0:
+            j = 0
+        elif j > n_int - 1:
+            j = n_int - 1
+        t = s[p] - knots[j]
+        for q in range(d):
+            c0 = coef[0, j, q]
+            c1 = coef[1, j, q]
+            c2 = coef[2, j, q]
+            if order == 0:
+                out[p, q] = ((c0 * t + c1) * t + c2) * t + coef[3, j, q]
+            elif order == 1:
+                out[p, q] = (3.0 * c0 * t + 2.0 * c1) * t + c2
+            else:
+                out[p, q] = 6.0 * c0 * t + 2.0 * c1
+    return out
