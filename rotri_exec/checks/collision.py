@@ -10,7 +10,9 @@ import numpy as np
 from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
-from .geometry import GROUPS
+from .geometry import GROUP_ID, GROUPS
+
+SUPPORT = GROUP_ID["held_support"]
 from .grasp import GraspSchedule
 from .report import CheckReport
 from .sweep import arm_motion_bounds, subdivide, substep_counts
@@ -54,7 +56,7 @@ class CollisionCheck:
         T = len(q)
         lid, layouts = self._layouts(schedule, T)
         geo = self.world.geometry
-        levers = np.stack([geo.lever_arms(lay) for lay in layouts])  # [L, 12]
+        levers = np.stack([lay.lever for lay in layouts])  # [L, 12]
         seg_lever = levers[lid[:-1]] if T > 1 else levers[:0]
         counts = substep_counts(q, seg_lever, self.cfg.resolution, self.cfg.max_substeps)
         Q, step, sub = subdivide(q, counts)
@@ -67,8 +69,15 @@ class CollisionCheck:
             sel = np.flatnonzero(cfg_layout == k)
             if len(sel):
                 dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
-        dcfg = dmin.min(axis=1)  # [N]
-        gcfg = dmin.argmin(axis=1)
+        # resting contact of a held object is not a collision: that group counts only below -contact_tol
+        eff = dmin.copy()
+        sup = eff[:, SUPPORT]
+        eff[:, SUPPORT] = np.where(sup < -self.cfg.contact_tol, sup, np.inf)
+        dcfg = eff.min(axis=1)  # [N]
+        gcfg = eff.argmin(axis=1)
+        if not np.isfinite(dcfg).any():  # only resting contacts were checked
+            dcfg = dmin.min(axis=1)
+            gcfg = dmin.argmin(axis=1)
         per_step = np.full(T, np.inf)
         np.minimum.at(per_step, step, dcfg)
         i = int(np.argmin(dcfg))
@@ -90,7 +99,7 @@ class CollisionCheck:
         delta = 2.0 * b.max(axis=1) if len(b) else np.zeros(0)
         swept = 0.5 * (dcfg[:-1] + dcfg[1:] - delta)
         swept_lb = float(swept.min()) if len(swept) else worst
-        details = {"groups": groups, "n_configurations": int(N), "resolution": self.cfg.resolution,
+        details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
                    "swept_lower_bound": min(swept_lb, worst), "certified_free": bool(min(swept_lb, worst) > 0),
                    "colliding_configurations": int(np.sum(dcfg < 0))}
         if worst < 0:

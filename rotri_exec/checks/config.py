@@ -40,6 +40,8 @@ class CheckConfig:
             (left TCP -> right TCP while both hold, TCP -> object while one holds) [m], [rad].
         prediction_pos_tol, prediction_rot_tol: largest disagreement of a predicted RoTri
             with the executed one [m], [rad].
+        contact_tol: a held object may touch what it rests on (table, free objects) down to
+            this signed distance without a collision (resting contact at grasp and release) [m].
         grasp_threshold: gripper openness below which a gripper is closed (grasping).
         grasp_slack: an object counts as between the fingers when its signed distance to
             the finger-pad region is at most this [m].
@@ -60,6 +62,7 @@ class CheckConfig:
     closure_rot_tol: float = math.radians(1.0)
     prediction_pos_tol: float = 0.01
     prediction_rot_tol: float = math.radians(5.0)
+    contact_tol: float = 0.001
     grasp_threshold: float = 0.5
     grasp_slack: float = 0.005
     advisory: tuple = ("rotri_prediction",)
@@ -70,7 +73,7 @@ class CheckConfig:
         for name in ("resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
                      "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol"):
             _positive(name, getattr(self, name))
-        for name in ("margin", "limit_tol", "grasp_slack"):
+        for name in ("margin", "limit_tol", "grasp_slack", "contact_tol"):
             _nonneg(name, getattr(self, name))
         if not 0.0 < self.grasp_threshold < 1.0:
             raise ConfigError(f"`grasp_threshold` must be in (0, 1). Got {self.grasp_threshold}")

@@ -22,7 +22,9 @@ from .fk import TCP_JOINT
 from .grasp import coal_shape
 
 CAPSULE, BOX, CYLINDER = 0, 1, 2
-GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held")
+GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support")
+# held_support: a held object against what it may rest on (the table, free objects). Touching
+# (|d| <= CheckConfig.contact_tol) is contact, not collision: a tray is grasped on the table.
 GROUP_ID = {g: i for i, g in enumerate(GROUPS)}
 # Links of an arm that touch what its gripper holds (not checked against the held object).
 HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")
@@ -58,6 +60,7 @@ class Layout:
     pairs: np.ndarray
     group: np.ndarray
     frame: np.ndarray
+    lever: np.ndarray | None = None  # [12] lever-arm bounds of the joints [m]
 
 
 class GeometrySet:
@@ -164,7 +167,9 @@ class GeometrySet:
         if key not in self._layouts:
             self._layouts[key] = self._pairs(holders)
         pairs, group = self._layouts[key]
-        return Layout(joint, local, pairs, group, frame)
+        lay = Layout(joint, local, pairs, group, frame)
+        lay.lever = self.lever_arms(lay)
+        return lay
 
     def _pairs(self, holders: dict) -> tuple[np.ndarray, np.ndarray]:
         pairs = [self.robot_pairs]
@@ -180,9 +185,14 @@ class GeometrySet:
                         eg.append(GROUP_ID["held"])
                 if self.table >= 0:
                     extra.append((self.table, idx))
-                    eg.append(GROUP_ID["held"])
+                    eg.append(GROUP_ID["held_support"])
                 for other, j in self.object_index.items():
-                    if other != name and (other not in held_names or other > name):
+                    if other == name:
+                        continue
+                    if other not in held_names:
+                        extra.append((idx, j))
+                        eg.append(GROUP_ID["held_support"])
+                    elif other > name:  # two held objects: each pair once
                         extra.append((idx, j))
                         eg.append(GROUP_ID["held"])
             else:

@@ -85,15 +85,16 @@ class GraspSchedule:
 
     def intervals(self) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
         """Maximal runs of constant holding: (first step, last step, phase, held pair)."""
-        runs = []
-        start = 0
-        for t in range(1, len(self) + 1):
-            if t == len(self) or np.any(self.held[t] != self.held[start]) or np.any(
-                    self.grasp[t] != self.grasp[start]):
-                runs.append((start, t - 1, GraspPhase(int(self.phase[start])),
-                             (int(self.held[start, 0]), int(self.held[start, 1]))))
-                start = t
-        return runs
+        T = len(self)
+        change = np.zeros(T, dtype=bool)
+        change[0] = True
+        if T > 1:
+            change[1:] = (np.any(self.held[1:] != self.held[:-1], axis=1)
+                          | np.any(self.grasp[1:] != self.grasp[:-1], axis=(1, 2, 3)))
+        starts = np.flatnonzero(change)
+        ends = np.append(starts[1:] - 1, T - 1)
+        return [(int(a), int(b), GraspPhase(int(self.phase[a])), (int(self.held[a, 0]), int(self.held[a, 1])))
+                for a, b in zip(starts, ends)]
 
     def object_pose(self, name: str, t: int) -> np.ndarray:
         if name not in self.names:

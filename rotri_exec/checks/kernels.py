@@ -22,7 +22,7 @@ import numpy as np
 CAPSULE, BOX, CYLINDER = 0, 1, 2
 GJK_MAX_ITER = 64
 GJK_REL_TOL = 1e-10  # stop when |v|^2 - v.w <= tol |v|^2: distance error <= tol |v|
-MAX_FALLBACK = 1 << 16
+LAST_STATS = [0]  # exact pair evaluations of the last group_minima call (for benchmarks)
 
 
 @nb.njit(cache=True)
@@ -71,7 +71,7 @@ def seg_seg_dist(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z):
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _support(kind, prm, g, Rw, tw, dx, dy, dz):
     """World support point of the core of geometry g (placement Rw[g], tw[g]) along d."""
     lx = Rw[g, 0, 0] * dx + Rw[g, 1, 0] * dy + Rw[g, 2, 0] * dz
@@ -101,83 +101,87 @@ def _support(kind, prm, g, Rw, tw, dx, dy, dz):
 
 
 @nb.njit(cache=True)
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+def _closest_triangle(S, ia, ib, ic, out):
+    """Closest point to the origin on triangle S[ia] S[ib] S[ic] -> out[0:3].
 
-
-@nb.njit(cache=True)
-def _closest_triangle(a, b, c, out):
-    """Closest point to the origin on triangle abc -> out; returns a vertex mask (bits a, b, c)."""
-    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    acx, acy, acz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    d1 = -(abx * a[0] + aby * a[1] + abz * a[2])
-    d2 = -(acx * a[0] + acy * a[1] + acz * a[2])
+    Returns a vertex mask (bit 0: ia, bit 1: ib, bit 2: ic), 0 for a degenerate triangle.
+    Ericson's Voronoi-region tests (Real-Time Collision Detection, 5.1.5).
+    """
+    ax, ay, az = S[ia, 0], S[ia, 1], S[ia, 2]
+    bx, by, bz = S[ib, 0], S[ib, 1], S[ib, 2]
+    cx, cy, cz = S[ic, 0], S[ic, 1], S[ic, 2]
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    d1 = -(abx * ax + aby * ay + abz * az)
+    d2 = -(acx * ax + acy * ay + acz * az)
     if d1 <= 0.0 and d2 <= 0.0:
-        out[0], out[1], out[2] = a[0], a[1], a[2]
+        out[0], out[1], out[2] = ax, ay, az
         return 1
-    d3 = -(abx * b[0] + aby * b[1] + abz * b[2])
-    d4 = -(acx * b[0] + acy * b[1] + acz * b[2])
+    d3 = -(abx * bx + aby * by + abz * bz)
+    d4 = -(acx * bx + acy * by + acz * bz)
     if d3 >= 0.0 and d4 <= d3:
-        out[0], out[1], out[2] = b[0], b[1], b[2]
+        out[0], out[1], out[2] = bx, by, bz
         return 2
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
-        out[0], out[1], out[2] = a[0] + v * abx, a[1] + v * aby, a[2] + v * abz
+        out[0], out[1], out[2] = ax + v * abx, ay + v * aby, az + v * abz
         return 3
-    d5 = -(abx * c[0] + aby * c[1] + abz * c[2])
-    d6 = -(acx * c[0] + acy * c[1] + acz * c[2])
+    d5 = -(abx * cx + aby * cy + abz * cz)
+    d6 = -(acx * cx + acy * cy + acz * cz)
     if d6 >= 0.0 and d5 <= d6:
-        out[0], out[1], out[2] = c[0], c[1], c[2]
+        out[0], out[1], out[2] = cx, cy, cz
         return 4
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
         w = d2 / (d2 - d6)
-        out[0], out[1], out[2] = a[0] + w * acx, a[1] + w * acy, a[2] + w * acz
+        out[0], out[1], out[2] = ax + w * acx, ay + w * acy, az + w * acz
         return 5
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        out[0] = b[0] + w * (c[0] - b[0])
-        out[1] = b[1] + w * (c[1] - b[1])
-        out[2] = b[2] + w * (c[2] - b[2])
+        out[0], out[1], out[2] = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
         return 6
     s = va + vb + vc
     if not s > 0.0:  # degenerate triangle: signal the caller
         return 0
     v = vb / s
     w = vc / s
-    out[0] = a[0] + abx * v + acx * w
-    out[1] = a[1] + aby * v + acy * w
-    out[2] = a[2] + abz * v + acz * w
+    out[0] = ax + abx * v + acx * w
+    out[1] = ay + aby * v + acy * w
+    out[2] = az + abz * v + acz * w
     return 7
 
 
 @nb.njit(cache=True)
-def _outside(a, b, c, d):
-    """Origin strictly on the other side of plane abc than d."""
-    nx = (b[1] - a[1]) * (c[2] - a[2]) - (b[2] - a[2]) * (c[1] - a[1])
-    ny = (b[2] - a[2]) * (c[0] - a[0]) - (b[0] - a[0]) * (c[2] - a[2])
-    nz = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-    sp = -(a[0] * nx + a[1] * ny + a[2] * nz)
-    sd = (d[0] - a[0]) * nx + (d[1] - a[1]) * ny + (d[2] - a[2]) * nz
+def _outside(S, ia, ib, ic, idd):
+    """Origin strictly on the other side of plane (S[ia], S[ib], S[ic]) than S[idd]."""
+    ax, ay, az = S[ia, 0], S[ia, 1], S[ia, 2]
+    ux, uy, uz = S[ib, 0] - ax, S[ib, 1] - ay, S[ib, 2] - az
+    wx, wy, wz = S[ic, 0] - ax, S[ic, 1] - ay, S[ic, 2] - az
+    nx = uy * wz - uz * wy
+    ny = uz * wx - ux * wz
+    nz = ux * wy - uy * wx
+    sp = -(ax * nx + ay * ny + az * nz)
+    sd = (S[idd, 0] - ax) * nx + (S[idd, 1] - ay) * ny + (S[idd, 2] - az) * nz
     return sp * sd < 0.0
 
 
 @nb.njit(cache=True)
-def _face(f):
-    """Face f of a tetrahedron (three vertices) and the opposite vertex."""
-    if f == 0:
-        return 0, 1, 2, 3
-    if f == 1:
-        return 0, 2, 3, 1
-    if f == 2:
-        return 0, 3, 1, 2
-    return 1, 3, 2, 0
+def _keep(S, mask, ia, ib, ic):
+    """Compact S to the vertices of ia, ib, ic selected by mask; returns the new size."""
+    k = 0
+    for bit in range(3):
+        if mask & (1 << bit):
+            src = ia if bit == 0 else (ib if bit == 1 else ic)
+            if src != k:
+                S[k, 0], S[k, 1], S[k, 2] = S[src, 0], S[src, 1], S[src, 2]
+            k += 1
+    return k
 
 
 @nb.njit(cache=True)
-def _reduce(S, n, v, tmp, tri):
+def _reduce(S, n, v, tmp):
     """Closest point v of simplex S[:n] to the origin; keeps its supporting vertices.
 
     Returns the new size, 0 when the origin is inside (or the simplex degenerate).
@@ -186,66 +190,72 @@ def _reduce(S, n, v, tmp, tri):
         v[0], v[1], v[2] = S[0, 0], S[0, 1], S[0, 2]
         return 1
     if n == 2:
-        a = S[0]
-        b = S[1]
-        abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        ax, ay, az = S[0, 0], S[0, 1], S[0, 2]
+        abx, aby, abz = S[1, 0] - ax, S[1, 1] - ay, S[1, 2] - az
         L = abx * abx + aby * aby + abz * abz
-        t = 0.0 if L <= 0.0 else _clamp01(-(a[0] * abx + a[1] * aby + a[2] * abz) / L)
-        v[0], v[1], v[2] = a[0] + t * abx, a[1] + t * aby, a[2] + t * abz
+        t = 0.0 if L <= 0.0 else _clamp01(-(ax * abx + ay * aby + az * abz) / L)
+        v[0], v[1], v[2] = ax + t * abx, ay + t * aby, az + t * abz
         if t <= 0.0:
             return 1
         if t >= 1.0:
-            S[0, :] = S[1, :]
+            S[0, 0], S[0, 1], S[0, 2] = S[1, 0], S[1, 1], S[1, 2]
             return 1
         return 2
     if n == 3:
-        m = _closest_triangle(S[0], S[1], S[2], v)
+        m = _closest_triangle(S, 0, 1, 2, v)
         if m == 0:
             return 0
-        k = 0
-        for i in range(3):
-            if m & (1 << i):
-                tri[k, :] = S[i, :]
-                k += 1
-        S[:k, :] = tri[:k, :]
-        return k
-    # tetrahedron
+        return _keep(S, m, 0, 1, 2)
+    # tetrahedron: the closest of the faces that the origin lies outside of
     best = np.inf
     bestm = -1
-    bestf = -1
+    b0 = b1 = b2 = 0
     for f in range(4):
-        i0, i1, i2, i3 = _face(f)
-        if _outside(S[i0], S[i1], S[i2], S[i3]):
-            m = _closest_triangle(S[i0], S[i1], S[i2], tmp)
+        if f == 0:
+            i0, i1, i2, i3 = 0, 1, 2, 3
+        elif f == 1:
+            i0, i1, i2, i3 = 0, 2, 3, 1
+        elif f == 2:
+            i0, i1, i2, i3 = 0, 3, 1, 2
+        else:
+            i0, i1, i2, i3 = 1, 3, 2, 0
+        if _outside(S, i0, i1, i2, i3):
+            m = _closest_triangle(S, i0, i1, i2, tmp)
             if m == 0:
                 return 0
-            dd = _dot(tmp, tmp)
+            dd = tmp[0] * tmp[0] + tmp[1] * tmp[1] + tmp[2] * tmp[2]
             if dd < best:
                 best = dd
                 bestm = m
-                bestf = f
+                b0, b1, b2 = i0, i1, i2
                 v[0], v[1], v[2] = tmp[0], tmp[1], tmp[2]
     if bestm < 0:
         return 0
-    i0, i1, i2, _ = _face(bestf)
+    # copy the kept vertices out first: compaction in place could overwrite a source
     k = 0
-    for i in range(3):
-        if bestm & (1 << i):
-            src = i0 if i == 0 else (i1 if i == 1 else i2)
-            tri[k, :] = S[src, :]
+    for bit in range(3):
+        if bestm & (1 << bit):
+            src = b0 if bit == 0 else (b1 if bit == 1 else b2)
+            tmp[0], tmp[1], tmp[2] = S[src, 0], S[src, 1], S[src, 2]
+            S[4 + k, 0], S[4 + k, 1], S[4 + k, 2] = tmp[0], tmp[1], tmp[2]
             k += 1
-    S[:k, :] = tri[:k, :]
+    for r in range(k):
+        S[r, 0], S[r, 1], S[r, 2] = S[4 + r, 0], S[4 + r, 1], S[4 + r, 2]
     return k
 
 
 @nb.njit(cache=True)
-def gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, tri):
+def gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, v0x, v0y, v0z):
     """Distance between the cores of geometries i and j; returns (distance, status).
 
+    (v0x, v0y, v0z): initial direction (the previous closest vector warm-starts a densely
+    sampled path; zero: the centres' difference). On return ``v`` holds the closest vector.
     status 0: converged; 1: the cores intersect (or a degenerate simplex);
     2: no convergence (the distance is then an upper bound).
     """
-    vx, vy, vz = tw[i, 0] - tw[j, 0], tw[i, 1] - tw[j, 1], tw[i, 2] - tw[j, 2]
+    vx, vy, vz = v0x, v0y, v0z
+    if vx == 0.0 and vy == 0.0 and vz == 0.0:
+        vx, vy, vz = tw[i, 0] - tw[j, 0], tw[i, 1] - tw[j, 1], tw[i, 2] - tw[j, 2]
     if vx == 0.0 and vy == 0.0 and vz == 0.0:
         vx = 1.0
     ax, ay, az = _support(kind, prm, i, Rw, tw, -vx, -vy, -vz)
@@ -266,7 +276,7 @@ def gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, tri):
             if S[k, 0] == wx and S[k, 1] == wy and S[k, 2] == wz:
                 return math.sqrt(vv), 0
         S[n, 0], S[n, 1], S[n, 2] = wx, wy, wz
-        n = _reduce(S, n + 1, v, tmp, tri)
+        n = _reduce(S, n + 1, v, tmp)
         if n == 0:
             return 0.0, 1
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 2
@@ -303,7 +313,7 @@ def _fk(q, b, base, origins, J, P):
 
 
 @nb.njit(cache=True)
-def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, tri):
+def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc):
     """Exact signed distance of pair p; status as gjk_core_distance (0 for capsule pairs)."""
     i = pairs[p, 0]
     j = pairs[p, 1]
@@ -317,12 +327,24 @@ def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, tri):
                          tw[j, 0] - zj0, tw[j, 1] - zj1, tw[j, 2] - zj2,
                          tw[j, 0] + zj0, tw[j, 1] + zj1, tw[j, 2] + zj2)
         return d - core_r[i] - core_r[j], 0
-    dc, status = gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, tri)
+    dc, status = gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, vc[p, 0], vc[p, 1], vc[p, 2])
+    if status == 0:
+        vc[p, 0], vc[p, 1], vc[p, 2] = v[0], v[1], v[2]
+    else:
+        vc[p, 0], vc[p, 1], vc[p, 2] = 0.0, 0.0, 0.0
     return dc - core_r[i] - core_r[j], status
 
 
 @nb.njit(cache=True)
-def _group_minima(q, base, origins, joint, local, kind, prm, rad, pairs, group, dmin, arg, fb):
+def _record(fb, nfb, b, p):
+    if nfb < fb.shape[0]:
+        fb[nfb, 0] = b
+        fb[nfb, 1] = p
+    return nfb + 1
+
+
+@nb.njit(cache=True)
+def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, group, dmin, arg, fb, stats):
     B = q.shape[0]
     G = joint.shape[0]
     P = pairs.shape[0]
@@ -331,16 +353,19 @@ def _group_minima(q, base, origins, joint, local, kind, prm, rad, pairs, group, 
     Pbuf = np.empty((3, 4))
     Rw = np.empty((G, 3, 3))
     tw = np.empty((G, 3))
-    lb = np.empty(P)
+    vc = np.zeros((P, 3))  # GJK warm start: the previous closest vector of each pair
+    cache = np.empty(P)  # a lower bound of each pair's distance at the previous configuration
+    seed = np.full(ng, -1, dtype=np.int64)
     seed_lb = np.empty(ng)
-    seed = np.empty(ng, dtype=np.int64)
-    S = np.empty((4, 3))
+    motion = np.zeros(3)  # per side (left arm, right arm, world-fixed): bound of any point's motion
+    S = np.empty((7, 3))  # simplex (4) + scratch (3)
     v = np.empty(3)
     tmp = np.empty(3)
-    tri = np.empty((3, 3))
     core_r = np.empty(G)
+    side = np.empty(G, dtype=np.int64)
     for g in range(G):
         core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
+        side[g] = 2 if joint[g] == 0 else (0 if joint[g] <= 6 else 1)
     nfb = 0
     for b in range(B):
         _fk(q, b, base, origins, J, Pbuf)
@@ -352,58 +377,89 @@ def _group_minima(q, base, origins, joint, local, kind, prm, rad, pairs, group, 
                                    + J[jj, r, 2] * local[g, 2, c])
                 tw[g, r] = (J[jj, r, 0] * local[g, 0, 3] + J[jj, r, 1] * local[g, 1, 3]
                             + J[jj, r, 2] * local[g, 2, 3] + J[jj, r, 3])
+        if b == 0:
+            # bounding-sphere bounds; the lowest of each group is evaluated first
+            for k in range(ng):
+                seed[k] = -1
+                seed_lb[k] = np.inf
+            for p in range(P):
+                i = pairs[p, 0]
+                j = pairs[p, 1]
+                dx = tw[i, 0] - tw[j, 0]
+                dy = tw[i, 1] - tw[j, 1]
+                dz = tw[i, 2] - tw[j, 2]
+                cache[p] = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+                k = group[p]
+                if cache[p] < seed_lb[k]:
+                    seed_lb[k] = cache[p]
+                    seed[k] = p
+        else:
+            # a point moves at most sum_j |dq_j| lever_j: distances change at most that much
+            m0 = 0.0
+            m1 = 0.0
+            for jq in range(6):
+                m0 += abs(q[b, jq] - q[b - 1, jq]) * lever[jq]
+                m1 += abs(q[b, 6 + jq] - q[b - 1, 6 + jq]) * lever[6 + jq]
+            motion[0] = m0
+            motion[1] = m1
+            for p in range(P):
+                cache[p] -= motion[side[pairs[p, 0]]] + motion[side[pairs[p, 1]]]
+            for k in range(ng):  # the previous nearest pair of each group first
+                seed[k] = arg[b - 1, k]
         for k in range(ng):
             dmin[b, k] = np.inf
             arg[b, k] = -1
-            seed_lb[k] = np.inf
-            seed[k] = -1
+            p = seed[k]
+            if p < 0:
+                continue
+            d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
+            stats[0] += 1
+            if status != 0:
+                nfb = _record(fb, nfb, b, p)
+                cache[p] = -np.inf
+            else:
+                cache[p] = d - 1e-9
+            dmin[b, k] = d
+            arg[b, k] = p
         for p in range(P):
+            k = group[p]
+            if cache[p] >= dmin[b, k] or p == seed[k]:
+                continue
             i = pairs[p, 0]
             j = pairs[p, 1]
             dx = tw[i, 0] - tw[j, 0]
             dy = tw[i, 1] - tw[j, 1]
             dz = tw[i, 2] - tw[j, 2]
-            lb[p] = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
-            k = group[p]
-            if lb[p] < seed_lb[k]:
-                seed_lb[k] = lb[p]
-                seed[k] = p
-        # the pair with the lowest bound of each group first: a tight bound early
-        for k in range(ng):
-            p = seed[k]
-            if p < 0:
+            lb = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+            if lb > cache[p]:
+                cache[p] = lb
+            if lb >= dmin[b, k]:
                 continue
-            d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, tri)
-            if status != 0:
-                if nfb < fb.shape[0]:
-                    fb[nfb, 0] = b
-                    fb[nfb, 1] = p
-                nfb += 1
-            dmin[b, k] = d
-            arg[b, k] = p
-        for p in range(P):
-            k = group[p]
-            if lb[p] >= dmin[b, k] or p == seed[k]:
-                continue
-            d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, tri)
+            d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
+            stats[0] += 1
             if status != 0:
                 # an upper bound of the true signed distance; the caller asks Coal
-                if nfb < fb.shape[0]:
-                    fb[nfb, 0] = b
-                    fb[nfb, 1] = p
-                nfb += 1
+                nfb = _record(fb, nfb, b, p)
+                cache[p] = -np.inf
+            else:
+                cache[p] = d - 1e-9
             if d < dmin[b, k]:
                 dmin[b, k] = d
                 arg[b, k] = p
     return nfb
 
 
-def group_minima(q, base, origins, joint, local, kind, params, radius, pairs, group, n_groups):
+def group_minima(q, base, origins, lever, joint, local, kind, params, radius, pairs, group, n_groups):
     """Exact per-group minimum signed distance for configurations q [B, 12].
+
+    Consecutive configurations share work: a pair's distance changes by at most the motion
+    bound of its two bodies (``lever``), so the previous distance minus that bound is a
+    lower bound that skips most pairs of a densely sampled path (a bound, never a guess).
 
     Args:
         q: [B, 12] configurations; base [2, 3, 4]: arm base placements; origins [6, 3, 4]:
-            joint origins of the xArm6 (pinocchio's joint placements, axis z).
+            joint origins of the xArm6 (pinocchio's joint placements, axis z);
+            lever [12]: lever-arm bounds of the joints [m] (GeometrySet.lever_arms).
         joint [G], local [G, 3, 4]: attachments; kind [G], params [G, 3], radius [G]
             (bounding radius around the local origin): geometry.
         pairs [P, 2], group [P]: checked pairs.
@@ -416,11 +472,15 @@ def group_minima(q, base, origins, joint, local, kind, params, radius, pairs, gr
     arg = np.empty((B, n_groups), dtype=np.int64)
     fb = np.empty((1024, 2), dtype=np.int64)
     args = (np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(base, dtype=float),
-            np.ascontiguousarray(origins, dtype=float), np.ascontiguousarray(joint, dtype=np.int64),
+            np.ascontiguousarray(origins, dtype=float), np.ascontiguousarray(lever, dtype=float),
+            np.ascontiguousarray(joint, dtype=np.int64),
             np.ascontiguousarray(local, dtype=float), kind, params, radius,
             np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(group, dtype=np.int64))
-    n = _group_minima(*args, dmin, arg, fb)
+    stats = np.zeros(2, dtype=np.int64)
+    n = _group_minima(*args, dmin, arg, fb, stats)
     if n > fb.shape[0]:
         fb = np.empty((n, 2), dtype=np.int64)
-        n = _group_minima(*args, dmin, arg, fb)
+        stats[:] = 0
+        n = _group_minima(*args, dmin, arg, fb, stats)
+    LAST_STATS[0] = int(stats[0])
     return dmin, arg, fb[:n]

@@ -46,6 +46,16 @@ class PairProximity:
     group: str = ""
 
 
+def distance_request() -> coal.DistanceRequest:
+    """Coal's request with tight tolerances (the defaults, 1e-6, are looser than the kernel's)."""
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = 1e-10
+    req.epa_tolerance = 1e-10
+    req.gjk_max_iterations = 256
+    req.epa_max_iterations = 256
+    return req
+
+
 def _tf(W: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(np.ascontiguousarray(W[:, :3]), np.ascontiguousarray(W[:, 3]))
 
@@ -72,6 +82,7 @@ class CollisionWorld:
         self.cfg = config or CheckConfig()
         self.geometry = GeometrySet(model, scene)
         self.fk = JointFK(model)
+        self._req = distance_request()
         self._kernel = None
         if self.cfg.fast:
             try:
@@ -92,7 +103,7 @@ class CollisionWorld:
         """Coal distance of geometries a, b at placements W [G, 3, 4]: (d, p_a, p_b, normal)."""
         g = self.geometry.geoms
         res = coal.DistanceResult()
-        req = coal.DistanceRequest()
+        req = self._req
         d = coal.distance(g[a], _tf(W[a]), g[b], _tf(W[b]), req, res)
         pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
         n = np.array(res.normal, float)
@@ -121,7 +132,8 @@ class CollisionWorld:
         if self._kernel is None:
             raise InvalidInput("engine", "the compiled kernel needs numba, which is not installed")
         g = self.geometry
-        dmin, arg, fb = self._kernel.group_minima(q, self.fk.bases, self.fk.origins, layout.joint, layout.local,
+        dmin, arg, fb = self._kernel.group_minima(q, self.fk.bases, self.fk.origins, layout.lever if layout.lever is not None else g.lever_arms(layout),
+                                                  layout.joint, layout.local,
                                                   g.kind, g.params, g.radius, layout.pairs, layout.group,
                                                   len(GROUPS))
         if len(fb):  # pairs whose cores intersect: penetration depth from Coal (EPA)
