@@ -115,25 +115,21 @@ class TimeParameterizer:
         deviation = 0.0
         min_dwell = 2.0 / cfg.rate_hz  # a gripper change needs two samples at rest
         for k, seg in enumerate(segments):
-            sd0 = 0.0
-            motion, info_extra = 0.0, (len(seg.q), 0, 0, 1.0, None, 0.0)
+            motion, n_wp, n_grid, solves, slowdown, code, dev = 0.0, len(seg.q), 0, 0, 1.0, None, 0.0
             if seg.moves:
                 path, dev = self._fit(seg)
-                if k == 0 and v0 is not None:
-                    sd0 = self._start_speed(path, v0)
+                sd0 = self._start_speed(path, v0) if (k == 0 and v0 is not None) else 0.0
                 prof = self._solve(path, sd0)
-                deviation = max(deviation, dev)
                 pieces.append(Piece(t, prof.duration, seg.gripper, path=path, profile=prof))
-                motion = prof.duration
-                info_extra = (len(path.q), len(path.gridpoints), prof.solves,
-                              float(prof.ts[-1] / prof.ts_unscaled), str(prof.code.name), 0.0)
+                motion, n_wp, n_grid, solves = prof.duration, len(path.q), len(path.gridpoints), prof.solves
+                slowdown, code = float(prof.ts[-1] / prof.ts_unscaled), prof.code.name
+                deviation = max(deviation, dev)
             elif k == 0 and v0 is not None:
                 raise _Failure(TimingStatus.START_UNCONTROLLABLE,
                                "the path stops at its first waypoint but starts moving")
             dwell = max(seg.dwell, min_dwell) if seg.dwell > 0 else 0.0
-            infos.append(SegmentInfo(seg.first, seg.last, info_extra[0], seg.merged, seg.stop, t,
-                                     motion, dwell, info_extra[1], info_extra[2], info_extra[3],
-                                     info_extra[4], deviation))
+            infos.append(SegmentInfo(seg.first, seg.last, n_wp, seg.merged, seg.stop, t, motion, dwell,
+                                     n_grid, solves, slowdown, code, dev))
             t += motion
             if dwell > 0:
                 pieces.append(Piece(t, dwell, seg.gripper, q=seg.q[-1], gripper_after=seg.gripper_after))

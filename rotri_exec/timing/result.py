@@ -45,7 +45,7 @@ class SegmentInfo:
     solves: int  # TOPPRA runs (1 + corrections used)
     slowdown: float  # uniform time scaling applied after the corrections (>= 1)
     toppra_code: str | None
-    deviation: float  # [rad] largest deviation from the input path
+    deviation: float  # [rad] largest deviation of this segment's spline from the input path
 
 
 @dataclass(frozen=True)
