@@ -327,7 +327,7 @@ def test_highlighted_pairs_match_the_checkers_report(dual_model):
     assert f"/highlights/{worst.key}/a" in paths and f"/highlights/{worst.key}/witness/line" in paths
 
 
-def test_infeasible_plan_draws_its_path_and_the_report_before(dual_model, plan):
+def test_infeasible_plan_draws_its_path_and_the_report_before(dual_model, plan, proposal):
     """The executor's infeasible plan has no timed q; its ``path`` (what report_before
     indexes) is drawn and report_before highlighted on it."""
     d = dict(plan, q=[], t=[], qd=[], qdd=[], gripper=[], path=plan["q"], report_after=None,
@@ -338,11 +338,36 @@ def test_infeasible_plan_draws_its_path_and_the_report_before(dual_model, plan):
     assert out["step"] == col["where"]["step"]
     a, b = col["where"]["pair"]
     assert {f"/highlights/{a}--{b}/a", f"/highlights/{a}--{b}/b"} <= scene_paths(vis)
-    # both reports: the one before goes under /highlights/before, with ghosts at the path's step
+    # both reports: the one before goes under /highlights/before, with ghosts on the
+    # proposal's IK path (recomputed: the demo plan's q is that IK path)
     d2 = dict(plan, path=plan["q"])
+    view2 = from_plan_dict(d2, dual_model, proposal)
+    np.testing.assert_allclose(view2.q_before, np.array(plan["q"]), atol=1e-12)
     vis2 = offline_viewer()
-    out2 = show_plan(vis2, dual_model, from_plan_dict(d2, dual_model))
+    out2 = show_plan(vis2, dual_model, view2)
     assert f"/highlights/before/{a}--{b}/a" in scene_paths(vis2)
     assert {h.key for h in out2["pairs_before"]} == {h.key for h in out2["pairs"]}
+    # without the proposal, the steps of report_before cannot be placed: witness points only
+    vis3 = offline_viewer()
+    show_plan(vis3, dual_model, from_plan_dict(d2, dual_model))
+    p3 = scene_paths(vis3)
+    assert f"/highlights/before/{a}--{b}/witness/line" in p3 and f"/highlights/before/{a}--{b}/a" not in p3
     with pytest.raises(InvalidInput, match="nothing to draw"):
         from_plan_dict(dict(plan, q=[], t=[], path=None), dual_model)
+
+
+def test_table_contact_is_a_patch_and_touching_groups_are_not_collisions(dual_model, plan):
+    q = np.array(plan["q"])
+    rep = {"format": "rotri-report/1", "checks": [{
+        "name": "collision", "passed": False, "worst": -0.01,
+        "where": {"step": 0, "substep": 0, "pair": ["right_finger1_box", "table"]},
+        "details": {"groups": {"held_support": {"worst": -2e-12, "step": 0, "pair": ["table", "tray"]}}}}]}
+    vis = offline_viewer()
+    hits = highlight_pairs(vis, dual_model, rep, q)
+    assert [h.key for h in hits] == ["right_finger1_box--table"]
+    nodes = scene_nodes(vis)
+    patch = nodes["/meshcat/highlights/right_finger1_box--table/b"]
+    g = patch["object"]["object"]["geometries"][0]
+    assert max(g["width"], g["height"], g["depth"]) <= 0.12 + 1e-12  # not the 1.4 m table
+    np.testing.assert_allclose(node_matrix(patch)[:3, 3], hits[0].witness[1], atol=1e-12)
+    assert abs(hits[0].witness[1][2] - dual_model.table_top_z) < 1e-9  # on the table top

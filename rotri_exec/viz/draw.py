@@ -7,10 +7,10 @@ and adds the playback animation. The tree it builds:
 ``/scene/table``, ``/scene/objects/<name>``, ``/robot/<geometry>``,
 ``/paths/{proposed,executed}/{left,right}``, ``/keyposes/<k>/...``, ``/rotri/...``,
 ``/highlights/<a>--<b>/...`` (the plan's final report, ``report_after``, on the timed
-trajectory; without one -- an infeasible plan, or a proposal -- ``report_before`` on the
-joint path), ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before`` beside its
-``report_after``: ghosts at the plan's ``path``, which its steps index, or only the
-witness points when the plan has no path).
+trajectory; without one -- an infeasible plan, or a proposal -- ``report_before``),
+``/highlights/before/<a>--<b>/...`` (a plan's ``report_before`` beside its
+``report_after``, at ``view.q_before``, the IK path its steps index; only its witness
+points when that is unknown).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 def default_step(view: PlanView) -> int:
     """The first reported collision's step (final report, else the one before), else the last step."""
     report = view.reports.get("after")
-    if report is None and (view.kind == "proposal" or view.path is view.q):
+    if report is None and view.q_before is view.q:
         report = view.reports.get("before")
     if report is not None:
         hits = [h for h in pairs_from_report(report) if h.step is not None]
@@ -112,16 +112,14 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
         show_rotri_triangle(vis, tcp[step, 0], tcp[step, 1], obj[rotri_object][step])
     drawn["pairs"] = []
     after, before = view.reports.get("after"), view.reports.get("before")
-    q_before = view.path if view.path is not None else (view.q if view.kind == "proposal" else None)
     if after is not None:
         drawn["pairs"] = highlight_pairs(vis, model, after, view.q, view.scene, obj, prefix=HIGHLIGHTS)
         if before is not None:
-            drawn["pairs_before"] = highlight_pairs(vis, model, before, q_before, view.scene,
+            drawn["pairs_before"] = highlight_pairs(vis, model, before, view.q_before, view.scene,
                                                     prefix=f"{HIGHLIGHTS}/before")
     elif before is not None:
-        same = q_before is view.q or (q_before is not None and q_before.shape == view.q.shape
-                                      and np.array_equal(q_before, view.q))
-        drawn["pairs"] = highlight_pairs(vis, model, before, q_before, view.scene, obj if same else None,
+        same = view.q_before is view.q
+        drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj if same else None,
                                          prefix=HIGHLIGHTS)
     if playback and view.N > 1:
         drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps)

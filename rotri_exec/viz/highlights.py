@@ -6,7 +6,8 @@ an entry of ``near_misses``: orange) this draws, under ``/highlights/<a>--<b>``:
 - ``a`` and ``b``: the two collision objects at the reported step, 3 mm inflated, unlit
   red (or orange), so they cover the robot's own primitives;
 - ``witness/a``, ``witness/b``: the witness (nearest) points, and ``witness/line``
-  between them. The report's witness points are used where it has them (``witness``,
+  between them. A large shape (the table) is marked by a 12 cm patch at its witness
+  point instead of being drawn whole. The report's witness points are used where it has them (``witness``,
   ``witness_points``, ``nearest_points``, ``points`` as [2, 3], or ``point_a`` and
   ``point_b``, in the entry or its ``where``); otherwise they are computed with
   ``coal.distance`` at the step's configuration. A ``where`` with a ``substep`` (swept
@@ -47,6 +48,9 @@ INFLATE = 0.003  # [m]
 WITNESS_RADIUS = 0.01  # [m]
 _WITNESS_KEYS = ("witness", "witness_points", "nearest_points", "points")
 SEGMENT_SAMPLES = 20  # configurations searched in a swept segment
+GROUP_TOLERANCE = 1e-4  # [m] a group's touching contact (an object resting on the table) is not a collision
+LARGE = 0.4  # [m] shapes wider than this (the table) are marked by a patch at the witness point
+PATCH = 0.12  # [m] side of that patch
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ def pairs_from_report(report: dict) -> list[PairHit]:
             continue
         entries.append((c, "collision"))
         for g in ((c.get("details") or {}).get("groups") or {}).values():
-            if isinstance(g, dict) and g.get("pair") and g.get("worst") is not None and g["worst"] < 0:
+            if isinstance(g, dict) and g.get("pair") and g.get("worst") is not None and g["worst"] < -GROUP_TOLERANCE:
                 where = {k: g[k] for k in ("step", "substep", "pair") if g.get(k) is not None}
                 entries.append(({"name": c.get("name", ""), "worst": g["worst"], "where": where}, "collision"))
     entries += [(c, "near_miss") for c in report.get("near_misses", [])]
@@ -191,6 +195,26 @@ def _q_at(q: np.ndarray, step: float) -> tuple[np.ndarray, int]:
     return (1.0 - f) * q[i0] + f * q[i1], int(round(s))
 
 
+def _extent(geom) -> float:
+    """Largest dimension of a meshcat geometry [m]."""
+    if isinstance(geom, mg.Box):
+        return float(max(geom.lengths))
+    if isinstance(geom, mg.Sphere):
+        return 2.0 * geom.radius
+    if isinstance(geom, mg.Cylinder):
+        return float(max(geom.height, 2.0 * geom.radius))
+    if isinstance(geom, mg.TriangularMeshGeometry):
+        return float(np.ptp(geom.vertices, axis=0).max())
+    return 0.0
+
+
+def _patch(T: np.ndarray, point: np.ndarray):
+    """A flat square at ``point`` in the orientation of the shape frame ``T``."""
+    P = T.copy()
+    P[:3, 3] = point
+    return P, mg.Box([PATCH, PATCH, 2.0 * INFLATE + 0.002])
+
+
 def highlight_pairs(vis: meshcat.Visualizer, model: DualArmModel, report: dict, q: np.ndarray | None = None,
                     scene: Scene | None = None, object_poses: dict | None = None,
                     prefix: str = HIGHLIGHTS) -> list[PairHit]:
@@ -242,6 +266,10 @@ def highlight_pairs(vis: meshcat.Visualizer, model: DualArmModel, report: dict, 
                         if best is None or d < best[0]:
                             best = (d, w, s, (Ta @ oa, ma), (Tb @ ob, mb))
             d, w, s, (Ta, ma), (Tb, mb) = best
+            if _extent(ma) > LARGE:
+                Ta, ma = _patch(Ta, w[0])
+            if _extent(mb) > LARGE:
+                Tb, mb = _patch(Tb, w[1])
             for sub, (T, geom) in (("a", (Ta, ma)), ("b", (Tb, mb))):
                 at(vis, f"{prefix}/{h.key}/{sub}").set_object(geom, flat_material(color))
                 at(vis, f"{prefix}/{h.key}/{sub}").set_transform(T)

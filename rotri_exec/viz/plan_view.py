@@ -41,8 +41,12 @@ class PlanView:
         object: the manipulated object (RoTri triangle), or None.
         status, reason: a plan's status and reason (None for a proposal).
         kind: "plan" or "proposal".
-        path: [T, 12] a plan's joint path before timing (what ``report_before``'s steps
-            index), or None.
+        path: [T, 12] a plan's joint path before timing (``path`` of rotri-plan/1), or None.
+        q_before: [T, 12] the joint trajectory ``report_before``'s steps index: the IK of
+            the proposal's dense targets (a proposal's ``q``; for a plan, recomputed with
+            the default :class:`~rotri_exec.ik.TrajectoryIK` from the proposal's start, as
+            the pipeline's IK stage does with its default config; without a proposal, an
+            infeasible plan's ``path``), or None.
     """
 
     q: np.ndarray
@@ -58,6 +62,7 @@ class PlanView:
     reason: str | None = None
     kind: str = "plan"
     path: np.ndarray | None = None
+    q_before: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -111,7 +116,7 @@ def from_proposal(proposal: Proposal, model: DualArmModel, ik_result=None) -> Pl
     q = np.asarray(ik_result.q, float)
     grip = proposal.grippers()
     t = None if proposal.dt is None else proposal.dt * np.arange(len(q))
-    return PlanView(q=q, gripper=grip, t=t, kind="proposal", **_proposal_parts(proposal, model))
+    return PlanView(q=q, gripper=grip, t=t, kind="proposal", q_before=q, **_proposal_parts(proposal, model))
 
 
 def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = None) -> PlanView:
@@ -135,8 +140,9 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
     N = len(q)
     if N == 0 and path is None:
         raise InvalidInput("q", "empty trajectory and no `path`: nothing to draw")
+    q_before = None
     if N == 0:  # an infeasible plan: draw the untimed joint path
-        q, t = path, None
+        q, t, q_before = path, None, path
         N = len(q)
         grip = np.ones((N, 2))
     else:
@@ -151,10 +157,14 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
                                          r.get("format") if isinstance(r, dict) else r)
             reports[k] = r
     view = PlanView(q=q, gripper=grip, t=t, reports=reports, status=d.get("status"), reason=d.get("reason"),
-                    path=path)
+                    path=path, q_before=q_before)
     if proposal is not None:
         for k, v in _proposal_parts(proposal, model).items():
             setattr(view, k, v)
+        if "before" in reports:
+            from rotri_exec.ik import TrajectoryIK
+
+            view.q_before = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q).q
     if d.get("scene") is not None:
         view.scene = Scene.from_dict(d["scene"], "scene")
     if view.scene is None:
