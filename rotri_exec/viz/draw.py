@@ -9,8 +9,8 @@ and adds the playback animation. The tree it builds:
 ``/highlights/<a>--<b>/...`` (the plan's final report, ``report_after``, on the timed
 trajectory; without one -- an infeasible plan, or a proposal -- ``report_before``),
 ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before`` beside its
-``report_after``, at ``view.q_before``, the IK path its steps index; only its witness
-points when that is unknown).
+``report_after``, at ``view.q_before``, the IK path its steps index, translucent; only
+its witness points when that is unknown).
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ from rotri_exec.viz.scene import show_scene
 from rotri_exec.viz.viewer import absolute
 
 log = logging.getLogger(__name__)
+
+BEFORE_OPACITY = 0.4  # ghosts of report_before (another configuration than the one shown)
 
 
 def default_step(view: PlanView) -> int:
@@ -116,7 +118,7 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
         drawn["pairs"] = highlight_pairs(vis, model, after, view.q, view.scene, obj, prefix=HIGHLIGHTS)
         if before is not None:
             drawn["pairs_before"] = highlight_pairs(vis, model, before, view.q_before, view.scene,
-                                                    prefix=f"{HIGHLIGHTS}/before")
+                                                    prefix=f"{HIGHLIGHTS}/before", opacity=BEFORE_OPACITY)
     elif before is not None:
         same = view.q_before is view.q
         drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj if same else None,

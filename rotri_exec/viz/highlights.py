@@ -217,7 +217,7 @@ def _patch(T: np.ndarray, point: np.ndarray):
 
 def highlight_pairs(vis: meshcat.Visualizer, model: DualArmModel, report: dict, q: np.ndarray | None = None,
                     scene: Scene | None = None, object_poses: dict | None = None,
-                    prefix: str = HIGHLIGHTS) -> list[PairHit]:
+                    prefix: str = HIGHLIGHTS, opacity: float = 1.0) -> list[PairHit]:
     """Highlight a report's colliding (red) and near-miss (orange) pairs.
 
     Args:
@@ -229,6 +229,8 @@ def highlight_pairs(vis: meshcat.Visualizer, model: DualArmModel, report: dict, 
         scene: the scene objects (for pairs involving an object).
         object_poses: {name: [N, 7]} object poses along ``q`` (held objects move).
         prefix: tree path (``highlights``).
+        opacity: of the ghosts (1: opaque, pure red / orange; less for a report about
+            another trajectory, e.g. the one before projection).
 
     Returns:
         The pairs drawn, with the witness points and distance that were drawn.
@@ -271,7 +273,7 @@ def highlight_pairs(vis: meshcat.Visualizer, model: DualArmModel, report: dict, 
             if _extent(mb) > LARGE:
                 Tb, mb = _patch(Tb, w[1])
             for sub, (T, geom) in (("a", (Ta, ma)), ("b", (Tb, mb))):
-                at(vis, f"{prefix}/{h.key}/{sub}").set_object(geom, flat_material(color))
+                at(vis, f"{prefix}/{h.key}/{sub}").set_object(geom, flat_material(color, opacity))
                 at(vis, f"{prefix}/{h.key}/{sub}").set_transform(T)
             h = replace(h, step=float(s), distance=h.distance if h.distance is not None else d,
                         witness=h.witness if h.witness is not None else w)
