@@ -27,7 +27,7 @@ from rotri_exec.planning.recheck import interpolate, swept_min_distance
 from rotri_exec.planning.result import PlanningResult, PlanningStatus
 from rotri_exec.planning.validity import HoldClosure, StateValidity
 from rotri_exec.projection.proximity import make_proximity
-from rotri_exec.types import NQ, as_array
+from rotri_exec.types import NQ, JointTrajectory, as_array
 
 log = logging.getLogger(__name__)
 
@@ -109,10 +109,39 @@ class FallbackPlanner:
         check_config: the checks' config (for scene objects).
     """
 
-    def __init__(self, model: DualArmModel, config: PlannerConfig | None = None, check_config=None):
+    def __init__(self, model: DualArmModel, config: PlannerConfig | None = None, check_config=None,
+                 checker=None):
         self.model = model
         self.cfg = config or PlannerConfig()
         self.check_config = check_config
+        self._checker = checker
+
+    def _recheck(self, proximity, path: np.ndarray, scene, held) -> tuple[float, int]:
+        """Smallest distance along the path at the swept resolution and where.
+
+        Free motion without scene objects: the issue-3 checker (its swept collision check
+        is the project's definition of collision-free); otherwise the certificate sampler
+        of :func:`swept_min_distance` on the proximity source (held objects included).
+        """
+        if held is None or (held.get("left") is None and held.get("right") is None):
+            if scene is None or not scene.objects:
+                chk = self._get_checker()
+                if chk is not None:
+                    col = chk.evaluate(JointTrajectory(path, np.ones((len(path), 2)), None), None).check("collision")
+                    return float(col.worst), int((col.where or {}).get("step", 0))
+        d, seg, _ = swept_min_distance(proximity, path, self.cfg.swept_resolution, held)
+        return d, seg
+
+    def _get_checker(self):
+        if self._checker is None:
+            try:
+                from rotri_exec.checks import CheckConfig, FeasibilityChecker
+            except ImportError:
+                self._checker = False
+            else:
+                cc = self.check_config or CheckConfig(resolution=self.cfg.swept_resolution)
+                self._checker = FeasibilityChecker(self.model, cc)
+        return self._checker or None
 
     def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0) -> PlanningResult:
         """Plan from ``q_from`` [12] to ``q_to`` [12].
@@ -152,7 +181,7 @@ class FallbackPlanner:
         # the straight segment may already be free
         if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
             straight = interpolate(np.stack([q_from, q_to]), cfg.output_step)
-            d, _, _ = swept_min_distance(proximity, straight, cfg.swept_resolution, held)
+            d, _ = self._recheck(proximity, straight, scene, held)
             if d > 0.0:
                 return done(PlanningStatus.SOLVED, path=straight, planner="straight", min_distance=d)
 
@@ -173,7 +202,7 @@ class FallbackPlanner:
             tr = time.perf_counter()
             path = self._densify(raw, closure)
             if path is not None:
-                d, seg, _ = swept_min_distance(proximity, path, cfg.swept_resolution, held)
+                d, seg = self._recheck(proximity, path, scene, held)
                 recheck_ms += 1e3 * (time.perf_counter() - tr)
                 if d > 0.0:
                     return done(PlanningStatus.SOLVED, path=path, min_distance=d, solve_ms=solve_ms,
