@@ -71,7 +71,7 @@ def test_bimanual_hold_is_planned_under_the_closure(dual_model):
     T_l, T_r = pose_to_matrix(tcp[0, 0]), pose_to_matrix(tcp[0, 1])
     bar = pose_to_matrix(case.scene.object("bar").pose)
     held = {"left": ("bar", np.linalg.inv(T_l) @ bar), "right": ("bar", np.linalg.inv(T_r) @ bar)}
-    res = FallbackPlanner(dual_model).plan(q0, q1, held=held, time_budget_s=10.0)
+    res = FallbackPlanner(dual_model).plan(q0, q1, scene=case.scene, held=held, time_budget_s=10.0)
     assert res.status is PlanningStatus.SOLVED, res.reason
     out = tcp_poses(dual_model, res.path)
     rel = relative_pose(out[:, 0], out[:, 1])
@@ -81,7 +81,7 @@ def test_bimanual_hold_is_planned_under_the_closure(dual_model):
     # a goal that breaks the closure is reported as such
     broken = q1.copy()
     broken[6] += 0.1
-    res = FallbackPlanner(dual_model).plan(q0, broken, held=held, time_budget_s=1.0)
+    res = FallbackPlanner(dual_model).plan(q0, broken, scene=case.scene, held=held, time_budget_s=1.0)
     assert res.status is PlanningStatus.CLOSURE_IMPOSSIBLE
 
 

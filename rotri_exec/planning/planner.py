@@ -119,18 +119,44 @@ class FallbackPlanner:
     def _recheck(self, proximity, path: np.ndarray, scene, held) -> tuple[float, int]:
         """Smallest distance along the path at the swept resolution and where.
 
-        Free motion without scene objects: the issue-3 checker (its swept collision check
-        is the project's definition of collision-free); otherwise the certificate sampler
-        of :func:`swept_min_distance` on the proximity source (held objects included).
+        The issue-3 checker does it when installed (its swept collision check is the
+        project's definition of collision-free): held objects are put at the start's
+        TCP through their grasp transforms and the holding grippers closed, so that its
+        grasp schedule attaches them as given. Without the checks, the certificate
+        sampler of :func:`swept_min_distance` on the proximity source.
         """
-        if held is None or (held.get("left") is None and held.get("right") is None):
-            if scene is None or not scene.objects:
-                chk = self._get_checker()
-                if chk is not None:
-                    col = chk.evaluate(JointTrajectory(path, np.ones((len(path), 2)), None), None).check("collision")
-                    return float(col.worst), int((col.where or {}).get("step", 0))
-        d, seg, _ = swept_min_distance(proximity, path, self.cfg.swept_resolution, held)
-        return d, seg
+        chk = self._get_checker()
+        if chk is None:
+            d, seg, _ = swept_min_distance(proximity, path, self.cfg.swept_resolution, held)
+            return d, seg
+        check_scene, grip = self._check_scene(path[0], scene, held, len(path))
+        col = chk.evaluate(JointTrajectory(path, grip, None), check_scene).check("collision")
+        return float(col.worst), int((col.where or {}).get("step", 0))
+
+    def _check_scene(self, q0: np.ndarray, scene, held, n: int):
+        from rotri_exec.spatial import matrix_to_pose
+        from rotri_exec.types import Scene, SceneObject
+
+        grip = np.ones((n, 2))
+        if not held or all(held.get(a) is None for a in ("left", "right")):
+            return (Scene(scene.objects, {"left": None, "right": None}) if scene is not None else None), grip
+        tcp = self.model.tcp_poses(q0)
+        from rotri_exec.spatial import pose_to_matrix
+
+        objects = {o.name: o for o in (scene.objects if scene is not None else ())}
+        names = {"left": None, "right": None}
+        for a, arm in enumerate(("left", "right")):
+            h = held.get(arm)
+            if h is None:
+                continue
+            name, T_tcp_obj = h
+            if name not in objects:
+                raise InvalidInput(f"held.{arm}", f"object {name!r} is not in the scene")
+            pose = matrix_to_pose(pose_to_matrix(tcp[a]) @ np.asarray(T_tcp_obj, float))
+            objects[name] = SceneObject(name, objects[name].shape, pose)
+            names[arm] = name
+            grip[:, a] = 0.0
+        return Scene(tuple(objects.values()), names), grip
 
     def _get_checker(self):
         if self._checker is None:
