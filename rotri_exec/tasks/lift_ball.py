@@ -19,8 +19,8 @@ from rotri_exec.tasks.world import REST_GAP
 
 FINGERTIP = 0.008  # [m] fingertip beyond the TCP along the tool axis
 SQUEEZE = 0.002  # [m] each fingertip presses this far into the ball
-SLIP_TOL = 0.006  # [m] gap growth that drops the ball
-SQUEEZE_TOL = 0.010  # [m] gap shrinkage that drops the ball
+SLIP_TOL = 0.004  # [m] gap growth beyond the contact gap that drops the ball
+SQUEEZE_TOL = 0.010  # [m] gap shrinkage below the contact gap that drops the ball
 ALIGN_TOL = 0.01  # [m] TCP axis distance from the ball centre for a hold
 LIFT_MIN = 0.15  # [m]
 APPROACH = 0.08  # [m]

@@ -222,7 +222,7 @@ class SegmentPlanner:
             z = np.zeros((n, 12))
             return np.repeat(qw[:1], n, 0), z, z.copy()
         s = s / s[-1]
-        path = ta.SplineInterpolator(s, qw, bc_type="clamped")
+        path = ta.SplineInterpolator(s, qw)  # not-a-knot: nonzero path slope at the ends
         vl = np.full(12, cfg.velocity)
         al = np.full(12, cfg.acceleration)
         cons = [ta_constraint.JointVelocityConstraint(np.stack([-vl, vl], 1)),

@@ -1,0 +1,101 @@
+"""Scripted experts: success on seeded episodes, motions within the limits, keyposes recovered.
+
+The fast tests run 2 seeds per task; ``-m slow`` runs the 50 seeds of the issue (>= 95%).
+"""
+
+import numpy as np
+import pytest
+
+from rotri_exec.ik import tcp_poses
+from rotri_exec.tasks import get_task, task_names
+from rotri_exec.tasks.base import Coordination
+from rotri_exec.tasks.expert import run_expert
+from rotri_exec.tasks.keyposes import discover_keyposes, match_keyposes
+from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
+
+TASKS = ("handover_item", "lift_ball", "lift_lid", "lift_tray", "push_buttons", "put_item_in_drawer")
+
+
+@pytest.fixture(scope="module")
+def planner(dual_model):
+    return SegmentPlanner(dual_model)
+
+
+def test_registry_covers_the_three_coordination_types():
+    assert set(task_names()) == set(TASKS)
+    kinds = {get_task(n).coordination for n in TASKS}
+    assert kinds == set(Coordination)
+    for n in TASKS:
+        t = get_task(n)
+        inst = t.sample(3)
+        assert inst.instruction in t.phrasings and len(t.phrasings) >= 3
+        assert set(t.primary) <= set(inst.bodies)
+        for name, b in inst.bodies.items():
+            assert b.parts[0].name == name  # the main part carries the body's name (held indices)
+
+
+def test_sampling_is_seeded_and_randomised():
+    t = get_task("lift_tray")
+    a, b, c = t.sample(5), t.sample(5), t.sample(6)
+    assert np.array_equal(a.bodies["tray"].pose, b.bodies["tray"].pose) and a.params == b.params
+    assert not np.array_equal(a.bodies["tray"].pose, c.bodies["tray"].pose)
+
+
+def check_rollout(model, r, cfg: MotionConfig):
+    assert r.success, r.reason
+    # recorded joint speeds within the planning limit (TOPPRA bound, slowed to whole periods)
+    assert np.abs(r.qd).max() <= cfg.velocity * (1 + 1e-6)
+    assert np.all(model.within_limits(r.q))
+    # TCPs recorded are the FK of the recorded joints
+    assert np.allclose(tcp_poses(model, r.q)[..., :3], r.tcp[..., :3], atol=1e-9)
+    # the heuristic finds exactly the script's keyposes
+    k = discover_keyposes(r.qd, r.gripper)
+    m = match_keyposes(k, r.script_keyposes, tol=0)
+    return m
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_expert_succeeds_on_a_few_seeds(name, dual_model, planner):
+    task = get_task(name)
+    for seed in (0, 1):
+        r = run_expert(task, task.sample(seed), dual_model, planner)
+        m = check_rollout(dual_model, r, planner.cfg)
+        assert m.precision >= 0.9 and m.recall >= 0.9, m
+
+
+def test_an_expert_that_skips_the_hold_fails(dual_model, planner):
+    """lift_lid without the left arm's hold: the stuck lid lifts the jar, which falls."""
+    task = get_task("lift_lid")
+    inst = task.sample(0)
+    original = task.expert
+
+    def no_hold(inst, world):
+        for seg in original(inst, world):
+            if seg.name.startswith("left"):
+                continue
+            from dataclasses import replace
+
+            home_left = world.tcp[0].copy()
+            target = seg.target.copy()
+            target[0] = home_left
+            yield replace(seg, target=target, gripper=(1.0, seg.gripper[1]))
+
+    task.expert = no_hold
+    r = run_expert(task, inst, dual_model, planner)
+    assert not r.success and "fell" in r.reason
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TASKS)
+def test_expert_succeeds_on_50_seeds(name, dual_model, planner):
+    task = get_task(name)
+    ok, P, R = 0, [], []
+    for seed in range(50):
+        r = run_expert(task, task.sample(seed), dual_model, planner)
+        ok += r.success
+        if r.success:
+            m = check_rollout(dual_model, r, planner.cfg)
+            P.append(m.precision)
+            R.append(m.recall)
+    assert ok >= 48, f"{name}: {ok}/50"
+    assert np.mean(P) >= 0.9 and np.mean(R) >= 0.9
