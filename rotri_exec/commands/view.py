@@ -32,7 +32,7 @@ def add_parser(sub):
                    "(proposed paths, keyposes, scene, object)")
     p.add_argument("--report", metavar="REPORT.json", help="a rotri-report/1 to highlight on a proposal "
                    "(e.g. from `rotri-exec check`)")
-    p.add_argument("--step", type=int, help="step to show (default: first reported collision, else the last)")
+    p.add_argument("--step", type=int, help="step to show, -1 the last (default: first reported collision, else the last)")
     p.add_argument("--no-collision", action="store_true", help="draw a skeleton instead of the collision primitives")
     p.add_argument("--no-playback", action="store_true", help="no animation")
     p.add_argument("--fps", type=float, default=30.0, help="animation keyframes per second (default 30)")

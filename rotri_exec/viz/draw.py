@@ -97,7 +97,13 @@ def hide_helpers(vis: meshcat.Visualizer, grid: bool = True, axes: bool = True) 
 
 def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step: int | None = None,
               collision: bool = True, playback: bool = True, fps: float = 30.0) -> dict:
-    """Draw a plan or a proposal; returns what was drawn (paths, step, pairs)."""
+    """Draw a plan or a proposal at ``step`` (negative: from the end; None: :func:`default_step`).
+
+    Returns what was drawn: ``step``, ``paths``, ``keyposes``, ``pairs`` (PairHit list),
+    ``pairs_before``, ``keyframes``.
+    """
+    if step is not None and step < 0:  # -1: the last step
+        step += view.N
     step = default_step(view) if step is None else int(np.clip(step, 0, view.N - 1))
     hide_helpers(vis)
     set_camera(vis)

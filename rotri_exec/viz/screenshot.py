@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--png", default="docs/demo_plan.png", help="screenshot to write")
     p.add_argument("--plan", help="a rotri-plan/1 or rotri-proposal/1 file instead of the built-in demo plan")
     p.add_argument("--proposal", help="the proposal the plan was made from (proposed paths, keyposes)")
-    p.add_argument("--step", type=int, help="step to show (default: first collision, else the last)")
+    p.add_argument("--step", type=int, help="step to show, -1 the last (default: first collision, else the last)")
     p.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT in pixels")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
