@@ -1,0 +1,164 @@
+"""Grasp phases and RoTri consistency on a bimanual bar lift (real IK, real model)."""
+
+import numpy as np
+import pytest
+
+from hard_cases.helpers import DOWN_X, line, pose, solve, traj
+from rotri_exec.checks import CheckConfig, FeasibilityChecker, GraspPhase, grasp_schedule
+from rotri_exec.exceptions import InvalidInput, ObjectNotFound
+from rotri_exec.rotri import rotri_vector
+from rotri_exec.spatial import matrix_to_pose
+from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene
+
+BAR = {"name": "bar", "shape": {"type": "box", "size": [0.06, 0.36, 0.04]}, "pose": [0.45, 0.0, 0.02, 0, 0, 0, 1]}
+CAN = {"name": "can", "shape": {"type": "cylinder", "radius": 0.03, "length": 0.1}, "pose": [0.3, -0.35, 0.05, 0, 0, 0, 1]}
+GRASP = 5  # the step at which both grippers close
+
+
+def bar_lift(drift=0.0, lift=0.2):
+    """Targets [T, 2, 7] and grippers [T, 2]: approach, close on the bar at step 5, lift.
+
+    The right TCP drifts ``drift`` metres towards the left one during the lift.
+    """
+    tg, gr = [], []
+    for z in line(0.12, 0.02, GRASP):
+        tg.append([pose([0.45, 0.15, z], DOWN_X), pose([0.45, -0.15, z], DOWN_X)])
+        gr.append([1.0, 1.0])
+    for _ in range(2):
+        tg.append([pose([0.45, 0.15, 0.02], DOWN_X), pose([0.45, -0.15, 0.02], DOWN_X)])
+        gr.append([0.0, 0.0])
+    for s in np.linspace(0, 1, 11)[1:]:
+        z = 0.02 + lift * s
+        tg.append([pose([0.45, 0.15, z], DOWN_X), pose([0.45, -0.15 + drift * s, z], DOWN_X)])
+        gr.append([0.0, 0.0])
+    return np.array(tg), np.array(gr)
+
+
+def make_proposal(targets, grippers, rotri=None, scene=None):
+    return Proposal(RobotStateIn.create(np.zeros(12)), ArmTrajectory.create(targets[:, 0], grippers[:, 0]),
+                    ArmTrajectory.create(targets[:, 1], grippers[:, 1]), dt=0.1, scene=scene, object="bar",
+                    rotri=rotri)
+
+
+@pytest.fixture(scope="module")
+def rigid(dual_model):
+    tg, gr = bar_lift()
+    return tg, gr, solve(dual_model, tg)
+
+
+@pytest.fixture(scope="module")
+def drifting(dual_model):
+    tg, gr = bar_lift(drift=0.005)
+    return tg, gr, solve(dual_model, tg)
+
+
+def scene():
+    return Scene.from_dict({"objects": [BAR, CAN]})
+
+
+def test_grasp_schedule_phases_and_object_follows(dual_model, rigid):
+    tg, gr, q = rigid
+    sched = grasp_schedule(dual_model, traj(q, gr), scene())
+    assert sched.names == ("bar", "can")
+    assert [(e["step"], e["arm"], e["event"], e["object"]) for e in sched.events] == [
+        (GRASP, "left", "grasp", "bar"), (GRASP, "right", "grasp", "bar")]
+    assert np.all(sched.phase[:GRASP] == GraspPhase.NONE) and np.all(sched.phase[GRASP:] == GraspPhase.BOTH)
+    assert np.all(sched.held[GRASP:] == 0) and np.all(sched.held[:GRASP] == -1)
+    # the bar rises with the TCPs (0.2 m) and keeps its grasp-time pose relative to the left TCP
+    np.testing.assert_allclose(sched.object_poses[-1, 0, :3, 3], [0.45, 0.0, 0.22], atol=2e-4)
+    np.testing.assert_allclose(sched.object_poses[:GRASP + 1, 0, 2, 3], 0.02, atol=1e-12)
+    # the can is never touched
+    np.testing.assert_allclose(sched.object_poses[:, 1, :3, 3], np.tile(CAN["pose"][:3], (len(q), 1)))
+    assert sched.intervals()[0][:3] == (0, GRASP - 1, GraspPhase.NONE)
+    assert sched.intervals()[1][:3] == (GRASP, len(q) - 1, GraspPhase.BOTH)
+
+
+def test_release_and_single_hold(dual_model, rigid):
+    tg, gr, q = rigid
+    gr = gr.copy()
+    gr[-3:, 1] = 1.0  # the right gripper opens for the last 3 steps
+    sched = grasp_schedule(dual_model, traj(q, gr), scene())
+    assert sched.events[-1] == {"step": len(q) - 3, "arm": "right", "event": "release", "object": "bar"}
+    assert np.all(sched.phase[-3:] == GraspPhase.LEFT)
+
+
+def test_rigid_bimanual_hold_passes(dual_model, rigid):
+    tg, gr, q = rigid
+    rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene(), make_proposal(tg, gr))
+    c = rep.check("rotri_closure")
+    assert c.passed and c.details["max_drift_mm"] < 0.5  # the IK tolerance, not a drift
+    assert rep.feasible, rep.summary()
+    # resting contact of the grasped bar on the table is not a collision
+    coll = rep.check("collision")
+    assert abs(coll.details["groups"]["held_support"]["worst"]) < 1e-6
+    assert coll.passed
+
+
+def test_bimanual_hold_with_5mm_drift_is_flagged(dual_model, drifting):
+    tg, gr, q = drifting
+    rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene())
+    c = rep.check("rotri_closure")
+    assert not c.passed and not rep.feasible
+    assert c.details["max_drift_mm"] == pytest.approx(5.0, abs=0.2)
+    assert c.where == {"step": len(q) - 1, "arm": "right"}
+    # worst = 1 - drift / tol with tol = 2 mm
+    assert c.worst == pytest.approx(1.0 - 5.0 / 2.0, abs=0.1)
+    assert np.all(np.isnan(c.values[:GRASP]))  # nothing held before the grasp
+
+
+def test_predicted_rotri_agrees_and_disagrees(dual_model, rigid):
+    tg, gr, q = rigid
+    sched = grasp_schedule(dual_model, traj(q, gr), scene())
+    bar = matrix_to_pose(sched.object_poses[:, 0])
+    good = rotri_vector(tg[:, 0], tg[:, 1], bar)
+    rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene(), make_proposal(tg, gr, good))
+    pc = rep.check("rotri_prediction")
+    assert pc.passed and pc.details["max_pos_error_mm"] < 0.5
+    bad = good.copy()
+    bad[:, 7] += 0.02  # the object 2 cm off in the left TCP frame
+    cfg = CheckConfig(advisory=())
+    rep = FeasibilityChecker(dual_model, cfg).evaluate(traj(q, gr, 0.1), scene(), make_proposal(tg, gr, bad))
+    pc = rep.check("rotri_prediction")
+    assert not pc.passed and not rep.feasible
+    assert pc.details["max_pos_error_mm"] == pytest.approx(20.0, abs=0.5)
+    assert pc.details["worst_part"] == "left->object"
+    # advisory by default: reported, but the report stays feasible
+    rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene(), make_proposal(tg, gr, bad))
+    assert not rep.check("rotri_prediction").passed and rep.feasible
+
+
+def test_held_object_is_checked_against_the_other_arm_not_its_fingers(dual_model):
+    """Left holds a 0.5 m stick reaching towards the right arm; the right arm turns into it."""
+    from rotri_exec.ik import tcp_poses
+
+    q0 = dual_model.home.copy()
+    q1 = q0.copy()
+    q1[6] = 0.3  # right joint 1: its gripper swings 0.1 m towards +y
+    tcp = tcp_poses(dual_model, q0[None])[0, 0]
+    centre = tcp[:3] + [0.0, -0.25, 0.0]  # from the left TCP (y = 0.3) to y = -0.2
+    stick = {"name": "stick", "shape": {"type": "box", "size": [0.04, 0.5, 0.04]}, "pose": list(centre) + [0, 0, 0, 1]}
+    sc = Scene.from_dict({"objects": [stick], "held": {"left": "stick", "right": None}})
+    gr = np.array([[0.0, 1.0], [0.0, 1.0]])
+    rep = FeasibilityChecker(dual_model).evaluate(traj([q0, q1], gr), sc)
+    c = rep.check("collision")
+    assert not c.passed and c.where["group"] == "held"
+    assert "stick" in c.where["pair"] and any(n.startswith("right_") for n in c.where["pair"])
+    # at the start the stick sits in the left fingers (overlapping them): no collision with its own
+    # gripper. At the stick's height the right arm's nearest part is a finger, whose outer face is
+    # 0.0505 + 0.0075 = 0.058 m from the right TCP (y = -0.3): it ends at y = -0.242, the stick at -0.2
+    rep0 = FeasibilityChecker(dual_model).evaluate(traj([q0], gr[:1]), sc)
+    c0 = rep0.check("collision")
+    assert c0.passed
+    assert c0.details["groups"]["held"]["worst"] == pytest.approx(0.042, abs=1e-6)
+    # the same stick free on the table would collide with the left fingers
+    free = Scene.from_dict({"objects": [stick]})
+    assert not FeasibilityChecker(dual_model).evaluate(traj([q0], [[1.0, 1.0]]), free).check("collision").passed
+
+
+def test_bad_grasp_inputs_raise(dual_model, rigid):
+    tg, gr, q = rigid
+    with pytest.raises(ObjectNotFound, match="unknown object 'mug'"):
+        grasp_schedule(dual_model, traj(q, gr), Scene((), {"left": "mug", "right": None}))
+    sc = Scene.from_dict({"objects": [BAR], "held": {"left": "bar"}})
+    with pytest.raises(InvalidInput, match="gripper is open"):
+        grasp_schedule(dual_model, traj(q, gr), sc)  # says held, but the left gripper is open at step 0
