@@ -76,7 +76,8 @@ def run(args) -> int:
     z0 = float(scene.object(proposal.object).pose[2]) if proposal.object else 0.0
     z1 = float(np.asarray(rep.final_object_poses[proposal.object])[2]) if proposal.object else 0.0
     lifted = z1 - z0
-    events = ", ".join(f"{e.kind} {e.object} by {e.arm} at {e.t:.2f} s" for e in rep.events) or "none"
+    events = ", ".join(f"{e.kind}" + (f" {e.object}" if e.object else "") + (f" ({e.arm})" if e.arm else "")
+                       + f" at {e.t:.2f} s" for e in rep.events if e.kind != "gripper") or "none"
     print(f"  simulation: events: {events}")
     print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if lifted > 0.15 else 'FAILED'}")
     if not args.no_html:
