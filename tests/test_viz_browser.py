@@ -105,3 +105,22 @@ def test_collision_is_red_around_its_witness_points_and_nowhere_else(shots):
     # and the near miss is orange
     orange = (imgs["A"][..., 0] > 0.85) & (np.abs(imgs["A"][..., 1] - 0.55) < 0.12) & (imgs["A"][..., 2] < 0.15)
     assert orange.sum() > 20
+
+
+@pytest.mark.slow
+def test_playback_runs_the_keyframes_in_the_browser(tmp_path, dual_model):
+    """A page that plays its 1.2 s animation on load shows, after 5 s of virtual time, what
+    the static page of the last step shows (and not the first step's)."""
+    from rotri_exec.viz import animate
+
+    view = from_plan_dict(demo_plan(dual_model), dual_model, demo_proposal(dual_model))
+    pages = {}
+    for name, step, play in (("play", 0, True), ("first", 0, False), ("last", -1, False)):
+        vis = offline_viewer()
+        show_plan(vis, dual_model, view, step=step, playback=False)
+        if play:
+            animate(vis, dual_model, view, view.scene, rotri_object="tray", play=True)
+        pages[name] = mpimg.imread(screenshot(export_html(vis, tmp_path / f"{name}.html"), tmp_path / f"{name}.png",
+                                              (640, 400), budget_ms=5000))[..., :3]
+    assert np.abs(pages["first"] - pages["last"]).mean() > 0.005  # the two ends look different
+    assert np.abs(pages["play"] - pages["last"]).mean() < 0.1 * np.abs(pages["first"] - pages["last"]).mean()
