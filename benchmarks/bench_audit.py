@@ -40,21 +40,21 @@ def make_dataset(root: Path, n: int, T: int = 200) -> None:
 
 
 def checker_name(factory) -> str:
-    return "stand-in (waypoints only)" if factory is not None else "rotri_exec.checks.FeasibilityChecker"
+    return "rotri_exec.checks.FeasibilityChecker" if factory is None else repr(factory)
 
 
 def main():
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 60
-    try:
-        from rotri_exec.checks import FeasibilityChecker  # noqa: F401
-        factory = None
-    except ImportError:
-        from rotri_exec.audit._standin import standin_factory as factory
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 200
+    factory = None  # the real checker (rotri_exec.checks.FeasibilityChecker)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         t0 = time.perf_counter()
         make_dataset(tmp / "data", n)
         gen_s = time.perf_counter() - t0
+        # warm-up: imports and the checker's numba JIT in this process (the inline baseline
+        # then measures steady state; pool workers and Ray actors pay their own start-up)
+        AuditRunner(AuditConfig(), progress=False, checker_factory=factory).run(
+            sorted((tmp / "data").glob("clean_*.h5"))[:2], tmp / "warmup")
         runs = []
         for name, kw in (("1 worker (inline)  [baseline]", dict(workers=1)),
                          ("2 worker processes", dict(workers=2)),
@@ -76,6 +76,41 @@ def main():
             f"wall {stats.wall_s:.2f} s, speed-up x{stats.episodes_per_s / base:.2f}, "
             f"CPU {cpu_ms:.2f} ms/ep = {1e3 / cpu_ms:.0f} ep/s per core ({stages} ms/ep)")
     row("goal", ">= 100 ep/s/core", "near-linear speed-up with workers")
+    print("Memory of an inline audit (tracemalloc peak of Python allocations, report building included)")
+    for m_eps, peak, base_peak in memory_rows(factory, sizes=(20, 80)):
+        row(f"{m_eps} episodes", f"{peak / 1e6:.2f} MB", f"model + checker alone: {base_peak / 1e6:.2f} MB")
+    row("goal", "flat", "does not grow with the number of episodes")
+
+
+def memory_rows(factory, sizes=(20, 80)):
+    import tracemalloc
+
+    from rotri_exec.audit.episode import EpisodeAuditor
+    from rotri_exec.audit.report import build_report
+
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        model = DualArmModel.load()
+        gen = Generator(model, T=200)
+        ep = gen.clean(0)
+        (tmp / "data").mkdir()
+        for k in range(max(sizes)):
+            write_episode(tmp / "data" / f"e{k:05d}.h5", ep)
+        AuditRunner(AuditConfig(), progress=False, checker_factory=factory).run(
+            sorted((tmp / "data").glob("*.h5"))[:2], tmp / "warmup")  # imports, JIT
+        for n in sizes:
+            paths = sorted((tmp / "data").glob("*.h5"))[:n]
+            auditor = EpisodeAuditor(checker_factory=factory)
+            tracemalloc.start()
+            auditor.tools(None)
+            base_peak = tracemalloc.get_traced_memory()[1]
+            AuditRunner(AuditConfig(), progress=False, checker_factory=factory).run(paths, tmp / f"m{n}")
+            build_report(tmp / f"m{n}", auditor=auditor, meshcat=False, worst_k=0)
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            out.append((n, peak, base_peak))
+    return out
 
 
 if __name__ == "__main__":

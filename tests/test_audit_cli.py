@@ -9,11 +9,8 @@ from rotri_exec.cli import main
 from test_audit_dataset import checker_factory_or_skip
 
 
-def test_cli_audit_writes_report_and_fails_on_faults(tmp_path, dual_model, capsys, monkeypatch):
-    factory = checker_factory_or_skip()
-    if factory is not None:  # development stand-in: inject it as the default
-        import rotri_exec.audit.episode as E
-        monkeypatch.setattr(E, "default_checker_factory", factory)
+def test_cli_audit_writes_report_and_fails_on_faults(tmp_path, dual_model, capsys):
+    checker_factory_or_skip()
     from rotri_exec.audit.synthetic import Generator
 
     data = tmp_path / "data"

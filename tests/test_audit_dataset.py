@@ -6,7 +6,6 @@ the dual model; its clean paths are verified collision-free by the checker itsel
 """
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,14 +22,9 @@ T = 60
 
 
 def checker_factory_or_skip():
-    try:
-        from rotri_exec.checks import FeasibilityChecker  # noqa: F401
-        return None  # the default factory: the real checker
-    except ImportError:
-        if os.environ.get("ROTRI_AUDIT_STANDIN"):  # development only, never in CI
-            from rotri_exec.audit._standin import standin_factory
-            return standin_factory
-        pytest.skip("rotri_exec.checks.FeasibilityChecker is not available")
+    """None = the auditor's default factory: the real rotri_exec.checks.FeasibilityChecker."""
+    pytest.importorskip("rotri_exec.checks", reason="the audit needs the checker of issue 3")
+    return None
 
 
 @pytest.fixture(scope="module")
@@ -214,3 +208,29 @@ def test_proposals_file(tmp_path, dual_model, factory):
     assert res["props.jsonl:1"]["status"] == AuditStatus.PASSED.value
     bad = res["props.jsonl:2"]
     assert bad["status"] == AuditStatus.IK_FAILED.value and bad["findings"][0]["step"] == 10
+
+
+@pytest.mark.slow
+def test_plan_reports_what_projection_changes(dataset, tmp_path):
+    """--plan: a clean episode is unchanged; the closure drift is projected away at its step."""
+    pytest.importorskip("rotri_exec.pipeline")
+    from rotri_exec.audit.episode import EpisodeAuditor
+    from rotri_exec.episodes import list_refs
+
+    root, manifest = dataset
+    auditor = EpisodeAuditor(AuditConfig(plan=True, plan_timeout_s=20.0))
+    refs = {Path(r.id).name: r for r in list_refs([root])}
+    clean = auditor.audit(refs["clean_000.h5"])
+    assert clean.plan["status"] == "unchanged" and clean.plan["max_ee_deviation_mm"] == 0.0
+    assert clean.status == AuditStatus.PASSED and clean.finding("plan").passed
+    drift = auditor.audit(refs["fault_closure_drift.h5"])
+    assert drift.plan["status"] == "projected" and drift.plan["feasible_after"] is True
+    assert drift.plan["deviation_step"] == manifest["k"]
+    # the projection splits the 6 mm drift between the arms: each TCP moves by less than the drift
+    assert 0.5 < drift.plan["max_ee_deviation_mm"] < 6.0
+    # whatever the executor does with a joint-limit violation (at the time of writing its
+    # projection did not return), the audit gets an answer within the limit and goes on
+    lim = auditor.audit(refs["fault_joint_limits.h5"])
+    assert lim.plan["status"] in ("projected", "replanned", "infeasible", "timeout", "error")
+    again = auditor.audit(refs["clean_001.h5"])
+    assert again.plan["status"] == "unchanged"

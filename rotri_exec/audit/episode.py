@@ -30,6 +30,7 @@ from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal,
 log = logging.getLogger(__name__)
 
 PER_STEP_FIELDS = ("q", "tcp", "gripper", "held", "rotri")
+MAX_DETAIL_LIST = 16  # longer lists in a check's details (per-step series) stay out of results.jsonl
 
 
 @dataclass(frozen=True)
@@ -45,12 +46,14 @@ class AuditConfig:
         accel_limit: hard joint acceleration limit [rad/s^2] (the SDK's clamp); above it
             is an error.
         plan: also run the full executor and report what projection would change.
+        plan_timeout_s: longest executor run per episode [s] (then reported as a timeout).
     """
 
     checks: Any = None
     accel_planned: float = M.ACCEL_PLANNED
     accel_limit: float = M.ACCEL_SDK
     plan: bool = False
+    plan_timeout_s: float = 60.0
 
     def __post_init__(self):
         if not (np.isfinite(self.accel_planned) and self.accel_planned > 0):
@@ -58,6 +61,8 @@ class AuditConfig:
         if not (np.isfinite(self.accel_limit) and self.accel_limit >= self.accel_planned):
             raise ConfigError(f"`accel_limit` must be >= `accel_planned` ({self.accel_planned}). "
                               f"Got {self.accel_limit}")
+        if not (np.isfinite(self.plan_timeout_s) and self.plan_timeout_s > 0):
+            raise ConfigError(f"`plan_timeout_s` must be > 0. Got {self.plan_timeout_s}")
 
     def to_dict(self) -> dict:
         c = self.checks
@@ -67,7 +72,7 @@ class AuditConfig:
 
             cd = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(c).items()}
         return {"checks": cd, "accel_planned": self.accel_planned, "accel_limit": self.accel_limit,
-                "plan": self.plan}
+                "plan": self.plan, "plan_timeout_s": self.plan_timeout_s}
 
 
 def default_checker_factory(model, check_config):
@@ -93,9 +98,18 @@ def finding_from_check(c) -> Finding:
     state = "passed" if c.passed else ("advisory failure" if getattr(c, "advisory", False) else "FAILED")
     msg = f"{c.name} {state}" + ("" if worst is None else f": worst margin {worst:.4g} {c.unit}") + \
         ("" if step is None else f" at step {step}")
+    details = {}
+    omitted = []
+    for k, v in (getattr(c, "details", {}) or {}).items():
+        if isinstance(v, (list, tuple, np.ndarray)) and len(v) > MAX_DETAIL_LIST:
+            omitted.append(k)  # per-step series: the report's plots recompute them
+        else:
+            details[k] = v
+    if omitted:
+        details["omitted_per_step"] = omitted
     return Finding(check=c.name, passed=bool(c.passed), severity=sev, worst=worst, unit=c.unit,
-                   step=None if step is None else int(step), where=where,
-                   details=dict(getattr(c, "details", {}) or {}), message=msg, source="checker")
+                   step=None if step is None else int(step), where=where, details=details, message=msg,
+                   source="checker")
 
 
 class _Clock:
@@ -136,9 +150,9 @@ class EpisodeAuditor:
             tools = {"model": model, "checker": self.checker_factory(model, self.config.checks),
                      "ik": TrajectoryIK(model), "executor": None}
             if self.config.plan:
-                from rotri_exec.pipeline import Executor
+                from rotri_exec.audit.plan_runner import PlanProcess
 
-                tools["executor"] = Executor(model)
+                tools["executor"] = PlanProcess(scene, self.config.plan_timeout_s)
             self._tools[key] = tools
         return self._tools[key]
 
@@ -206,7 +220,10 @@ class EpisodeAuditor:
         out.metrics.update(M.episode_metrics(model, q, ep, report))
         clock.lap("metrics")
         if tools["executor"] is not None:
-            out.plan = self._plan(tools["executor"], proposal, q)
+            from rotri_exec.audit.plan_runner import plan_finding
+
+            out.plan = tools["executor"].plan(proposal, q)
+            out.findings.append(plan_finding(out.plan))
             clock.lap("plan")
         if any(not f.passed for f in out.findings):
             out.status = AuditStatus.FAILED
@@ -227,21 +244,6 @@ class EpisodeAuditor:
         return Proposal(state=RobotStateIn(q0, ep.gripper[0]), left=ArmTrajectory(tcp[:, 0], ep.gripper[:, 0]),
                         right=ArmTrajectory(tcp[:, 1], ep.gripper[:, 1]), dt=ep.dt, keyposes=kp,
                         scene=ep.scene_at(0), object=ep.object, rotri=ep.rotri, robot=ep.robot)
-
-    @staticmethod
-    def _plan(executor, proposal: Proposal, q: np.ndarray) -> dict:
-        plan = executor.plan(proposal, q_init=q)
-        d = {"status": plan.status.value, "reason": plan.reason,
-             "reason_code": plan.reason_code.value if plan.reason_code else None,
-             "max_ee_deviation_mm": 1e3 * float(plan.max_ee_deviation), "deviation_step": plan.deviation_step,
-             "planner": plan.planner, "duration_s": plan.duration,
-             "feasible_after": None if plan.report_after is None else bool(plan.report_after.feasible),
-             "timings_ms": dict(plan.timings_ms)}
-        if plan.path is not None and plan.path.shape == q.shape:
-            dq = np.abs(plan.path - q)
-            d["max_joint_change_rad"] = float(dq.max())
-            d["max_joint_change_step"] = int(np.unravel_index(np.argmax(dq), dq.shape)[0])
-        return d
 
     # ---- failures ---------------------------------------------------------------
     @staticmethod

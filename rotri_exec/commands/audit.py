@@ -22,6 +22,7 @@ def add_parser(sub):
     p.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run on a Ray cluster at ADDRESS ('auto', 'host:port', or 'local' to start one)")
     p.add_argument("--plan", action="store_true", help="also run the full executor and report what it changes")
+    p.add_argument("--plan-timeout", type=float, default=60.0, help="longest executor run per episode [s]")
     p.add_argument("--restart", action="store_true", help="discard earlier results in REPORT_DIR")
     p.add_argument("--resolution", type=float, default=None, help="swept collision resolution [m] (default 0.005)")
     p.add_argument("--margin", type=float, default=None, help="near-miss distance [m] (default 0.01)")
@@ -45,7 +46,7 @@ def run(args) -> int:
 
         checks = CheckConfig(**check_kw)
     config = AuditConfig(checks=checks, accel_planned=args.accel_planned, accel_limit=args.accel_limit,
-                         plan=args.plan)
+                         plan=args.plan, plan_timeout_s=args.plan_timeout)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise ConfigError(f"`--workers` must be >= 1. Got {workers}")
