@@ -9,16 +9,24 @@ import pytest
 from rotri_exec.ik import tcp_poses
 from rotri_exec.tasks import get_task, task_names
 from rotri_exec.tasks.base import Coordination
-from rotri_exec.tasks.expert import run_expert
+from rotri_exec.tasks.executor_backend import world_scene
+from rotri_exec.tasks.expert import make_planner, run_expert
 from rotri_exec.tasks.keyposes import discover_keyposes, match_keyposes
-from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
+from rotri_exec.tasks.motion import MotionConfig
+from rotri_exec.tasks.world import World
 
 TASKS = ("handover_item", "lift_ball", "lift_lid", "lift_tray", "push_buttons", "put_item_in_drawer")
 
 
 @pytest.fixture(scope="module")
 def planner(dual_model):
-    return SegmentPlanner(dual_model)
+    """The project's Executor plans every segment (IK, checks, projection, fallback, TOPPRA)."""
+    return make_planner(dual_model, "executor")
+
+
+@pytest.fixture(scope="module")
+def chain(dual_model):
+    return make_planner(dual_model, "chain")
 
 
 def test_registry_covers_the_three_coordination_types():
@@ -61,6 +69,34 @@ def test_expert_succeeds_on_a_few_seeds(name, dual_model, planner):
         r = run_expert(task, task.sample(seed), dual_model, planner)
         m = check_rollout(dual_model, r, planner.cfg)
         assert m.precision >= 0.9 and m.recall >= 0.9, m
+
+
+@pytest.mark.parametrize("name", ["lift_tray", "handover_item"])
+def test_plain_chain_backend_gives_the_same_kind_of_demo(name, dual_model, chain):
+    task = get_task(name)
+    r = run_expert(task, task.sample(0), dual_model, chain)
+    m = check_rollout(dual_model, r, chain.cfg)
+    assert m.precision == 1.0 and m.recall == 1.0
+
+
+def test_executor_scene_holds_the_grasped_part_and_omits_riders(dual_model):
+    task = get_task("lift_tray")
+    inst = task.sample(0)
+    w = World(task, inst.bodies)
+    tray = w.bodies["tray"]
+    grasp = np.stack([tray.site_pose("end_left"), tray.site_pose("end_right")])
+    w.step(grasp, np.ones(2))
+    w.step(grasp, np.zeros(2))
+    sc = world_scene(w)
+    assert sc.held == {"left": "tray", "right": "tray"} and "item" not in sc.names and "stand" in sc.names
+    task = get_task("put_item_in_drawer")
+    w = World(task, task.sample(0).bodies)
+    h = w.bodies["drawer"].site_pose("handle")
+    tcp = np.stack([dual_model.tcp_poses(dual_model.home)[0], h])
+    w.step(tcp, np.ones(2))
+    w.step(tcp, np.array([1.0, 0.0]))
+    sc = world_scene(w)
+    assert sc.held["right"] == "drawer_handle" and "drawer_front" not in sc.names and "cabinet" in sc.names
 
 
 def test_an_expert_that_skips_the_hold_fails(dual_model, planner):

@@ -15,6 +15,8 @@ def add_parser(sub):
     p.add_argument("--obs-every", type=int, default=0,
                    help="also render every n-th step (default 0: the first step and the keyposes only)")
     p.add_argument("--image-size", type=int, default=128, help="camera resolution [px]")
+    p.add_argument("--planner", choices=("executor", "chain"), default="executor",
+                   help="segment planner: the project's Executor (default) or the plain IK + TOPPRA + checks chain")
     p.add_argument("--keep-failed", action="store_true", help="also write episodes whose expert failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -29,7 +31,7 @@ def run(args) -> int:
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     cfg = GenerateConfig(workers=args.workers, keep_failed=args.keep_failed, obs_every=args.obs_every,
-                         image_size=args.image_size)
+                         image_size=args.image_size, backend=args.planner)
     out = args.out or f"data/{args.task}"
     bar = None
     if not args.no_progress:

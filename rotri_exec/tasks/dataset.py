@@ -34,14 +34,18 @@ class GenerateConfig:
         keep_failed: also write the episodes whose expert failed (flagged success = False).
         obs_every: render every n-th step besides the first and the keyposes (0: none).
         image_size: camera resolution [px] (square).
+        backend: segment planner, ``executor`` (the project's Executor) or ``chain``.
     """
 
     workers: int = 1
     keep_failed: bool = False
     obs_every: int = 0
     image_size: int = 128
+    backend: str = "executor"
 
     def __post_init__(self):
+        if self.backend not in ("executor", "chain"):
+            raise ConfigError(f"`backend` must be 'executor' or 'chain'. Got {self.backend!r}")
         if self.workers < 1:
             raise ConfigError(f"`workers` must be >= 1. Got {self.workers}")
         if self.obs_every < 0:
@@ -67,16 +71,16 @@ class EpisodeSummary:
 
 
 def _tools(task_name: str, cfg: GenerateConfig):
-    key = (task_name, cfg.image_size, cfg.obs_every)
+    key = (task_name, cfg.image_size, cfg.obs_every, cfg.backend)
     if _WORKER.get("key") != key:
         from rotri_exec.model import DualArmModel
         from rotri_exec.tasks.camera import default_cameras
-        from rotri_exec.tasks.motion import SegmentPlanner
+        from rotri_exec.tasks.expert import make_planner
         from rotri_exec.tasks.recording import RecordConfig
         from rotri_exec.tasks.registry import get_task
 
         model = DualArmModel.load()
-        _WORKER.update(key=key, model=model, task=get_task(task_name), planner=SegmentPlanner(model),
+        _WORKER.update(key=key, model=model, task=get_task(task_name), planner=make_planner(model, cfg.backend),
                        record=RecordConfig(cameras=default_cameras(cfg.image_size), obs_every=cfg.obs_every),
                        renderers={})
     return _WORKER
@@ -100,7 +104,7 @@ def episode(task_name: str, seed: int, out_dir: str | None, cfg: GenerateConfig 
         if names not in w["renderers"]:
             w["renderers"][names] = SceneRenderer(model, names)
         ep, gt = build_episode(roll, w["renderers"][names], task, w["record"])
-        m = match_keyposes(ep.keyposes, roll.script_keyposes, tol=1)
+        m = match_keyposes(ep.keyposes, roll.script_keyposes, tol=0)
         k = len(ep.keyposes)
         if out_dir is not None:
             p = write(Path(out_dir) / f"episode_{seed:06d}.hdf5", ep, gt)
@@ -171,8 +175,8 @@ def make_card(task, results: list[EpisodeSummary], wall_s: float, cfg: GenerateC
                   "keyposes_mean": float(np.mean([r.keyposes for r in written])) if written else 0.0,
                   "image_size": cfg.image_size, "cameras": ["front", "wrist_left", "wrist_right"]},
         "keypose_heuristic": {"precision_mean": float(np.mean(prec)) if prec else None,
-                              "recall_mean": float(np.mean(rec)) if rec else None, "tolerance_steps": 1},
+                              "recall_mean": float(np.mean(rec)) if rec else None, "tolerance_steps": 0},
         "rate_hz": 20.0,
-        "generation": {"wall_s": wall_s, "workers": cfg.workers, "obs_every": cfg.obs_every,
+        "generation": {"wall_s": wall_s, "workers": cfg.workers, "obs_every": cfg.obs_every, "planner": cfg.backend,
                        "episodes_per_s": len(results) / wall_s if wall_s > 0 else None},
     }

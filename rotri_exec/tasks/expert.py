@@ -53,6 +53,7 @@ class Rollout:
     script_keyposes: list[int]  # frame of each script keypose
     segment_names: list[str]
     events: list[Event] = field(default_factory=list)
+    segment_plans: list[str] = field(default_factory=list)  # how each motion was planned
     time_ms: float = 0.0
 
     @property
@@ -92,12 +93,29 @@ class _Recorder:
         return len(self.q)
 
 
-def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: SegmentPlanner | None = None,
+BACKENDS = ("executor", "chain")
+
+
+def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionConfig = MotionConfig()):
+    """The segment planner: ``executor`` (rotri_exec.pipeline.Executor, the default) or
+    ``chain`` (IK + TOPPRA + checks of :mod:`rotri_exec.tasks.motion`, no projection/fallback)."""
+    if backend == "executor":
+        from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
+
+        return ExecutorSegmentPlanner(model, motion)
+    if backend == "chain":
+        return SegmentPlanner(model, motion)
+    from rotri_exec.exceptions import NotFound
+
+    raise NotFound("planner backend", backend, BACKENDS)
+
+
+def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
                motion: MotionConfig = MotionConfig(), world_config: WorldConfig = WorldConfig(),
                dwell: int = 1, max_segments: int = 40) -> Rollout:
     """Execute the task's script on its instance; never raises for an infeasible motion."""
     t0 = time.perf_counter()
-    planner = planner or SegmentPlanner(model, motion)
+    planner = planner or make_planner(model, "executor", motion)
     cfg = planner.cfg
     sub = int(round(cfg.control_hz / cfg.record_hz))
     world = World(task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
@@ -110,6 +128,7 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: Seg
     rec.add(q[None], np.zeros((1, 12)), grip[None], tcp0[None])
     keys: list[int] = []
     names: list[str] = []
+    plans: list[str] = []
     status, reason = RolloutStatus.SUCCESS, ""
     script = task.expert(inst, world)
     for n_seg, seg in enumerate(script):
@@ -122,14 +141,17 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: Seg
         if not moves:
             target = start
         tcps = start[None]
+        if not (moves or np.all(np.asarray(seg.gripper) == grip)):
+            plans.append("gripper only")
         if moves or np.all(np.asarray(seg.gripper) == grip):
             targets = planner.waypoints(start, target, seg.path)
             targets[0] = start
-            res = planner.plan(q, targets, world, seg.allow)
+            res = planner.plan(q, targets, world, seg.allow, gripper=grip)
             if not res.ok:
                 status = RolloutStatus.PLANNING_FAILED
                 reason = f"segment {n_seg} '{seg.name}': {res.status.value}: {res.reason}"
                 break
+            plans.append(res.reason or "planned")
             n = len(res.q)
             tcps = tcp_poses(model, res.q[1:])
             rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps)
@@ -159,4 +181,4 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner: Seg
         keys.append(rec.frames - 1)
     return Rollout(status, reason, inst, cfg.record_hz, np.array(rec.q), np.array(rec.qd), np.array(rec.g),
                    np.array(rec.tcp), {k: np.array(v) for k, v in rec.poses.items()}, rec.held, keys, names,
-                   world.events, 1e3 * (time.perf_counter() - t0))
+                   world.events, plans, 1e3 * (time.perf_counter() - t0))

@@ -46,6 +46,7 @@ class MotionStatus(enum.Enum):
     ROBOT_COLLISION = "robot_collision"  # self, inter-arm or table
     OBJECT_COLLISION = "object_collision"
     PATH_DEVIATION = "path_deviation"
+    EXECUTOR_INFEASIBLE = "executor_infeasible"  # the project's executor found no plan
 
 
 @dataclass(frozen=True)
@@ -176,7 +177,8 @@ class SegmentPlanner:
         s = np.linspace(0.0, 1.0, n)
         return path(s) if path is not None else interpolate_path(start, target, s)
 
-    def plan(self, q0: np.ndarray, targets: np.ndarray, world=None, allow: tuple[str, ...] = ()) -> MotionResult:
+    def plan(self, q0: np.ndarray, targets: np.ndarray, world=None, allow: tuple[str, ...] = (),
+             gripper=(1.0, 1.0)) -> MotionResult:
         """Plan a rest-to-rest motion from q0 [12] along TCP targets [N, 2, 7] (targets[0] = start)."""
         t0 = time.perf_counter()
         empty = np.zeros((0, 12))

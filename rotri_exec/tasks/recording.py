@@ -99,7 +99,9 @@ def build_episode(rollout: Rollout, renderer: SceneRenderer, task, config: Recor
     obs["pcd"] = {k: np.stack(v) for k, v in pcd.items()}
     gt: dict = {"qd": rollout.qd, "script_keyposes": np.asarray(rollout.script_keyposes, np.int64),
                 "pointflow": {}, "rotri": {}, "body_pose": {},
-                "events": json.dumps([e.__dict__ for e in rollout.events])}
+                "events": json.dumps([e.__dict__ for e in rollout.events]),
+                "segments": json.dumps([{"name": n, "plan": p} for n, p in zip(rollout.segment_names,
+                                                                               rollout.segment_plans)])}
     obs["f0"] = {}
     for body in task.primary:
         ids = [renderer.seg_ids[p.name] for p in inst.bodies[body].parts]
