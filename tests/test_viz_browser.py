@@ -14,7 +14,14 @@ import pytest
 
 from rotri_exec.ik import tcp_poses
 from rotri_exec.state import RobotState
-from rotri_exec.viz import export_html, from_plan_dict, offline_viewer, show_plan, show_robot, show_scene
+from rotri_exec.viz import (
+    export_html,
+    from_plan_dict,
+    offline_viewer,
+    show_plan,
+    show_robot,
+    show_scene,
+)
 from rotri_exec.viz.browser import find_chromium, screenshot
 from rotri_exec.viz.demo import demo_plan, demo_proposal
 from rotri_exec.viz.draw import hide_helpers, project, set_camera
@@ -32,7 +39,7 @@ def is_red(img: np.ndarray) -> np.ndarray:
 
 def patch_diff(a: np.ndarray, b: np.ndarray, uv: np.ndarray, r: int = 2) -> float:
     """Largest colour difference in a (2r+1)^2 patch around pixel uv (column, row)."""
-    c, w = int(round(uv[0])), int(round(uv[1]))
+    c, w = round(uv[0]), round(uv[1])
     return float(np.abs(a[w - r:w + r + 1, c - r:c + r + 1, :3] - b[w - r:w + r + 1, c - r:c + r + 1, :3]).max())
 
 
@@ -67,7 +74,7 @@ def test_screenshot_has_the_window_size(shots):
 
 
 def test_robot_is_drawn_where_the_camera_sees_it(shots, dual_model):
-    plan, view, step, imgs, _ = shots
+    _plan, view, step, imgs, _ = shots
     st = RobotState(dual_model, view.q[step])
     names = [g.name for g in dual_model.geom_model.geometryObjects]
     pts = [st.geom_data.oMg[names.index(n)].translation
@@ -81,7 +88,7 @@ def test_robot_is_drawn_where_the_camera_sees_it(shots, dual_model):
 
 
 def test_paths_are_drawn(shots, dual_model):
-    plan, view, step, imgs, _ = shots
+    _plan, view, _step, imgs, _ = shots
     tcp = tcp_poses(dual_model, view.q)
     # the executed/proposed paths before the arms converge (not hidden behind the grippers)
     hits = total = 0
@@ -93,7 +100,7 @@ def test_paths_are_drawn(shots, dual_model):
 
 
 def test_collision_is_red_around_its_witness_points_and_nowhere_else(shots):
-    plan, view, step, imgs, _ = shots
+    plan, _view, _step, imgs, _ = shots
     red_a, red_b = is_red(imgs["A"]), is_red(imgs["B"])
     assert red_b.sum() == 0  # nothing else in the palette reads as red
     assert red_a.sum() > 200

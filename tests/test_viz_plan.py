@@ -12,9 +12,21 @@ from rotri_exec.exceptions import FormatVersionError, InvalidInput, NotFound, Sh
 from rotri_exec.ik import tcp_poses
 from rotri_exec.state import RobotState
 from rotri_exec.types import TimedTrajectory
-from rotri_exec.viz import (animate, close_viewer, export_html, from_plan_dict, highlight_pairs, html_nodes,
-                            offline_viewer, pairs_from_report, scene_nodes, scene_paths, server_viewer, show_plan,
-                            show_robot)
+from rotri_exec.viz import (
+    animate,
+    close_viewer,
+    export_html,
+    from_plan_dict,
+    highlight_pairs,
+    html_nodes,
+    offline_viewer,
+    pairs_from_report,
+    scene_nodes,
+    scene_paths,
+    server_viewer,
+    show_plan,
+    show_robot,
+)
 from rotri_exec.viz.animate import keyframe_indices
 from rotri_exec.viz.demo import demo_plan, demo_proposal
 from rotri_exec.viz.viewer import html_commands, node_matrix
@@ -57,7 +69,7 @@ def test_known_plan_report_is_a_real_collision(dual_model, plan):
     (c,) = rep["checks"]
     step, (a, b) = c["where"]["step"], c["where"]["pair"]
     q = np.array(plan["q"])
-    d, w = _pinocchio_pair(dual_model, q[step], a, b)
+    d, _w = _pinocchio_pair(dual_model, q[step], a, b)
     assert d < 0 and abs(d - c["worst"]) < 1e-6
     d_all = RobotState(dual_model, q[step]).compute_distances()
     assert abs(d_all.min() - d) < 1e-9
@@ -91,7 +103,7 @@ def test_known_plan_tree(drawn, dual_model, plan):
 
 
 def test_highlight_colours_and_witness_points(drawn, plan):
-    vis, out = drawn
+    vis, _out = drawn
     nodes = scene_nodes(vis)
     col = plan["report_after"]["checks"][0]
     a, b = col["where"]["pair"]
@@ -281,20 +293,20 @@ def test_cli_view_html(tmp_path, dual_model, plan, proposal):
     qf.write_text(formats.dumps(formats.proposal_to_dict(proposal)))
     out = tmp_path / "v.html"
     cmd = [sys.executable, "-m", "rotri_exec.cli", "view", str(pf), "--proposal", str(qf), "--html", str(out)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr
     assert "showing step 48" in r.stdout and "collision" in r.stdout
     paths = {p[len("/meshcat"):] for p, n in html_nodes(out.read_text()).items() if n["object"]}
     assert "/paths/proposed/left" in paths and "/robot/left_link3_capsule1" in paths
     # a proposal on its own
     r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "view", str(qf), "--html", str(out)],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr
     # bad input: exit 2 with the field named
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(dict(plan, q=[[0.0] * 11])))
     r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "view", str(bad), "--html", str(out)],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 2 and "q" in r.stderr
 
 

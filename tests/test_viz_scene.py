@@ -13,7 +13,14 @@ from rotri_exec.exceptions import InvalidInput, ShapeError
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.state import RobotState
 from rotri_exec.types import Scene
-from rotri_exec.viz import offline_viewer, scene_nodes, scene_paths, show_robot, show_rotri_triangle, show_scene
+from rotri_exec.viz import (
+    offline_viewer,
+    scene_nodes,
+    scene_paths,
+    show_robot,
+    show_rotri_triangle,
+    show_scene,
+)
 from rotri_exec.viz.held import object_trajectories
 from rotri_exec.viz.overlays import rotri_placements
 from rotri_exec.viz.placements import matrix

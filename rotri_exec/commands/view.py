@@ -53,7 +53,14 @@ def _report(path):
 def run(args) -> int:
     from rotri_exec.exceptions import InvalidInput
     from rotri_exec.model import DualArmModel
-    from rotri_exec.viz import close_viewer, export_html, load_document, offline_viewer, server_viewer, show_plan
+    from rotri_exec.viz import (
+        close_viewer,
+        export_html,
+        load_document,
+        offline_viewer,
+        server_viewer,
+        show_plan,
+    )
 
     if args.png and not args.html:
         raise InvalidInput("--png", "needs --html (the screenshot is taken of the static page)")

@@ -19,10 +19,39 @@ from rotri_exec.viz.overlays import show_keyposes, show_paths, show_rotri_triang
 from rotri_exec.viz.plan_view import PlanView, from_plan_dict, from_proposal, load_document
 from rotri_exec.viz.robot import show_robot
 from rotri_exec.viz.scene import show_scene
-from rotri_exec.viz.viewer import (close_viewer, export_html, html_nodes, offline_viewer, scene_nodes, scene_paths,
-                                   server_viewer)
+from rotri_exec.viz.viewer import (
+                                   close_viewer,
+                                   export_html,
+                                   html_nodes,
+                                   offline_viewer,
+                                   scene_nodes,
+                                   scene_paths,
+                                   server_viewer,
+)
 
-__all__ = ["animate", "close_viewer", "default_step", "export_html", "export_plan_html", "from_plan_dict", "from_proposal",
-           "highlight_pairs", "html_nodes", "load_document", "offline_viewer", "pairs_from_report", "PairHit",
-           "PlanView", "scene_nodes", "scene_paths", "server_viewer", "set_camera", "show_keyposes", "show_paths",
-           "show_plan", "show_robot", "show_rotri_triangle", "show_scene"]
+__all__ = [
+                                   "PairHit",
+                                   "PlanView",
+                                   "animate",
+                                   "close_viewer",
+                                   "default_step",
+                                   "export_html",
+                                   "export_plan_html",
+                                   "from_plan_dict",
+                                   "from_proposal",
+                                   "highlight_pairs",
+                                   "html_nodes",
+                                   "load_document",
+                                   "offline_viewer",
+                                   "pairs_from_report",
+                                   "scene_nodes",
+                                   "scene_paths",
+                                   "server_viewer",
+                                   "set_camera",
+                                   "show_keyposes",
+                                   "show_paths",
+                                   "show_plan",
+                                   "show_robot",
+                                   "show_rotri_triangle",
+                                   "show_scene",
+]

@@ -58,7 +58,7 @@ def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1280,
                f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={png}",
                f"--window-size={int(size[0])},{int(size[1])}", html.as_uri()]
         try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
         except subprocess.TimeoutExpired as exc:
             raise BrowserError(f"chromium did not finish in {timeout_s} s") from exc
     if not png.is_file():

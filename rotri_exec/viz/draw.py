@@ -44,7 +44,7 @@ def default_step(view: PlanView) -> int:
         hits = [h for h in pairs_from_report(report) if h.step is not None]
         hits.sort(key=lambda h: (h.kind != "collision", h.step))
         if hits:
-            return int(round(min(max(hits[0].step, 0), view.N - 1)))
+            return round(min(max(hits[0].step, 0), view.N - 1))
     return view.N - 1
 
 

@@ -38,7 +38,14 @@ from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.state import RobotState
 from rotri_exec.types import Scene, Shape
-from rotri_exec.viz.shapes import COLORS, coal_geometry, flat_material, segment_matrix, shape_geometry, unit_rod
+from rotri_exec.viz.shapes import (
+    COLORS,
+    coal_geometry,
+    flat_material,
+    segment_matrix,
+    shape_geometry,
+    unit_rod,
+)
 from rotri_exec.viz.viewer import at
 
 log = logging.getLogger(__name__)
@@ -192,7 +199,7 @@ def _q_at(q: np.ndarray, step: float) -> tuple[np.ndarray, int]:
     i0 = int(np.floor(s))
     i1 = min(i0 + 1, len(q) - 1)
     f = s - i0
-    return (1.0 - f) * q[i0] + f * q[i1], int(round(s))
+    return (1.0 - f) * q[i0] + f * q[i1], round(s)
 
 
 def _extent(geom) -> float:

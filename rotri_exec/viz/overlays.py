@@ -29,7 +29,15 @@ from rotri_exec.exceptions import ShapeError
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS
 from rotri_exec.viz.placements import Placements, apply_placements
-from rotri_exec.viz.shapes import COLORS, beads_mesh, label_texture, material, segment_matrix, tube_mesh, unit_rod
+from rotri_exec.viz.shapes import (
+    COLORS,
+    beads_mesh,
+    label_texture,
+    material,
+    segment_matrix,
+    tube_mesh,
+    unit_rod,
+)
 from rotri_exec.viz.viewer import at
 
 PATHS, KEYPOSES, ROTRI = "paths", "keyposes", "rotri"

@@ -8,14 +8,12 @@ writes the same dict into each keyframe, so the two can never disagree.
 
 from __future__ import annotations
 
-from typing import Union
-
 import meshcat
 import numpy as np
 
 from rotri_exec.viz.viewer import at
 
-Placement = Union[np.ndarray, tuple]  # 4x4, or (4x4, scale [3])
+Placement = np.ndarray | tuple  # 4x4, or (4x4, scale [3])
 Placements = dict  # path -> Placement
 
 

@@ -22,7 +22,14 @@ log = logging.getLogger(__name__)
 def demo_page(html: str | Path, plan: str | None = None, proposal: str | None = None, step: int | None = None):
     """Draw the demo plan (or the given files) and write the static page; returns show_plan's dict."""
     from rotri_exec.model import DualArmModel
-    from rotri_exec.viz import close_viewer, export_html, from_plan_dict, load_document, offline_viewer, show_plan
+    from rotri_exec.viz import (
+        close_viewer,
+        export_html,
+        from_plan_dict,
+        load_document,
+        offline_viewer,
+        show_plan,
+    )
     from rotri_exec.viz.demo import demo_plan, demo_proposal
 
     model = DualArmModel.load()
