@@ -383,3 +383,29 @@ def test_table_contact_is_a_patch_and_touching_groups_are_not_collisions(dual_mo
     assert max(g["width"], g["height"], g["depth"]) <= 0.12 + 1e-12  # not the 1.4 m table
     np.testing.assert_allclose(node_matrix(patch)[:3, 3], hits[0].witness[1], atol=1e-12)
     assert abs(hits[0].witness[1][2] - dual_model.table_top_z) < 1e-9  # on the table top
+
+
+def test_export_plan_html_of_an_executor_plan_object(tmp_path, dual_model, proposal):
+    """What `rotri-exec demo` calls: a rotri_exec.plan.Plan with the checker's reports."""
+    checks = pytest.importorskip("rotri_exec.checks")
+    plan_mod = pytest.importorskip("rotri_exec.plan")
+    from rotri_exec.types import JointTrajectory
+    from rotri_exec.viz import export_plan_html
+    from rotri_exec.viz.demo import demo_trajectory
+    from rotri_exec.viz.held import default_scene
+
+    q = demo_trajectory(dual_model)
+    scene = default_scene(dual_model)
+    report = checks.FeasibilityChecker(dual_model, checks.CheckConfig()).evaluate(
+        JointTrajectory.create(q, dt=0.02), scene, None)
+    N = len(q)
+    timed = TimedTrajectory(t=np.arange(N) * 0.02, q=q, qd=np.zeros_like(q), qdd=np.zeros_like(q),
+                            gripper=np.ones((N, 2)), rate_hz=50.0)
+    plan = plan_mod.Plan(plan_mod.PlanStatus.INFEASIBLE, "test", timed=timed, path=q,
+                         report_before=report, report_after=report)
+    out = export_plan_html(dual_model, plan, proposal, scene, tmp_path / "plan.html")
+    nodes = html_nodes(out.read_text())
+    pair = report.check("collision").where["pair"]
+    assert f"/meshcat/highlights/{pair[0]}--{pair[1]}/a" in nodes
+    assert f"/meshcat/highlights/before/{pair[0]}--{pair[1]}/a" in nodes
+    assert "/meshcat/paths/proposed/left" in nodes and "/meshcat/keyposes/2/left" in nodes
