@@ -20,12 +20,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import row  # noqa: E402
+from _common import row
 
-from rotri_exec.audit import AuditConfig, AuditRunner  # noqa: E402
-from rotri_exec.audit.synthetic import Generator  # noqa: E402
-from rotri_exec.episodes import write_episode  # noqa: E402
-from rotri_exec.model import DualArmModel  # noqa: E402
+from rotri_exec.audit import AuditConfig, AuditRunner
+from rotri_exec.audit.synthetic import Generator
+from rotri_exec.episodes import write_episode
+from rotri_exec.model import DualArmModel
 
 
 def make_dataset(root: Path, n: int, T: int = 200) -> None:
@@ -99,6 +99,7 @@ def memory_rows(factory, sizes=(20, 80)):
             write_episode(tmp / "data" / f"e{k:05d}.h5", ep)
         AuditRunner(AuditConfig(), progress=False, checker_factory=factory).run(
             sorted((tmp / "data").glob("*.h5"))[:2], tmp / "warmup")  # imports, JIT
+        build_report(tmp / "warmup", meshcat=False, worst_k=0)  # imports matplotlib
         for n in sizes:
             paths = sorted((tmp / "data").glob("*.h5"))[:n]
             auditor = EpisodeAuditor(checker_factory=factory)

@@ -89,7 +89,7 @@ class Episode:
     @classmethod
     def create(cls, *, gripper, rate_hz, q=None, tcp=None, q_start=None, objects=None, held=None,
                keyposes=None, rotri=None, robot="dual_xarm6", task="", instruction="", seed=None,
-               success=None, object=None, scene=None, obs=None, name="") -> "Episode":
+               success=None, object=None, scene=None, obs=None, name="") -> Episode:
         """Validate and build an episode. Raises InvalidInput (ShapeError, NonFiniteError...)."""
         if q is None and tcp is None:
             raise EpisodeFormatError("q", "an episode needs joint positions `q` or TCP poses `tcp`")
@@ -470,6 +470,19 @@ def _default_scene() -> Scene:
     return _DEFAULT_SCENE
 
 
-__all__ = ["EPISODE_FORMAT", "Episode", "EpisodeObject", "EpisodeRef", "EpisodeReader", "HDF5DirectoryReader",
-           "ProposalLinesReader", "READERS", "write_episode", "read_episode", "episode_from_proposal",
-           "list_refs", "load", "iter_episodes"]
+__all__ = [
+    "EPISODE_FORMAT",
+    "READERS",
+    "Episode",
+    "EpisodeObject",
+    "EpisodeReader",
+    "EpisodeRef",
+    "HDF5DirectoryReader",
+    "ProposalLinesReader",
+    "episode_from_proposal",
+    "iter_episodes",
+    "list_refs",
+    "load",
+    "read_episode",
+    "write_episode",
+]

@@ -2,11 +2,9 @@
 
 import json
 
-import pytest
+from test_audit_dataset import checker_factory_or_skip
 
 from rotri_exec.cli import main
-
-from test_audit_dataset import checker_factory_or_skip
 
 
 def test_cli_audit_writes_report_and_fails_on_faults(tmp_path, dual_model, capsys):

@@ -24,7 +24,6 @@ T = 60
 def checker_factory_or_skip():
     """None = the auditor's default factory: the real rotri_exec.checks.FeasibilityChecker."""
     pytest.importorskip("rotri_exec.checks", reason="the audit needs the checker of issue 3")
-    return None
 
 
 @pytest.fixture(scope="module")

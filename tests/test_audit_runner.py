@@ -1,15 +1,13 @@
 """Runner: same results with 1 worker, 2 worker processes and a local Ray; resume; streaming."""
 
-import json
 from pathlib import Path
 
 import pytest
+from test_audit_dataset import checker_factory_or_skip
 
 from rotri_exec.audit import AuditConfig, AuditRunner
 from rotri_exec.audit.state import ResultStore, iter_results
 from rotri_exec.exceptions import ConfigError
-
-from test_audit_dataset import checker_factory_or_skip
 
 
 @pytest.fixture(scope="module")

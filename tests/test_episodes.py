@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from rotri_exec import episodes as E
-from rotri_exec.exceptions import EpisodeFormatError, FormatVersionError, InvalidInput, NonFiniteError, ShapeError
+from rotri_exec.exceptions import (
+    EpisodeFormatError,
+    FormatVersionError,
+    InvalidInput,
+    NonFiniteError,
+    ShapeError,
+)
 from rotri_exec.spatial import normalize_quat
 
 

@@ -13,5 +13,14 @@ from rotri_exec.audit.episode import AuditConfig, EpisodeAuditor
 from rotri_exec.audit.findings import AUDIT_FORMAT, AuditStatus, EpisodeAudit, Finding, Severity
 from rotri_exec.audit.runner import AuditRunner, RunStats
 
-__all__ = ["AuditConfig", "EpisodeAuditor", "AUDIT_FORMAT", "AuditStatus", "EpisodeAudit", "Finding",
-           "Severity", "AuditRunner", "RunStats"]
+__all__ = [
+           "AUDIT_FORMAT",
+           "AuditConfig",
+           "AuditRunner",
+           "AuditStatus",
+           "EpisodeAudit",
+           "EpisodeAuditor",
+           "Finding",
+           "RunStats",
+           "Severity",
+]

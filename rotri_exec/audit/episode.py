@@ -16,14 +16,15 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rotri_exec import episodes
-from rotri_exec.audit.findings import AuditStatus, EpisodeAudit, Finding, Severity
 from rotri_exec.audit import metrics as M
+from rotri_exec.audit.findings import AuditStatus, EpisodeAudit, Finding, Severity
 from rotri_exec.exceptions import ConfigError, InvalidInput, NonFiniteError
 from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, RobotStateIn
 
@@ -133,9 +134,8 @@ class EpisodeAuditor:
             default: :class:`rotri_exec.checks.FeasibilityChecker`.
     """
 
-    def __init__(self, config: AuditConfig = AuditConfig(),
-                 checker_factory: Callable | None = None):
-        self.config = config
+    def __init__(self, config: AuditConfig | None = None, checker_factory: Callable | None = None):
+        self.config = config or AuditConfig()
         self.checker_factory = checker_factory or default_checker_factory
         self._tools: dict[str, dict] = {}
 
@@ -201,7 +201,7 @@ class EpisodeAuditor:
                 out.status = AuditStatus.IK_FAILED
                 out.findings.append(Finding(
                     "ik", False, Severity.ERROR, worst=-float(res.pos_err[step, bad[0, 1]]), unit="m", step=step,
-                    where={"arm": arm, "n_failed": int(len(bad))}, source="ik",
+                    where={"arm": arm, "n_failed": len(bad)}, source="ik",
                     message=f"no IK solution for the {arm} TCP at step {step} ({len(bad)} arm-steps fail)"))
                 out.timings_ms = clock.ms
                 return out
@@ -210,12 +210,12 @@ class EpisodeAuditor:
         scene = ep.scene_at(0)
         proposal = self._proposal(ep, q, model) if (ep.tcp is not None or ep.rotri is not None
                                                     or self.config.plan) else None
-        report = tools["checker"].evaluate(traj, scene, proposal)
+        report = tools["checker"].evaluate(traj, scene, proposal, object_poses=self._object_poses(ep))
         clock.lap("checks")
         out.findings.extend(finding_from_check(c) for c in report.checks)
         names = {c.name for c in report.checks}
         if "joint_acceleration" not in names:
-            f, amax = M.acceleration_finding(q, ep.dt, self.config.accel_planned, self.config.accel_limit)
+            f, _ = M.acceleration_finding(q, ep.dt, self.config.accel_planned, self.config.accel_limit)
             out.findings.append(f)
         out.metrics.update(M.episode_metrics(model, q, ep, report))
         clock.lap("metrics")
@@ -229,6 +229,15 @@ class EpisodeAuditor:
             out.status = AuditStatus.FAILED
         out.timings_ms = clock.ms
         return out
+
+    @staticmethod
+    def _object_poses(ep: episodes.Episode) -> np.ndarray | None:
+        """[T, N, 4, 4] recorded object poses (sorted names), for the closure drift of single holds."""
+        if not ep.objects:
+            return None
+        from rotri_exec.spatial import pose_to_matrix
+
+        return pose_to_matrix(np.stack([o.pose for o in ep.objects.values()], axis=1))
 
     @staticmethod
     def _proposal(ep: episodes.Episode, q: np.ndarray, model) -> Proposal:

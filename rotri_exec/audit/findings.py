@@ -83,7 +83,7 @@ class Finding:
                 "source": self.source}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Finding":
+    def from_dict(cls, d: dict) -> Finding:
         return cls(check=d["check"], passed=bool(d["passed"]), severity=Severity[d["severity"].upper()],
                    worst=d.get("worst"), unit=d.get("unit", ""), step=d.get("step"), where=d.get("where") or {},
                    limit=d.get("limit"), details=d.get("details") or {}, message=d.get("message", ""),
@@ -156,7 +156,7 @@ class EpisodeAudit:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "EpisodeAudit":
+    def from_dict(cls, d: dict) -> EpisodeAudit:
         return cls(id=d["id"], path=d["path"], status=AuditStatus(d["status"]),
                    findings=[Finding.from_dict(f) for f in d.get("findings", [])], T=d.get("T", 0),
                    rate_hz=d.get("rate_hz"), metrics=d.get("metrics") or {},

@@ -62,8 +62,8 @@ def render_html(summary, rows: list[dict], images: dict, series: list[dict], man
     if md["value"] is not None:
         head.append(("max closure drift", f"{md['value']:.2f} mm ({md['id']})"))
     if stats is not None:
-        head.append(("run", f"{stats.backend}, {stats.workers} worker(s), {stats.audited} audited in "
-                            f"{stats.wall_s:.1f} s, {stats.resumed} resumed"))
+        head.append(("run", (f"{stats.backend}, {stats.workers} worker(s), {stats.audited} audited in "
+                             f"{stats.wall_s:.1f} s, {stats.resumed} resumed")))
     out = ["<!DOCTYPE html><html><head><meta charset='utf-8'><title>rotri-exec audit</title>",
            f"<style>{_CSS}</style><script>{_JS}</script></head><body>",
            "<h1>rotri-exec audit</h1>", "<h2>Summary</h2><table id='summary'>"]

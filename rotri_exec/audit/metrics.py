@@ -84,10 +84,16 @@ def closure_drift(model, q: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, n
     return mm, deg
 
 
+def _check(report, name: str):
+    for c in report.checks:
+        if c.name == name:
+            return c
+    return None
+
+
 def _group_worst(report, group: str) -> float | None:
-    try:
-        c = report.check("collision")
-    except Exception:
+    c = _check(report, "collision")
+    if c is None:
         return None
     g = (c.details or {}).get("groups", {}).get(group)
     if not g or g.get("worst") is None:
@@ -99,11 +105,8 @@ def episode_metrics(model, q: np.ndarray, ep, report) -> dict:
     """Scalars for the dataset histograms and the per-episode table."""
     out: dict = {}
     out["min_inter_arm_distance"] = _group_worst(report, "inter_arm")
-    out["min_distance"] = None
-    try:
-        out["min_distance"] = report.check("collision").worst
-    except Exception:
-        pass
+    c = _check(report, "collision")
+    out["min_distance"] = None if c is None else c.worst
     if len(q) >= 2:
         v = np.abs(np.diff(q, axis=0)) / ep.dt
         out["max_joint_velocity"] = float(v.max())

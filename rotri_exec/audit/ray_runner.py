@@ -41,7 +41,7 @@ def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int,
 
     started_here = False
     if not ray.is_initialized():
-        kw = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+        kw = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
         if address == "local":
             ray.init(num_cpus=workers, **kw)
         else:
@@ -59,10 +59,8 @@ def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int,
         actors = [AuditActor.remote(config, checker_factory) for _ in range(workers)]
         chunks = _chunks(refs, chunk)
         pending = {}
-        k = 0
-        for c in islice(chunks, 2 * workers):
+        for k, c in enumerate(islice(chunks, 2 * workers)):
             pending[actors[k % workers].audit.remote(c)] = k % workers
-            k += 1
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:

@@ -80,13 +80,13 @@ class AuditRunner:
             interrupt runs deliberately (tests, budgets).
     """
 
-    def __init__(self, config: AuditConfig = AuditConfig(), workers: int = 1, ray_address: str | None = None,
+    def __init__(self, config: AuditConfig | None = None, workers: int = 1, ray_address: str | None = None,
                  chunk: int = 4, progress: bool = True, checker_factory=None, limit: int | None = None):
         if workers < 1:
             raise ConfigError(f"`workers` must be >= 1. Got {workers}")
         if chunk < 1:
             raise ConfigError(f"`chunk` must be >= 1. Got {chunk}")
-        self.config = config
+        self.config = config or AuditConfig()
         self.workers = workers
         self.ray_address = ray_address
         self.chunk = chunk
