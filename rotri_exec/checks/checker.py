@@ -73,8 +73,8 @@ class FeasibilityChecker:
             self._worlds[key] = hit
         return hit[1]
 
-    def schedule(self, traj: JointTrajectory, scene: Scene | None) -> GraspSchedule:
-        return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack)
+    def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
+        return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack, tcp)
 
     def evaluate(self, traj: JointTrajectory, scene: Scene | None = None, proposal: Proposal | None = None,
                  object_poses: np.ndarray | None = None) -> FeasibilityReport:
@@ -100,8 +100,8 @@ class FeasibilityChecker:
         T = len(traj.q)
         if proposal is not None and proposal.T != T:
             raise ShapeError("proposal.dense", f"{T} steps (as the trajectory)", (proposal.T,))
-        sched = self.schedule(traj, scene)
         tcp = self.fk.tcp(traj.q)
+        sched = self.schedule(traj, scene, tcp)
         checks = [
             self.limits.evaluate(traj),
             self.velocity.evaluate(traj),

@@ -21,7 +21,10 @@ from rotri_exec.types import ARMS, Scene
 from .fk import TCP_JOINT
 from .grasp import coal_shape
 
+from robots import xarm6_description as xd
+
 CAPSULE, BOX, CYLINDER = 0, 1, 2
+_JOINT_OFFSETS = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # [6] joint i from joint i-1 [m]
 GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support")
 # held_support: a held object against what it may rest on (the table, free objects). Touching
 # (|d| <= CheckConfig.contact_tol) is contact, not collision: a tray is grasped on the table.
@@ -211,17 +214,16 @@ class GeometrySet:
         origin to a point of geometry g on joint k >= i is at most the sum of the joint
         offsets from i to k plus |g's centre in joint k| plus g's bounding radius.
         """
-        from robots import xarm6_description as xd
-
-        offs = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # offset of joint i from i-1
+        joint = layout.joint
+        reach = np.linalg.norm(layout.local[:, :, 3], axis=-1) + self.radius  # [G] from the own joint
         lever = np.zeros(12)
-        for g in range(len(self.names)):
-            k = int(layout.joint[g])
-            if k == 0:
-                continue
-            a, kk = divmod(k - 1, 6)  # arm, joint index 0..5
-            reach = np.linalg.norm(layout.local[g][:, 3]) + self.radius[g]
-            for i in range(kk, -1, -1):
-                lever[6 * a + i] = max(lever[6 * a + i], reach)
-                reach += offs[i]  # from joint i to joint i-1... (offset of joint i from its parent)
+        for a in range(2):
+            for kk in range(6):  # geometry on joint kk of arm a: reach grows by the offsets down the chain
+                sel = joint == 1 + 6 * a + kk
+                if not sel.any():
+                    continue
+                r = reach[sel].max()
+                for i in range(kk, -1, -1):
+                    lever[6 * a + i] = max(lever[6 * a + i], r)
+                    r += _JOINT_OFFSETS[i]  # offset of joint i from its parent
         return lever

@@ -126,10 +126,23 @@ def object_between_fingers(tcp: np.ndarray, shapes: list, poses: np.ndarray, sla
     return best
 
 
+_FK: dict = {}
+
+
+def _fk_of(model: DualArmModel) -> JointFK:
+    hit = _FK.get(id(model))
+    if hit is None or hit[0] is not model:
+        _FK.clear()
+        hit = _FK[id(model)] = (model, JointFK(model))
+    return hit[1]
+
+
 def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | None,
-                   threshold: float = 0.5, slack: float = 0.005) -> GraspSchedule:
+                   threshold: float = 0.5, slack: float = 0.005, tcp: np.ndarray | None = None) -> GraspSchedule:
     """Grasp phases of a trajectory in a scene (see the module docstring).
 
+    Args:
+        tcp: optional [T, 2, 4, 4] TCP placements of ``traj.q`` (computed when not given).
     Raises:
         ObjectNotFound: ``scene.held`` names an object that is not in the scene.
         InvalidInput: a held object at the start while that gripper is open; bad gripper data.
@@ -146,7 +159,12 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     objs = [scene.object(n) for n in names]
     shapes = [coal_shape(o.shape) for o in objs]
     pose = np.stack([pose_to_matrix(o.pose) for o in objs]) if objs else np.zeros((0, 4, 4))
-    tcp = JointFK(model).tcp(q)  # [T, 2, 4, 4]
+    if tcp is None:
+        tcp = _fk_of(model).tcp(q)  # [T, 2, 4, 4]
+    if not names:  # nothing to hold
+        T = len(q)
+        return GraspSchedule(names, np.full((T, 2), -1, dtype=int), np.tile(np.eye(4), (T, 2, 1, 1)),
+                             np.zeros((T, 0, 4, 4)), np.zeros(T, dtype=int), [])
 
     held = [-1, -1]
     grasp = [np.eye(4), np.eye(4)]

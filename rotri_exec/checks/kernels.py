@@ -1,16 +1,20 @@
 """Compiled (numba) exact distance kernel: all pairs of a batch of configurations.
 
 Per configuration and pair group it returns the exact minimum signed distance, by
-branch and bound: a pair is skipped when the lower bound from bounding spheres
-(``|c_a - c_b| - R_a - R_b``) is not below the group's best so far, which cannot change the
-minimum. Exact distances: capsule-capsule (and sphere = zero-length capsule) by the
-closed-form segment-segment distance (Ericson, Real-Time Collision Detection, 5.1.9),
-signed for every overlap since the cores are segments; pairs with a box or a cylinder by
+branch and bound: a pair is skipped when a lower bound of its distance is not below the
+group's best so far, which cannot change the minimum. Lower bounds: bounding spheres
+(``|c_a - c_b| - R_a - R_b``) and, along a path, the pair's previous distance minus the
+most its two bodies can have moved (joint displacement times lever arm).
+
+Exact distances: capsule-capsule (and sphere = zero-length capsule) by the closed-form
+segment-segment distance (Ericson, Real-Time Collision Detection, 5.1.9), signed for
+every overlap since the cores are segments; a shape against a box whose face is the
+closest feature by a support-point test (exact, see ``box_face_distance``); otherwise
 GJK on the cores (segment, box, cylinder) minus the radii, with Johnson's sub-algorithm
-written as Ericson's Voronoi-region tests. A pair whose cores intersect (a penetrating
-box) or whose GJK does not converge is handed back to the caller, which asks Coal
-(EPA) for its penetration depth: the kernel never guesses a depth.
-"""
+written as Ericson's Voronoi-region tests, warm-started with the previous closest vector.
+A pair whose cores intersect (a penetrating box) or whose GJK does not converge is handed
+back to the caller, which asks Coal (EPA) for its penetration depth: the kernel never
+guesses a depth."""
 
 from __future__ import annotations
 
@@ -313,6 +317,43 @@ def _fk(q, b, base, origins, J, P):
 
 
 @nb.njit(cache=True)
+def box_face_distance(kind, prm, Rw, tw, gb, ga):
+    """Exact core distance of shape ga to box gb when a face of the box is the closest feature.
+
+    In the box frame, take the face whose plane the centre of ga is farthest outside of, and the
+    support point p of ga's core towards that face. Every point of ga lies at least
+    ``s p_k - h_k`` beyond the face plane and every point of the box lies behind it, so that is
+    a lower bound; when p projects inside the face, p and its projection attain it: exact.
+    Returns (distance, ok); ok False when the test does not apply (GJK decides then).
+    """
+    cx, cy, cz = tw[ga, 0] - tw[gb, 0], tw[ga, 1] - tw[gb, 1], tw[ga, 2] - tw[gb, 2]
+    best = -np.inf
+    k = 0
+    sgn = 1.0
+    for a in range(3):
+        ca = Rw[gb, 0, a] * cx + Rw[gb, 1, a] * cy + Rw[gb, 2, a] * cz
+        m = abs(ca) - prm[gb, a]
+        if m > best:
+            best = m
+            k = a
+            sgn = 1.0 if ca >= 0.0 else -1.0
+    if best <= 0.0:
+        return 0.0, False
+    nx, ny, nz = sgn * Rw[gb, 0, k], sgn * Rw[gb, 1, k], sgn * Rw[gb, 2, k]
+    px, py, pz = _support(kind, prm, ga, Rw, tw, -nx, -ny, -nz)
+    px, py, pz = px - tw[gb, 0], py - tw[gb, 1], pz - tw[gb, 2]
+    dist = px * nx + py * ny + pz * nz - prm[gb, k]
+    if dist <= 0.0:
+        return 0.0, False
+    for a in range(3):
+        if a != k:
+            pa = Rw[gb, 0, a] * px + Rw[gb, 1, a] * py + Rw[gb, 2, a] * pz
+            if abs(pa) > prm[gb, a]:
+                return 0.0, False
+    return dist, True
+
+
+@nb.njit(cache=True)
 def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc):
     """Exact signed distance of pair p; status as gjk_core_distance (0 for capsule pairs)."""
     i = pairs[p, 0]
@@ -327,6 +368,14 @@ def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc):
                          tw[j, 0] - zj0, tw[j, 1] - zj1, tw[j, 2] - zj2,
                          tw[j, 0] + zj0, tw[j, 1] + zj1, tw[j, 2] + zj2)
         return d - core_r[i] - core_r[j], 0
+    if kind[j] == BOX:
+        dc, ok = box_face_distance(kind, prm, Rw, tw, j, i)
+        if ok:
+            return dc - core_r[i] - core_r[j], 0
+    if kind[i] == BOX:
+        dc, ok = box_face_distance(kind, prm, Rw, tw, i, j)
+        if ok:
+            return dc - core_r[i] - core_r[j], 0
     dc, status = gjk_core_distance(kind, prm, Rw, tw, i, j, S, v, tmp, vc[p, 0], vc[p, 1], vc[p, 2])
     if status == 0:
         vc[p, 0], vc[p, 1], vc[p, 2] = v[0], v[1], v[2]
