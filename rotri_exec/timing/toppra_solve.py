@@ -1,13 +1,19 @@
-"""TOPPRA on one segment: seidel solver (or its compiled twin), constant-acceleration
-parametrization, and a measured correction of TOPPRA's overshoot between gridpoints.
+"""TOPPRA on one segment: constant path acceleration per stage, and a measured
+correction of TOPPRA's overshoot between gridpoints.
+
+The problem per stage is toppra's: joint accelerations |q'(s) u + q''(s) x| <= alim in
+the interpolation scheme (at both ends of the stage), x = sdot^2 below the joint velocity
+(and optional TCP speed) bounds at the gridpoints. It is solved either by toppra's TOPPRA
+with the seidel solver wrapper (``solver="toppra"``) or by its compiled twin in
+:mod:`rotri_exec.timing.reach` (``"compiled"``, the default; same answer to ~1e-8).
 
 TOPPRA enforces the limits at its gridpoints only; between them the path derivatives
-change, and the sampled joint acceleration overshoots (measured here on a wiggly 12-DOF
+change and the sampled joint acceleration overshoots (measured here on a wiggly 12-DOF
 path: +13% with 100 gridpoints and the interpolation scheme, +0.8% with 1000). Instead of
 paying for 10x more gridpoints, :func:`solve_segment` measures the overshoot of every
-stage on a dense sub-grid, tightens the limits of the stages that overshoot by exactly
-that ratio and solves again; a last uniform slow-down of at most the remaining overshoot
-makes the result provably within the limits at the sub-grid.
+stage on a sub-grid; a small overshoot is removed by a uniform slow-down, a larger one by
+tightening the limits of the stages that overshoot by exactly the measured ratio and
+solving again, then slowing down by what is left.
 """
 
 from __future__ import annotations
