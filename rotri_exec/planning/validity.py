@@ -1,10 +1,9 @@
 """State validity for planning: joint limits and collisions with a margin, and the
 closure of a bimanual hold (the right arm derived from the left through IK).
 
-Robot-robot and robot-table pairs go through Pinocchio's C++ broadphase
-(``computeCollisions`` with a dynamic AABB tree and every request's
-``security_margin`` set to the margin: a pair closer than the margin collides);
-scene and held objects through the checks' ``CollisionWorld`` when a scene is given.
+Everything goes through Pinocchio's C++ broadphase (``computeCollisions`` with a
+dynamic AABB tree, each request's ``security_margin`` set to the pair's margin: a pair
+closer than it collides), scene and held objects included as extra geometry.
 """
 
 from __future__ import annotations
@@ -20,38 +19,90 @@ from rotri_exec.model import DualArmModel
 log = logging.getLogger(__name__)
 
 
-def _world(model: DualArmModel, scene, check_config):
-    if scene is None or (not scene.objects):
-        return None
-    try:
-        from rotri_exec.checks import CheckConfig, CollisionWorld
-    except ImportError:
-        log.warning("rotri_exec.checks is not available: scene objects are ignored while planning")
-        return None
-    return CollisionWorld(model, scene, check_config or CheckConfig())
+HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")
+
+
+def _coal_shape(shape):
+    import coal
+
+    if shape.type == "box":
+        return coal.Box(*shape.size)
+    if shape.type == "cylinder":
+        return coal.Cylinder(*shape.size)
+    return coal.Sphere(shape.size[0])
+
+
+def _with_objects(model: DualArmModel, scene, held) -> tuple[pin.GeometryModel, set[int]]:
+    """The model's geometry plus the scene objects (free ones fixed in the world, held ones
+    on their holder's last joint) and their pairs; returns (geometry, object pair indices).
+
+    Held objects get no pair with the holding arm's flange, gripper and fingers (they
+    touch it) nor with another held object of the same holder.
+    """
+    from rotri_exec.spatial import pose_to_matrix
+
+    gm = model.geom_model.copy()
+    n_robot = len(gm.geometryObjects)
+    held = held or {}
+    holder: dict = {}  # name -> (first holding arm, its T_tcp_obj)
+    holding: dict = {}  # name -> every holding arm
+    for arm in ("left", "right"):
+        h = held.get(arm)
+        if h is not None:
+            holder.setdefault(h[0], (arm, np.asarray(h[1], float)))
+            holding.setdefault(h[0], set()).add(arm)
+    objs = []
+    for o in scene.objects if scene is not None else ():
+        if o.name in holder:
+            arm, T_tcp_obj = holder[o.name]
+            f = model.tcp_frame_ids[0 if arm == "left" else 1]
+            joint = model.model.frames[f].parentJoint
+            M = model.model.frames[f].placement.homogeneous @ T_tcp_obj
+        else:
+            arm, joint, f, M = None, 0, 0, pose_to_matrix(o.pose)
+        g = pin.GeometryObject(o.name, joint, pin.SE3(M[:3, :3], M[:3, 3]), _coal_shape(o.shape))
+        g.parentFrame = f
+        objs.append((gm.addGeometryObject(g), arm, holding.get(o.name, set())))
+    pairs = set()
+    for k, arm, arms in objs:
+        for r in range(n_robot):
+            link = model.link_of(r)
+            if model.arm_of(link) in arms and link.split("_", 1)[1] in HOLDING_LINKS:
+                continue
+            if arm is None and model.arm_of(link) is None and link != "table":
+                continue
+            if arm is None and link == "table":
+                continue  # a free object rests on the table: static, not the planner's business
+            gm.addCollisionPair(pin.CollisionPair(r, k))
+            pairs.add(len(gm.collisionPairs) - 1)
+        for k2, arm2, arms2 in objs:
+            if k2 > k and (arm is not None or arm2 is not None) and not (arms & arms2):
+                gm.addCollisionPair(pin.CollisionPair(k, k2))
+                pairs.add(len(gm.collisionPairs) - 1)
+    return gm, pairs
 
 
 class StateValidity:
-    """``validity(q [12]) -> bool``: inside the limits and no pair closer than ``margin``.
+    """``validity(q [12]) -> bool``: inside the limits and no pair closer than its margin.
 
-    Args:
-        model: the dual-arm model.
-        margin: clearance required of every pair [m].
-        scene: objects (checked through the checks' CollisionWorld).
-        held: ``{"left": (name, T_tcp_obj) | None, "right": ...}`` held objects.
+    Everything runs in Pinocchio's C++ ``computeCollisions`` with a dynamic AABB tree
+    broadphase; each request's ``security_margin`` is ``margin`` for the robot's own
+    pairs and the table, 0 for pairs with scene objects (touching an object is what a
+    grasp does; penetrating it is invalid). Scene objects are added to a copy of the
+    geometry model: free ones fixed in the world, held ones (``held``:
+    ``{"left": (name, T_tcp_obj) | None, ...}``) attached to their holder's last joint.
     """
 
     def __init__(self, model: DualArmModel, margin: float, scene=None, held=None, check_config=None):
         self.model = model
         self.margin = margin
+        self.geom_model, object_pairs = _with_objects(model, scene, held)
         self.data = model.model.createData()
-        self.geom_data = pin.GeometryData(model.geom_model)
-        for r in self.geom_data.collisionRequests:
-            r.security_margin = margin
+        self.geom_data = pin.GeometryData(self.geom_model)
+        for k, r in enumerate(self.geom_data.collisionRequests):
+            r.security_margin = 0.0 if k in object_pairs else margin
         self.manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
-            model.model, model.geom_model, self.geom_data)
-        self.world = _world(model, scene, check_config)
-        self.held = held or {"left": None, "right": None}
+            model.model, self.geom_model, self.geom_data)
         self.calls = 0
         self._lower, self._upper = model.lower, model.upper
 
@@ -60,11 +111,7 @@ class StateValidity:
         q = np.asarray(q, float)
         if not ((q >= self._lower).all() and (q <= self._upper).all()):
             return False
-        if pin.computeCollisions(self.model.model, self.data, self.manager, q, True):
-            return False
-        if self.world is not None and self.world.nearest_pairs(q, held=self.held, threshold=self.margin):
-            return False
-        return True
+        return not pin.computeCollisions(self.model.model, self.data, self.manager, q, True)
 
 
 class HoldClosure:

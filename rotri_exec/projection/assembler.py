@@ -78,10 +78,12 @@ class QPAssembler:
 
     Args:
         eps_abs: proxsuite absolute accuracy.
-        max_iter: proxsuite iteration cap.
+        max_iter: proxsuite iteration cap (a projection QP solves in tens of iterations;
+            proving primal infeasibility can take thousands, so hitting the cap counts as
+            infeasible).
     """
 
-    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 10_000):
+    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 300):
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self._qp = None

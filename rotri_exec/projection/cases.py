@@ -86,7 +86,7 @@ def hold_case(model: DualArmModel, T: int = 11, drift: float = 0.005, half_gap: 
     return Case(JointTrajectory.create(q, grip, dt), prop, scene, {"drift": drift})
 
 
-def go_around_case(model: DualArmModel, T: int = 11, dt: float = 0.1) -> Case:
+def go_around_case(model: DualArmModel, T: int = 11, dt: float = 0.2) -> Case:
     """The left TCP crosses the right gripper's position at the same height; the right
     arm stands still. Both ends are free (about 5 cm), the straight line between them
     overlaps the two grippers by 7 cm: the left arm must go around the right one."""

@@ -22,27 +22,40 @@ class CollisionAvoidance:
         margin: distance every pair must keep [m].
         gain: damper gain in (0, 1].
         max_push: largest distance increase demanded in one step [m].
+        object_names: scene objects; a pair with one of them keeps ``object_margin``
+            instead (0 by default: fingers touch what they grasp, they must not enter it).
     """
 
-    def __init__(self, margin: float, gain: float = 1.0, max_push: float = np.inf):
+    def __init__(self, margin: float, gain: float = 1.0, max_push: float = np.inf,
+                 object_names=frozenset(), object_margin: float = 0.0):
         self.margin = margin
         self.gain = gain
         self.max_push = max_push
+        self.object_names = frozenset(object_names)
+        self.object_margin = object_margin
 
     def compute_qp_inequalities(self, state) -> LinearInequality:
+        """One row per (waypoint or segment, pair): on a segment sampled densely only the
+        sample where the pair is closest gives a row (the others are nearly parallel)."""
         n = state.n
-        rows_G, rows_h = [], []
+        best: dict = {}  # (t0, t1, pair) -> (distance, sample, row index)
         for s in state.samples:
-            k = len(s.distance)
-            if k == 0:
-                continue
-            G = np.zeros((k, n))
-            G[:, s.t0 * NQ:(s.t0 + 1) * NQ] -= (1.0 - s.alpha) * s.gradient
-            if s.alpha > 0.0:
-                G[:, s.t1 * NQ:(s.t1 + 1) * NQ] -= s.alpha * s.gradient
-            gap = s.distance - self.margin
-            rows_G.append(G)
-            rows_h.append(np.where(gap > 0.0, self.gain * gap, np.maximum(gap, -self.max_push)))
-        if not rows_G:
+            for k, (d, pair) in enumerate(zip(s.distance, s.pairs)):
+                key = (s.t0, s.t1, pair)
+                if key not in best or d < best[key][0]:
+                    best[key] = (d, s, k)
+        if not best:
             return LinearInequality(np.zeros((0, n)), np.zeros(0))
-        return LinearInequality(np.vstack(rows_G), np.concatenate(rows_h))
+        G = np.zeros((len(best), n))
+        d = np.empty(len(best))
+        margin = np.full(len(best), self.margin)
+        for r, ((_, _, pair), (dist, s, k)) in enumerate(best.items()):
+            if self.object_names and (pair[0] in self.object_names or pair[1] in self.object_names):
+                margin[r] = self.object_margin
+            grad = s.gradient[k]
+            G[r, s.t0 * NQ:(s.t0 + 1) * NQ] -= (1.0 - s.alpha) * grad
+            if s.alpha > 0.0:
+                G[r, s.t1 * NQ:(s.t1 + 1) * NQ] -= s.alpha * grad
+            d[r] = dist
+        gap = d - margin
+        return LinearInequality(G, np.where(gap > 0.0, self.gain * gap, np.maximum(gap, -self.max_push)))

@@ -19,7 +19,10 @@ class ProjectionConfig:
         w_smooth: weight of the second differences of the correction q - q_ik [1/rad^2].
         w_ik: weight of the distance to the IK solution [1/rad^2] (also the regulariser
             that keeps the QP strictly convex).
-        margin: signed distance every collision pair must keep after projection [m].
+        margin: signed distance every collision pair of the robot (and the table) must
+            keep after projection [m].
+        object_margin: the same for pairs with scene objects [m]; 0 by default because a
+            grasp touches its object (the checker fails penetration, not contact).
         trigger: pairs closer than this get a collision row [m] (>= margin).
         damper_gain: velocity-damper gain in (0, 1]: a pair farther than ``margin`` may
             close at most this fraction of its gap per SQP step (mink/pink's damper).
@@ -50,6 +53,7 @@ class ProjectionConfig:
     w_smooth: float = 1e-2
     w_ik: float = 1e-4
     margin: float = 0.01
+    object_margin: float = 0.0
     trigger: float = 0.04
     damper_gain: float = 0.5
     max_push: float = 0.05
@@ -69,7 +73,7 @@ class ProjectionConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"`{name}` must be > 0. Got {v}")
-        for name in ("margin", "limit_margin"):
+        for name in ("margin", "limit_margin", "object_margin"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"`{name}` must be >= 0. Got {v}")

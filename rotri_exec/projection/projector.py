@@ -118,11 +118,11 @@ class Projector:
 
     # ---- the projection ---------------------------------------------------------------
     def _proximity(self, scene):
-        if scene is None:
-            if self._robot_proximity is None:
-                self._robot_proximity = make_proximity(self.model, None)
+        if self._robot_proximity is None:
+            self._robot_proximity = make_proximity(self.model, None)
+        if scene is None or not scene.objects:
             return self._robot_proximity
-        return make_proximity(self.model, scene, self.check_config)
+        return make_proximity(self.model, scene, self.check_config, robot=self._robot_proximity)
 
     def project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
                 holds: list[Hold] | None = None, report=None) -> ProjectionResult:
@@ -170,7 +170,8 @@ class Projector:
         costs = [EETracking(targets, cfg.w_position, cfg.w_rotation),
                  CorrectionSmoothness(q_ik, cfg.w_smooth), IKProximity(q_ik, cfg.w_ik)]
         boxes = [JointLimitBox(self.model.lower, self.model.upper, cfg.limit_margin, cfg.max_step)]
-        inequalities = [CollisionAvoidance(cfg.margin, cfg.damper_gain, cfg.max_push)]
+        names = frozenset(scene.names) if scene is not None else frozenset()
+        inequalities = [CollisionAvoidance(cfg.margin, cfg.damper_gain, cfg.max_push, names, cfg.object_margin)]
         if dt is not None:
             q_before = proposal.state.q if (proposal is not None and cfg.anchor_start) else None
             inequalities.append(VelocityLimit(cfg.velocity, dt, q_before))
@@ -220,7 +221,7 @@ class Projector:
             qp_ms += sol.solve_ms
             qp_its += sol.iterations
             it += 1
-            if sol.status == QPStatus.PRIMAL_INFEASIBLE:
+            if sol.status in (QPStatus.PRIMAL_INFEASIBLE, QPStatus.MAX_ITER):
                 failure, reason = self._why_infeasible(state, costs, boxes, inequalities, closures, active)
                 break
             step = np.zeros(T * NQ)
@@ -306,12 +307,21 @@ class Projector:
         return np.flatnonzero(wide)
 
     def _why_infeasible(self, state, costs, boxes, inequalities, closures, active=None):
+        """Name the constraint family that makes the QP infeasible (probe QPs without it)."""
+        probe = QPAssembler(self.cfg.qp_eps_abs)
+        solvable = (QPStatus.SOLVED, QPStatus.OTHER)
         if closures:
             p = self.qp.build(state, costs, boxes, inequalities, [], active)
-            probe = QPAssembler(self.cfg.qp_eps_abs).solve(p)
-            if probe.status != QPStatus.PRIMAL_INFEASIBLE:
+            if probe.solve(p).status in solvable:
                 return (ProjectionFailure.CLOSURE_IMPOSSIBLE,
                         "the closure of the bimanual hold cannot be kept within the joint limits, "
                         "velocity limits and collision constraints")
+        if state.min_distance() < self.cfg.margin:
+            others = [c for c in inequalities if not isinstance(c, CollisionAvoidance)]
+            p = self.qp.build(state, costs, boxes, others, closures, active)
+            if probe.solve(p).status in solvable:
+                return (ProjectionFailure.COLLISION_REMAINS,
+                        f"the collision (distance {1e3 * state.min_distance():.1f} mm) cannot be removed by a "
+                        "local correction within the trust region: the fallback planner's case")
         return (ProjectionFailure.QP_INFEASIBLE,
                 "the linearised constraints (joint limits, velocity limits, collision rows) have no solution")

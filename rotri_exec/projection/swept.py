@@ -31,6 +31,9 @@ def segment_samples(q: np.ndarray, d_way: np.ndarray, resolution: float, thresho
         resolution: point motion between samples [m].
         threshold: distance a certified segment must keep [m].
         motion: [T-1] relative-motion bound per segment [m] (default :func:`lever_motion`).
+
+    A segment with a colliding end point is already known to be bad: it gets at most 8
+    samples (enough to linearise it) instead of the full resolution.
     """
     out = []
     if len(q) < 2:
@@ -38,6 +41,7 @@ def segment_samples(q: np.ndarray, d_way: np.ndarray, resolution: float, thresho
     M = lever_motion(q) if motion is None else np.asarray(motion, float)  # [T-1]
     cert = np.minimum(d_way[:-1], d_way[1:]) - 0.5 * M
     for t in np.flatnonzero(cert <= threshold):
-        n = int(min(max_per_segment, np.ceil(M[t] / resolution)))
+        cap = max_per_segment if min(d_way[t], d_way[t + 1]) >= 0.0 else min(max_per_segment, 8)
+        n = int(min(cap, np.ceil(M[t] / resolution)))
         out.extend((int(t), k / n) for k in range(1, n))
     return out
