@@ -156,3 +156,16 @@ def test_nearest_pairs_geometry(dual_model):
                 link = dual_model.model.frames[frame].name
                 assert name.startswith(link)
     assert min(p.distance for p in pairs) > 0
+
+
+def test_batch_queries_agree_with_single_ones(dual_model, rng):
+    world = CollisionWorld(dual_model, None, CheckConfig())
+    Q = dual_model.home + rng.uniform(-0.4, 0.4, (12, 12))
+    batch = world.nearest_pairs_batch(Q, None, threshold=0.1)
+    for q, ps in zip(Q, batch):
+        single = world.nearest_pairs(q, None, threshold=0.1)
+        assert [(p.name_a, p.name_b) for p in ps] == [(p.name_a, p.name_b) for p in single]
+        np.testing.assert_allclose([p.distance for p in ps], [p.distance for p in single])
+    dmin = world.min_distances(Q)
+    ref = [min(d for d in world.all_distances(q)[0]) for q in Q]
+    np.testing.assert_allclose(dmin, ref, atol=1e-6)

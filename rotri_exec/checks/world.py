@@ -173,12 +173,46 @@ class CollisionWorld:
         d = np.array([self.pair_distance(W, int(a), int(b))[0] for a, b in layout.pairs])
         return d, layout
 
+    def min_distances(self, Q: np.ndarray, held: dict | None = None, object_poses: dict | None = None,
+                      groups: tuple[str, ...] | None = None) -> np.ndarray:
+        """[N] exact minimum signed distance over all checked pairs (or the given groups) [m].
+
+        ``held``/``object_poses`` as in :meth:`layout`, the same for every row of Q [N, 12].
+        """
+        Q = as_array(np.atleast_2d(Q), "Q", (None, 12))
+        dmin, _ = self.group_minima(Q, self.layout(held, object_poses))
+        cols = [GROUPS.index(g) for g in groups] if groups else slice(None)
+        return dmin[:, cols].min(axis=1)
+
     def nearest_pairs(self, q: np.ndarray, held: dict | None = None, threshold: float = 0.05,
                       object_poses: dict | None = None) -> list[PairProximity]:
         """Every checked pair closer than ``threshold`` [m] at q [12], nearest first."""
         q = as_array(q, "q", (12,))
         layout = self.layout(held, object_poses)
         W = geometry_placements(self.fk.joints(q[None]), layout)[0]
+        return self._nearest(W, layout, threshold)
+
+    def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = 0.05) -> list[list[PairProximity]]:
+        """:meth:`nearest_pairs` for every row of Q [N, 12]; ``held``: one dict for all rows,
+        or a list with one per row."""
+        Q = as_array(np.atleast_2d(Q), "Q", (None, 12))
+        per_row = isinstance(held, (list, tuple))
+        J = self.fk.joints(Q)
+        out: list = [None] * len(Q)
+        rows: dict = {}
+        for n in range(len(Q)):
+            h = held[n] if per_row else held
+            key = None if not h else tuple((a, None if v is None else (v[0], np.asarray(v[1]).tobytes()))
+                                           for a, v in sorted(h.items()))
+            rows.setdefault(key, (h, []))[1].append(n)
+        for h, idx in rows.values():
+            layout = self.layout(h)
+            W = geometry_placements(J[idx], layout)
+            for k, n in enumerate(idx):
+                out[n] = self._nearest(W[k], layout, threshold)
+        return out
+
+    def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
         r = self.geometry.radius
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
         lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
