@@ -18,24 +18,24 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import row  # noqa: E402
+from _common import row
 
-from rotri_exec.tasks import dataset  # noqa: E402
-from rotri_exec.tasks.registry import task_names  # noqa: E402
+from rotri_exec.tasks import dataset
+from rotri_exec.tasks.registry import task_names
 
 
 def measure(task: str, n: int, backend: str, out: str) -> tuple[float, float, int]:
     """(episodes/s, share of time in the rollout, successes) for n episodes after one warm-up."""
     cfg = dataset.GenerateConfig(backend=backend)
     dataset.episode(task, 1000, None, cfg)  # warm-up: model, planner, numba kernels
-    import rotri_exec.tasks.expert as expert
+    from rotri_exec.tasks import expert
 
     spent = {"roll": 0.0}
     original = expert.run_expert
@@ -66,7 +66,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for task in args.tasks:
             eps, roll, ok = measure(task, args.episodes, "executor", tmp)
-            eps_b, roll_b, ok_b = measure(task, args.episodes, "chain", tmp)
+            eps_b, _, ok_b = measure(task, args.episodes, "chain", tmp)
             row(f"{task}: executor-planned", f"{eps:.2f} ep/s",
                 f"100 episodes in {100 / eps / 60:.1f} min; rollout {100 * roll:.0f}% of the time; "
                 f"{ok}/{args.episodes} succeeded")

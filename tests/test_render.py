@@ -9,11 +9,18 @@ from rotri_exec.spatial import matrix_to_pose, pose_to_matrix, quat_exp
 from rotri_exec.tasks.base import box, cylinder, sphere
 from rotri_exec.tasks.camera import Camera, default_cameras, look_at
 from rotri_exec.tasks.observations import fuse
-from rotri_exec.tasks.render import (BOX, CAPSULE, Primitive, SceneRenderer, depth_to_points, render,
-                                     shape_primitive)
+from rotri_exec.tasks.render import (
+    BOX,
+    CAPSULE,
+    Primitive,
+    SceneRenderer,
+    depth_to_points,
+    render,
+    shape_primitive,
+)
 
 
-def down_camera(height=1.0, size=64, fov=np.deg2rad(50)):
+def down_camera(height=1.0, size=64, fov=0.8727):  # 50 deg
     return Camera("c", size, size, fov, "world", matrix_to_pose(look_at((0, 0, height), (0, 0, 0), up=(1, 0, 0))))
 
 

@@ -61,7 +61,7 @@ def test_episode_layout_and_held_indices(tray_file):
     labels = json.loads(ep.obs["segmentation_labels"])
     assert labels["1"] == "table" and set(names) <= set(labels.values())
     # the tray is visible in the front camera at the first frame
-    tray_id = int([k for k, v in labels.items() if v == "tray"][0])
+    tray_id = int(next(k for k, v in labels.items() if v == "tray"))
     assert (ep.obs["front"]["segmentation"][0] == tray_id).sum() > 20
 
 
@@ -148,10 +148,11 @@ def test_generate_writes_a_card_and_the_cli_runs(tmp_path):
     assert sorted(p.name for p in (tmp_path / "balls").glob("*.hdf5")) == ["episode_000010.hdf5", "episode_000011.hdf5"]
     assert on_disk["sizes"]["bytes_total"] == sum(p.stat().st_size for p in (tmp_path / "balls").glob("*.hdf5"))
     cli = [sys.executable, "-m", "rotri_exec.cli", "demos"]
-    r = subprocess.run(cli + ["--task", "no_such_task", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    r = subprocess.run(cli + ["--task", "no_such_task", "--out", str(tmp_path / "x")], capture_output=True, text=True, check=False)
     assert r.returncode == 2 and "lift_tray" in r.stderr
     r = subprocess.run(cli + ["--task", "lift_ball", "--episodes", "1", "--seed", "10", "--image-size", "48",
-                              "--no-progress", "--out", str(tmp_path / "cli")], capture_output=True, text=True)
+                              "--no-progress", "--out", str(tmp_path / "cli")], capture_output=True, text=True,
+                       check=False)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "cli" / "episode_000010.hdf5").read_bytes() == \
         (tmp_path / "balls" / "episode_000010.hdf5").read_bytes()

@@ -94,7 +94,7 @@ def test_item_falls_off_beyond_ten_degrees_of_tilt(deg, falls):
     assert (w.riders.get("item", (None,))[0] != "tray") == falls
     if falls:  # straight down onto what is below it (the stand or the table), lying flat
         item = w.bodies["item"]
-        sup, z = w.support_height(item.pose[:2], item.pose[2], exclude=("item", "tray"))
+        _, z = w.support_height(item.pose[:2], item.pose[2], exclude=("item", "tray"))
         assert item.pose[2] == pytest.approx(z + REST_GAP + item.bottom, abs=1e-9)
         assert tilt(item.pose[3:]) < 1e-9
         assert not w.task.success(w).success

@@ -105,7 +105,7 @@ class Body:
         raise InvalidInput("site", f"body {self.name!r} has no site {name!r}; valid: "
                            f"{', '.join(s.name for s in self.sites)}")
 
-    def copy(self) -> "Body":
+    def copy(self) -> Body:
         return Body(self.name, self.parts, self.pose.copy(), self.sites, self.movable,
                     self.support, self.bottom)
 

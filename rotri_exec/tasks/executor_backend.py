@@ -8,8 +8,8 @@ into a checked, possibly projected or replanned, TOPPRA-timed trajectory at the
 controller rate that passed its final check. That trajectory is then slowed down
 uniformly to a whole number of recording periods (the segment ends on a recorded frame,
 at rest; speeds and accelerations only shrink) and re-checked against the world's
-bodies with the segment's allowances (the executor's scene cannot express objects that
-ride on a held one, so those are left out of its scene and checked here).
+bodies that the executor's scene cannot express (objects riding on a held one, the other
+parts of a held multi-part body), with the segment's allowances.
 """
 
 from __future__ import annotations
@@ -25,6 +25,14 @@ from rotri_exec.tasks.motion import MotionConfig, MotionResult, MotionStatus, Se
 from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene, SceneObject
 
 log = logging.getLogger(__name__)
+
+
+def omitted_bodies(world) -> set[str]:
+    """Bodies whose motion the executor's scene cannot express: riders of held bodies and
+    held multi-part bodies (only their grasped part is in the scene)."""
+    held_bodies = {world.held_by(a) for a in ("left", "right")} - {None}
+    riders = {r for r, (sup, _) in world.riders.items() if sup in held_bodies}
+    return riders | {b for b in held_bodies if len(world.bodies[b].parts) > 1}
 
 
 def world_scene(world) -> Scene:
@@ -56,11 +64,12 @@ def world_scene(world) -> Scene:
 class ExecutorSegmentPlanner:
     """Segments through ``Executor.plan`` (IK, checks, projection, OMPL fallback, TOPPRA, final check)."""
 
-    def __init__(self, model: DualArmModel, config: MotionConfig = MotionConfig(), executor=None):
+    def __init__(self, model: DualArmModel, config: MotionConfig | None = None, executor=None):
         from rotri_exec.config import ExecutorConfig
         from rotri_exec.pipeline import Executor
         from rotri_exec.timing import TimingConfig
 
+        config = config or MotionConfig()
         self.model = model
         self.cfg = config
         self.chain = SegmentPlanner(model, config)
@@ -84,7 +93,8 @@ class ExecutorSegmentPlanner:
                                 time_ms=1e3 * (time.perf_counter() - t0))
         q, qd, qdd = self._whole_periods(plan.timed)
         q[0] = q0
-        dmin_r, dmin_o, where = self.chain._distances(q, world, allow)
+        dmin_r, dmin_o, where = self.chain._distances(q, world, allow, only=omitted_bodies(world) if world else set(),
+                                                      robot=False)
         if dmin_o < self.cfg.object_margin:
             return MotionResult(MotionStatus.OBJECT_COLLISION, f"object distance {1e3 * dmin_o:.1f} mm ({where[1]})",
                                 empty, empty, empty, time_ms=1e3 * (time.perf_counter() - t0))
@@ -97,12 +107,12 @@ class ExecutorSegmentPlanner:
         t = timed.t - timed.t[0]
         T = float(t[-1])
         period = 1.0 / cfg.record_hz
-        n_rec = max(2, int(math.ceil(T / period - 1e-9)))
+        n_rec = max(2, math.ceil(T / period - 1e-9))
         Tp = n_rec * period
-        n = int(round(Tp * cfg.control_hz)) + 1
+        n = round(Tp * cfg.control_hz) + 1
         k = T / Tp
         ts = np.clip(np.linspace(0.0, Tp, n) * k, 0.0, T)
-        interp = lambda A: np.stack([np.interp(ts, t, A[:, j]) for j in range(A.shape[1])], 1)  # noqa: E731
+        interp = lambda A: np.stack([np.interp(ts, t, A[:, j]) for j in range(A.shape[1])], 1)
         q, qd, qdd = interp(timed.q), interp(timed.qd) * k, interp(timed.qdd) * k * k
         q[-1] = timed.q[-1]
         qd[0] = qd[-1] = 0.0

@@ -20,7 +20,7 @@ import numpy as np
 
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
-from rotri_exec.tasks.base import Segment, Task, TaskInstance
+from rotri_exec.tasks.base import Task, TaskInstance
 from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
 from rotri_exec.tasks.world import Event, World, WorldConfig
 
@@ -96,7 +96,7 @@ class _Recorder:
 BACKENDS = ("executor", "chain")
 
 
-def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionConfig = MotionConfig()):
+def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionConfig | None = None):
     """The segment planner: ``executor`` (rotri_exec.pipeline.Executor, the default) or
     ``chain`` (IK + TOPPRA + checks of :mod:`rotri_exec.tasks.motion`, no projection/fallback)."""
     if backend == "executor":
@@ -111,15 +111,15 @@ def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionC
 
 
 def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
-               motion: MotionConfig = MotionConfig(), world_config: WorldConfig = WorldConfig(),
+               motion: MotionConfig | None = None, world_config: WorldConfig | None = None,
                dwell: int = 1, max_segments: int = 40) -> Rollout:
     """Execute the task's script on its instance; never raises for an infeasible motion."""
     t0 = time.perf_counter()
     planner = planner or make_planner(model, "executor", motion)
     cfg = planner.cfg
-    sub = int(round(cfg.control_hz / cfg.record_hz))
+    sub = round(cfg.control_hz / cfg.record_hz)
     world = World(task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
-                  config=world_config)
+                  config=world_config or WorldConfig())
     q = model.home.copy()
     grip = np.ones(2)
     tcp0 = tcp_poses(model, q[None])[0]

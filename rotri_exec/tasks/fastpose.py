@@ -56,6 +56,6 @@ def angle(qa, qb) -> float:
 
 def tilt(q) -> float:
     """Angle [rad] between the rotated z axis and world z."""
-    x, y, z, w = (float(v) for v in q)
+    x, y = float(q[0]), float(q[1])
     zz = 1.0 - 2.0 * (x * x + y * y)
     return math.acos(max(-1.0, min(1.0, zz)))

@@ -13,9 +13,21 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, pose_mul, quat_mul
+from rotri_exec.tasks.base import (
+    DOWN,
+    Body,
+    Coordination,
+    GraspSite,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    box,
+    pose,
+    yaw_quat,
+)
 from rotri_exec.tasks.world import REST_GAP
-from rotri_exec.tasks.base import (DOWN, Body, Coordination, GraspSite, Part, Segment, SuccessResult, Task,
-                                   TaskInstance, box, pose, yaw_quat)
 
 HEIGHT_MIN = 0.20  # [m] item centre above the table at the end
 TOP_GRASP_DEPTH = 0.035  # [m] left TCP below the item's top

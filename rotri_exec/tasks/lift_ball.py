@@ -13,8 +13,17 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, quat_rotate
-from rotri_exec.tasks.base import (Body, Coordination, Part, Segment, SuccessResult, Task, TaskInstance, pose,
-                                   sphere)
+from rotri_exec.tasks.base import (
+    Body,
+    Coordination,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    pose,
+    sphere,
+)
 from rotri_exec.tasks.world import REST_GAP
 
 FINGERTIP = 0.008  # [m] fingertip beyond the TCP along the tool axis

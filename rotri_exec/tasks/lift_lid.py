@@ -14,8 +14,20 @@ import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat
 from rotri_exec.tasks import fastpose as fp
-from rotri_exec.tasks.base import (DOWN, Body, Coordination, GraspSite, Part, Segment, SuccessResult, Task,
-                                   TaskInstance, cylinder, pose, yaw_quat)
+from rotri_exec.tasks.base import (
+    DOWN,
+    Body,
+    Coordination,
+    GraspSite,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    cylinder,
+    pose,
+    yaw_quat,
+)
 from rotri_exec.tasks.world import REST_GAP, tilt
 
 LID_H = 0.025  # [m]

@@ -14,8 +14,19 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, pose_mul
-from rotri_exec.tasks.base import (Body, Coordination, GraspSite, Part, Segment, SuccessResult, Task,
-                                   TaskInstance, box, pose, yaw_quat)
+from rotri_exec.tasks.base import (
+    Body,
+    Coordination,
+    GraspSite,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    box,
+    pose,
+    yaw_quat,
+)
 from rotri_exec.tasks.world import REST_GAP, tilt
 
 LIFT_MIN = 0.15  # [m]

@@ -106,7 +106,7 @@ class MotionResult:
 
 def interpolate_path(start: np.ndarray, target: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Straight line + slerp from start [2, 7] to target [2, 7] at s [N] -> [N, 2, 7]."""
-    from rotri_exec.spatial import quat_exp, quat_log, quat_mul, quat_conj, canonicalize_quat
+    from rotri_exec.spatial import canonicalize_quat, quat_conj, quat_exp, quat_log, quat_mul
 
     p = start[None, :, :3] + s[:, None, None] * (target[None, :, :3] - start[None, :, :3])
     q0 = start[:, 3:]
@@ -139,7 +139,8 @@ def _coal_shape(shape):
 class SegmentPlanner:
     """Plans the experts' segments (IK + TOPPRA + checks) on the dual xArm6."""
 
-    def __init__(self, model: DualArmModel, config: MotionConfig = MotionConfig()):
+    def __init__(self, model: DualArmModel, config: MotionConfig | None = None):
+        config = config or MotionConfig()
         self.model = model
         self.cfg = config
         self.ik = TrajectoryIK(model)
@@ -173,7 +174,7 @@ class SegmentPlanner:
         if path is not None:
             probe = path(np.linspace(0.0, 1.0, 21))
             dist = float(np.max(np.sum(np.linalg.norm(np.diff(probe[..., :3], axis=0), axis=-1), axis=0)))
-        n = max(6, int(math.ceil(dist / self.cfg.waypoint_spacing)) + 1)
+        n = max(6, math.ceil(dist / self.cfg.waypoint_spacing) + 1)
         s = np.linspace(0.0, 1.0, n)
         return path(s) if path is not None else interpolate_path(start, target, s)
 
@@ -220,7 +221,7 @@ class SegmentPlanner:
         seg = np.linalg.norm(np.diff(qw, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
         if s[-1] < 1e-9:  # no motion: one recording period at rest
-            n = int(round(cfg.control_hz / cfg.record_hz)) + 1
+            n = round(cfg.control_hz / cfg.record_hz) + 1
             z = np.zeros((n, 12))
             return np.repeat(qw[:1], n, 0), z, z.copy()
         s = s / s[-1]
@@ -237,9 +238,9 @@ class SegmentPlanner:
             return None
         T = float(jnt.duration)
         period = 1.0 / cfg.record_hz
-        n_rec = max(2, int(math.ceil(T / period - 1e-9)))
+        n_rec = max(2, math.ceil(T / period - 1e-9))
         Tp = n_rec * period
-        n = int(round(Tp * cfg.control_hz)) + 1
+        n = round(Tp * cfg.control_hz) + 1
         tau = np.linspace(0.0, Tp, n)
         k = T / Tp  # slow down uniformly so that the motion lasts whole recording periods
         t = np.clip(tau * k, 0.0, T)
@@ -254,7 +255,7 @@ class SegmentPlanner:
         tcp = tcp_poses(self.model, q)
         return max(float(_point_polyline_distance(tcp[:, a, :3], targets[:, a, :3]).max()) for a in range(2))
 
-    def _body_shapes(self, world, allow):
+    def _body_shapes(self, world, allow, only=None):
         """Parts to check: (body, coal shape, world pose [7] or (arm, T_tcp_part), radius, mask).
 
         A held body (and what rides on it) moves with its holder's TCP and is checked
@@ -270,7 +271,7 @@ class SegmentPlanner:
         skip_all = set(allow)
         skip_all |= {r for r, (sup, _) in world.riders.items() if sup in skip_all}
         for name, b in world.bodies.items():
-            if name in skip_all:
+            if name in skip_all or (only is not None and name not in only):
                 continue
             carrier = world.riders.get(name, (None, None))
             holder_body, rel = (name, None) if world.holders(name) else carrier
@@ -294,7 +295,7 @@ class SegmentPlanner:
                 out.append((name, self._shape_cache[key], where, part.shape.bounding_radius, mask))
         return out
 
-    def _distances(self, q: np.ndarray, world, allow):
+    def _distances(self, q: np.ndarray, world, allow, only=None, robot: bool = True):
         """(min robot distance, min object distance, where) over the samples q [N, 12].
 
         Robot pairs go through Pinocchio's ``computeCollisions`` with the margin as Coal's
@@ -304,7 +305,7 @@ class SegmentPlanner:
         """
         from rotri_exec.spatial import pose_mul
 
-        bodies = self._body_shapes(world, allow)
+        bodies = self._body_shapes(world, allow, only)
         moving = {}
         if bodies:
             tcp = tcp_poses(self.model, q)
@@ -323,8 +324,13 @@ class SegmentPlanner:
             static_p = np.array([at[:3] if isinstance(at, np.ndarray) else np.zeros(3) for _, _, at, _, _ in bodies])
             radii = np.array([rb for _, _, _, rb, _ in bodies])
             masks = np.stack([mask for _, _, _, _, mask in bodies], axis=1)  # [G, E]
+        if not robot and not E:
+            return dmin_r, dmin_o, where
         for k in range(len(q)):
-            if pin.computeCollisions(m, d, gm, gd, q[k], False):
+            if not robot:
+                pin.framesForwardKinematics(m, d, q[k])
+                pin.updateGeometryPlacements(m, d, gm, gd)
+            elif pin.computeCollisions(m, d, gm, gd, q[k], False):
                 pin.computeDistances(gm, gd)
                 dist = np.array([r.min_distance for r in gd.distanceResults])
                 i = int(np.argmin(dist))

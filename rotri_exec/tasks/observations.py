@@ -75,7 +75,7 @@ def initial_object_points(cameras, frames, seg_ids: list[int], n: int, rng,
     pts = xyz[mask]
     if len(pts) == 0:
         raise InvalidInput("f0", f"no pixel of segmentation ids {seg_ids} is visible in the first frame")
-    return pts[sample_indices(len(pts), n, rng)], int(len(pts))
+    return pts[sample_indices(len(pts), n, rng)], len(pts)
 
 
 def pointflow(f0: np.ndarray, pose0: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -89,4 +89,4 @@ def rotri_ground_truth(tcp: np.ndarray, body_pose: np.ndarray) -> np.ndarray:
     return rotri_vector(tcp[:, 0], tcp[:, 1], body_pose)
 
 
-__all__ = ["Workspace", "fuse", "point_cloud", "initial_object_points", "pointflow", "rotri_ground_truth"]
+__all__ = ["Workspace", "fuse", "initial_object_points", "point_cloud", "pointflow", "rotri_ground_truth"]

@@ -12,8 +12,20 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import quat_rotate
-from rotri_exec.tasks.base import (DOWN, Body, Coordination, Part, Segment, SuccessResult, Task, TaskInstance, box,
-                                   cylinder, pose, yaw_quat)
+from rotri_exec.tasks.base import (
+    DOWN,
+    Body,
+    Coordination,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    box,
+    cylinder,
+    pose,
+    yaw_quat,
+)
 from rotri_exec.tasks.world import REST_GAP
 
 BASE = (0.07, 0.07, 0.025)  # [m]

@@ -14,8 +14,20 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, pose_inv, pose_mul, quat_rotate
-from rotri_exec.tasks.base import (DOWN, Body, Coordination, GraspSite, Part, Segment, SuccessResult, Task,
-                                   TaskInstance, box, pose, yaw_quat)
+from rotri_exec.tasks.base import (
+    DOWN,
+    Body,
+    Coordination,
+    GraspSite,
+    Part,
+    Segment,
+    SuccessResult,
+    Task,
+    TaskInstance,
+    box,
+    pose,
+    yaw_quat,
+)
 from rotri_exec.tasks.world import REST_GAP
 
 DX, WY, H, WALL = 0.18, 0.18, 0.10, 0.01  # [m] drawer outer depth, width, height, wall thickness

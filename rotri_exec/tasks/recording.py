@@ -31,8 +31,13 @@ from rotri_exec.spatial import pose_mul
 from rotri_exec.tasks.camera import Camera, default_cameras
 from rotri_exec.tasks.expert import Rollout
 from rotri_exec.tasks.keyposes import KeyposeConfig, discover_keyposes
-from rotri_exec.tasks.observations import (Workspace, initial_object_points, point_cloud, pointflow,
-                                           rotri_ground_truth)
+from rotri_exec.tasks.observations import (
+    Workspace,
+    initial_object_points,
+    point_cloud,
+    pointflow,
+    rotri_ground_truth,
+)
 from rotri_exec.tasks.render import SceneRenderer
 
 log = logging.getLogger(__name__)
@@ -52,8 +57,8 @@ class RecordConfig:
     n_points: int = 4096
     n_f0: int = 200
     obs_every: int = 0
-    workspace: Workspace = Workspace()
-    keyposes: KeyposeConfig = KeyposeConfig()
+    workspace: Workspace = field(default_factory=Workspace)
+    keyposes: KeyposeConfig = field(default_factory=KeyposeConfig)
     compression: str | None = "gzip"
 
 

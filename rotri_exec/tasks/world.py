@@ -18,7 +18,7 @@ The rules (kinematic, no dynamics, honest about what breaks):
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
