@@ -156,6 +156,12 @@ class EpisodeAuditor:
             self._tools[key] = tools
         return self._tools[key]
 
+    def forked(self) -> None:
+        """Call in a process forked from the owner: the executor children stay the owner's."""
+        for tools in self._tools.values():
+            if tools["executor"] is not None:
+                tools["executor"].detach()
+
     # ---- one episode ------------------------------------------------------------
     def audit(self, ref: episodes.EpisodeRef) -> EpisodeAudit:
         out = self._audit(ref)

@@ -89,6 +89,11 @@ class PlanProcess:
         self.close()
         return {"status": "timeout", "reason": f"the executor did not finish within {self.timeout_s:g} s"}
 
+    def detach(self) -> None:
+        """Forget the child without touching it (in a process forked from its owner)."""
+        self.proc = None
+        self.conn = None
+
     def close(self) -> None:
         if self.proc is not None:
             if self.proc.is_alive():

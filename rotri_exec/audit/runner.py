@@ -31,8 +31,12 @@ _AUDITOR: EpisodeAuditor | None = None  # one per worker process
 
 
 def _init_worker(config: AuditConfig, checker_factory) -> None:
+    """Keep an auditor inherited through fork (already warm), else build one."""
     global _AUDITOR
-    _AUDITOR = EpisodeAuditor(config, checker_factory)
+    if _AUDITOR is None or _AUDITOR.config != config:
+        _AUDITOR = EpisodeAuditor(config, checker_factory)
+    else:
+        _AUDITOR.forked()
 
 
 def _audit_chunk(refs: list[episodes.EpisodeRef]) -> list[dict]:
@@ -132,21 +136,32 @@ class AuditRunner:
             yield from self._pool_results(refs)
 
     def _pool_results(self, refs: Iterator[episodes.EpisodeRef]) -> Iterator[dict]:
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else None)
+        global _AUDITOR
+        fork = sys.platform.startswith("linux")
+        chunks = _chunks(refs, self.chunk)
+        if fork:
+            # audit the first chunk here: models, checker and its JIT are then warm in
+            # this process, and every forked worker inherits them instead of rebuilding
+            _AUDITOR = EpisodeAuditor(self.config, self.checker_factory)
+            first = next(chunks, None)
+            if first is None:
+                return
+            yield from _audit_chunk(first)
+        ctx = mp.get_context("fork" if fork else None)
         max_in_flight = 2 * self.workers
-        with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(self.config, self.checker_factory)) as pool:
-            chunks = _chunks(refs, self.chunk)
-            pending = set()
-            for c in islice(chunks, max_in_flight):
-                pending.add(pool.submit(_audit_chunk, c))
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    yield from fut.result()
-                    nxt = next(chunks, None)
-                    if nxt is not None:
-                        pending.add(pool.submit(_audit_chunk, nxt))
+        try:
+            with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
+                                     initargs=(self.config, self.checker_factory)) as pool:
+                pending = {pool.submit(_audit_chunk, c) for c in islice(chunks, max_in_flight)}
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        yield from fut.result()
+                        nxt = next(chunks, None)
+                        if nxt is not None:
+                            pending.add(pool.submit(_audit_chunk, nxt))
+        finally:
+            _AUDITOR = None
 
 
 class _NoBar:
