@@ -115,19 +115,27 @@ def test_collision_is_red_around_its_witness_points_and_nowhere_else(shots):
 
 
 @pytest.mark.slow
-def test_playback_runs_the_keyframes_in_the_browser(tmp_path, dual_model):
+def test_playback_and_step_slider_in_the_browser(tmp_path, dual_model):
     """A page that plays its 1.2 s animation on load shows, after 5 s of virtual time, what
-    the static page of the last step shows (and not the first step's)."""
+    the static page of the last step shows; so does a page drawn at step 0 whose "step"
+    slider is set to the last step (by a script injected into a copy of the page)."""
     from rotri_exec.viz import animate
 
     view = from_plan_dict(demo_plan(dual_model), dual_model, demo_proposal(dual_model))
+    last = view.N - 1
     pages = {}
-    for name, step, play in (("play", 0, True), ("first", 0, False), ("last", -1, False)):
+    for name, step, play in (("play", 0, True), ("slider", 0, False), ("first", 0, False), ("last", -1, False)):
         vis = offline_viewer()
-        show_plan(vis, dual_model, view, step=step, playback=False)
+        show_plan(vis, dual_model, view, step=step, playback=name == "slider")
         if play:
             animate(vis, dual_model, view, view.scene, rotri_object="tray", play=True)
-        pages[name] = mpimg.imread(screenshot(export_html(vis, tmp_path / f"{name}.html"), tmp_path / f"{name}.png",
-                                              (640, 400), budget_ms=5000))[..., :3]
-    assert np.abs(pages["first"] - pages["last"]).mean() > 0.005  # the two ends look different
-    assert np.abs(pages["play"] - pages["last"]).mean() < 0.1 * np.abs(pages["first"] - pages["last"]).mean()
+        html = export_html(vis, tmp_path / f"{name}.html")
+        if name == "slider":
+            html.write_text(html.read_text().replace(
+                "</body>", f"<script>setTimeout(() => viewer.gui_controllers['step'].setValue({last}), 1500);"
+                           "</script></body>"))
+        pages[name] = mpimg.imread(screenshot(html, tmp_path / f"{name}.png", (640, 400), budget_ms=5000))[..., :3]
+    ends = np.abs(pages["first"] - pages["last"]).mean()
+    assert ends > 0.005  # the two ends look different
+    assert np.abs(pages["play"] - pages["last"]).mean() < 0.1 * ends
+    assert np.abs(pages["slider"] - pages["last"]).mean() < 0.1 * ends

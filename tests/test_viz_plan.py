@@ -216,6 +216,13 @@ def test_playback_keyframes_are_exact_samples_at_real_time(dual_model, plan):
     assert want | {"/meshcat/scene/objects/tray", "/meshcat/rotri/triangle", "/meshcat/rotri/triangle/face"} <= \
         set(clips)
     assert ".scale" in {t["name"] for t in clips["/meshcat/rotri/triangle"]["tracks"]}
+    # the static page's step slider: 0 .. N-1, seeking to each sample's time
+    import re
+
+    (ctl,) = [c for c in html_commands(vis.window.get_scene()) if c["type"] == "set_control"]
+    assert (ctl["name"], ctl["min"], ctl["max"], ctl["step"]) == ("step", 0, N - 1, 1)
+    times = np.array([float(x) for x in re.search(r"const t = \[([^\]]*)\]", ctl["callback"]).group(1).split(",")])
+    np.testing.assert_allclose(times, timed.t - timed.t[0], atol=1e-6)
     with pytest.raises(InvalidInput):
         keyframe_indices(np.array([0.0, 0.1, 0.1]), 30.0)
     with pytest.raises(InvalidInput):

@@ -5,7 +5,7 @@ Every keyframe is one sample of the trajectory, placed at its own time
 time and the robot, the held objects and the RoTri triangle at a keyframe are exactly
 those of that sample. Long trajectories are thinned to about ``fps`` samples per second
 (the kept samples are still exact). meshcat's Animations panel has the time scrubber;
-step k of a plan sampled at ``rate_hz`` is at ``k / rate_hz`` seconds.
+a static page also gets a ``step`` slider (0 .. N-1) that seeks to sample k's time.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from rotri_exec.viz.placements import write_keyframe
 from rotri_exec.viz.plan_view import PlanView
 from rotri_exec.viz.robot import robot_placements
 from rotri_exec.viz.scene import object_placements
+from rotri_exec.viz.viewer import add_step_slider
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +61,7 @@ def keyframe_indices(t: np.ndarray, fps: float) -> np.ndarray:
 
 def animate(vis: meshcat.Visualizer, model: DualArmModel, timed, scene: Scene | None = None,
             collision: bool = True, rotri_object: str | None = None, fps: float = 30.0,
-            play: bool = False, repetitions: int = 1) -> np.ndarray:
+            play: bool = False, repetitions: int = 1, step: int | None = None) -> np.ndarray:
     """Animate the robot (and held objects, RoTri triangle) along a timed trajectory.
 
     The nodes must have been drawn (``show_robot``, ``show_scene``, ``show_rotri_triangle``):
@@ -76,6 +77,7 @@ def animate(vis: meshcat.Visualizer, model: DualArmModel, timed, scene: Scene | 
         fps: keyframes per second (the clip's frame rate).
         play: start playing on load.
         repetitions: loops when playing.
+        step: initial value of the page's step slider (static pages only).
 
     Returns:
         The sample indices used as keyframes.
@@ -102,5 +104,6 @@ def animate(vis: meshcat.Visualizer, model: DualArmModel, timed, scene: Scene | 
         with anim.at_frame(vis, float((t[i] - t[0]) * fps)) as frame:
             write_keyframe(frame, placements)
     vis.set_animation(anim, play=play, repetitions=repetitions)
+    add_step_slider(vis, t - t[0], value=0 if step is None else int(step))
     log.info("animation: %d keyframes over %.2f s", len(idx), t[-1] - t[0])
     return idx

@@ -130,7 +130,7 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
         drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj if same else None,
                                          prefix=HIGHLIGHTS)
     if playback and view.N > 1:
-        drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps)
+        drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps, step=step)
     return drawn
 
 

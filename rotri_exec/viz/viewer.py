@@ -69,6 +69,7 @@ class OfflineWindow:
 
     def __init__(self):
         self.tree = SceneTree()
+        self.controls: dict[str, bytes] = {}  # GUI controls (set_control), replayed last
         self.n_commands = 0
 
     def send(self, command) -> None:
@@ -87,6 +88,8 @@ class OfflineWindow:
             find_node(self.tree, path).properties.append(packed)
         elif kind == "set_animation":
             find_node(self.tree, path).animation = packed
+        elif kind == "set_control":
+            self.controls[data["name"]] = packed
         elif kind == "delete":
             if path:
                 parent = find_node(self.tree, path[:-1])
@@ -102,11 +105,45 @@ class OfflineWindow:
             for blob in [node.object, *node.properties, node.transform, node.animation]:
                 if blob is not None:
                     commands.append(create_command(blob))
+        commands += [create_command(blob) for blob in self.controls.values()]
         mainminjs = (Path(VIEWER_ROOT) / "main.min.js").read_text()
         return _HTML_TEMPLATE.format(title=title, mainminjs=mainminjs, commands="".join(commands))
 
     def close(self) -> None:
         self.tree = SceneTree()
+        self.controls = {}
+
+
+class SetControl:
+    """meshcat's ``set_control`` command: a dat.gui slider whose JS callback is evaluated in
+    the viewer (the Python server of meshcat 0.3.2 does not forward it; static pages replay it)."""
+
+    def __init__(self, name: str, callback: str, value: float, vmin: float, vmax: float, step: float):
+        self.data = {"type": "set_control", "name": name, "callback": callback, "value": value,
+                     "min": vmin, "max": vmax, "step": step, "path": ""}
+
+    def lower(self) -> dict:
+        return self.data
+
+
+def add_step_slider(vis: meshcat.Visualizer, times: np.ndarray, value: int = 0, name: str = "step") -> bool:
+    """A "step" slider that seeks the animation to sample k (time ``times[k]`` [s] from its start).
+
+    Only static pages (offline viewers) get it; the live server has meshcat's time
+    scrubber in the Animations panel. Returns whether the slider was added.
+    """
+    if not isinstance(vis.window, OfflineWindow):
+        log.info("the meshcat server does not forward GUI controls: use the Animations time slider")
+        return False
+    times = np.asarray(times, float)
+    js = ",".join(f"{x:.6g}" for x in times)
+    # meshcat's Animator.seek only moves actions that are running: start them (the animator
+    # itself stays stopped, so the pose stays at the sought time until "play" is pressed)
+    callback = ("(k) => { const t = [" + js + "]; const an = this.animator; "
+                "for (const a of an.actions) { a.play(); a.paused = false; } "
+                "an.seek(t[Math.max(0, Math.min(t.length - 1, Math.round(k)))]); }")
+    vis.window.send(SetControl(name, callback, int(value), 0, len(times) - 1, 1))
+    return True
 
 
 def offline_viewer() -> meshcat.Visualizer:
