@@ -5,6 +5,8 @@ Variables are the step ``delta`` [T * 12] from the linearisation point ``state.q
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from rotri_exec.projection.linear import QuadraticCost
@@ -55,6 +57,14 @@ class EETracking:
         return QuadraticCost(H, gb.ravel())
 
 
+@lru_cache(maxsize=8)
+def _dtd(T: int) -> np.ndarray:
+    D = second_difference(T)
+    out = np.kron(D.T @ D, np.eye(NQ))  # [T*12, T*12]
+    out.setflags(write=False)
+    return out
+
+
 def second_difference(T: int) -> np.ndarray:
     """[T - 2, T] second-difference operator over steps (apply per joint)."""
     D = np.zeros((max(T - 2, 0), T))
@@ -78,8 +88,7 @@ class CorrectionSmoothness:
     def __init__(self, q_ref: np.ndarray, weight: float):
         self.q_ref = np.asarray(q_ref, float)
         self.weight = weight
-        D = second_difference(len(self.q_ref))
-        self._DtD = np.kron(D.T @ D, np.eye(NQ))  # [T*12, T*12]
+        self._DtD = _dtd(len(self.q_ref))
 
     def compute_qp_objective(self, state) -> QuadraticCost:
         c = (state.q - self.q_ref).ravel()
