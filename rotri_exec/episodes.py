@@ -239,8 +239,9 @@ def _decode(value: Any) -> Any:
     return value
 
 
-def _read_dataset(f, key: str, required: bool = False):
-    if key not in f:
+def _read_dataset(f, key: str, required: bool = False, names=None):
+    """A dataset as numpy (``names``: the group's member names, listed once by the caller)."""
+    if key not in (f if names is None else names):
         if required:
             raise EpisodeFormatError(key, "missing required dataset")
         return None
@@ -279,8 +280,9 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
             raise FormatVersionError("format", EPISODE_FORMAT, fmt)
         if "rate_hz" not in attrs:
             raise EpisodeFormatError("rate_hz", "missing required root attribute")
+        names = set(f.keys())  # one listing instead of a lookup per optional field
         objects = {}
-        if "objects" in f:
+        if "objects" in names:
             for name, g in f["objects"].items():
                 if "shape" not in g.attrs:
                     raise EpisodeFormatError(f"objects/{name}.shape", "missing shape attribute")
@@ -298,13 +300,14 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
                 raise EpisodeFormatError("scene", f"not JSON: {exc}") from None
         success = attrs.get("success")
         return Episode.create(
-            gripper=_read_dataset(f, "gripper", required=True), rate_hz=attrs["rate_hz"],
-            q=_read_dataset(f, "q"), tcp=_read_dataset(f, "tcp"), q_start=_read_dataset(f, "q_start"),
-            objects=objects, held=_read_dataset(f, "held"), keyposes=_read_dataset(f, "keyposes"),
-            rotri=_read_dataset(f, "rotri"), robot=attrs.get("robot", "dual_xarm6"),
+            gripper=_read_dataset(f, "gripper", True, names), rate_hz=attrs["rate_hz"],
+            q=_read_dataset(f, "q", names=names), tcp=_read_dataset(f, "tcp", names=names),
+            q_start=_read_dataset(f, "q_start", names=names), objects=objects,
+            held=_read_dataset(f, "held", names=names), keyposes=_read_dataset(f, "keyposes", names=names),
+            rotri=_read_dataset(f, "rotri", names=names), robot=attrs.get("robot", "dual_xarm6"),
             task=attrs.get("task", ""), instruction=attrs.get("instruction", ""), seed=attrs.get("seed"),
             success=None if success is None else bool(success), object=attrs.get("object"), scene=scene,
-            obs=_read_tree(f["obs"]) if obs and "obs" in f else None, name=path.stem)
+            obs=_read_tree(f["obs"]) if obs and "obs" in names else None, name=path.stem)
 
 
 # ---- proposals as episodes --------------------------------------------------------
