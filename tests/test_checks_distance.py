@@ -10,7 +10,6 @@ import pinocchio as pin
 import pytest
 
 from rotri_exec.checks import GROUPS, CheckConfig, CollisionWorld
-from rotri_exec.checks import kernels
 from rotri_exec.checks.world import distance_request, geometry_placements
 from rotri_exec.types import Scene
 
@@ -23,6 +22,7 @@ def scene_with(*objs):
 
 
 def test_segment_distance_closed_form():
+    kernels = pytest.importorskip("rotri_exec.checks.kernels")  # the compiled kernel needs numba
     d = kernels.seg_seg_dist
     # skew perpendicular segments 0.3 apart along z
     assert d(-1, 0, 0, 1, 0, 0, 0, -1, 0.3, 0, 1, 0.3) == pytest.approx(0.3, abs=1e-15)
@@ -75,6 +75,7 @@ def _random_configs(model, rng, n):
 
 def test_kernel_matches_pinocchio_compute_distances(dual_model, rng):
     """Per-group minimum of the kernel vs pin.computeDistances (304 pairs) on random configurations."""
+    pytest.importorskip("numba")
     world = CollisionWorld(dual_model, None, CheckConfig())
     assert world.fast
     q = _random_configs(dual_model, rng, 300)
@@ -116,6 +117,7 @@ def test_kernel_matches_coal_with_scene_and_held_objects(dual_model, rng):
 
 
 def test_coal_engine_equals_kernel(dual_model, rng):
+    pytest.importorskip("numba")
     world = CollisionWorld(dual_model, None, CheckConfig())
     q = _random_configs(dual_model, rng, 40)
     a, _ = world.group_minima(q, world.layout(), engine="kernel")
@@ -169,3 +171,61 @@ def test_batch_queries_agree_with_single_ones(dual_model, rng):
     dmin = world.min_distances(Q)
     ref = [min(d for d in world.all_distances(q)[0]) for q in Q]
     np.testing.assert_allclose(dmin, ref, atol=1e-6)
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+@pytest.mark.parametrize("case", ["vertex_face", "edge_face", "random_rotations", "segment_box", "cylinder_box", "overlap"])
+def test_gjk_and_face_test_on_hand_built_shapes(case):
+    """Known distances: unit boxes, a segment core and a cylinder core, through GJK and the face test."""
+    kernels = pytest.importorskip("rotri_exec.checks.kernels")
+    h = 0.5
+    kind = np.array([kernels.BOX, kernels.BOX])
+    prm = np.array([[h, h, h], [h, h, h]])
+    Rw = np.stack([np.eye(3), np.eye(3)])
+    tw = np.zeros((2, 3))
+    if case == "vertex_face":  # B turned 45 deg about z: its edge at x = 2 - h sqrt(2) faces A's +x face
+        Rw[1], tw[1] = _rz(np.pi / 4), [2.0, 0.0, 0.0]
+        expected = 2.0 - h * np.sqrt(2) - h
+    elif case == "edge_face":  # B turned 45 deg about z at (1.5, 1.5): its face (normal -(1, 1)/sqrt 2,
+        # h from its centre) faces A's vertical edge at (h, h): distance (1 + 1) / sqrt(2) - h
+        Rw[1], tw[1] = _rz(np.pi / 4), [1.5, 1.5, 0.0]
+        expected = 2.0 / np.sqrt(2) - h
+    elif case == "random_rotations":  # general position: Coal is the reference
+        rng = np.random.default_rng(7)
+        for k in range(2):
+            qq = rng.normal(size=4)
+            from rotri_exec.spatial import quat_to_matrix
+            Rw[k] = quat_to_matrix(qq / np.linalg.norm(qq))
+        tw[1] = [1.1, 0.9, -0.4]
+        expected = None
+    elif case == "segment_box":  # a vertical segment of half length 0.2 beside the +y face
+        kind[1], prm[1] = kernels.CAPSULE, [0.0, 0.2, 0.0]
+        tw[1] = [0.1, 1.3, 0.3]
+        expected = 1.3 - h
+    elif case == "cylinder_box":  # a cylinder lying along x above the box: its lowest line 0.25 above the top
+        kind[1], prm[1] = kernels.CYLINDER, [0.1, 0.3, 0.0]
+        Rw[1] = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])  # z axis along world x
+        tw[1] = [0.0, 0.2, h + 0.25 + 0.1]
+        expected = 0.25
+    else:
+        tw[1] = [0.6, 0.2, 0.0]
+        expected = 0.0
+    S, v, tmp = np.empty((7, 3)), np.empty(3), np.empty(3)
+    d, status = kernels.gjk_core_distance(kind, prm, Rw, tw, 0, 1, S, v, tmp, 0.0, 0.0, 0.0)
+    if expected is None:  # reference: coal
+        geoms = [coal.Box(1.0, 1.0, 1.0), coal.Box(1.0, 1.0, 1.0)]
+        tf = [coal.Transform3s(Rw[k].copy(), tw[k].copy()) for k in range(2)]
+        expected = coal.distance(geoms[0], tf[0], geoms[1], tf[1], distance_request(), coal.DistanceResult())
+    if case == "overlap":
+        assert status == 1  # intersecting cores go to Coal's EPA, never a guessed depth
+        return
+    assert status == 0 and d == pytest.approx(expected, abs=1e-9)
+    df, ok = kernels.box_face_distance(kind, prm, Rw, tw, 0, 1)
+    if ok:
+        assert df == pytest.approx(expected, abs=1e-12)
+    if case in ("vertex_face", "edge_face", "segment_box", "cylinder_box"):
+        assert ok  # a face is the closest feature of the box: the exact shortcut applies

@@ -160,8 +160,11 @@ class FeasibilityReport:
         if not isinstance(checks, list):
             raise InvalidInput("checks", "expected a list")
         cs = [CheckReport.from_dict(c, f"checks[{i}]") for i, c in enumerate(checks)]
-        nm = [NearMiss(str(n["name"]), float(n["value"]), float(n.get("margin", 0.0)), dict(n.get("where") or {}))
-              for n in d.get("near_misses", [])]
+        try:
+            nm = [NearMiss(str(n["name"]), float("nan") if n.get("value") is None else float(n["value"]),
+                           float(n.get("margin", 0.0)), dict(n.get("where") or {})) for n in d.get("near_misses", [])]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InvalidInput("near_misses", f"not a rotri-report/1 near-miss list: {exc!r}") from None
         rep = cls(cs, nm, int(d.get("n_steps", 0)), int(d.get("n_configurations", 0)), float(d.get("time_ms", 0.0)))
         if "feasible" in d and bool(d["feasible"]) != rep.feasible:
             raise InvalidInput("feasible", f"says {d['feasible']} but the checks say {rep.feasible}")
