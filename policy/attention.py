@@ -48,7 +48,11 @@ def apply_rotary(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch
 
 
 class MultiHeadAttention(nn.Module):
-    """Multi-head attention; with ``rotary`` the 3D positions rotate queries and keys."""
+    """Multi-head attention; with ``rotary`` the 3D positions rotate queries and keys.
+
+    Keys / values can be projected once (:meth:`project_kv`) and reused: the context of the
+    denoisers (scene, pointflow, language, RoTri) is fixed across the denoising steps.
+    """
 
     def __init__(self, d_model: int, n_heads: int, rotary: bool):
         super().__init__()
@@ -58,17 +62,28 @@ class MultiHeadAttention(nn.Module):
         self.o = nn.Linear(d_model, d_model)
         self.rope = RotaryPositionEncoding3D(self.dh) if rotary else None
 
+    def project_q(self, x: torch.Tensor, pos: torch.Tensor | None) -> torch.Tensor:
+        """[B, N, d] -> [B, H, N, dh] (rotated by pos when rotary)."""
+        q = self.q(x).unflatten(-1, (self.h, self.dh)).transpose(1, 2)
+        return apply_rotary(q, *self._cos_sin(pos)) if self.rope is not None else q
+
+    def project_kv(self, ctx: torch.Tensor, pos: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """[B, N, d] -> keys, values [B, H, N, dh] (keys rotated when rotary; values never)."""
+        k, v = self.kv(ctx).unflatten(-1, (2, self.h, self.dh)).permute(2, 0, 3, 1, 4)
+        return (apply_rotary(k, *self._cos_sin(pos)) if self.rope is not None else k), v
+
+    def _cos_sin(self, pos):
+        """pos [B, N, 3], or its precomputed (cos, sin) (shared by layers of one head size)."""
+        return pos if isinstance(pos, tuple) else self.rope(pos)
+
+    def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask[:, None])
+        return self.o(out.transpose(1, 2).flatten(2))
+
     def forward(self, x: torch.Tensor, ctx: torch.Tensor, x_pos: torch.Tensor | None = None,
                 ctx_pos: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         """x [B, Nq, d] attends to ctx [B, Nk, d]; mask [B, Nq, Nk] or [B, 1, Nk] bool (True = attend)."""
-        B, Nq, _ = x.shape
-        q = self.q(x).view(B, Nq, self.h, self.dh).transpose(1, 2)
-        k, v = self.kv(ctx).view(B, -1, 2, self.h, self.dh).permute(2, 0, 3, 1, 4)
-        if self.rope is not None:
-            q = apply_rotary(q, *self.rope(x_pos))
-            k = apply_rotary(k, *self.rope(ctx_pos))
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask[:, None])
-        return self.o(out.transpose(1, 2).reshape(B, Nq, -1))
+        return self.attend(self.project_q(x, x_pos), *self.project_kv(ctx, ctx_pos), mask)
 
 
 class AdaLN(nn.Module):
@@ -102,32 +117,54 @@ class AttentionLayer(nn.Module):
         self.norm_ff = AdaLN(d_model)
         self.ff = nn.Sequential(nn.Linear(d_model, ffn_mult * d_model), nn.GELU(), nn.Linear(ffn_mult * d_model, d_model))
 
+    def static(self, ctx: torch.Tensor | None = None, ctx_pos: torch.Tensor | None = None,
+               plain: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Project a fixed context once: keys / values of the positional and the plain tokens."""
+        s = {}
+        if ctx is not None:
+            s["k"], s["v"] = self.attn.project_kv(self.norm_ctx(ctx), ctx_pos)
+        if plain is not None and self.par is not None:
+            s["pk"], s["pv"] = self.par.project_kv(self.norm_par(plain), None)
+        return s
+
     def forward(self, x: torch.Tensor, cond: torch.Tensor, x_pos: torch.Tensor | None = None,
                 ctx: torch.Tensor | None = None, ctx_pos: torch.Tensor | None = None,
                 mask: torch.Tensor | None = None, plain: torch.Tensor | None = None,
-                plain_mask: torch.Tensor | None = None, self_attend: bool = True) -> torch.Tensor:
+                plain_mask: torch.Tensor | None = None, self_attend: bool = True,
+                static: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """One block.
 
         Args:
-            x: [B, Nq, d] queries; x_pos [B, Nq, 3] their normalised positions (rotary).
+            x: [B, Nq, d] queries; x_pos [B, Nq, 3] their normalised positions (rotary), or the
+                (cos, sin) of :class:`RotaryPositionEncoding3D` for them.
             cond: [B, d] FiLM condition (timestep + proprioception embedding).
-            ctx / ctx_pos: [B, Nc, d] / [B, Nc, 3] positional context (scene, flow, keyposes).
-            mask: [B, Nq, Nq + Nc] (or broadcastable) over [queries, context] keys.
+            ctx / ctx_pos: [B, Nc, d] / [B, Nc, 3] positional context that changes per call.
+            mask: [B, Nq|1, keys] over the keys in the order [queries, ctx, static context].
             plain / plain_mask: [B, Np, d] non-positional tokens and their mask [B, Nq|1, Np].
             self_attend: include the queries themselves among the keys.
+            static: :meth:`static` of a fixed context (appended after ``ctx``; its plain part
+                replaces ``plain``).
         """
+        static = static or {}
+        if self.attn.rope is not None and torch.is_tensor(x_pos):
+            x_pos = self.attn.rope(x_pos)  # (cos, sin) once for the queries' projections
         h = self.norm_q(x, cond)
-        keys, kpos = [], []
+        ks, vs = [], []
         if self_attend:
-            keys.append(h)
-            kpos.append(x_pos)
+            k, v = self.attn.project_kv(h, x_pos)
+            ks.append(k)
+            vs.append(v)
         if ctx is not None:
-            keys.append(self.norm_ctx(ctx) if self.norm_ctx is not None else ctx)
-            kpos.append(ctx_pos)
-        a = self.attn(h, torch.cat(keys, 1), x_pos,
-                      torch.cat(kpos, 1) if self.attn.rope is not None else None, mask)
-        if self.par is not None and plain is not None:
-            a = a + self.par(h, self.norm_par(plain), mask=plain_mask)
+            k, v = self.attn.project_kv(self.norm_ctx(ctx) if self.norm_ctx is not None else ctx, ctx_pos)
+            ks.append(k)
+            vs.append(v)
+        if "k" in static:
+            ks.append(static["k"])
+            vs.append(static["v"])
+        a = self.attn.attend(self.attn.project_q(h, x_pos), torch.cat(ks, 2), torch.cat(vs, 2), mask)
+        if self.par is not None and ("pk" in static or plain is not None):
+            pk, pv = (static["pk"], static["pv"]) if "pk" in static else self.par.project_kv(self.norm_par(plain), None)
+            a = a + self.par.attend(self.par.project_q(h, None), pk, pv, plain_mask)
         x = x + a
         return x + self.ff(self.norm_ff(x, cond))
 

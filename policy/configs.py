@@ -67,8 +67,8 @@ class PolicyConfig:
     sa2_samples: int = 16
     sa_channels: tuple[int, int] = (32, 64)
     # transformer
-    d_model: int = 96
-    n_heads: int = 4  # head dim must be divisible by 6 (rotary: x, y, z pairs)
+    d_model: int = 72
+    n_heads: int = 3  # head dim must be divisible by 6 (rotary: x, y, z pairs)
     ffn_mult: int = 2
     n_obs_layers: int = 1  # scene / F0 tokens attending to language (once per observation)
     n_pf_layers: int = 1
@@ -82,7 +82,8 @@ class PolicyConfig:
     keypose_module: bool = True  # False: continuous-only ablation
     rotri_stride: int = 1  # 1: dense guidance; 5 / 10: sparse ablations
     guidance_per_step: bool = False  # recompute pointflow + RoTri in every denoising step
-    rotri_teacher_forcing: bool = False  # condition segments on ground-truth starts in training
+    rotri_teacher_forcing: bool = True  # training: segments start from true RoTri (one parallel pass);
+    #                                     False: from the model's own chain (h_k + 1 sequential passes)
     # diffusion
     num_train_timesteps: int = 1000
     pos_beta_schedule: str = "scaled_linear"  # xyz + gripper
@@ -199,7 +200,7 @@ class TrainConfig:
 
 def tiny() -> PolicyConfig:
     """Small enough to train and run on 2 CPU cores (the goals: <= 150 ms DDIM-20, >= 50 samples/s)."""
-    return PolicyConfig(name="tiny")
+    return PolicyConfig(name="tiny")  # d_model 72, 3 heads, teacher-forced RoTri chain in training
 
 
 def paper() -> PolicyConfig:
@@ -213,7 +214,7 @@ def paper() -> PolicyConfig:
         name="paper", n_points=6000, sa1_points=2048, sa1_samples=32, sa2_points=1024, sa2_samples=32,
         sa_channels=(64, 128), d_model=192, n_heads=8, ffn_mult=4, n_obs_layers=2, n_pf_layers=2,
         n_rotri_layers=2, n_kp_layers=4, n_dense_layers=4, n_agg_layers=2, pf_context_points=200,
-        max_tokens=77, guidance_per_step=True, scheduler="ddpm", num_inference_steps=1000)
+        max_tokens=77, guidance_per_step=True, rotri_teacher_forcing=False, scheduler="ddpm", num_inference_steps=1000)
 
 
 BASES = {"tiny": tiny, "paper": paper}

@@ -72,6 +72,7 @@ class Guidance:
     rotri: torch.Tensor | None  # [B, n_r, 21] metric RoTri timeline
     rotri_tokens: torch.Tensor | None  # [B, n_r, d]
     kp_rotri_tokens: torch.Tensor | None  # [B, h_k, d]
+    kv: dict | None = None  # per-layer projected context of the denoisers (filled on first use)
 
 
 def segment_ids(kp_offset: torch.Tensor, stride: int, n_r: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -210,10 +211,12 @@ class RoTriDiffNet(nn.Module):
         plain = self._plain(cache, [cache.r0])
         pmask = torch.cat([cache.lang_mask, torch.ones(B, 1, dtype=torch.bool, device=seg.device)], 1)[:, None]
 
+        statics = [layer.static(cache.scene_plain, None, plain) for layer in self.rotri_layers]  # once per chain
+
         def run(start_tok: torch.Tensor) -> torch.Tensor:  # start_tok [B, n_r, 21] metric
             h = self.rotri_step_emb + self.r_state_mlp(nz.rotri(start_tok))
-            for layer in self.rotri_layers:
-                h = layer(h, cond, None, ctx=cache.scene_plain, mask=mask, plain=plain, plain_mask=pmask)
+            for layer, st in zip(self.rotri_layers, statics):
+                h = layer(h, cond, None, mask=mask, plain_mask=pmask, static=st)
             return self.rotri_head(h)
 
         r_cur = cache.r_cur
@@ -242,6 +245,33 @@ class RoTriDiffNet(nn.Module):
         return Guidance(pf, pf_ctx, pf_ctx_pos, drot, rotri, rtok, kp_tok)
 
     # ---- denoising ----------------------------------------------------------------
+    def _static_context(self, cache: ObsCache, g: Guidance) -> dict:
+        """Keys / values of everything the denoisers attend to that is fixed for this guidance:
+        scene + pointflow (rotary) and language / R0 / RoTri (plain), projected once per layer."""
+        c = self.cfg
+        B, dev = cache.scene.shape[0], cache.scene.device
+        ctx = torch.cat([cache.scene, g.pf_ctx], 1)
+        ctx_pos = torch.cat([cache.scene_pos, g.pf_ctx_pos], 1)
+        ones = lambda n, q=1: torch.ones(B, q, n, dtype=torch.bool, device=dev)  # noqa: E731
+        kv = {"kp": [], "dense": []}
+        if c.keypose_module:
+            plain, pmask = [cache.lang], [cache.lang_mask[:, None].expand(-1, 2 * c.h_k, -1)]
+            if c.rotri != "off":  # R0 and, per keypose, only the RoTri token at that keypose's step
+                own = torch.eye(c.h_k, dtype=torch.bool, device=dev).repeat_interleave(2, 0)  # [2h_k, h_k]
+                plain += [cache.r0, g.kp_rotri_tokens]
+                pmask += [ones(1, 2 * c.h_k), own[None].expand(B, -1, -1)]
+            plain = torch.cat(plain, 1)
+            kv["kp_mask"] = torch.cat(pmask, -1)
+            kv["kp"] = [layer.static(ctx, ctx_pos, plain) for layer in self.kp_layers]
+        plain, pmask = [cache.lang], [cache.lang_mask[:, None]]
+        if c.rotri == "full":
+            plain += [cache.r0, g.rotri_tokens]
+            pmask += [ones(1 + c.n_rotri_tokens)]
+        plain = torch.cat(plain, 1)
+        kv["dense_mask"] = torch.cat(pmask, -1)
+        kv["dense"] = [layer.static(ctx, ctx_pos, plain) for layer in self.dense_layers]
+        return kv
+
     def denoise(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
                 cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
         """Epsilon of the noised tokens.
@@ -252,35 +282,21 @@ class RoTriDiffNet(nn.Module):
             cond: [B, d] timestep + proprioception embedding.
         """
         c = self.cfg
-        B, dev = x_dense.shape[0], x_dense.device
-        ones = lambda n: torch.ones(B, 1, n, dtype=torch.bool, device=dev)  # noqa: E731
-        ctx = [cache.scene, g.pf_ctx]
-        ctx_pos = [cache.scene_pos, g.pf_ctx_pos]
-        eps_kp = None
+        if g.kv is None:
+            g.kv = self._static_context(cache, g)
+        kv = g.kv
+        eps_kp, kp_ctx, kp_pos = None, None, None
         if c.keypose_module:
             h = self.kp_in(x_kp) + (self.kp_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
-            plain, pmask = [cache.lang], [cache.lang_mask[:, None].expand(-1, 2 * c.h_k, -1)]
-            if c.rotri != "off":  # R0 and, per keypose, only the RoTri token at that keypose's step
-                own = torch.eye(c.h_k, dtype=torch.bool, device=dev).repeat_interleave(2, 0)  # [2h_k, h_k]
-                plain += [cache.r0, g.kp_rotri_tokens]
-                pmask += [ones(1).expand(-1, 2 * c.h_k, -1), own[None].expand(B, -1, -1)]
-            plain, pmask = torch.cat(plain, 1), torch.cat(pmask, -1)
-            kp_pos = x_kp[..., :3]
-            cctx, cpos = torch.cat(ctx, 1), torch.cat(ctx_pos, 1)
-            for layer in self.kp_layers:
-                h = layer(h, cond, kp_pos, ctx=cctx, ctx_pos=cpos, plain=plain, plain_mask=pmask)
+            kp_pos = self.kp_layers[0].attn.rope(x_kp[..., :3])  # (cos, sin), shared by the layers
+            for layer, st in zip(self.kp_layers, kv["kp"]):
+                h = layer(h, cond, kp_pos, plain_mask=kv["kp_mask"], static=st)
             eps_kp = self.kp_head(h)
-            ctx, ctx_pos = ctx + [h], ctx_pos + [kp_pos]
+            kp_ctx = h  # the new keypose tokens, at their noisy positions
         h = self.dense_in(x_dense) + (self.dense_step_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
-        plain, pmask = [cache.lang], [cache.lang_mask[:, None]]
-        if c.rotri == "full":
-            plain += [cache.r0, g.rotri_tokens]
-            pmask += [ones(1 + c.n_rotri_tokens)]
-        plain, pmask = torch.cat(plain, 1), torch.cat(pmask, -1)
-        cctx, cpos = torch.cat(ctx, 1), torch.cat(ctx_pos, 1)
-        d_pos = x_dense[..., :3]
-        for layer in self.dense_layers:
-            h = layer(h, cond, d_pos, ctx=cctx, ctx_pos=cpos, plain=plain, plain_mask=pmask)
+        d_pos = self.dense_layers[0].attn.rope(x_dense[..., :3])
+        for layer, st in zip(self.dense_layers, kv["dense"]):
+            h = layer(h, cond, d_pos, ctx=kp_ctx, ctx_pos=kp_pos, plain_mask=kv["dense_mask"], static=st)
         return eps_kp, self.dense_head(h)
 
     def forward(self, batch: dict, noise: dict | None = None, generator: torch.Generator | None = None) -> dict:

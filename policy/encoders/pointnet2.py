@@ -28,16 +28,26 @@ def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
     """[B, N, 3] -> [B, npoint] indices; deterministic (starts at point 0)."""
     B, N, _ = xyz.shape
+    X = xyz.transpose(1, 2).contiguous()  # [B, 3, N]: per-coordinate rows are cheaper than a sum over 3
     idx = torch.zeros(B, npoint, dtype=torch.long, device=xyz.device)
     dist = torch.full((B, N), float("inf"), device=xyz.device, dtype=xyz.dtype)
-    far = torch.zeros(B, dtype=torch.long, device=xyz.device)
-    ar = torch.arange(B, device=xyz.device)
+    far = torch.zeros(B, 1, dtype=torch.long, device=xyz.device)
     for i in range(npoint):
-        idx[:, i] = far
-        d = ((xyz - xyz[ar, far][:, None]) ** 2).sum(-1)
-        dist = torch.minimum(dist, d)
-        far = dist.argmax(-1)
+        idx[:, i:i + 1] = far
+        c = torch.gather(X, 2, far[:, None].expand(-1, 3, -1))  # [B, 3, 1]
+        diff = X - c
+        d = diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2]
+        torch.minimum(dist, d, out=dist)
+        far = dist.argmax(-1, keepdim=True)
     return idx
+
+
+def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a [B, S, 3], b [B, N, 3] -> [B, S, N] squared distances (exact; no matmul expansion)."""
+    d = (a[:, :, None, 0] - b[:, None, :, 0]) ** 2
+    d += (a[:, :, None, 1] - b[:, None, :, 1]) ** 2
+    d += (a[:, :, None, 2] - b[:, None, :, 2]) ** 2
+    return d
 
 
 @torch.no_grad()
@@ -46,7 +56,7 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor, centroids: torch.
 
     Neighbours are the nearest points inside the ball; missing slots repeat the nearest.
     """
-    d2 = torch.cdist(centroids, xyz) ** 2  # [B, S, N]
+    d2 = squared_distances(centroids, xyz)  # [B, S, N]
     k = min(nsample, xyz.shape[1])
     dk, idx = torch.topk(d2, k, dim=-1, largest=False)
     idx = torch.where(dk <= radius * radius, idx, idx[..., :1])

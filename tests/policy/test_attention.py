@@ -71,3 +71,13 @@ def test_attention_mask_blocks_keys():
     ctx2 = ctx.clone()
     ctx2[:, 2:] = torch.randn(1, 2, 24)  # masked keys change: output must not
     assert torch.allclose(attn(x, ctx, mask=mask), attn(x, ctx2, mask=mask), atol=1e-6)
+
+
+def test_precomputed_static_context_equals_direct_context():
+    torch.manual_seed(4)
+    layer = AttentionLayer(48, 2).eval()
+    x, ctx, lang, cond = torch.randn(2, 6, 48), torch.randn(2, 10, 48), torch.randn(2, 3, 48), torch.randn(2, 48)
+    px, pc = torch.rand(2, 6, 3), torch.rand(2, 10, 3)
+    direct = layer(x, cond, px, ctx=ctx, ctx_pos=pc, plain=lang)
+    cached = layer(x, cond, px, static=layer.static(ctx, pc, lang))
+    assert torch.allclose(direct, cached, atol=1e-6)
