@@ -224,8 +224,12 @@ def test_gjk_and_face_test_on_hand_built_shapes(case):
         assert status == 1  # intersecting cores go to Coal's EPA, never a guessed depth
         return
     assert status == 0 and d == pytest.approx(expected, abs=1e-9)
-    df, ok = kernels.box_face_distance(kind, prm, Rw, tw, 0, 1)
-    if ok:
-        assert df == pytest.approx(expected, abs=1e-12)
+    ok = False
+    for gb, ga in ((0, 1), (1, 0)):  # the kernel tries the faces of either box
+        if kind[gb] == kernels.BOX:
+            df, ok_k = kernels.box_face_distance(kind, prm, Rw, tw, gb, ga)
+            if ok_k:
+                assert df == pytest.approx(expected, abs=1e-12)
+            ok = ok or ok_k
     if case in ("vertex_face", "edge_face", "segment_box", "cylinder_box"):
         assert ok  # a face is the closest feature of the box: the exact shortcut applies
