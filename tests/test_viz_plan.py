@@ -416,3 +416,23 @@ def test_export_plan_html_of_an_executor_plan_object(tmp_path, dual_model, propo
     assert f"/meshcat/highlights/{pair[0]}--{pair[1]}/a" in nodes
     assert f"/meshcat/highlights/before/{pair[0]}--{pair[1]}/a" in nodes
     assert "/meshcat/paths/proposed/left" in nodes and "/meshcat/keyposes/2/left" in nodes
+
+
+def test_pair_with_the_held_object_is_drawn_where_the_object_is(dual_model, plan):
+    from rotri_exec.spatial import pose_to_matrix
+    from rotri_exec.viz.held import object_trajectories
+
+    q = np.array(plan["q"])
+    scene = {"objects": [{"name": "box", "shape": {"type": "box", "size": [0.05, 0.05, 0.05]},
+                          "pose": [0.35, 0.3, 0.18, 0, 0, 0, 1]}], "held": {"left": "box"}}
+    step = 40
+    rep = {"format": "rotri-report/1", "checks": [{"name": "collision", "passed": False, "worst": -0.001,
+                                                   "where": {"step": step, "pair": ["right_finger1_box", "box"]}}]}
+    d = dict(plan, scene=scene, gripper=np.zeros((len(q), 2)).tolist(), report_after=rep)
+    view = from_plan_dict(d, dual_model)
+    vis = offline_viewer()
+    show_plan(vis, dual_model, view, playback=False)
+    poses, _ = object_trajectories(view.scene, tcp_poses(dual_model, q), view.gripper)
+    ghost = node_matrix(scene_nodes(vis)["/meshcat/highlights/right_finger1_box--box/b"])
+    np.testing.assert_allclose(ghost, pose_to_matrix(poses["box"][step]), atol=1e-12)
+    assert np.linalg.norm(poses["box"][step, :3] - poses["box"][0, :3]) > 0.05  # it moved with the gripper

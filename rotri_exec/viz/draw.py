@@ -20,6 +20,7 @@ import logging
 import meshcat
 import numpy as np
 
+from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.viz.animate import animate
 from rotri_exec.viz.held import object_trajectories
@@ -120,14 +121,18 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
         show_rotri_triangle(vis, tcp[step, 0], tcp[step, 1], obj[rotri_object][step])
     drawn["pairs"] = []
     after, before = view.reports.get("after"), view.reports.get("before")
+    obj_before = None
+    if view.q_before is view.q:
+        obj_before = obj
+    elif view.q_before is not None and view.gripper_before is not None:
+        obj_before, _ = object_trajectories(view.scene, tcp_poses(model, view.q_before), view.gripper_before)
     if after is not None:
         drawn["pairs"] = highlight_pairs(vis, model, after, view.q, view.scene, obj, prefix=HIGHLIGHTS)
         if before is not None:
-            drawn["pairs_before"] = highlight_pairs(vis, model, before, view.q_before, view.scene,
+            drawn["pairs_before"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj_before,
                                                     prefix=f"{HIGHLIGHTS}/before", opacity=BEFORE_OPACITY)
     elif before is not None:
-        same = view.q_before is view.q
-        drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj if same else None,
+        drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj_before,
                                          prefix=HIGHLIGHTS)
     if playback and view.N > 1:
         drawn["keyframes"] = animate(vis, model, view, view.scene, collision, rotri_object, fps=fps, step=step)

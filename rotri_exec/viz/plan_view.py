@@ -63,6 +63,7 @@ class PlanView:
     kind: str = "plan"
     path: np.ndarray | None = None
     q_before: np.ndarray | None = None
+    gripper_before: np.ndarray | None = None  # [T, 2] openness along q_before
 
     @property
     def N(self) -> int:
@@ -116,7 +117,8 @@ def from_proposal(proposal: Proposal, model: DualArmModel, ik_result=None) -> Pl
     q = np.asarray(ik_result.q, float)
     grip = proposal.grippers()
     t = None if proposal.dt is None else proposal.dt * np.arange(len(q))
-    return PlanView(q=q, gripper=grip, t=t, kind="proposal", q_before=q, **_proposal_parts(proposal, model))
+    return PlanView(q=q, gripper=grip, t=t, kind="proposal", q_before=q, gripper_before=grip,
+                    **_proposal_parts(proposal, model))
 
 
 def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = None) -> PlanView:
@@ -140,11 +142,12 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
     N = len(q)
     if N == 0 and path is None:
         raise InvalidInput("q", "empty trajectory and no `path`: nothing to draw")
-    q_before = None
+    q_before = grip_before = None
     if N == 0:  # an infeasible plan: draw the untimed joint path
         q, t, q_before = path, None, path
         N = len(q)
         grip = np.ones((N, 2))
+        grip_before = grip
     else:
         t = as_array(d["t"], "t", (N,))
         grip = as_array(d["gripper"], "gripper", (N, 2)) if d.get("gripper") is not None else np.ones((N, 2))
@@ -157,7 +160,7 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
                                          r.get("format") if isinstance(r, dict) else r)
             reports[k] = r
     view = PlanView(q=q, gripper=grip, t=t, reports=reports, status=d.get("status"), reason=d.get("reason"),
-                    path=path, q_before=q_before)
+                    path=path, q_before=q_before, gripper_before=grip_before)
     if proposal is not None:
         for k, v in _proposal_parts(proposal, model).items():
             setattr(view, k, v)
@@ -165,6 +168,7 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
             from rotri_exec.ik import TrajectoryIK
 
             view.q_before = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q).q
+            view.gripper_before = proposal.grippers()
     if d.get("scene") is not None:
         view.scene = Scene.from_dict(d["scene"], "scene")
     if view.scene is None:
