@@ -27,16 +27,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import median_ms, row  # noqa: E402
+import toppra.algorithm as talgo
+import toppra.constraint as tcon
+from _common import median_ms, row
 
-import toppra.algorithm as talgo  # noqa: E402
-import toppra.constraint as tcon  # noqa: E402
-
-from rotri_exec.ik import TrajectoryIK, tcp_poses  # noqa: E402
-from rotri_exec.model import DualArmModel  # noqa: E402
-from rotri_exec.timing import TimeParameterizer, TimingConfig  # noqa: E402
-from rotri_exec.timing.path import SegmentPath  # noqa: E402
-from rotri_exec.types import JointTrajectory  # noqa: E402
+from rotri_exec.ik import TrajectoryIK, tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.timing import TimeParameterizer, TimingConfig
+from rotri_exec.timing.path import SegmentPath
+from rotri_exec.types import JointTrajectory
 
 logging.getLogger("toppra").setLevel(logging.ERROR)
 V, A = 2.14, 10.0

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rotri_exec.backends import ExecutionStatus, KinematicSim, SimConfig, create_backend
-from rotri_exec.backends.base import BackendError, Backend, backend_class, register_backend
+from rotri_exec.backends.base import Backend, BackendError, backend_class, register_backend
 from rotri_exec.backends.grasp import between_fingers, half_height, line_interval
 from rotri_exec.exceptions import InvalidInput
 from rotri_exec.ik import TrajectoryIK, tcp_poses
@@ -248,6 +248,5 @@ def test_registry_resolves_lazily_and_rejects_unknown_names(dual_model):
 
 
 def test_bad_trajectory_is_a_typed_error(dual_model):
-    with KinematicSim(dual_model) as sim:
-        with pytest.raises(InvalidInput):
-            sim.execute(np.zeros((3, 12)))
+    with KinematicSim(dual_model) as sim, pytest.raises(InvalidInput):
+        sim.execute(np.zeros((3, 12)))

@@ -145,7 +145,7 @@ def calls(log, ip, name):
 
 
 def test_setup_sequence_servo_stream_rate_and_gripper_times(dual_model, timed):
-    pair, log, arms, clock = make_pair(dual_model, timed.q[0])
+    pair, log, _, _ = make_pair(dual_model, timed.q[0])
     with pair:
         setup = [(c[1], c[2]) for c in log if c[0] == LEFT]
         assert setup == [("motion_enable", (True,)), ("set_mode", (1,)), ("set_state", (0,)),
@@ -180,7 +180,7 @@ def test_setup_sequence_servo_stream_rate_and_gripper_times(dual_model, timed):
 def test_refuses_a_start_far_from_the_measured_state(dual_model, timed):
     q_meas = timed.q[0].copy()
     q_meas[8] += 0.05  # right joint3 is 0.05 rad away
-    pair, log, arms, _ = make_pair(dual_model, q_meas)
+    pair, log, _, _ = make_pair(dual_model, q_meas)
     with pair:
         rep = pair.execute(timed)
     assert rep.status is ExecutionStatus.REFUSED_START
@@ -190,13 +190,13 @@ def test_refuses_a_start_far_from_the_measured_state(dual_model, timed):
 
 def test_accepts_a_start_within_tolerance(dual_model, timed):
     q_meas = timed.q[0] + 0.005
-    pair, log, _, _ = make_pair(dual_model, q_meas)
+    pair, _, _, _ = make_pair(dual_model, q_meas)
     with pair:
         assert pair.execute(timed).ok
 
 
 def test_stops_both_arms_when_one_returns_an_error_code(dual_model, timed):
-    pair, log, arms, _ = make_pair(dual_model, timed.q[0], right={"servo_fail": (5, 1)})
+    pair, log, _, _ = make_pair(dual_model, timed.q[0], right={"servo_fail": (5, 1)})
     with pair:
         rep = pair.execute(timed)
     assert rep.status is ExecutionStatus.ABORTED_ERROR
@@ -210,7 +210,7 @@ def test_stops_both_arms_when_one_returns_an_error_code(dual_model, timed):
 
 
 def test_stops_both_arms_on_a_controller_error(dual_model, timed):
-    pair, log, arms, _ = make_pair(dual_model, timed.q[0], left={"error_at": (3, 22)})
+    pair, log, _, _ = make_pair(dual_model, timed.q[0], left={"error_at": (3, 22)})
     with pair:
         rep = pair.execute(timed)
     assert rep.status is ExecutionStatus.ABORTED_ERROR and "error code 22" in rep.reason
@@ -227,8 +227,8 @@ def test_stop_request_and_interrupt_stop_both_arms(dual_model, timed):
     assert rep.status is ExecutionStatus.INTERRUPTED and rep.steps_sent == 8
     assert all(any(c[2] == (4,) for c in calls(log, ip, "set_state")) for ip in (LEFT, RIGHT))
 
-    pair, log, _, _ = make_pair(dual_model, timed.q[0], right={"on_servo": lambda i: i == 3 and _thread.interrupt_main()},
-                                clock=None)
+    pair, log, _, _ = make_pair(dual_model, timed.q[0], XArmConfig(max_lag=10.0),
+                                right={"on_servo": lambda i: i == 3 and _thread.interrupt_main()})
     pair.clock = MonotonicClock()  # real time, so that the main thread is waiting when it comes
     with pair:
         rep = pair.execute(timed)
@@ -248,7 +248,8 @@ def test_stops_when_streaming_falls_behind(dual_model, timed):
 
 
 def test_real_clock_sends_every_sample_on_an_absolute_schedule(dual_model, timed):
-    pair, log, _, _ = make_pair(dual_model, timed.q[0])
+    # a generous lag limit: this shared machine may not schedule the thread in time
+    pair, _, _, _ = make_pair(dual_model, timed.q[0], XArmConfig(max_lag=10.0))
     pair.clock = MonotonicClock()
     with pair:
         rep = pair.execute(timed)

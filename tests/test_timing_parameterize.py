@@ -6,13 +6,13 @@ import pytest
 import toppra
 import toppra.algorithm as talgo
 import toppra.constraint as tcon
+from timing_paths import wiggly_path
 
 from rotri_exec.exceptions import InvalidInput, ResultUnavailable
+from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.timing import StopReason, TimeParameterizer, TimingConfig, TimingStatus
 from rotri_exec.timing.path import SegmentPath
 from rotri_exec.types import JointTrajectory
-from rotri_exec.kinematics import ArmKinematics
-from timing_paths import wiggly_path
 
 V, A = 2.14, 10.0
 
@@ -207,7 +207,7 @@ def test_start_too_fast_to_stop_is_reported_with_toppra_code(timer, dual_model):
     assert res.status is TimingStatus.START_UNCONTROLLABLE
     assert res.toppra_code == "FailUncontrollable"
     with pytest.raises(ResultUnavailable):
-        res.timed
+        _ = res.timed
 
 
 def test_tcp_speed_limit(dual_model):
@@ -249,7 +249,7 @@ def test_failed_result_raises_and_never_returns_none(timer, dual_model):
     res = timer.parameterize(JointTrajectory.create(far), start_velocity=np.eye(12)[0] * 3.0)
     assert not res.ok
     with pytest.raises(ResultUnavailable, match=res.status.value):
-        res.timed
+        _ = res.timed
 
 
 def test_joint_limit_overshoot_of_the_spline_is_reported(dual_model):

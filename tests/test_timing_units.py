@@ -6,7 +6,12 @@ import pytest
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.timing import StopReason, TimingConfig
 from rotri_exec.timing.path import SegmentPath, densify
-from rotri_exec.timing.segments import corner_indices, gripper_events, merge_duplicates, split_segments
+from rotri_exec.timing.segments import (
+    corner_indices,
+    gripper_events,
+    merge_duplicates,
+    split_segments,
+)
 
 
 @pytest.mark.parametrize("kwargs, match", [

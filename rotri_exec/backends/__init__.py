@@ -4,11 +4,32 @@
 xarm-python-sdk (optional); the meshcat playback registers as ``"meshcat"``.
 """
 
-from rotri_exec.backends.base import (Backend, BackendError, Event, ExecutionReport, ExecutionStatus,
-                                      backend_class, backend_names, create_backend, register_backend)
+from rotri_exec.backends.base import (
+                                      Backend,
+                                      BackendError,
+                                      Event,
+                                      ExecutionReport,
+                                      ExecutionStatus,
+                                      backend_class,
+                                      backend_names,
+                                      create_backend,
+                                      register_backend,
+)
 from rotri_exec.backends.sim import KinematicSim, SimConfig
 from rotri_exec.backends.xarm import XArmConfig, XArmPair
 
-__all__ = ["Backend", "BackendError", "Event", "ExecutionReport", "ExecutionStatus", "KinematicSim",
-           "SimConfig", "XArmPair", "XArmConfig", "backend_class", "backend_names", "create_backend",
-           "register_backend"]
+__all__ = [
+                                      "Backend",
+                                      "BackendError",
+                                      "Event",
+                                      "ExecutionReport",
+                                      "ExecutionStatus",
+                                      "KinematicSim",
+                                      "SimConfig",
+                                      "XArmConfig",
+                                      "XArmPair",
+                                      "backend_class",
+                                      "backend_names",
+                                      "create_backend",
+                                      "register_backend",
+]

@@ -24,13 +24,18 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from rotri_exec.backends.base import (Backend, Event, ExecutionReport, ExecutionStatus,
-                                      validate_timed)
+from rotri_exec.backends.base import (
+    Backend,
+    Event,
+    ExecutionReport,
+    ExecutionStatus,
+    validate_timed,
+)
 from rotri_exec.backends.grasp import between_fingers, half_height
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.kinematics import ArmKinematics

@@ -19,14 +19,20 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from robots import xarm6_description as xd
-from rotri_exec.backends.base import (Backend, BackendError, Event, ExecutionReport, ExecutionStatus,
-                                      validate_timed)
+from rotri_exec.backends.base import (
+    Backend,
+    BackendError,
+    Event,
+    ExecutionReport,
+    ExecutionStatus,
+    validate_timed,
+)
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import DualArmModel
@@ -91,7 +97,7 @@ def _sdk_factory() -> Callable:
 
 
 def openness_to_pulses(g: float) -> int:
-    return int(round(float(np.clip(g, 0.0, 1.0)) * xd.GRIPPER_PULSES_OPEN))
+    return round(float(np.clip(g, 0.0, 1.0)) * xd.GRIPPER_PULSES_OPEN)
 
 
 class XArmPair(Backend):
@@ -230,7 +236,7 @@ class XArmPair(Backend):
                                np.full((n, 2), np.nan), {}, np.full((n, 2), -1, dtype=int), run.events, N,
                                time.perf_counter() - wall0)
 
-    def _stream(self, timed: TimedTrajectory, run: "_Run") -> None:
+    def _stream(self, timed: TimedTrajectory, run: _Run) -> None:
         """The streaming thread: one sample per period on an absolute schedule."""
         dt = 1.0 / timed.rate_hz
         grip_prev = run.gripper_measured.copy()

@@ -10,4 +10,4 @@ from rotri_exec.timing.parameterizer import TimeParameterizer
 from rotri_exec.timing.result import SegmentInfo, TimingResult, TimingStatus
 from rotri_exec.timing.segments import StopReason
 
-__all__ = ["TimingConfig", "TimeParameterizer", "TimingResult", "TimingStatus", "SegmentInfo", "StopReason"]
+__all__ = ["SegmentInfo", "StopReason", "TimeParameterizer", "TimingConfig", "TimingResult", "TimingStatus"]

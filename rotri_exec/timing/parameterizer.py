@@ -165,7 +165,7 @@ class TimeParameterizer:
         cfg = self.config
         rate = None
         if cfg.tcp_speed is not None:
-            rate = lambda s: self._tcp.speed(path(s), path.d1(s))  # noqa: E731
+            rate = lambda s: self._tcp.speed(path(s), path.d1(s))
         lim = SegmentLimits(cfg.vel, cfg.acc, cfg.tcp_speed, rate)
         corrections = max(cfg.corrections, START_CORRECTIONS) if sd0 > 0 else cfg.corrections
         prof = solve_segment(path, lim, corrections, cfg.limit_margin, sd0,

@@ -80,8 +80,7 @@ def reachability(A, B, xmax, deltas, x_start, x_end):
                 dd = abs(dj - D[i, k])
                 if dd > 0.0:
                     v = (wj + W[i, k]) / dd
-                    if v < hi:
-                        hi = v
+                    hi = min(hi, v)
         c = 0.5 / deltas[i]
         klo = K[i + 1, 0] * c
         khi = K[i + 1, 1] * c
@@ -91,18 +90,15 @@ def reachability(A, B, xmax, deltas, x_start, x_end):
             den = dj + c  # -w_j + d_j x <= (hi' - x) c
             if den > 0.0:
                 v = (khi + wj) / den
-                if v < hi:
-                    hi = v
+                hi = min(hi, v)
             den = -c - dj  # (lo' - x) c <= w_j + d_j x
             num = wj - klo
             if den > 0.0:
                 v = num / den
-                if v < hi:
-                    hi = v
+                hi = min(hi, v)
             elif den < 0.0:
                 v = num / den
-                if v > lo:
-                    lo = v
+                lo = max(lo, v)
             elif num < 0.0:
                 return FAIL_UNCONTROLLABLE, xs, K
         if not hi >= lo:
@@ -117,8 +113,7 @@ def reachability(A, B, xmax, deltas, x_start, x_end):
         u = (K[i + 1, 1] - x) / (2.0 * deltas[i])
         for j in range(n_rows[i]):
             v = W[i, j] + D[i, j] * x
-            if v < u:
-                u = v
+            u = min(u, v)
         x_next = x + 2.0 * deltas[i] * u
         xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
     for i in range(N + 1):
@@ -174,8 +169,7 @@ def stage_ratios(coef, knots, interval, ss, sd, us, vel, acc, n_sub):
             th = k / (n_sub - 1)
             s = ss[i] + th * ds
             x = x0 + 2.0 * u * th * ds
-            if x < 0.0:
-                x = 0.0
+            x = max(x, 0.0)
             sdot = np.sqrt(x)
             t = s - knots[j]
             for q in range(d):
@@ -185,10 +179,8 @@ def stage_ratios(coef, knots, interval, ss, sd, us, vel, acc, n_sub):
                 d2 = 6.0 * c0 * t + 2.0 * c1
                 v = abs(d1) * sdot / vel[q]
                 a = abs(d1 * u + d2 * x) / acc[q]
-                if v > rv[i]:
-                    rv[i] = v
-                if a > ra[i]:
-                    ra[i] = a
+                rv[i] = max(rv[i], v)
+                ra[i] = max(ra[i], a)
     return rv, ra
 
 

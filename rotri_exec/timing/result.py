@@ -96,11 +96,11 @@ class TimingResult:
 
     def summary(self) -> str:
         lines = [f"timing: {self.status.value}" + (f" ({self.reason})" if self.reason else ""),
-                 f"  duration {self.duration:.3f} s in {self.time_ms:.2f} ms; sampled/limit: "
-                 f"vel {self.max_vel_ratio:.4f}, acc {self.max_acc_ratio:.4f}, tcp {self.max_tcp_ratio:.4f}; "
-                 f"path deviation {self.path_deviation:.2e} rad",
-                 f"  {'#':>3} {'wp':>9} {'n':>4} {'stop':>8} {'t0 [s]':>8} {'T [s]':>7} {'dwell':>6} "
-                 f"{'grid':>5} {'solves':>6} {'slow':>7} code"]
+                 (f"  duration {self.duration:.3f} s in {self.time_ms:.2f} ms; sampled/limit: "
+                  f"vel {self.max_vel_ratio:.4f}, acc {self.max_acc_ratio:.4f}, tcp {self.max_tcp_ratio:.4f}; "
+                  f"path deviation {self.path_deviation:.2e} rad"),
+                 (f"  {'#':>3} {'wp':>9} {'n':>4} {'stop':>8} {'t0 [s]':>8} {'T [s]':>7} {'dwell':>6} "
+                  f"{'grid':>5} {'solves':>6} {'slow':>7} code")]
         for i, s in enumerate(self.segments):
             lines.append(f"  {i:>3} {s.first:>4}-{s.last:<4} {s.waypoints:>4} {s.stop.value:>8} "
                          f"{s.t_start:>8.3f} {s.duration:>7.3f} {s.dwell:>6.2f} {s.gridpoints:>5} "

@@ -11,6 +11,7 @@ give TOPPRA a zero-length chord and break the spline).
 from __future__ import annotations
 
 import enum
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,13 +94,13 @@ def split_segments(q: np.ndarray, gripper: np.ndarray, cfg: TimingConfig) -> lis
         bounds = [0, 0]
     segments: list[Segment] = []
     q_end = q[0]  # where the previous segment left the robot
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in itertools.pairwise(bounds):
         idx = np.arange(a, b + 1)
         keep = idx[merge_duplicates(q[a:b + 1], cfg.merge_tolerance)]
         merged = len(idx) - len(keep)
         # sharp corners split the piece further (the corner itself is a waypoint kept)
         cuts = [0] + corner_indices(q[keep], cfg.corner_angle).tolist() + [len(keep) - 1]
-        for ci, (u, v) in enumerate(zip(cuts[:-1], cuts[1:])):
+        for ci, (u, v) in enumerate(itertools.pairwise(cuts)):
             last_piece = ci == len(cuts) - 2
             sub = keep[u:v + 1]
             qs = q[sub].copy()

@@ -106,7 +106,7 @@ class Profile:
         return float(self.ts[-1])
 
     @classmethod
-    def from_velocities(cls, ss, sd, code=RETURN_OK) -> "Profile":
+    def from_velocities(cls, ss, sd, code=RETURN_OK) -> Profile:
         """Constant-acceleration stages through the path velocities (ParametrizeConstAccel's math)."""
         ds = np.diff(ss)
         xs = sd * sd
@@ -116,7 +116,7 @@ class Profile:
         ts = np.concatenate([[0.0], np.cumsum(dts)])
         return cls(ss, sd, us, ts, code, ts_unscaled=float(ts[-1]))
 
-    def scaled(self, k: float) -> "Profile":
+    def scaled(self, k: float) -> Profile:
         """The same path k times slower (velocities / k, accelerations / k^2)."""
         return Profile(self.ss, self.sd / k, self.us / (k * k), self.ts * k, self.code,
                        self.vel_ratio / k, self.acc_ratio / (k * k), self.tcp_ratio / k, self.solves,
