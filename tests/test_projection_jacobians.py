@@ -250,3 +250,45 @@ def test_broadphase_lower_bounds_and_swept_certificate(dual_model, rng):
     q = np.stack([dual_model.home, dual_model.home + 0.05])
     samples = segment_samples(q, np.array([0.0, 0.0]), 0.005, threshold=0.0, motion=np.array([0.02]))
     assert [round(a, 6) for _, a in samples] == [0.25, 0.5, 0.75]
+
+
+def test_hybrid_proximity_matches_the_collision_world(dual_model, rng):
+    """Robot and free-object pairs from the hybrid source equal CollisionWorld's (names and
+    distances), and a held object's pairs come from the world with its grasp semantics."""
+    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.projection.proximity import make_proximity
+    from rotri_exec.types import Scene, SceneObject, Shape
+
+    tcp = dual_model.tcp_poses(dual_model.home)
+    box = SceneObject("box", Shape("box", (0.12, 0.1, 0.06)), np.array([tcp[0, 0], 0.15, 0.2, 0, 0, 0, 1.0]))
+    scene = Scene((box,))
+    world = CollisionWorld(dual_model, scene)
+    hybrid = make_proximity(dual_model, scene)
+    n_obj = 0
+    for _ in range(25):
+        q = dual_model.home + rng.normal(0, 0.25, 12)
+        got = {(p.name_a, p.name_b): p.distance for p in hybrid.nearest_pairs(q, None, 0.04)}
+        want = {(p.name_a, p.name_b): p.distance for p in world.nearest_pairs(q, None, 0.04)}
+        assert set(got) == set(want)
+        for k in want:
+            assert abs(got[k] - want[k]) < 1e-6, k
+        n_obj += sum("box" in k for k in want)
+    assert n_obj > 0
+
+
+def test_object_pairs_keep_the_object_margin(dual_model):
+    """Rows with a scene object use object_margin (0: a grasp may touch), robot rows the margin."""
+    from rotri_exec.projection.proximity import make_proximity
+    from rotri_exec.types import Scene, SceneObject, Shape
+
+    q = dual_model.home
+    tcp = dual_model.tcp_poses(q)[0]
+    box = SceneObject("box", Shape("box", (0.05, 0.05, 0.05)), np.array([tcp[0], tcp[1], tcp[2] - 0.045, 0, 0, 0, 1.0]))
+    scene = Scene((box,))
+    st = TrajectoryState(dual_model, make_proximity(dual_model, scene), trigger=0.2).update(q[None])
+    rows = CollisionAvoidance(0.01, gain=1.0, object_names={"box"}, object_margin=0.0).compute_qp_inequalities(st)
+    s = st.samples[0]
+    is_obj = np.array(["box" in p for p in s.pairs])
+    assert is_obj.any() and (~is_obj).any()
+    np.testing.assert_allclose(rows.h[is_obj], s.distance[is_obj])
+    np.testing.assert_allclose(rows.h[~is_obj], s.distance[~is_obj] - 0.01)

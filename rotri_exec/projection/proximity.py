@@ -234,6 +234,14 @@ class HybridProximity:
             self._objects.append((o.name, shape, pose_to_matrix(o.pose), half, float(o.shape.bounding_radius)))
         gm = robot.model.geom_model
         self._robot_geoms = [k for k, g in enumerate(gm.geometryObjects) if robot._frames[k] is not None]
+        links = [robot.model.link_of(k) for k in range(len(gm.geometryObjects))]
+        holding = ("link6", "gripper_body", "finger1", "finger2")
+        self._holding_geoms = {arm: np.array([robot.model.arm_of(l) == arm and l.split("_", 1)[1] in holding
+                                              for l in links]) for arm in ("left", "right")}
+        self._moving = np.array([f is not None for f in robot._frames])
+        self._radius_of = {o.name: float(o.shape.bounding_radius) for o in scene.objects}
+        self._rest = {o.name: o.pose[:3].copy() for o in scene.objects}
+        self._table_z = robot.model.table_top_z
 
     def segment_motion(self, Q: np.ndarray) -> np.ndarray:
         # held objects move with a TCP: their extent is added to the robot's bound
@@ -280,6 +288,31 @@ class HybridProximity:
                                          np.array(res.normal)))
         return out
 
+    def _held_may_be_close(self, q: np.ndarray, c: np.ndarray, h: dict, threshold: float) -> bool:
+        """Bounding-sphere bound of a held object against the robot (less the holding
+        gripper), the table and the other objects."""
+        rg = self.robot._radius
+        for a, arm in enumerate(("left", "right")):
+            if h.get(arm) is None:
+                continue
+            name, T_tcp_obj = h[arm]
+            tcp = self.arm_kinematics[a].fk(q[None, 6 * a:6 * a + 6])[0]
+            centre = (tcp @ np.asarray(T_tcp_obj, float))[:3, 3]
+            r = self._radius_of[name]
+            skip = np.zeros(len(rg), bool)
+            for arm2 in ("left", "right"):
+                if h.get(arm2) is not None and h[arm2][0] == name:
+                    skip |= self._holding_geoms[arm2]
+            sel = self._moving & ~skip
+            if np.any(np.linalg.norm(c[sel] - centre, axis=1) - rg[sel] - r < threshold):
+                return True
+            if centre[2] - r - self._table_z < threshold:
+                return True
+            for other, p in self._rest.items():
+                if other != name and np.linalg.norm(p - centre) - r - self._radius_of[other] < threshold:
+                    return True
+        return False
+
     def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf):
         Q = np.atleast_2d(np.asarray(Q, float))
         out = self.robot.nearest_pairs_batch(Q, None, threshold)
@@ -290,7 +323,8 @@ class HybridProximity:
             h = None if held is None else held[n]
             held_names = {h[a][0] for a in ("left", "right") if h and h.get(a) is not None}
             extra = self._free_pairs(Q[n], C[n], held_names, threshold)
-            if held_names:  # held objects: the checks' semantics (no pairs with the holding fingers)
+            if held_names and self._held_may_be_close(Q[n], C[n], h, threshold):
+                # held objects: the checks' semantics (no pairs with the holding fingers)
                 extra += [p for p in self.world.nearest_pairs(Q[n], held=h, threshold=threshold)
                           if p.name_a in held_names or p.name_b in held_names]
             if extra:
