@@ -117,6 +117,9 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
     if view.keyposes is not None and len(view.keyposes):
         drawn["keyposes"] = show_keyposes(vis, view.keyposes)
     rotri_object = view.manipulated_object()
+    if rotri_object is not None and rotri_object not in obj:
+        log.warning("object %r is not in the scene (%s): no RoTri triangle", rotri_object, sorted(obj))
+        rotri_object = None
     if rotri_object is not None:
         show_rotri_triangle(vis, tcp[step, 0], tcp[step, 1], obj[rotri_object][step])
     drawn["pairs"] = []
