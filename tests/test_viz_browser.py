@@ -5,7 +5,7 @@ same step without overlays (B), and an empty scene (C). Pixels are compared at p
 projected from the world with the camera model: the robot is where B differs from C,
 the paths are where A differs from B, and red appears in A (only) around the
 highlighted collision's witness points. Chromium is installed by the Makefile
-(`make browser`) / CI; the test is skipped only where no Chromium exists.
+(`make system-deps`, run by `make test`); the test is skipped only where no Chromium exists.
 """
 
 import matplotlib.image as mpimg
@@ -27,7 +27,7 @@ from rotri_exec.viz.demo import demo_plan, demo_proposal
 from rotri_exec.viz.draw import hide_helpers, project, set_camera
 
 pytestmark = pytest.mark.skipif(find_chromium() is None, reason=(
-    "no Chromium on this machine (Debian: `apt-get install chromium`, or `make browser`; "
+    "no Chromium on this machine (Debian: `apt-get install chromium`, or `make system-deps` as root; "
     "or set ROTRI_CHROMIUM to its path)"))
 
 SIZE = (960, 600)
