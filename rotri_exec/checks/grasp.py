@@ -102,16 +102,6 @@ class GraspSchedule:
         return self.object_poses[t, self.names.index(name)].copy()
 
 
-def _phase(left: int, right: int) -> GraspPhase:
-    if left < 0 and right < 0:
-        return GraspPhase.NONE
-    if right < 0:
-        return GraspPhase.LEFT
-    if left < 0:
-        return GraspPhase.RIGHT
-    return GraspPhase.BOTH if left == right else GraspPhase.SEPARATE
-
-
 def object_between_fingers(tcp: np.ndarray, shapes: list, poses: np.ndarray, slack: float) -> int:
     """Index of the object deepest in the finger-pad region of a TCP (4x4), or -1."""
     region = coal.Box(*(2.0 * PAD_REGION_HALF))
@@ -186,27 +176,35 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     H = np.full((T, 2), -1, dtype=int)
     G = np.tile(np.eye(4), (T, 2, 1, 1))
     P = np.zeros((T, len(names), 4, 4))
-    phase = np.zeros(T, dtype=int)
     events = []
-    for t in range(T):
-        # held objects follow their TCP (the left one in a bimanual hold)
-        for a in (1, 0):
-            if held[a] >= 0:
-                pose[held[a]] = tcp[t, a] @ grasp[a]
-        if t > 0:
+    closed = g < threshold  # [T, 2]
+    event_steps = np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1
+    bounds = np.concatenate([[0], event_steps, [T]])
+    for t0, t1 in zip(bounds[:-1], bounds[1:]):
+        if t0 > 0:
+            # objects follow their TCP up to the event step, then the grippers open / close
+            for a in (1, 0):
+                if held[a] >= 0:
+                    pose[held[a]] = tcp[t0, a] @ grasp[a]
             for a, arm in enumerate(ARMS):
-                was, now = g[t - 1, a] < threshold, g[t, a] < threshold
+                was, now = closed[t0 - 1, a], closed[t0, a]
                 if was and not now and held[a] >= 0:
-                    events.append({"step": t, "arm": arm, "event": "release", "object": names[held[a]]})
+                    events.append({"step": int(t0), "arm": arm, "event": "release", "object": names[held[a]]})
                     held[a], grasp[a] = -1, np.eye(4)
                 elif now and not was:
-                    k = object_between_fingers(tcp[t, a], shapes, pose, slack)
+                    k = object_between_fingers(tcp[t0, a], shapes, pose, slack)
                     if k >= 0:
                         held[a] = k
-                        grasp[a] = np.linalg.inv(tcp[t, a]) @ pose[k]
-                        events.append({"step": t, "arm": arm, "event": "grasp", "object": names[k]})
-        H[t] = held
-        G[t, 0], G[t, 1] = grasp
-        P[t] = pose
-        phase[t] = _phase(*held)
+                        grasp[a] = np.linalg.inv(tcp[t0, a]) @ pose[k]
+                        events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k]})
+        H[t0:t1] = held
+        G[t0:t1, 0], G[t0:t1, 1] = grasp
+        P[t0:t1] = pose
+        for a in (1, 0):  # a bimanual hold: the object follows the left TCP
+            if held[a] >= 0:
+                P[t0:t1, held[a]] = tcp[t0:t1, a] @ grasp[a]
+        pose = P[t1 - 1].copy()
+    phase = np.where(H[:, 0] < 0, np.where(H[:, 1] < 0, GraspPhase.NONE, GraspPhase.RIGHT),
+                     np.where(H[:, 1] < 0, GraspPhase.LEFT,
+                              np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
     return GraspSchedule(names, H, G, P, phase, events)

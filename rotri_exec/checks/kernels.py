@@ -343,7 +343,7 @@ def box_face_distance(kind, prm, Rw, tw, gb, ga):
     px, py, pz = _support(kind, prm, ga, Rw, tw, -nx, -ny, -nz)
     px, py, pz = px - tw[gb, 0], py - tw[gb, 1], pz - tw[gb, 2]
     dist = px * nx + py * ny + pz * nz - prm[gb, k]
-    if dist <= 0.0:
+    if dist < 0.0:  # touching (0) is still exact: a resting contact
         return 0.0, False
     for a in range(3):
         if a != k:
