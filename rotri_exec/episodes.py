@@ -85,11 +85,12 @@ class Episode:
     scene: dict | None = None  # rotri-scene/1 dict placing the bases; None = default
     obs: dict | None = None  # nested dict of arrays (only when read with obs=True)
     name: str = ""  # where it came from (file stem, or "file.jsonl:LINE")
+    recorded_objects: bool = True  # object poses were measured (False: a proposal's static scene)
 
     @classmethod
     def create(cls, *, gripper, rate_hz, q=None, tcp=None, q_start=None, objects=None, held=None,
                keyposes=None, rotri=None, robot="dual_xarm6", task="", instruction="", seed=None,
-               success=None, object=None, scene=None, obs=None, name="") -> Episode:
+               success=None, object=None, scene=None, obs=None, name="", recorded_objects=True) -> Episode:
         """Validate and build an episode. Raises InvalidInput (ShapeError, NonFiniteError...)."""
         if q is None and tcp is None:
             raise EpisodeFormatError("q", "an episode needs joint positions `q` or TCP poses `tcp`")
@@ -137,7 +138,7 @@ class Episode:
         return cls(gripper=g, rate_hz=rate, q=qa, tcp=ta, q_start=qs, objects=objs, held=h, keyposes=kp,
                    rotri=r, robot=str(robot), task=str(task), instruction=str(instruction),
                    seed=None if seed is None else int(seed), success=None if success is None else bool(success),
-                   object=object, scene=scene, obs=obs, name=name)
+                   object=object, scene=scene, obs=obs, name=name, recorded_objects=bool(recorded_objects))
 
     # ---- derived views ----------------------------------------------------------
     @property
@@ -315,7 +316,8 @@ def episode_from_proposal(proposal, name: str = "", default_scene: Scene | None 
     """A ``rotri-proposal/1`` (:class:`~rotri_exec.types.Proposal`) as an episode.
 
     TCP targets become ``tcp``, the measured state ``q_start``, the scene's objects stand
-    still at their poses, held objects stay held, ``dt`` gives the rate (default 20 Hz).
+    still at their poses (``recorded_objects=False``: not measurements), held objects stay
+    held, ``dt`` gives the rate (default 20 Hz).
     """
     T = proposal.T
     scene = proposal.scene if proposal.scene is not None else (default_scene or Scene())
@@ -326,7 +328,8 @@ def episode_from_proposal(proposal, name: str = "", default_scene: Scene | None 
     return Episode.create(gripper=proposal.grippers(), rate_hz=1.0 / dt, tcp=proposal.targets(),
                           q_start=proposal.state.q, objects=objects, held=held,
                           keyposes=None if proposal.keyposes is None else proposal.keyposes.index,
-                          rotri=proposal.rotri, robot=proposal.robot, object=proposal.object, name=name)
+                          rotri=proposal.rotri, robot=proposal.robot, object=proposal.object, name=name,
+                          recorded_objects=False)
 
 
 DEFAULT_PROPOSAL_DT = 0.05  # [s] when a proposal gives no dt

@@ -174,6 +174,7 @@ def test_proposal_lines_reader(tmp_path):
     assert [(r.id, r.line) for r in refs] == [("p.jsonl:1", 1), ("p.jsonl:3", 3), ("p.jsonl:4", 4)]
     ep = E.load(refs[0])
     assert ep.T == 6 and ep.rate_hz == pytest.approx(10.0) and ep.q is None
+    assert ep.recorded_objects is False  # a proposal's scene is not a measurement
     np.testing.assert_allclose(ep.q_start, 0.1)
     assert ep.held_names(3) == {"left": None, "right": "box"}
     np.testing.assert_allclose(ep.objects["box"].pose[5], [0.5, 0, 0.05, 0, 0, 0, 1])

@@ -239,7 +239,7 @@ class EpisodeAuditor:
     @staticmethod
     def _object_poses(ep: episodes.Episode) -> np.ndarray | None:
         """[T, N, 4, 4] recorded object poses (sorted names), for the closure drift of single holds."""
-        if not ep.objects:
+        if not ep.objects or not ep.recorded_objects:
             return None
         from rotri_exec.spatial import pose_to_matrix
 

@@ -5,7 +5,9 @@
   limits (10 rad/s^2 planned, 20 rad/s^2 the SDK's clamp; ../shared/xarm6.md).
 - Closure drift from the episode's own ``held`` labels: in each run of steps where both
   grippers hold the same object, the drift of the relative pose left TCP -> right TCP
-  from its value at the run's first step (mm and degrees), with batched FK.
+  from its value at the run's first step (mm and degrees), with batched FK. The dataset
+  metric prefers the checker's drift (grasps it detects, single holds against the
+  recorded object poses) and falls back to this one.
 - The per-step minimum inter-arm distance (Pinocchio + Coal, waypoints only, inter-arm
   pairs only) for the time plots of the worst episodes.
 """
@@ -112,9 +114,17 @@ def episode_metrics(model, q: np.ndarray, ep, report) -> dict:
         out["max_joint_velocity"] = float(v.max())
     if len(q) >= 3:
         out["max_joint_acceleration"] = float(np.abs(joint_acceleration(q, ep.dt)).max())
-    mm, deg = closure_drift(model, q, ep.held)
-    out["max_closure_drift_mm"] = float(np.nanmax(mm)) if np.any(np.isfinite(mm)) else None
-    out["max_closure_drift_deg"] = float(np.nanmax(deg)) if np.any(np.isfinite(deg)) else None
+    # closure drift: the checker's (grasps detected from the grippers and the geometry),
+    # else the drift of bimanual holds by the episode's own `held` labels
+    c = _check(report, "rotri_closure")
+    d = (c.details or {}) if c is not None else {}
+    if d.get("max_drift_mm") is not None:
+        out["max_closure_drift_mm"] = float(d["max_drift_mm"])
+        out["max_closure_drift_deg"] = float(d.get("max_drift_deg") or 0.0)
+    else:
+        mm, deg = closure_drift(model, q, ep.held)
+        out["max_closure_drift_mm"] = float(np.nanmax(mm)) if np.any(np.isfinite(mm)) else None
+        out["max_closure_drift_deg"] = float(np.nanmax(deg)) if np.any(np.isfinite(deg)) else None
     return out
 
 

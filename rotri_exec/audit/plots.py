@@ -70,6 +70,13 @@ def episode_series(auditor, row: dict) -> dict[str, np.ndarray] | None:
         q = res.q
     dist = InterArmDistance(model)(q)
     mm, _ = closure_drift(model, q, ep.held)
+    from rotri_exec.types import JointTrajectory
+
+    report = tools["checker"].evaluate(JointTrajectory(q, ep.gripper, ep.dt), ep.scene_at(0), None,
+                                       object_poses=auditor._object_poses(ep))
+    for c in report.checks:  # prefer the checker's per-step drift (the grasps it detects)
+        if c.name == "rotri_closure" and (c.details or {}).get("drift_mm") is not None:
+            mm = np.asarray(c.details["drift_mm"], float)
     return {"t": np.arange(len(q)) * ep.dt, "inter_arm_distance": dist, "closure_drift_mm": mm}
 
 
