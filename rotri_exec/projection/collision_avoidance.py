@@ -40,6 +40,8 @@ class CollisionAvoidance:
         n = state.n
         best: dict = {}  # (t0, t1, pair) -> (distance, sample, row index)
         for s in state.samples:
+            if not (state.is_active(s.t0) or state.is_active(s.t1)):
+                continue  # only fixed steps: the row cannot change (and is satisfied)
             for k, (d, pair) in enumerate(zip(s.distance, s.pairs)):
                 key = (s.t0, s.t1, pair)
                 if key not in best or d < best[key][0]:

@@ -216,6 +216,8 @@ class Projector:
                 break
             active_steps = self._active_steps(state, closures, dt, proposal, active_steps)
             active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
+            state.active = np.zeros(T, bool)
+            state.active[active_steps] = True
             problem = self.qp.build(state, costs, boxes, inequalities, closures, active)
             sol = self.qp.solve(problem)
             qp_ms += sol.solve_ms
@@ -250,6 +252,7 @@ class Projector:
                                 report=report, min_distance=dmin, closure_drift=drift, history=history)
 
     def _linearise(self, state: TrajectoryState, q: np.ndarray, forced: set[int]) -> None:
+        state.active = None
         state.update(q)
         d_way = state.waypoint_distances()
         motion = state.proximity.segment_motion(q) if hasattr(state.proximity, "segment_motion") else None

@@ -73,6 +73,7 @@ class TrajectoryState:
         self.tcp = np.zeros((0, 2, 4, 4))  # [T, 2, 4, 4] world
         self.tcp_jacobian = np.zeros((0, 2, 6, NQ))  # [T, 2, 6, 12] rows v, w (world-aligned)
         self.samples: list[SampleRows] = []
+        self.active: np.ndarray | None = None  # [T] bool: steps that are QP variables (None: all)
         kin = getattr(proximity, "arm_kinematics", None)
         if kin is None:
             from rotri_exec.kinematics import ArmKinematics
@@ -135,6 +136,10 @@ class TrajectoryState:
     def waypoint_distances(self) -> np.ndarray:
         """[T] smallest distance at each waypoint (the trigger where no pair is under it)."""
         return np.array([s.distance.min() if len(s.distance) else self.trigger for s in self.samples[:self.T]])
+
+    def is_active(self, t: int) -> bool:
+        """Whether step t is a QP variable (rows touching only fixed steps may be skipped)."""
+        return self.active is None or bool(self.active[t])
 
     def min_distance(self) -> float:
         """Smallest distance over all samples (inf when no pair is under the trigger)."""

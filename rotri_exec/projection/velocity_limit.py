@@ -26,11 +26,13 @@ class VelocityLimit:
         T = len(q)
         n = T * NQ
         first = 0 if self.q_before is not None else 1
-        m = (T - first) * NQ
+        # rows whose two steps are both fixed cannot change: skipped
+        steps = [t for t in range(first, T) if state.is_active(t) or (t > 0 and state.is_active(t - 1))]
+        m = len(steps) * NQ
         G = np.zeros((m, n))
-        diff = np.empty((T - first, NQ))
+        diff = np.empty((len(steps), NQ))
         r = np.arange(NQ)
-        for k, t in enumerate(range(first, T)):
+        for k, t in enumerate(steps):
             rows = k * NQ + r
             G[rows, t * NQ + r] = 1.0
             if t > 0:
@@ -38,7 +40,7 @@ class VelocityLimit:
                 diff[k] = q[t] - q[t - 1]
             else:
                 diff[k] = q[0] - self.q_before
-        lim = np.tile(self.step, T - first)
+        lim = np.tile(self.step, len(steps))
         d = diff.ravel()
         # the current violation may exceed the limit: the rows then demand it be removed
         return LinearInequality(G, lim - d, -lim - d)
