@@ -55,9 +55,11 @@ class TimingConfig:
         merge_tolerance: consecutive waypoints closer than this (inf-norm) [rad] are merged.
         corner_angle: the robot stops at a waypoint where the path turns by more than
             this angle [rad] (sharp corners that a spline would round off).
-        path_tolerance: largest joint deviation [rad] of the timed path from the
-            piecewise-linear input path (0.005 rad is 5 mm at a 1 m lever arm, the
-            checker's swept resolution); beyond it the path is densified, then refused.
+        path_tolerance: largest joint deviation [rad] (inf-norm) of the timed path from
+            the piecewise-linear input path that the checker swept; beyond it the segment
+            is densified, then refused. 0.01 rad moves a point at the xArm6's 0.7 m reach
+            by 7 mm, inside the checker's 10 mm near-miss margin; the sampled trajectory
+            is re-checked by the checker anyway.
         gripper_tolerance: a change of gripper openness larger than this is an event.
         gripper_dwell: time at rest for a gripper to open or close fully [s]; a partial
             change waits in proportion, at least ``gripper_settle``.
