@@ -57,9 +57,10 @@ class TimingConfig:
             this angle [rad] (sharp corners that a spline would round off).
         path_tolerance: largest joint deviation [rad] (inf-norm) of the timed path from
             the piecewise-linear input path that the checker swept; beyond it the segment
-            is densified, then refused. 0.01 rad moves a point at the xArm6's 0.7 m reach
-            by 7 mm, inside the checker's 10 mm near-miss margin; the sampled trajectory
-            is re-checked by the checker anyway.
+            is densified, then refused. 0.01 rad of one joint moves a point at the
+            xArm6's 0.7 m reach by 7 mm (inside the checker's 10 mm near-miss margin);
+            several joints deviating together can add up, so the sampled trajectory is
+            re-checked by the checker (the pipeline's final check).
         gripper_tolerance: a change of gripper openness larger than this is an event.
         gripper_dwell: time at rest for a gripper to open or close fully [s]; a partial
             change waits in proportion, at least ``gripper_settle``.
