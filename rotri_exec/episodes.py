@@ -431,11 +431,20 @@ def _reader(kind: str) -> EpisodeReader:
 
 
 def list_refs(paths) -> Iterator[EpisodeRef]:
-    """Episode handles of every path, in order. Raises InvalidInput for an unknown path."""
+    """Episode handles of every path, in order. Raises InvalidInput for an unknown path.
+
+    Ids start with each path's own name, so two paths with the same name (``a/data``,
+    ``b/data``) would give clashing ids: that is refused.
+    """
+    seen: dict[str, Path] = {}
     for p in paths:
         path = Path(p)
         if not path.exists():
             raise InvalidInput("path", f"{path} does not exist")
+        if path.name in seen and seen[path.name].resolve() != path.resolve():
+            raise InvalidInput("path", f"{seen[path.name]} and {path} have the same name; their episode "
+                               f"ids would clash (rename or link one of them)")
+        seen[path.name] = path
         for r in READERS:
             if r.accepts(path):
                 yield from r.refs(path)

@@ -151,6 +151,10 @@ def test_directory_reader_lists_sorted_and_loads_lazily(tmp_path, rng):
     assert E.load(refs[0]).name == "data/a.hdf5"
     with pytest.raises(InvalidInput, match="does not exist"):
         list(E.list_refs([tmp_path / "nope"]))
+    other = tmp_path / "elsewhere" / "data"
+    other.mkdir(parents=True)
+    with pytest.raises(InvalidInput, match="same name"):
+        list(E.list_refs([d, other]))
 
 
 def _proposal_dict(T=6, dt=0.1, scene=True):
