@@ -25,13 +25,19 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import row  # noqa: E402
+from _common import row
 
-from rotri_exec.checks import FeasibilityChecker  # noqa: E402
-from rotri_exec.model import DualArmModel  # noqa: E402
-from rotri_exec.planning import FallbackPlanner, PlannerConfig, PlanningStatus, StateValidity, interpolate  # noqa: E402
-from rotri_exec.projection.cases import go_around_case  # noqa: E402
-from rotri_exec.types import JointTrajectory  # noqa: E402
+from rotri_exec.checks import FeasibilityChecker
+from rotri_exec.model import DualArmModel
+from rotri_exec.planning import (
+    FallbackPlanner,
+    PlannerConfig,
+    PlanningStatus,
+    StateValidity,
+    interpolate,
+)
+from rotri_exec.projection.cases import go_around_case
+from rotri_exec.types import JointTrajectory
 
 
 def ompl_baseline(model, q0, q1, resolution_rad: float | None, budget_s: float = 5.0):

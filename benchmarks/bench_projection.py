@@ -27,15 +27,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import row  # noqa: E402
+from _common import row
 
-from rotri_exec.checks import FeasibilityChecker  # noqa: E402
-from rotri_exec.ik import tcp_poses  # noqa: E402
-from rotri_exec.model import DualArmModel  # noqa: E402
-from rotri_exec.projection import ProjectionConfig, ProjectionStatus, Projector  # noqa: E402
-from rotri_exec.projection.cases import graze_case  # noqa: E402
-from rotri_exec.spatial import pose_to_matrix  # noqa: E402
-from rotri_exec.types import JointTrajectory  # noqa: E402
+from rotri_exec.checks import FeasibilityChecker
+from rotri_exec.ik import tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.projection import ProjectionConfig, ProjectionStatus, Projector
+from rotri_exec.projection.cases import graze_case
+from rotri_exec.spatial import pose_to_matrix
+from rotri_exec.types import JointTrajectory
 
 
 class PlacoBaseline:

@@ -5,7 +5,13 @@ import pytest
 
 from rotri_exec.checks import FeasibilityChecker
 from rotri_exec.ik import tcp_poses
-from rotri_exec.planning import FallbackPlanner, PlannerConfig, PlanningStatus, StateValidity, interpolate
+from rotri_exec.planning import (
+    FallbackPlanner,
+    PlannerConfig,
+    PlanningStatus,
+    StateValidity,
+    interpolate,
+)
 from rotri_exec.planning.planner import segment_valid, shortcut
 from rotri_exec.projection.cases import go_around_case, hold_case
 from rotri_exec.rotri import relative_pose

@@ -5,7 +5,13 @@ import pytest
 
 from rotri_exec.checks import FeasibilityChecker
 from rotri_exec.ik import tcp_poses
-from rotri_exec.projection import Hold, ProjectionConfig, ProjectionFailure, ProjectionStatus, Projector
+from rotri_exec.projection import (
+    Hold,
+    ProjectionConfig,
+    ProjectionFailure,
+    ProjectionStatus,
+    Projector,
+)
 from rotri_exec.projection.cases import graze_case, hold_case
 from rotri_exec.rotri import relative_pose
 from rotri_exec.types import JointTrajectory

@@ -4,9 +4,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rotri_exec.projection import (ClosureEquality, CollisionAvoidance, CorrectionSmoothness, EETracking,
-                                   JointLimitBox, RobotProximity, TrajectoryState, VelocityLimit,
-                                   closure_error, closure_jacobian)
+from rotri_exec.projection import (
+    ClosureEquality,
+    CollisionAvoidance,
+    CorrectionSmoothness,
+    EETracking,
+    JointLimitBox,
+    RobotProximity,
+    TrajectoryState,
+    VelocityLimit,
+    closure_error,
+    closure_jacobian,
+)
 from rotri_exec.projection.cases import graze_case
 from rotri_exec.projection.proximity import distance_gradient
 from rotri_exec.projection.swept import segment_samples
@@ -270,8 +279,8 @@ def test_hybrid_proximity_matches_the_collision_world(dual_model, rng):
         got = {(p.name_a, p.name_b): p.distance for p in hybrid.nearest_pairs(q, None, 0.04)}
         want = {(p.name_a, p.name_b): p.distance for p in world.nearest_pairs(q, None, 0.04)}
         assert set(got) == set(want)
-        for k in want:
-            assert abs(got[k] - want[k]) < 1e-6, k
+        for k, d in want.items():
+            assert abs(got[k] - d) < 1e-6, k
         n_obj += sum("box" in k for k in want)
     assert n_obj > 0
 

@@ -10,5 +10,13 @@ from rotri_exec.planning.recheck import interpolate, swept_min_distance
 from rotri_exec.planning.result import PlanningResult, PlanningStatus
 from rotri_exec.planning.validity import HoldClosure, StateValidity
 
-__all__ = ["PlannerConfig", "FallbackPlanner", "PlanningResult", "PlanningStatus", "HoldClosure",
-           "StateValidity", "interpolate", "swept_min_distance"]
+__all__ = [
+           "FallbackPlanner",
+           "HoldClosure",
+           "PlannerConfig",
+           "PlanningResult",
+           "PlanningStatus",
+           "StateValidity",
+           "interpolate",
+           "swept_min_distance",
+]

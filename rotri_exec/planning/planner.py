@@ -256,7 +256,7 @@ class FallbackPlanner:
 
     def _rrt(self, q_from, q_to, validity, closure, budget_s: float, seed: int):
         """Raw (simplified) RRTConnect path [N, 12] or None, and the simplification time [ms]."""
-        ob, og, ou = _ompl(seed)
+        ob, og, _ = _ompl(seed)
         dims = slice(0, 6) if closure is not None else slice(0, NQ)
         n = dims.stop - dims.start
         lo, hi = self._bounds(q_from, q_to, dims)
@@ -289,7 +289,6 @@ class FallbackPlanner:
             start[i] = float(q_from[dims][i])
             goal[i] = float(q_to[dims][i])
         ss.setStartAndGoalStates(start, goal)
-        t0 = time.perf_counter()
         status = ss.solve(float(budget_s))
         if not ss.haveExactSolutionPath():
             log.info("RRTConnect: %s", status.asString() if hasattr(status, "asString") else status)

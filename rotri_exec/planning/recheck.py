@@ -8,6 +8,8 @@ than ``resolution`` between checked configurations.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from rotri_exec.projection.swept import lever_motion, segment_samples
@@ -19,7 +21,7 @@ def interpolate(path: np.ndarray, max_step: float) -> np.ndarray:
     """[N, 12] -> [M, 12]: straight segments subdivided so that no joint moves more than max_step."""
     path = np.asarray(path, float)
     out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in itertools.pairwise(path):
         n = max(1, int(np.ceil(np.abs(b - a).max() / max_step - 1e-9)))
         s = np.arange(1, n + 1)[:, None] / n
         out.append(a + s * (b - a))

@@ -18,8 +18,32 @@ from rotri_exec.projection.result import ProjectionFailure, ProjectionResult, Pr
 from rotri_exec.projection.trajectory_state import TrajectoryState
 from rotri_exec.projection.velocity_limit import VelocityLimit
 
-__all__ = ["ProjectionConfig", "Projector", "ProjectionResult", "ProjectionStatus", "ProjectionFailure",
-           "Hold", "QPAssembler", "QPProblem", "QPSolution", "QPStatus", "ClosureEquality", "closure_error",
-           "closure_jacobian", "CollisionAvoidance", "CorrectionSmoothness", "EETracking", "IKProximity",
-           "JointLimitBox", "VelocityLimit", "BoxBounds", "LinearEquality", "LinearInequality",
-           "QuadraticCost", "Proximity", "RobotProximity", "WorldProximity", "TrajectoryState"]
+__all__ = [
+           "BoxBounds",
+           "ClosureEquality",
+           "CollisionAvoidance",
+           "CorrectionSmoothness",
+           "EETracking",
+           "Hold",
+           "IKProximity",
+           "JointLimitBox",
+           "LinearEquality",
+           "LinearInequality",
+           "ProjectionConfig",
+           "ProjectionFailure",
+           "ProjectionResult",
+           "ProjectionStatus",
+           "Projector",
+           "Proximity",
+           "QPAssembler",
+           "QPProblem",
+           "QPSolution",
+           "QPStatus",
+           "QuadraticCost",
+           "RobotProximity",
+           "TrajectoryState",
+           "VelocityLimit",
+           "WorldProximity",
+           "closure_error",
+           "closure_jacobian",
+]

@@ -22,7 +22,15 @@ import numpy as np
 
 from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
-from rotri_exec.types import ArmTrajectory, JointTrajectory, Proposal, RobotStateIn, Scene, SceneObject, Shape
+from rotri_exec.types import (
+    ArmTrajectory,
+    JointTrajectory,
+    Proposal,
+    RobotStateIn,
+    Scene,
+    SceneObject,
+    Shape,
+)
 
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # TCP z pointing down, x along world x
 GRIPPER_HALF_WIDTH = 0.065  # [m] half of the gripper body along the TCP y axis (0.13 m)

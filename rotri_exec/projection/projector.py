@@ -317,14 +317,14 @@ class Projector:
             p = self.qp.build(state, costs, boxes, inequalities, [], active)
             if probe.solve(p).status in solvable:
                 return (ProjectionFailure.CLOSURE_IMPOSSIBLE,
-                        "the closure of the bimanual hold cannot be kept within the joint limits, "
-                        "velocity limits and collision constraints")
+                        ("the closure of the bimanual hold cannot be kept within the joint limits, "
+                         "velocity limits and collision constraints"))
         if state.min_distance() < self.cfg.margin:
-            others = [c for c in inequalities if not isinstance(c, CollisionAvoidance)]
+            others = [c for c in inequalities if c is not inequalities[0]]  # [0]: the collision rows
             p = self.qp.build(state, costs, boxes, others, closures, active)
             if probe.solve(p).status in solvable:
                 return (ProjectionFailure.COLLISION_REMAINS,
-                        f"the collision (distance {1e3 * state.min_distance():.1f} mm) cannot be removed by a "
-                        "local correction within the trust region: the fallback planner's case")
+                        (f"the collision (distance {1e3 * state.min_distance():.1f} mm) cannot be removed by "
+                         "a local correction within the trust region: the fallback planner's case"))
         return (ProjectionFailure.QP_INFEASIBLE,
                 "the linearised constraints (joint limits, velocity limits, collision rows) have no solution")

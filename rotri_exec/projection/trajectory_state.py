@@ -103,7 +103,7 @@ class TrajectoryState:
         return [SampleRows(int(t0), int(t1), float(a), q, pairs, self)
                 for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs)]
 
-    def update(self, q: np.ndarray, extra_samples=()) -> "TrajectoryState":
+    def update(self, q: np.ndarray, extra_samples=()) -> TrajectoryState:
         """Linearise at q [T, 12] (waypoints), plus ``extra_samples`` (see :meth:`add_samples`)."""
         self.q = np.array(q, float)
         T = len(self.q)
@@ -121,7 +121,7 @@ class TrajectoryState:
         self.samples = self._batch_rows(t, t, np.zeros(T), self.q)
         return self.add_samples(extra_samples)
 
-    def add_samples(self, extra_samples) -> "TrajectoryState":
+    def add_samples(self, extra_samples) -> TrajectoryState:
         """Add collision samples (t, alpha) on the segments t -> t+1 of the current q."""
         if len(extra_samples) == 0:
             return self
