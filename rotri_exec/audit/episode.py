@@ -216,7 +216,15 @@ class EpisodeAuditor:
         scene = ep.scene_at(0)
         proposal = self._proposal(ep, q, model) if (ep.tcp is not None or ep.rotri is not None
                                                     or self.config.plan) else None
-        report = tools["checker"].evaluate(traj, scene, proposal, object_poses=self._object_poses(ep))
+        try:
+            report = tools["checker"].evaluate(traj, scene, proposal, object_poses=self._object_poses(ep))
+        except InvalidInput as exc:  # the data breaks a contract of the checker (e.g. a huge jump)
+            clock.lap("checks")
+            out.status = AuditStatus.FAILED
+            out.findings.append(Finding("invalid", False, Severity.ERROR, where={"field": exc.field},
+                                        message=f"the checker rejected the episode: {exc}", source="checker"))
+            out.timings_ms = clock.ms
+            return out
         clock.lap("checks")
         out.findings.extend(finding_from_check(c) for c in report.checks)
         names = {c.name for c in report.checks}
