@@ -57,22 +57,31 @@ def shape_primitive(shape, T: np.ndarray, seg: int, color) -> Primitive:
 
 # ---- ray / primitive intersections in the primitive's frame -------------------------
 def _box(o, d, h):
-    h = np.asarray(h)
-    d = np.where(np.abs(d) < EPS, EPS, d)
-    t1, t2 = (-h - o) / d, (h - o) / d
-    tn, tf = np.minimum(t1, t2), np.maximum(t1, t2)
-    tmin, tmax = tn.max(1), tf.min(1)
-    hit = (tmax >= tmin) & (tmin > EPS)
-    ax = tn.argmax(1)
+    # slabs per axis, written out on columns (numpy reductions over a size-3 axis are slow)
+    t_near, t_far, axis, sgn = None, None, None, None
+    for k in range(3):
+        dk = d[:, k]
+        dk = np.where(np.abs(dk) < EPS, EPS, dk)
+        t1, t2 = (-h[k] - o[:, k]) / dk, (h[k] - o[:, k]) / dk
+        tn, tf = np.minimum(t1, t2), np.maximum(t1, t2)
+        if t_near is None:
+            t_near, t_far, axis = tn, tf, np.zeros(len(o), np.int64)
+        else:
+            bigger = tn > t_near
+            t_near = np.where(bigger, tn, t_near)
+            axis = np.where(bigger, k, axis)
+            t_far = np.minimum(t_far, tf)
+    hit = (t_far >= t_near) & (t_near > EPS)
     n = np.zeros_like(o)
-    n[np.arange(len(o)), ax] = -np.sign(d[np.arange(len(o)), ax])
-    return np.where(hit, tmin, np.inf), n
+    rows = np.arange(len(o))
+    n[rows, axis] = -np.sign(d[rows, axis])
+    return np.where(hit, t_near, np.inf), n
 
 
 def _sphere(o, d, r, c=None):
     oc = o if c is None else o - c
-    b = np.sum(oc * d, 1)
-    disc = b * b - (np.sum(oc * oc, 1) - r * r)
+    b = oc[:, 0] * d[:, 0] + oc[:, 1] * d[:, 1] + oc[:, 2] * d[:, 2]
+    disc = b * b - (oc[:, 0] ** 2 + oc[:, 1] ** 2 + oc[:, 2] ** 2 - r * r)
     t = -b - np.sqrt(np.maximum(disc, 0.0))
     ok = (disc >= 0) & (t > EPS)
     n = (oc + t[:, None] * d) / r
@@ -141,9 +150,24 @@ class Frame:
     cam_to_world: np.ndarray  # [4, 4]
 
 
+_RAYS: dict = {}
+
+
+def _camera_rays(camera: Camera) -> np.ndarray:
+    key = (camera.width, camera.height, camera.fov_y)
+    if key not in _RAYS:
+        _RAYS[key] = camera.pixel_rays()
+    return _RAYS[key]
+
+
 def render(camera: Camera, cam_to_world: np.ndarray, prims: list[Primitive], far: float = 5.0) -> Frame:
-    """Ray cast one image of the primitives."""
-    dirs_c = camera.pixel_rays()  # [N, 3] camera frame
+    """Ray cast one image of the primitives.
+
+    Culling: a primitive is intersected only with the rays that pass its bounding sphere;
+    primitives are visited nearest first, so that a ray that already hit something closer
+    than a primitive's sphere skips it.
+    """
+    dirs_c = _camera_rays(camera)  # [N, 3] camera frame
     R, o = cam_to_world[:3, :3], cam_to_world[:3, 3]
     dirs = dirs_c @ R.T
     N = len(dirs)
@@ -151,23 +175,25 @@ def render(camera: Camera, cam_to_world: np.ndarray, prims: list[Primitive], far
     seg = np.zeros(N, np.uint8)
     color = np.zeros((N, 3))
     normal = np.zeros((N, 3))
-    for prim in prims:
-        c = prim.T[:3, 3] - o
-        tc = dirs @ c
-        d2 = c @ c - tc * tc
-        rad = prim.radius
-        cand = np.flatnonzero((d2 <= rad * rad) & (tc + rad > camera.near) & (tc - rad < best))
-        if len(cand) == 0:
-            continue
-        t, n = intersect(prim, o, dirs[cand])
-        closer = (t < best[cand]) & (t > camera.near)
-        idx = cand[closer]
-        best[idx] = t[closer]
-        seg[idx] = prim.seg
-        color[idx] = prim.color
-        normal[idx] = n[closer]
+    if prims:
+        C = np.stack([p.T[:3, 3] for p in prims]) - o  # [P, 3]
+        rad = np.array([p.radius for p in prims])
+        cc = np.sum(C * C, axis=1)
+        for i in np.argsort(np.sqrt(cc) - rad):
+            prim, c, r = prims[i], C[i], rad[i]
+            tc = dirs @ c
+            cand = np.flatnonzero((cc[i] - tc * tc <= r * r) & (tc + r > camera.near) & (tc - r < best))
+            if len(cand) == 0:
+                continue
+            t, n = intersect(prim, o, dirs[cand])
+            closer = (t < best[cand]) & (t > camera.near)
+            idx = cand[closer]
+            best[idx] = t[closer]
+            seg[idx] = prim.seg
+            color[idx] = prim.color
+            normal[idx] = n[closer]
     hit = np.isfinite(best) & (best < far)
-    shade = 0.35 + 0.65 * np.abs(np.sum(normal * dirs, 1))
+    shade = 0.35 + 0.65 * np.abs(normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2] * dirs[:, 2])
     rgb = np.where(hit[:, None], np.clip(color * shade[:, None], 0, 1), 0.0)
     depth = np.where(hit, best * dirs_c[:, 2], 0.0)
     seg = np.where(hit, seg, BACKGROUND).astype(np.uint8)
