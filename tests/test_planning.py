@@ -113,3 +113,16 @@ def test_config_validation():
         PlannerConfig(segment_resolution=0.0)
     with pytest.raises(ConfigError, match="attempts"):
         PlannerConfig(attempts=0)
+
+
+def test_projection_hands_the_go_around_to_the_fallback(dual_model, around, checker):
+    """The QP cannot pass one gripper through the other: it says so (collision remains),
+    and the planner solves the stretch between the trajectory's free ends."""
+    from rotri_exec.projection import ProjectionFailure, ProjectionStatus, Projector
+
+    res = Projector(dual_model).project(around.traj, around.proposal)
+    assert res.status is ProjectionStatus.INFEASIBLE
+    assert res.failure is ProjectionFailure.COLLISION_REMAINS
+    plan = FallbackPlanner(dual_model).plan(around.traj.q[0], around.traj.q[-1], time_budget_s=5.0)
+    assert plan.status is PlanningStatus.SOLVED
+    assert checker.evaluate(JointTrajectory.create(plan.path)).feasible
