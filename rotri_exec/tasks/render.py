@@ -58,7 +58,7 @@ def shape_primitive(shape, T: np.ndarray, seg: int, color) -> Primitive:
 # ---- ray / primitive intersections in the primitive's frame -------------------------
 def _box(o, d, h):
     # slabs per axis, written out on columns (numpy reductions over a size-3 axis are slow)
-    t_near, t_far, axis, sgn = None, None, None, None
+    t_near, t_far, axis = None, None, None
     for k in range(3):
         dk = d[:, k]
         dk = np.where(np.abs(dk) < EPS, EPS, dk)
