@@ -156,3 +156,12 @@ def test_generate_writes_a_card_and_the_cli_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "cli" / "episode_000010.hdf5").read_bytes() == \
         (tmp_path / "balls" / "episode_000010.hdf5").read_bytes()
+
+
+@pytest.mark.slow
+def test_parallel_workers_write_the_same_bytes_as_one(tmp_path):
+    generate("lift_tray", 3, tmp_path / "one", seed=20, cfg=SMALL)
+    generate("lift_tray", 3, tmp_path / "two", seed=20, cfg=GenerateConfig(image_size=48, workers=2))
+    for s in (20, 21, 22):
+        name = f"episode_{s:06d}.hdf5"
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
