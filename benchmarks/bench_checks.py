@@ -24,16 +24,20 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import median_ms, row  # noqa: E402
+import pinocchio as pin
+from _common import median_ms, row
 
-import pinocchio as pin  # noqa: E402
-
-from rotri_exec.checks import CheckConfig, CollisionCheck, CollisionWorld, FeasibilityChecker  # noqa: E402
-from rotri_exec.checks import kernels  # noqa: E402
-from rotri_exec.checks.sweep import subdivide, substep_counts  # noqa: E402
-from rotri_exec.ik import TrajectoryIK, tcp_poses  # noqa: E402
-from rotri_exec.model import DualArmModel  # noqa: E402
-from rotri_exec.types import JointTrajectory  # noqa: E402
+from rotri_exec.checks import (
+    CheckConfig,
+    CollisionCheck,
+    CollisionWorld,
+    FeasibilityChecker,
+    kernels,
+)
+from rotri_exec.checks.sweep import subdivide, substep_counts
+from rotri_exec.ik import TrajectoryIK, tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.types import JointTrajectory
 
 
 def trajectory(model, T=50):
@@ -91,7 +95,7 @@ def main():
     indep = np.clip(model.home + rng.uniform(-0.8, 0.8, (20000, 12)), model.lower, model.upper)
     print(f"  throughput ({len(dense)} configurations on 40 dense paths; {len(indep)} independent ones)")
     for name, X in (("dense paths", dense), ("independent", indep)):
-        ms = min(cpu_ms(lambda: world.group_minima(X, lay), 1) for _ in range(3))
+        ms = min(cpu_ms(lambda X=X: world.group_minima(X, lay), 1) for _ in range(3))
         t0 = time.perf_counter()
         world.group_minima(X, lay)
         wall = time.perf_counter() - t0

@@ -3,8 +3,8 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from hard_cases.helpers import pose, solve, traj
+
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.checks.sweep import subdivide, substep_counts
 from rotri_exec.types import Scene
@@ -92,7 +92,7 @@ def test_subdivision_bounds_the_motion_of_every_point(dual_model, rng):
     lay = world.layout()
     q = dual_model.home + np.cumsum(rng.uniform(-0.15, 0.15, (6, 12)), axis=0)
     n = substep_counts(q, lay.lever, 0.005, 10_000)
-    Q, step, sub = subdivide(q, n)
+    Q, step, _ = subdivide(q, n)
     assert len(Q) == n.sum() + 1 and step[-1] == 5
     # sample every sub-step finely; the corners of boxes and capsule ends are the farthest-moving points
     fine = np.concatenate([Q[k] + np.linspace(0, 1, 11)[:, None] * (Q[k + 1] - Q[k]) for k in range(len(Q) - 1)])

@@ -4,6 +4,8 @@ Independent references: closed-form geometry of hand-placed shapes, Pinocchio's 
 ``computeDistances`` over the model's pairs, and direct ``coal.distance`` calls.
 """
 
+import itertools
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -141,7 +143,7 @@ def test_nearest_pairs_geometry(dual_model):
     q = dual_model.home.copy()
     q[0], q[6] = -0.5, 0.5  # turn the arms towards each other
     pairs = world.nearest_pairs(q, None, threshold=0.2)
-    assert pairs and all(a.distance <= b.distance for a, b in zip(pairs, pairs[1:]))
+    assert pairs and all(a.distance <= b.distance for a, b in itertools.pairwise(pairs))
     data = dual_model.model.createData()
     gd = pin.GeometryData(dual_model.geom_model)
     pin.computeDistances(dual_model.model, data, dual_model.geom_model, gd, q)

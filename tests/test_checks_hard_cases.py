@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from hard_cases.helpers import DOWN, DOWN_X, pose, solve
+
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.types import JointTrajectory, Scene
 
@@ -47,7 +47,6 @@ def build(model, case):
         q, g = _expand(case["joints"], lambda e: _q(model, e))
     else:
         def tcp(e):
-            quat = QUATS[e.get("quat", "down")]
             return np.concatenate([e["tcp"]["left"], e["tcp"]["right"]])
 
         P, g = _expand(case["tcp"], tcp)

@@ -4,13 +4,27 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hard_cases.helpers import traj
-from rotri_exec.checks import CHECK_NAMES, CheckConfig, CheckReport, FeasibilityChecker, FeasibilityReport
-from rotri_exec.exceptions import ConfigError, FormatVersionError, InvalidInput, NonFiniteError, NotFound, ShapeError
+
+from rotri_exec.checks import (
+    CHECK_NAMES,
+    CheckConfig,
+    CheckReport,
+    FeasibilityChecker,
+    FeasibilityReport,
+)
+from rotri_exec.exceptions import (
+    ConfigError,
+    FormatVersionError,
+    InvalidInput,
+    NonFiniteError,
+    NotFound,
+    ShapeError,
+)
 from rotri_exec.formats import loads
 from rotri_exec.types import JointTrajectory
 
@@ -30,8 +44,10 @@ def test_config_validation_messages():
     with pytest.raises(ConfigError, match="unknown check names"):
         CheckConfig(advisory=("collisions",))
     assert CheckConfig(velocity=2.0).velocity_limits.tolist() == [2.0] * 12
-    with pytest.raises(Exception):
-        CheckConfig().margin = 0.5  # frozen
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CheckConfig().margin = 0.5
 
 
 def test_joint_limits_margin_and_location(dual_model, checker):
@@ -124,7 +140,7 @@ def test_bad_shapes_and_types_raise(dual_model, checker):
 
 
 def _run_cli(*args, stdin=None):
-    return subprocess.run([sys.executable, "-m", "rotri_exec.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "rotri_exec.cli", *args], capture_output=True, text=True, check=False,
                           input=stdin, timeout=600)
 
 
@@ -140,7 +156,7 @@ def test_cli_check_example_and_bad_input(tmp_path):
     assert rep.check("rotri_closure").details["max_drift_mm"] == pytest.approx(5.0, abs=0.2)
     assert rep.check("reachability").passed and rep.check("joint_limits").passed
     # bad input: exit 2 with a message naming the field
-    bad = json.loads(open("examples/proposal_tray_lift.json").read())
+    bad = json.loads(Path("examples/proposal_tray_lift.json").read_text())
     bad["dense"]["left"]["pose"][3] = bad["dense"]["left"]["pose"][3][:6]
     r = _run_cli("check", "-", stdin=json.dumps(bad))
     assert r.returncode == 2 and "dense.left.pose" in r.stderr

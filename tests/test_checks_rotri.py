@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from hard_cases.helpers import DOWN_X, line, pose, solve, traj
+
 from rotri_exec.checks import CheckConfig, FeasibilityChecker, GraspPhase, grasp_schedule
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound
 from rotri_exec.rotri import rotri_vector
@@ -57,7 +57,7 @@ def scene():
 
 
 def test_grasp_schedule_phases_and_object_follows(dual_model, rigid):
-    tg, gr, q = rigid
+    _, gr, q = rigid
     sched = grasp_schedule(dual_model, traj(q, gr), scene())
     assert sched.names == ("bar", "can")
     assert [(e["step"], e["arm"], e["event"], e["object"]) for e in sched.events] == [
@@ -74,7 +74,7 @@ def test_grasp_schedule_phases_and_object_follows(dual_model, rigid):
 
 
 def test_release_and_single_hold(dual_model, rigid):
-    tg, gr, q = rigid
+    _, gr, q = rigid
     gr = gr.copy()
     gr[-3:, 1] = 1.0  # the right gripper opens for the last 3 steps
     sched = grasp_schedule(dual_model, traj(q, gr), scene())
@@ -95,7 +95,7 @@ def test_rigid_bimanual_hold_passes(dual_model, rigid):
 
 
 def test_bimanual_hold_with_5mm_drift_is_flagged(dual_model, drifting):
-    tg, gr, q = drifting
+    _, gr, q = drifting
     rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene())
     c = rep.check("rotri_closure")
     assert not c.passed and not rep.feasible
@@ -156,7 +156,7 @@ def test_held_object_is_checked_against_the_other_arm_not_its_fingers(dual_model
 
 
 def test_bad_grasp_inputs_raise(dual_model, rigid):
-    tg, gr, q = rigid
+    _, gr, q = rigid
     with pytest.raises(ObjectNotFound, match="unknown object 'mug'"):
         grasp_schedule(dual_model, traj(q, gr), Scene((), {"left": "mug", "right": None}))
     sc = Scene.from_dict({"objects": [BAR], "held": {"left": "bar"}})

@@ -55,7 +55,6 @@ class CollisionCheck:
         q = traj.q
         T = len(q)
         lid, layouts = self._layouts(schedule, T)
-        geo = self.world.geometry
         levers = np.stack([lay.lever for lay in layouts])  # [L, 12]
         seg_lever = levers[lid[:-1]] if T > 1 else levers[:0]
         counts = substep_counts(q, seg_lever, self.cfg.resolution, self.cfg.max_substeps)

@@ -11,6 +11,7 @@ follows the left TCP and the right arm's drift is what the RoTri closure check m
 from __future__ import annotations
 
 import enum
+import itertools
 import logging
 from dataclasses import dataclass, field
 
@@ -180,7 +181,7 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     closed = g < threshold  # [T, 2]
     event_steps = np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1
     bounds = np.concatenate([[0], event_steps, [T]])
-    for t0, t1 in zip(bounds[:-1], bounds[1:]):
+    for t0, t1 in itertools.pairwise(bounds):
         if t0 > 0:
             # objects follow their TCP up to the event step, then the grippers open / close
             for a in (1, 0):

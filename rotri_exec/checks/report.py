@@ -84,7 +84,7 @@ class CheckReport:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, field_name: str = "check") -> "CheckReport":
+    def from_dict(cls, d: dict, field_name: str = "check") -> CheckReport:
         try:
             values = d.get("values")
             vals = None if values is None else np.array([np.nan if v is None else v for v in values], float)
@@ -151,7 +151,7 @@ class FeasibilityReport:
                 "time_ms": round(float(self.time_ms), 4)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "FeasibilityReport":
+    def from_dict(cls, d: dict) -> FeasibilityReport:
         if not isinstance(d, dict):
             raise InvalidInput("report", "expected an object")
         if d.get("format") != REPORT_FORMAT:
@@ -173,9 +173,9 @@ class FeasibilityReport:
     def summary(self) -> str:
         """A readable table: one row per check."""
         head = f"{'check':<18s} {'result':<10s} {'worst':>12s} {'unit':<6s} where"
-        lines = [f"feasibility: {'FEASIBLE' if self.feasible else 'INFEASIBLE'} "
-                 f"({self.n_steps} steps, {self.n_configurations} configurations checked, "
-                 f"{self.time_ms:.2f} ms)", head, "-" * len(head)]
+        title = (f"feasibility: {'FEASIBLE' if self.feasible else 'INFEASIBLE'} "
+                 f"({self.n_steps} steps, {self.n_configurations} configurations checked, {self.time_ms:.2f} ms)")
+        lines = [title, head, "-" * len(head)]
         for c in self.checks:
             if c.passed:
                 res = "near-miss" if c.near_miss else "ok"
