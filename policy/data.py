@@ -180,9 +180,26 @@ class EpisodeDataset(Dataset):
             col = col / 255.0
         return pts.astype(np.float32), col
 
+    def _cameras(self, e: int, t: int) -> dict:
+        """DINOv2 inputs of step t: obs/rgb [T, V, H, W, 3], obs/intrinsics [V, 3, 3], obs/extrinsics
+        [V, 4, 4] (camera to world), optional obs/depth [T, V, H, W] [m]."""
+        f = self._files[e]
+        for key in ("obs/rgb", "obs/intrinsics", "obs/extrinsics"):
+            if key not in f:
+                raise EpisodeFormatError(f"{self.episodes[e].path.name}:{key}", "needed for feature='dino'")
+        rgb = np.asarray(f["obs/rgb"][t], np.float32)
+        out = {"rgb": rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb,
+               "intrinsics": np.asarray(f["obs/intrinsics"][()], np.float32),
+               "extrinsics": np.asarray(f["obs/extrinsics"][()], np.float32)}
+        if "obs/depth" in f:
+            out["depth"] = np.asarray(f["obs/depth"][t], np.float32)
+        return out
+
     def __getitem__(self, i: int) -> dict:
         e, t = self.index[i]
         s = make_sample(self.episodes[e], t, self.cfg, *self._obs(e, t))
+        if self.cfg.feature == "dino":
+            s.update(self._cameras(e, t))
         sa = self._sa_cache.get(i)
         if sa is None:
             sa = self._sa_cache[i] = scene_indices(s["points"], self.cfg)

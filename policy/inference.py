@@ -40,6 +40,8 @@ class Observation:
         f0: [n_q, 3] object points sampled once at the episode start.
         r0: [M, 21] per-object RoTri vectors at the episode start ([21] for one object).
         rotri: [21] RoTri now (the previous chunk's last prediction); None: r0 of the first object.
+        extra: camera inputs for ``feature='dino'``: rgb [V, H, W, 3], intrinsics [V, 3, 3],
+            extrinsics [V, 4, 4] (camera to world), optional depth [V, H, W].
     """
 
     points: np.ndarray
@@ -56,7 +58,7 @@ class Observation:
 
     @classmethod
     def create(cls, points, instruction: str, state: RobotStateIn, tcp, f0, r0, colors=None, rotri=None,
-               object=None, scene=None) -> "Observation":
+               object=None, scene=None, extra=None) -> "Observation":
         pts = as_array(points, "observation.points", (None, 3))
         if len(pts) == 0:
             raise InvalidInput("observation.points", "empty point cloud")
@@ -65,7 +67,7 @@ class Observation:
         r0a = as_array(r0a[None] if r0a.ndim == 1 else r0a, "observation.r0", (None, 21))
         cur = None if rotri is None else as_array(rotri, "observation.rotri", (21,))
         return cls(pts, str(instruction), state, as_poses(tcp, "observation.tcp", 2),
-                   as_array(f0, "observation.f0", (None, 3)), r0a, col, cur, object, scene)
+                   as_array(f0, "observation.f0", (None, 3)), r0a, col, cur, object, scene, dict(extra or {}))
 
 
 @dataclass(frozen=True)
@@ -112,9 +114,11 @@ class RoTriDiffPolicy:
         cur = obs.rotri if obs.rotri is not None else obs.r0[0]
         dev = self.net.kp_emb.device
         t = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=dev)[None]  # noqa: E731
-        return {"points": t(obs.points[idx]), "colors": t(cols), "instruction": [obs.instruction],
-                "tcp": t(obs.tcp), "gripper": t(obs.state.gripper), "f0": t(f0), "r0": t(r0),
-                "r0_mask": t(np.arange(M) < m, torch.bool), "r_cur": t(cur)}
+        b = {"points": t(obs.points[idx]), "colors": t(cols), "instruction": [obs.instruction],
+             "tcp": t(obs.tcp), "gripper": t(obs.state.gripper), "f0": t(f0), "r0": t(r0),
+             "r0_mask": t(np.arange(M) < m, torch.bool), "r_cur": t(cur)}
+        b.update({k: t(v) for k, v in obs.extra.items()})
+        return b
 
     def predict(self, obs: Observation, noise: torch.Tensor | np.ndarray | None = None,
                 scheduler: str | None = None, steps: int | None = None, seed: int = 0) -> PolicyOutput:
