@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotri_exec.spatial import matrix_to_quat, pose_mul, quat_mul
+from rotri_exec.spatial import matrix_to_quat, pose_mul, quat_rotate
 from rotri_exec.tasks.base import (
     DOWN,
     Body,
@@ -95,9 +95,5 @@ class HandoverItem(Task):
 
 
 def _axis(p: np.ndarray, k: int) -> np.ndarray:
-    from rotri_exec.spatial import quat_rotate
-
+    """World direction of axis k of a pose's frame."""
     return quat_rotate(p[3:], np.eye(3)[k])
-
-
-__all__ = ["HandoverItem", "quat_mul"]
