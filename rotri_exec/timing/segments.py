@@ -96,15 +96,16 @@ def split_segments(q: np.ndarray, gripper: np.ndarray, cfg: TimingConfig) -> lis
     q_end = q[0]  # where the previous segment left the robot
     for a, b in itertools.pairwise(bounds):
         idx = np.arange(a, b + 1)
-        keep = idx[merge_duplicates(q[a:b + 1], cfg.merge_tolerance)]
+        pts = q[a:b + 1].copy()
+        pts[0] = q_end  # the robot is here: merge against it, so that errors never add up
+        kept = merge_duplicates(pts, cfg.merge_tolerance)
+        keep, pts = idx[kept], pts[kept]
         merged = len(idx) - len(keep)
         # sharp corners split the piece further (the corner itself is a waypoint kept)
-        cuts = [0] + corner_indices(q[keep], cfg.corner_angle).tolist() + [len(keep) - 1]
+        cuts = [0, *corner_indices(pts, cfg.corner_angle).tolist(), len(keep) - 1]
         for ci, (u, v) in enumerate(itertools.pairwise(cuts)):
             last_piece = ci == len(cuts) - 2
-            sub = keep[u:v + 1]
-            qs = q[sub].copy()
-            qs[0] = q_end  # differs by at most the merge tolerance
+            sub, qs = keep[u:v + 1], pts[u:v + 1]
             q_end = qs[-1]
             g_now = gripper[a].astype(float)
             if last_piece and b in events:
