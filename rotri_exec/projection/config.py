@@ -36,7 +36,7 @@ class ProjectionConfig:
         max_iterations: SQP iteration budget.
         closure_tol: accepted closure drift after projection [m] (rotation: rad/0.1 m).
         anchor_start: the proposal's measured state is the fixed predecessor of step 0
-            for the velocity rows.
+            for the velocity rows (only when the input already meets the limit there).
         swept_resolution: largest point motion between collision samples on flagged
             segments [m].
         qp_eps_abs: proxsuite absolute accuracy.

@@ -172,9 +172,9 @@ class Projector:
         boxes = [JointLimitBox(self.model.lower, self.model.upper, cfg.limit_margin, cfg.max_step)]
         names = frozenset(scene.names) if scene is not None else frozenset()
         inequalities = [CollisionAvoidance(cfg.margin, cfg.damper_gain, cfg.max_push, names, cfg.object_margin)]
+        anchor = self._anchor(traj, proposal, dt)
         if dt is not None:
-            q_before = proposal.state.q if (proposal is not None and cfg.anchor_start) else None
-            inequalities.append(VelocityLimit(cfg.velocity, dt, q_before))
+            inequalities.append(VelocityLimit(cfg.velocity, dt, anchor))
 
         q = np.array(traj.q, float)
         self.qp.new_problem()
@@ -189,7 +189,7 @@ class Projector:
             drift = max((float(np.abs(c.errors(state)[:, :3]).max()) if len(c.steps) else 0.0)
                         for c in closures) if closures else 0.0
             history.append({"iteration": it, "min_distance": dmin, "closure_drift": drift})
-            own_ok = dmin > 0.0 and drift <= cfg.closure_tol and self._limits_ok(q, dt, proposal)
+            own_ok = dmin > 0.0 and drift <= cfg.closure_tol and self._limits_ok(q, dt, anchor)
             if own_ok and it == 0 and report is None:  # no checker: the own samples decide
                 dev, rot, where = self._deviation(traj.q, targets)
                 return ProjectionResult(ProjectionStatus.UNCHANGED, traj, dev, rot, where, 0,
@@ -214,7 +214,7 @@ class Projector:
                 continue
             if it >= cfg.max_iterations:
                 break
-            active_steps = self._active_steps(state, closures, dt, proposal, active_steps)
+            active_steps = self._active_steps(state, closures, dt, anchor, active_steps)
             active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
             state.active = np.zeros(T, bool)
             state.active[active_steps] = True
@@ -263,15 +263,27 @@ class Projector:
             extra.extend((t, k / n) for k in range(1, n))
         state.add_samples(extra)
 
-    def _limits_ok(self, q: np.ndarray, dt, proposal) -> bool:
+    def _anchor(self, traj: JointTrajectory, proposal, dt) -> np.ndarray | None:
+        """The measured state as the fixed predecessor of step 0, when asked for and when
+        the input already meets the velocity limit from it (the checker does not judge
+        that step: the projection keeps it feasible, it does not make it a new failure)."""
+        if not (self.cfg.anchor_start and proposal is not None and dt is not None):
+            return None
+        q_state = np.asarray(proposal.state.q, float)
+        if np.any(np.abs(traj.q[0] - q_state) > self.cfg.velocity * dt + 1e-9):
+            log.info("step 0 is farther from the measured state than the velocity limit allows: not anchored")
+            return None
+        return q_state
+
+    def _limits_ok(self, q: np.ndarray, dt, anchor) -> bool:
         m = self.model
         if np.any(q < m.lower - 1e-9) or np.any(q > m.upper + 1e-9):
             return False
         if dt is None:
             return True
         steps = np.abs(np.diff(q, axis=0))
-        if proposal is not None and self.cfg.anchor_start:
-            steps = np.vstack([np.abs(q[0] - proposal.state.q)[None], steps])
+        if anchor is not None:
+            steps = np.vstack([np.abs(q[0] - anchor)[None], steps])
         return bool(np.all(steps <= self.cfg.velocity * dt + 1e-7))
 
     @staticmethod
@@ -282,7 +294,7 @@ class Projector:
                 best, where = float(s.distance.min()), s.t0
         return where
 
-    def _active_steps(self, state: TrajectoryState, closures, dt, proposal, previous: np.ndarray) -> np.ndarray:
+    def _active_steps(self, state: TrajectoryState, closures, dt, anchor, previous: np.ndarray) -> np.ndarray:
         """Steps that are QP variables: those with a row to satisfy, widened by the window."""
         T = state.T
         if self.cfg.window is None:
@@ -300,8 +312,8 @@ class Projector:
             fast = np.any(np.abs(np.diff(q, axis=0)) > 0.9 * self.cfg.velocity * dt, axis=1)
             need[:-1] |= fast
             need[1:] |= fast
-            if proposal is not None and self.cfg.anchor_start:
-                need[0] |= bool(np.any(np.abs(q[0] - proposal.state.q) > 0.9 * self.cfg.velocity * dt))
+            if anchor is not None:
+                need[0] |= bool(np.any(np.abs(q[0] - anchor) > 0.9 * self.cfg.velocity * dt))
         w = self.cfg.window
         idx = np.flatnonzero(need)
         wide = np.zeros(T, bool)
