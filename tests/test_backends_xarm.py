@@ -298,3 +298,16 @@ def test_config_validation():
         XArmConfig(start_tolerance=0.0)
     with pytest.raises(ConfigError, match="gripper_speed"):
         XArmConfig(gripper_speed=100)
+
+
+def test_first_gripper_command_is_sent_when_the_measured_gripper_differs(dual_model, timed):
+    closed = TimedTrajectory(timed.t, timed.q, timed.qd, timed.qdd, np.zeros_like(timed.gripper), timed.rate_hz)
+    pair, log, _, _ = make_pair(dual_model, timed.q[0])  # the stand-in reports 850 pulses: open
+    with pair:
+        rep = pair.execute(closed)
+    assert rep.ok
+    for ip in (LEFT, RIGHT):
+        grip, = calls(log, ip, "set_gripper_position")  # once, at the first sample, then no change
+        assert grip[2] == (0,)
+        assert grip[4] == calls(log, ip, "set_servo_angle_j")[0][4]
+    assert np.abs(timed.qd[0]).max() < 1e-9  # the plan starts at rest
