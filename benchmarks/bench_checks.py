@@ -93,18 +93,11 @@ def main():
         paths.append(a + np.linspace(0, 1, n + 1)[:, None] * (b - a))
     dense = np.concatenate(paths)
     indep = np.clip(model.home + rng.uniform(-0.8, 0.8, (20000, 12)), model.lower, model.upper)
-    print(f"  throughput ({len(dense)} configurations on 40 dense paths; {len(indep)} independent ones)")
-    for name, X in (("dense paths", dense), ("independent", indep)):
-        ms = min(cpu_ms(lambda X=X: world.group_minima(X, lay), 1) for _ in range(3))
-        t0 = time.perf_counter()
-        world.group_minima(X, lay)
-        wall = time.perf_counter() - t0
-        row(f"kernel, {name}", f"{len(X) / (ms * 1e-3):,.0f} /s", f"wall {len(X) / wall:,.0f} /s, "
-            f"{kernels.LAST_STATS[0] / len(X):.1f} exact pairs/config")
-
+    print(f"  throughput ({len(dense)} configurations on 40 dense paths; {len(indep)} independent ones); "
+          "CPU time, median of 5 interleaved rounds")
     data = model.model.createData()
     gd = pin.GeometryData(model.geom_model)
-    sub = dense[:3000]
+    sub = dense[:2000]
 
     def pin_collisions():
         for x in sub:
@@ -114,10 +107,26 @@ def main():
         for x in sub:
             pin.computeDistances(model.model, data, model.geom_model, gd, x)
 
-    for name, fn in (("baseline: pin.computeCollisions, all pairs", pin_collisions),
-                     ("baseline: pin.computeDistances, all pairs", pin_distances)):
-        ms = min(cpu_ms(fn, 1) for _ in range(2))
-        row(name, f"{len(sub) / (ms * 1e-3):,.0f} /s", "Python loop over configurations, same configurations")
+    runs = {"kernel, dense paths": (lambda: world.group_minima(dense, lay), len(dense)),
+            "kernel, independent configurations": (lambda: world.group_minima(indep, lay), len(indep)),
+            "baseline: pin.computeCollisions, all pairs": (pin_collisions, len(sub)),
+            "baseline: pin.computeDistances, all pairs": (pin_distances, len(sub))}
+    rate = {k: [] for k in runs}
+    for _ in range(5):  # interleaved, so that the shared machine's load hits all alike
+        for k, (fn, n) in runs.items():
+            rate[k].append(n / (cpu_ms(fn, 1) * 1e-3))
+    world.group_minima(dense, lay)
+    per_dense = kernels.LAST_STATS[0] / len(dense)
+    world.group_minima(indep, lay)
+    per_indep = kernels.LAST_STATS[0] / len(indep)
+    base = float(np.median(rate["baseline: pin.computeCollisions, all pairs"]))
+    notes = {"kernel, dense paths": f"exact; {per_dense:.1f} exact pairs/config",
+             "kernel, independent configurations": f"exact; {per_indep:.1f} exact pairs/config",
+             "baseline: pin.computeCollisions, all pairs": "boolean, Python loop over configurations",
+             "baseline: pin.computeDistances, all pairs": "exact distances, Python loop over configurations"}
+    for k, v in rate.items():
+        med = float(np.median(v))
+        row(k, f"{med:,.0f} /s", f"{med / base:4.1f}x computeCollisions; {notes[k]}")
     # exactness on the same configurations
     dk, _ = world.group_minima(sub[::10], lay)
     err = 0.0

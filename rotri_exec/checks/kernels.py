@@ -26,6 +26,7 @@ import numpy as np
 
 from .gjk import BOX, CAPSULE, CYLINDER, box_face_distance, gjk_core_distance, seg_seg_dist  # noqa: F401
 
+COHERENT = 0.05  # [m] above this motion bound between consecutive configurations, bounds restart
 LAST_STATS = [0]  # exact pair evaluations of the last group_minima call (for benchmarks)
 
 
@@ -57,6 +58,17 @@ def _fk(q, b, base, origins, J, P):
     for r in range(3):
         for c in range(4):
             J[0, r, c] = 1.0 if r == c else 0.0
+
+
+@nb.njit(cache=True)
+def _place(J, joint, local, g, Rw, tw):
+    """World placement of geometry g: Rw[g], tw[g] = J[joint[g]] @ local[g]."""
+    jj = joint[g]
+    for r in range(3):
+        for c in range(3):
+            Rw[g, r, c] = J[jj, r, 0] * local[g, 0, c] + J[jj, r, 1] * local[g, 1, c] + J[jj, r, 2] * local[g, 2, c]
+        tw[g, r] = (J[jj, r, 0] * local[g, 0, 3] + J[jj, r, 1] * local[g, 1, 3]
+                    + J[jj, r, 2] * local[g, 2, 3] + J[jj, r, 3])
 
 
 @nb.njit(cache=True)
@@ -118,22 +130,27 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
     tmp = np.empty(3)
     core_r = np.empty(G)
     side = np.empty(G, dtype=np.int64)
+    placed = np.full(G, -1, dtype=np.int64)  # the configuration each geometry was last placed for
     for g in range(G):
         core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
         side[g] = 2 if joint[g] == 0 else (0 if joint[g] <= 6 else 1)
     nfb = 0
     for b in range(B):
         _fk(q, b, base, origins, J, Pbuf)
-        for g in range(G):
-            jj = joint[g]
-            for r in range(3):
-                for c in range(3):
-                    Rw[g, r, c] = (J[jj, r, 0] * local[g, 0, c] + J[jj, r, 1] * local[g, 1, c]
-                                   + J[jj, r, 2] * local[g, 2, c])
-                tw[g, r] = (J[jj, r, 0] * local[g, 0, 3] + J[jj, r, 1] * local[g, 1, 3]
-                            + J[jj, r, 2] * local[g, 2, 3] + J[jj, r, 3])
-        if b == 0:
-            # bounding-sphere bounds; the lowest of each group is evaluated first
+        m0 = np.inf
+        m1 = np.inf
+        if b > 0:
+            # a point moves at most sum_j |dq_j| lever_j: distances change at most that much
+            m0 = 0.0
+            m1 = 0.0
+            for jq in range(6):
+                m0 += abs(q[b, jq] - q[b - 1, jq]) * lever[jq]
+                m1 += abs(q[b, 6 + jq] - q[b - 1, 6 + jq]) * lever[6 + jq]
+        if m0 + m1 > COHERENT:
+            # not a path (or its start): bounding-sphere bounds; the lowest of each group first
+            for g in range(G):
+                _place(J, joint, local, g, Rw, tw)
+                placed[g] = b
             for k in range(ng):
                 seed[k] = -1
                 seed_lb[k] = np.inf
@@ -149,12 +166,6 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
                     seed_lb[k] = cache[p]
                     seed[k] = p
         else:
-            # a point moves at most sum_j |dq_j| lever_j: distances change at most that much
-            m0 = 0.0
-            m1 = 0.0
-            for jq in range(6):
-                m0 += abs(q[b, jq] - q[b - 1, jq]) * lever[jq]
-                m1 += abs(q[b, 6 + jq] - q[b - 1, 6 + jq]) * lever[6 + jq]
             motion[0] = m0
             motion[1] = m1
             for p in range(P):
@@ -167,6 +178,10 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
             p = seed[k]
             if p < 0:
                 continue
+            for g in (pairs[p, 0], pairs[p, 1]):  # geometry placed lazily: most pairs need none
+                if placed[g] != b:
+                    _place(J, joint, local, g, Rw, tw)
+                    placed[g] = b
             d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
             stats[0] += 1
             if status != 0:
@@ -182,6 +197,12 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
                 continue
             i = pairs[p, 0]
             j = pairs[p, 1]
+            if placed[i] != b:
+                _place(J, joint, local, i, Rw, tw)
+                placed[i] = b
+            if placed[j] != b:
+                _place(J, joint, local, j, Rw, tw)
+                placed[j] = b
             dx = tw[i, 0] - tw[j, 0]
             dy = tw[i, 1] - tw[j, 1]
             dz = tw[i, 2] - tw[j, 2]
