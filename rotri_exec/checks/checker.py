@@ -47,9 +47,11 @@ class FeasibilityChecker:
     Args:
         model: the dual-arm model (immutable; shared).
         config: tolerances (validated on construction).
+        warmup: load the compiled distance kernel now (about a second, once per process), so
+            that the first ``evaluate`` inside a latency budget does not pay for it.
     """
 
-    def __init__(self, model: DualArmModel, config: CheckConfig | None = None):
+    def __init__(self, model: DualArmModel, config: CheckConfig | None = None, warmup: bool = True):
         if not isinstance(model, DualArmModel):
             raise InvalidInput("model", f"expected a DualArmModel, got {type(model).__name__}")
         self.model = model
@@ -61,6 +63,10 @@ class FeasibilityChecker:
         self.closure = RotriClosureCheck(self.cfg)
         self.prediction = RotriPredictionCheck(self.cfg)
         self._worlds: dict = {}
+        if warmup:
+            w = self.world(None)
+            if w.fast:
+                w.group_minima(model.home[None], w.layout())
 
     def world(self, scene: Scene | None = None) -> CollisionWorld:
         """The collision world of a scene (cached per scene object)."""
