@@ -75,9 +75,9 @@ def bench_latency(name, cfg, eps, runs, ddpm_steps, quick):
     obs = obs_of(ds)
     print(f"\n{name}: {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters, "
           f"guidance_per_step={cfg.guidance_per_step}")
-    base, _ = median_ms(lambda: naive_sample(net, obs, 20), runs=max(2, runs // 3), warmup=1)
+    base, _ = median_ms(lambda: naive_sample(net, obs, 20), runs=max(1, runs // 3), warmup=1 if runs > 2 else 0)
     row(f"{name} DDIM 20, baseline (re-encode every step)", f"{base:.1f} ms")
-    ours, p95 = median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs, warmup=2)
+    ours, p95 = median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs, warmup=2 if runs > 2 else 1)
     goal = "  goal <= 150 ms" if name == "tiny" else ""
     row(f"{name} DDIM 20, ours (encode once)", f"{ours:.1f} ms", f"p95 {p95:.1f} ms, {base / ours:.1f}x{goal}")
     if cfg.guidance_per_step:
@@ -85,7 +85,7 @@ def bench_latency(name, cfg, eps, runs, ddpm_steps, quick):
         net2 = RoTriDiffNet(fast)
         net2.load_state_dict(net.state_dict())
         net2.eval()
-        m, _ = median_ms(lambda: sample(net2, obs, scheduler="ddim", steps=20), runs=runs, warmup=1)
+        m, _ = median_ms(lambda: sample(net2, obs, scheduler="ddim", steps=20), runs=runs, warmup=0)
         row(f"{name} DDIM 20, guidance once per observation", f"{m:.1f} ms", "(the deviation option)")
     steps = 1000 if not quick else ddpm_steps
     t0 = time.perf_counter()
@@ -94,7 +94,7 @@ def bench_latency(name, cfg, eps, runs, ddpm_steps, quick):
     if steps == 1000:
         row(f"{name} DDPM 1000", f"{ms:.0f} ms")
     else:
-        enc = median_ms(lambda: sample(net, obs, scheduler="ddpm", steps=1), runs=2, warmup=0)[0]
+        enc = median_ms(lambda: sample(net, obs, scheduler="ddpm", steps=1), runs=1, warmup=0)[0]
         est = enc + (ms - enc) * 1000 / max(steps - 1, 1)
         row(f"{name} DDPM 1000 (extrapolated from {steps} steps)", f"{est:.0f} ms")
 
@@ -151,7 +151,7 @@ def main() -> None:
               f"machine: noisy, compare within this run)")
         bench_training(eps, 10 if args.quick else 30)
         bench_latency("tiny", get_config("tiny"), eps, runs, 1000, quick=False)
-        bench_latency("paper", get_config("paper"), eps, max(2, runs // 5), args.paper_ddpm_steps, quick=True)
+        bench_latency("paper", get_config("paper"), eps, 2 if args.quick else 5, args.paper_ddpm_steps, quick=True)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,36 @@
+"""``rotri-exec train``: the plug-in, exit codes, checkpoints and resuming."""
+
+import json
+
+from policy.inference import RoTriDiffPolicy
+from policy.synthetic import write_synthetic
+from rotri_exec.cli import main
+
+
+def test_train_command_writes_checkpoints_and_resumes(tmp_path, capsys):
+    data = tmp_path / "data"
+    write_synthetic(data, n=2, T=12, n_points=1024)
+    run = tmp_path / "run"
+    args = ["train", "--data", str(data), "--config", "tiny", "--out", str(run), "--batch-size", "2",
+            "--val-every", "2", "--no-progress"]
+    assert main(args + ["--steps", "2"]) == 0
+    first = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert first["status"] == "completed" and first["steps"] == 2
+    for name in ("model.safetensors", "config.json", "normalizer.json", "meta.json"):
+        assert (run / "best" / name).is_file()
+    meta = json.loads((run / "best" / "meta.json").read_text())
+    assert len(meta["train_episodes"]) == 1 and len(meta["val_episodes"]) == 1  # split by episode
+    assert main(args + ["--steps", "4"]) == 0  # resumes from last/ at step 2
+    second = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert second["steps"] == 4
+    steps = [json.loads(x)["step"] for x in (run / "history.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and steps[0] == 2 and steps[-1] == 4
+    assert main(args + ["--steps", "4"]) == 0  # nothing left to do
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["status"] == "already_done"
+    pol = RoTriDiffPolicy.from_checkpoint(run / "last")
+    assert pol.cfg.rate_hz == 20.0 and pol.cfg.name == "tiny"
+
+
+def test_train_command_rejects_bad_input(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "run")]) == 2
+    assert "no *.h5" in capsys.readouterr().err
