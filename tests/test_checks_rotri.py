@@ -162,3 +162,22 @@ def test_bad_grasp_inputs_raise(dual_model, rigid):
     sc = Scene.from_dict({"objects": [BAR], "held": {"left": "bar"}})
     with pytest.raises(InvalidInput, match="gripper is open"):
         grasp_schedule(dual_model, traj(q, gr), sc)  # says held, but the left gripper is open at step 0
+
+
+def test_single_arm_hold_drift_from_measured_object_poses(dual_model, rigid):
+    """With recorded object poses (an episode), a slipping grasp shows as TCP -> object drift."""
+    _, gr, q = rigid
+    gr = gr.copy()
+    gr[:, 1] = 1.0  # only the left gripper closes
+    sc = scene()
+    checker = FeasibilityChecker(dual_model)
+    sched = checker.schedule(traj(q, gr), sc)
+    assert np.all(sched.phase[GRASP:] == GraspPhase.LEFT)
+    measured = sched.object_poses.copy()
+    ok = checker.evaluate(traj(q, gr), sc, object_poses=measured).check("rotri_closure")
+    assert ok.passed and ok.details["max_drift_mm"] < 1e-6
+    slip = np.linspace(0.0, 0.004, len(q) - GRASP)  # the bar slides 4 mm along x in the fingers
+    measured[GRASP:, 0, 0, 3] += slip
+    bad = checker.evaluate(traj(q, gr), sc, object_poses=measured).check("rotri_closure")
+    assert not bad.passed and bad.where == {"step": len(q) - 1, "arm": "left"}
+    assert bad.details["max_drift_mm"] == pytest.approx(4.0, abs=1e-6)
