@@ -134,6 +134,11 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
     for g in range(G):
         core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
         side[g] = 2 if joint[g] == 0 else (0 if joint[g] <= 6 else 1)
+    ps0 = np.empty(P, dtype=np.int64)  # the sides (left arm, right arm, world) of each pair's bodies
+    ps1 = np.empty(P, dtype=np.int64)
+    for p in range(P):
+        ps0[p] = side[pairs[p, 0]]
+        ps1[p] = side[pairs[p, 1]]
     nfb = 0
     for b in range(B):
         _fk(q, b, base, origins, J, Pbuf)
@@ -148,6 +153,8 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
                 m1 += abs(q[b, 6 + jq] - q[b - 1, 6 + jq]) * lever[6 + jq]
         if m0 + m1 > COHERENT:
             # not a path (or its start): bounding-sphere bounds; the lowest of each group first
+            motion[0] = 0.0
+            motion[1] = 0.0
             for g in range(G):
                 _place(J, joint, local, g, Rw, tw)
                 placed[g] = b
@@ -166,10 +173,8 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
                     seed_lb[k] = cache[p]
                     seed[k] = p
         else:
-            motion[0] = m0
+            motion[0] = m0  # the bounds are lowered by the motion in the pair loop below
             motion[1] = m1
-            for p in range(P):
-                cache[p] -= motion[side[pairs[p, 0]]] + motion[side[pairs[p, 1]]]
             for k in range(ng):  # the previous nearest pair of each group first
                 seed[k] = arg[b - 1, k]
         for k in range(ng):
@@ -193,7 +198,11 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
             arg[b, k] = p
         for p in range(P):
             k = group[p]
-            if cache[p] >= dmin[b, k] or p == seed[k]:
+            if p == seed[k]:
+                continue
+            c = cache[p] - (motion[ps0[p]] + motion[ps1[p]])
+            cache[p] = c
+            if c >= dmin[b, k]:
                 continue
             i = pairs[p, 0]
             j = pairs[p, 1]
