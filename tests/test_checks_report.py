@@ -162,3 +162,13 @@ def test_cli_check_example_and_bad_input(tmp_path):
     assert r.returncode == 2 and "dense.left.pose" in r.stderr
     r = _run_cli("check", str(tmp_path / "missing.json"))
     assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_report_matches_the_json_schema(dual_model, checker):
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads((Path(__file__).resolve().parents[1] / "rotri_exec" / "schemas" / "rotri-report-1.schema.json")
+                        .read_text())
+    q = np.tile(dual_model.home, (3, 1))
+    q[1, 0] = 10.0
+    jsonschema.validate(json.loads(json.dumps(checker.evaluate(traj(q, dt=0.1)).to_dict())), schema)
+    jsonschema.validate(json.loads(json.dumps(checker.evaluate(traj(q)).to_dict(with_values=False))), schema)
