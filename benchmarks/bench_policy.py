@@ -24,16 +24,15 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import median_ms, row  # noqa: E402
+import torch
+from _common import median_ms, row
 
-import torch  # noqa: E402
-
-from policy.configs import TrainConfig, get_config  # noqa: E402
-from policy.data import EpisodeDataset, collate, fit_arrays, read_episode_arrays  # noqa: E402
-from policy.model import RoTriDiffNet  # noqa: E402
-from policy.normalizer import Normalizer  # noqa: E402
-from policy.sampling import sample  # noqa: E402
-from policy.synthetic import write_synthetic  # noqa: E402
+from policy.configs import TrainConfig, get_config
+from policy.data import EpisodeDataset, collate, fit_arrays, read_episode_arrays
+from policy.model import RoTriDiffNet
+from policy.normalizer import Normalizer
+from policy.sampling import sample
+from policy.synthetic import write_synthetic
 
 torch.set_num_threads(2)
 

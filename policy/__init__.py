@@ -5,7 +5,7 @@ Entry points: :class:`policy.inference.RoTriDiffPolicy` (checkpoint -> Proposal)
 Imported lazily so that ``import policy`` does not import torch.
 """
 
-__all__ = ["RoTriDiffPolicy", "Observation"]
+__all__ = ["Observation", "RoTriDiffPolicy"]
 
 
 def __getattr__(name):

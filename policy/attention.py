@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import torch
@@ -173,7 +174,7 @@ def mlp(d_in: int, d: int, d_out: int | None = None, layers: int = 3) -> nn.Sequ
     """The three-layer MLPs of the observation encoder (proprioception, F0, R0)."""
     dims = [d_in] + [d] * (layers - 1) + [d_out or d]
     mods = []
-    for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
+    for i, (a, b) in enumerate(itertools.pairwise(dims)):
         mods.append(nn.Linear(a, b))
         if i < layers - 1:
             mods.append(nn.GELU())

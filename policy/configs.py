@@ -133,14 +133,14 @@ class PolicyConfig:
         """RoTri timeline length: steps stride, 2*stride, ..., h_c after the current step."""
         return self.h_c // self.rotri_stride
 
-    def replace(self, **kw) -> "PolicyConfig":
+    def replace(self, **kw) -> PolicyConfig:
         return dataclasses.replace(self, **kw)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PolicyConfig":
+    def from_dict(cls, d: dict) -> PolicyConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -184,14 +184,14 @@ class TrainConfig:
         _check(self.grad_clip > 0, "grad_clip", "> 0", self.grad_clip)
         _check(self.num_workers >= 0, "num_workers", ">= 0", self.num_workers)
 
-    def replace(self, **kw) -> "TrainConfig":
+    def replace(self, **kw) -> TrainConfig:
         return dataclasses.replace(self, **kw)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         d = dict(d)
         if "betas" in d:
             d["betas"] = tuple(d["betas"])
@@ -249,4 +249,4 @@ def to_json(cfg) -> str:
     return json.dumps(cfg.to_dict(), indent=2, sort_keys=True)
 
 
-__all__ = ["PolicyConfig", "TrainConfig", "ABLATIONS", "tiny", "paper", "ablation", "get_config", "field"]
+__all__ = ["ABLATIONS", "PolicyConfig", "TrainConfig", "ablation", "field", "get_config", "paper", "tiny"]

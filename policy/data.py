@@ -228,7 +228,7 @@ def scene_indices(points: np.ndarray, cfg: PolicyConfig) -> dict[str, np.ndarray
 
 def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray, colors: np.ndarray) -> dict:
     """The sample dict of step t (see the module docstring for the fields)."""
-    T, last = ep.T, ep.T - 1
+    last = ep.T - 1
     dense_steps = np.minimum(t + np.arange(1, cfg.h_c + 1), last)
     future = ep.keyposes[ep.keyposes > t]
     if len(future) == 0:
@@ -276,7 +276,7 @@ def fit_arrays(episodes: list[EpisodeArrays], cfg: PolicyConfig) -> tuple[np.nda
 def split_episodes(paths: list[Path], val_fraction: float, seed: int) -> tuple[list[Path], list[Path]]:
     """Deterministic split by episode (never by step: neighbouring steps are near duplicates)."""
     order = np.random.default_rng(seed).permutation(len(paths))
-    n_val = int(round(val_fraction * len(paths)))
+    n_val = round(val_fraction * len(paths))
     if val_fraction > 0 and len(paths) >= 2:
         n_val = max(n_val, 1)
     val = sorted(paths[i] for i in order[:n_val])

@@ -24,7 +24,7 @@ class ActionDiffusion:
     """Noise for training and the reverse process for sampling, per dimension group."""
 
     def __init__(self, cfg: PolicyConfig):
-        kw = dict(num_train_timesteps=cfg.num_train_timesteps, prediction_type="epsilon", clip_sample=False)
+        kw = {"num_train_timesteps": cfg.num_train_timesteps, "prediction_type": "epsilon", "clip_sample": False}
         self.cfg = cfg
         self.train_pos = DDPMScheduler(beta_schedule=cfg.pos_beta_schedule, **kw)
         self.train_rot = DDPMScheduler(beta_schedule=cfg.rot_beta_schedule, **kw)
@@ -40,7 +40,7 @@ class ActionDiffusion:
         out[..., ROT_DIMS] = self.train_rot.add_noise(x[..., ROT_DIMS], noise[..., ROT_DIMS], t)
         return out
 
-    def sampler(self, kind: str | None = None, steps: int | None = None) -> "Sampler":
+    def sampler(self, kind: str | None = None, steps: int | None = None) -> Sampler:
         return Sampler(self, kind or self.cfg.scheduler, steps or self.cfg.num_inference_steps)
 
 

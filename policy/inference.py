@@ -22,7 +22,15 @@ from policy.model import RoTriDiffNet
 from policy.sampling import noise_shape, sample
 from rotri_exec.exceptions import InvalidInput, ShapeError
 from rotri_exec.rotri import normalize_rotri
-from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn, Scene, as_array, as_poses
+from rotri_exec.types import (
+    ArmTrajectory,
+    Keyposes,
+    Proposal,
+    RobotStateIn,
+    Scene,
+    as_array,
+    as_poses,
+)
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +66,7 @@ class Observation:
 
     @classmethod
     def create(cls, points, instruction: str, state: RobotStateIn, tcp, f0, r0, colors=None, rotri=None,
-               object=None, scene=None, extra=None) -> "Observation":
+               object=None, scene=None, extra=None) -> Observation:
         pts = as_array(points, "observation.points", (None, 3))
         if len(pts) == 0:
             raise InvalidInput("observation.points", "empty point cloud")
@@ -90,7 +98,7 @@ class RoTriDiffPolicy:
         self.cfg = net.cfg
 
     @classmethod
-    def from_checkpoint(cls, path, device: str = "cpu") -> "RoTriDiffPolicy":
+    def from_checkpoint(cls, path, device: str = "cpu") -> RoTriDiffPolicy:
         return cls(load_checkpoint(path, device))
 
     @property
@@ -113,7 +121,7 @@ class RoTriDiffPolicy:
         r0[:m] = obs.r0[:m]
         cur = obs.rotri if obs.rotri is not None else obs.r0[0]
         dev = self.net.kp_emb.device
-        t = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=dev)[None]  # noqa: E731
+        t = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=dev)[None]
         b = {"points": t(obs.points[idx]), "colors": t(cols), "instruction": [obs.instruction],
              "tcp": t(obs.tcp), "gripper": t(obs.state.gripper), "f0": t(f0), "r0": t(r0),
              "r0_mask": t(np.arange(M) < m, torch.bool), "r_cur": t(cur)}

@@ -252,7 +252,7 @@ class RoTriDiffNet(nn.Module):
         B, dev = cache.scene.shape[0], cache.scene.device
         ctx = torch.cat([cache.scene, g.pf_ctx], 1)
         ctx_pos = torch.cat([cache.scene_pos, g.pf_ctx_pos], 1)
-        ones = lambda n, q=1: torch.ones(B, q, n, dtype=torch.bool, device=dev)  # noqa: E731
+        ones = lambda n, q=1: torch.ones(B, q, n, dtype=torch.bool, device=dev)
         kv = {"kp": [], "dense": []}
         if c.keypose_module:
             plain, pmask = [cache.lang], [cache.lang_mask[:, None].expand(-1, 2 * c.h_k, -1)]

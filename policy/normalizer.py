@@ -39,7 +39,7 @@ class Normalizer(nn.Module):
     # ---- fitting ---------------------------------------------------------------
     @classmethod
     def fit(cls, positions: np.ndarray, rotri: np.ndarray, drotri: np.ndarray,
-            margin: float = WORKSPACE_MARGIN) -> "Normalizer":
+            margin: float = WORKSPACE_MARGIN) -> Normalizer:
         """Fit from training data.
 
         Args:

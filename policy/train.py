@@ -31,7 +31,14 @@ from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 from policy.checkpoint import load_checkpoint, save_checkpoint, state_dict_of
 from policy.configs import PolicyConfig, TrainConfig
-from policy.data import EpisodeDataset, collate, episode_paths, fit_arrays, read_episode_arrays, split_episodes
+from policy.data import (
+    EpisodeDataset,
+    collate,
+    episode_paths,
+    fit_arrays,
+    read_episode_arrays,
+    split_episodes,
+)
 from policy.model import RoTriDiffNet
 from policy.normalizer import Normalizer
 from rotri_exec.exceptions import InvalidInput
@@ -128,7 +135,7 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     rank, world = init_distributed()
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if dev.type == "cuda" and world > 1:
-        dev = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        dev = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     out = Path(out)
     if tcfg.batch_size % world:
         raise InvalidInput("batch_size", f"global batch {tcfg.batch_size} is not divisible by {world} ranks")

@@ -12,6 +12,8 @@ rest of its batch (exact DDP equivalence, batch-size-independent inference).
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 from torch import nn
 
@@ -68,7 +70,7 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor, centroids: torch.
 class SharedMLP(nn.Sequential):
     def __init__(self, channels: list[int]):
         layers = []
-        for a, b in zip(channels[:-1], channels[1:]):
+        for a, b in itertools.pairwise(channels):
             layers += [nn.Linear(a, b), nn.LayerNorm(b), nn.ReLU()]
         super().__init__(*layers)
 

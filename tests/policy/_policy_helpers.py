@@ -4,17 +4,17 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import torch  # noqa: E402
+import torch
 
-from policy.configs import get_config  # noqa: E402
-from policy.data import EpisodeDataset, collate, fit_arrays  # noqa: E402
-from policy.model import RoTriDiffNet  # noqa: E402
-from policy.normalizer import Normalizer  # noqa: E402
+from policy.configs import get_config
+from policy.data import EpisodeDataset, collate, fit_arrays
+from policy.model import RoTriDiffNet
+from policy.normalizer import Normalizer
 
 torch.set_num_threads(2)
 
 # a small variant of tiny for the fast tests (same code paths, fewer points and channels)
-SMALL = dict(n_points=256, sa1_points=64, sa2_points=32, d_model=48, n_heads=2, pf_context_points=16)
+SMALL = {"n_points": 256, "sa1_points": 64, "sa2_points": 32, "d_model": 48, "n_heads": 2, "pf_context_points": 16}
 
 
 def small_config(ablation: str = "full", **kw):

@@ -8,11 +8,11 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from policy.data import read_episode_arrays  # noqa: E402
-from policy.synthetic import write_synthetic  # noqa: E402
+from policy.data import read_episode_arrays
+from policy.synthetic import write_synthetic
 
 
 @pytest.fixture(scope="session")

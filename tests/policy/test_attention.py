@@ -2,7 +2,13 @@
 
 import torch
 
-from policy.attention import AdaLN, AttentionLayer, MultiHeadAttention, RotaryPositionEncoding3D, apply_rotary
+from policy.attention import (
+    AdaLN,
+    AttentionLayer,
+    MultiHeadAttention,
+    RotaryPositionEncoding3D,
+    apply_rotary,
+)
 
 
 def test_rotary_frequencies_follow_3d_diffuser_actor():

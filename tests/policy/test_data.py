@@ -4,8 +4,14 @@ import numpy as np
 import torch
 
 from policy.configs import get_config
-from policy.data import (EpisodeDataset, continuous_quats, fit_arrays, read_episode_arrays, sample_primitive_surface,
-                         split_episodes)
+from policy.data import (
+    EpisodeDataset,
+    continuous_quats,
+    fit_arrays,
+    read_episode_arrays,
+    sample_primitive_surface,
+    split_episodes,
+)
 from policy.normalizer import Normalizer
 from rotri_exec.episodes import read_episode
 from rotri_exec.rotri import rotri_vector
@@ -16,12 +22,12 @@ from rotri_exec.types import Shape
 def _sample(syn_dir, syn_episodes, t, cfg=None):
     cfg = cfg or get_config("tiny")
     ds = EpisodeDataset(syn_episodes[:1], cfg)
-    ep = read_episode(sorted(syn_dir.glob("*.h5"))[0])
+    ep = read_episode(min(syn_dir.glob("*.h5")))
     return ds[t], ep, cfg
 
 
 def test_dense_and_keypose_targets_with_padding(syn_dir, syn_episodes):
-    s, ep, cfg = _sample(syn_dir, syn_episodes, 30)
+    s, ep, _cfg = _sample(syn_dir, syn_episodes, 30)
     T = ep.T  # 60, keyposes [18, 45, 59]
     steps = np.minimum(np.arange(31, 81), T - 1)
     assert np.allclose(s["dense_tcp"], ep.tcp[steps], atol=1e-6)
@@ -44,7 +50,7 @@ def test_pointflow_is_the_rigid_motion_of_f0(syn_dir, syn_episodes):
 
 
 def test_rotri_targets_are_the_episode_rotri(syn_dir, syn_episodes):
-    s, ep, cfg = _sample(syn_dir, syn_episodes, 12)
+    s, ep, _cfg = _sample(syn_dir, syn_episodes, 12)
     box = ep.objects["box"].pose
 
     def same(r, ref):  # equal up to the sign of each quaternion

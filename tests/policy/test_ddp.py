@@ -2,12 +2,11 @@
 
 import torch
 import torch.multiprocessing as mp
+from _policy_helpers import fitted_net, make_batch, small_config
 
 from policy.checkpoint import save_checkpoint
 from policy.distributed import free_port, gradient_worker
 from policy.losses import draw_noise
-
-from _policy_helpers import fitted_net, make_batch, small_config
 
 
 def test_two_gloo_processes_match_single_process_gradients(tmp_path, syn_episodes):

@@ -5,7 +5,7 @@ import torch
 
 transformers = pytest.importorskip("transformers")
 
-from policy.encoders.dino import DinoPointFeatures  # noqa: E402
+from policy.encoders.dino import DinoPointFeatures
 
 
 def _tiny():
@@ -54,7 +54,7 @@ def test_network_with_dino_features_from_a_local_checkpoint(tmp_path, syn_episod
     cfg = small_config(feature="dino", dino_path=str(tmp_path / "dino"))
     net = fitted_net(cfg, syn_episodes)
     assert net.dino.dim == 24 and not any(p.requires_grad for p in net.dino.parameters())
-    b = make_batch(cfg, syn_episodes, idx=(0, 5))
+    b = make_batch(small_config(), syn_episodes, idx=(0, 5))  # the camera inputs are added below
     K, E = _camera(B=2)
     E = E.clone()
     E[..., :3, 3] = torch.tensor([0.45, 0.0, -1.0])  # 1 m in front of the table, looking along +z

@@ -3,7 +3,14 @@
 import numpy as np
 import torch
 
-from policy.geometry import matrix_to_6d, matrix_to_quat, pose7_to_pose9, pose9_to_pose7, quat_to_matrix, sixd_to_matrix
+from policy.geometry import (
+    matrix_to_6d,
+    matrix_to_quat,
+    pose7_to_pose9,
+    pose9_to_pose7,
+    quat_to_matrix,
+    sixd_to_matrix,
+)
 from rotri_exec.spatial import quat_to_matrix as np_quat_to_matrix
 
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from _policy_helpers import fitted_net, make_batch, small_config
 
 from policy.checkpoint import load_checkpoint, save_checkpoint
 from policy.configs import ABLATIONS, get_config
@@ -13,8 +14,6 @@ from policy.losses import compute_losses, draw_noise
 from policy.sampling import noise_shape, sample
 from rotri_exec.exceptions import ConfigError, InvalidInput
 from rotri_exec.types import Proposal, RobotStateIn
-
-from _policy_helpers import fitted_net, make_batch, small_config
 
 
 def _observation(b: dict, i: int = 0) -> Observation:

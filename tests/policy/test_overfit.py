@@ -7,6 +7,7 @@ best checkpoint; keyposes are sampled with DDIM 20 from that checkpoint.
 
 import pytest
 import torch
+from _policy_helpers import small_config
 from torch.utils.data import DataLoader
 
 from policy.configs import TrainConfig, tiny
@@ -15,8 +16,6 @@ from policy.inference import RoTriDiffPolicy
 from policy.sampling import sample
 from policy.synthetic import write_synthetic
 from policy.train import LOSS_KEYS, build, evaluate, train
-
-from _policy_helpers import small_config
 
 
 def _losses(net, data_dir, cfg, tcfg):

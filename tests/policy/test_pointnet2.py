@@ -3,7 +3,12 @@
 import numpy as np
 import torch
 
-from policy.encoders.pointnet2 import PointNet2Encoder, ball_query, farthest_point_sample, set_abstraction_indices
+from policy.encoders.pointnet2 import (
+    PointNet2Encoder,
+    ball_query,
+    farthest_point_sample,
+    set_abstraction_indices,
+)
 
 
 def _fps_reference(x: np.ndarray, k: int) -> list[int]:

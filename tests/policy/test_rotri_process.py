@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 import torch
+from _policy_helpers import fitted_net, make_batch, small_config
 
 from policy.model import accumulate_rotri, segment_ids
-
-from _policy_helpers import fitted_net, make_batch, small_config
 
 
 def test_accumulation_matches_reference_loop(rng):

@@ -1,0 +1,93 @@
+"""Demonstrations of ``rotri-exec demos`` -> the layout :mod:`policy.data` trains on.
+
+The recorder (:mod:`rotri_exec.tasks.recording`) renders observations only at ``obs/frames``
+(the first step and every keypose unless ``--obs-every``) and stores them as
+``obs/pcd/xyz`` [F, N, 3] / ``obs/pcd/rgb`` [F, N, 3] uint8 and ``obs/f0/<body>`` [200, 3];
+the policy's dataset reads ``obs/points`` [T, N, 3], ``obs/colors`` [T, N, 3] and
+``obs/f0`` [n_q, 3]. :func:`convert_episode` copies the episode and adds those datasets:
+step t gets the cloud of the latest rendered frame <= t (zero-order hold: between two
+rendered frames the policy's input cloud is the last one it would have seen; at every
+keypose, which is where the closed loop decides, it is exact). ``obs/f0`` is the F0 of the
+episode's ``object`` attribute (the task's first primary body). The source file is not
+modified; the copy stays a valid ``rotri-episode/1`` file.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
+
+log = logging.getLogger(__name__)
+
+
+def hold_index(frames: np.ndarray, T: int) -> np.ndarray:
+    """[T] index into ``frames`` of the latest frame <= t (frames sorted, frames[0] == 0)."""
+    frames = np.asarray(frames, int)
+    if len(frames) == 0 or frames[0] != 0 or np.any(np.diff(frames) <= 0):
+        raise InvalidInput("obs/frames", f"must be increasing and start at 0. Got {frames.tolist()}")
+    return np.searchsorted(frames, np.arange(T), side="right") - 1
+
+
+def convert_episode(src: str | Path, dst: str | Path) -> Path:
+    """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added."""
+    import h5py
+
+    src, dst = Path(src), Path(dst)
+    shutil.copyfile(src, dst)
+    with h5py.File(dst, "a") as f:
+        for key in ("obs/frames", "obs/pcd/xyz", "obs/pcd/rgb", "q"):
+            if key not in f:
+                raise EpisodeFormatError(f"{src.name}:{key}", "needed to convert a demonstration")
+        T = len(f["q"])
+        idx = hold_index(f["obs/frames"][()], T)
+        xyz = f["obs/pcd/xyz"][()]
+        rgb = f["obs/pcd/rgb"][()]
+        obj = f.attrs.get("object")
+        obj = obj.decode() if isinstance(obj, bytes) else obj
+        f0 = f.get(f"obs/f0/{obj}") if obj else None
+        if f0 is None:
+            raise EpisodeFormatError(f"{src.name}:obs/f0/{obj}", "no F0 of the episode's object")
+        f0 = f0[()]
+        del f["obs/f0"]
+        f.create_dataset("obs/f0", data=f0)
+        f.create_dataset("obs/points", data=xyz[idx], compression="gzip", chunks=(1, *xyz.shape[1:]))
+        f.create_dataset("obs/colors", data=rgb[idx], compression="gzip", chunks=(1, *rgb.shape[1:]))
+    return dst
+
+
+def convert_dir(src: str | Path, dst: str | Path) -> list[Path]:
+    """Convert every ``*.hdf5`` / ``*.h5`` of a ``rotri-exec demos`` folder (and copy its card)."""
+    src, dst = Path(src), Path(dst)
+    paths = sorted(p for p in src.glob("*") if p.suffix in (".h5", ".hdf5"))
+    if not paths:
+        raise InvalidInput("data", f"no *.h5 / *.hdf5 episodes in {src}")
+    dst.mkdir(parents=True, exist_ok=True)
+    out = [convert_episode(p, dst / p.name) for p in paths]
+    card = src / "dataset.json"
+    if card.exists():
+        d = json.loads(card.read_text())
+        d["converted_for_policy"] = {"from": str(src), "rule": "obs/points[t] = obs/pcd/xyz[latest frame <= t]"}
+        (dst / "dataset.json").write_text(json.dumps(d, indent=2))
+    log.info("converted %d episodes %s -> %s", len(out), src, dst)
+    return out
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(description="convert rotri-exec demos output for rotri-exec train")
+    p.add_argument("src")
+    p.add_argument("dst")
+    a = p.parse_args(argv)
+    print(f"{len(convert_dir(a.src, a.dst))} episodes -> {a.dst}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,266 @@
+"""The closed loop: at each decision the policy proposes, the executor plans, the world executes.
+
+One episode (:func:`run_episode`): a fresh :class:`~rotri_exec.tasks.world.World` of the task
+instance, the robot at home with open grippers. Each decision:
+
+1. the policy proposes from the current state (a :class:`~rotri_exec.types.Proposal` of
+   ``h_c`` dense TCP targets + keyposes inside the chunk);
+2. the chunk is cut at its first keypose at dense index >= ``min_keypose_step`` (the whole
+   chunk if none): the motion "until the next keypose";
+3. ``executor`` mode: :meth:`rotri_exec.pipeline.Executor.plan` (IK, checks, projection, OMPL
+   fallback, TOPPRA, final check); ``ik_only`` mode: the executor's IK and TOPPRA only, no
+   checks, projection or planning (the executor's own contribution is the difference);
+4. the timed trajectory is executed sample by sample in the world (grasp / hold / closure
+   rules of the task), then the arms rest ``1 + dwell`` recording periods with the last
+   gripper command (as the experts do after a gripper change);
+5. the raw proposal's IK path is checked (collision, RoTri closure) -- what would have
+   happened without the executor -- and so is the executed path, against the world's scene.
+
+The episode ends at success (the task's predicate after a decision), after ``max_decisions``,
+or in ``ik_only`` mode at an executed collision (a real arm stops there: a failure).
+Infeasible plans and rejected proposals (the executor's input validation) execute nothing
+and use up a decision; the next proposal draws new noise.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rotri_exec.exceptions import ConfigError, RotriError
+from rotri_exec.ik import tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.tasks.executor_backend import world_scene
+from rotri_exec.tasks.world import World, WorldConfig
+from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, TimedTrajectory
+
+log = logging.getLogger(__name__)
+MODES = ("executor", "ik_only")
+
+
+class EpisodeStatus(str, enum.Enum):
+    SUCCESS = "success"
+    BUDGET = "budget"  # max_decisions used up, the success predicate false
+    COLLISION = "collision"  # ik_only: the executed path collided
+
+
+class Outcome(str, enum.Enum):
+    """What became of one proposal (one value per decision; the shares add up to 1)."""
+
+    UNCHANGED = "unchanged"
+    PROJECTED = "projected"
+    REPLANNED = "replanned"
+    INFEASIBLE = "infeasible"
+    REJECTED = "rejected"  # the executor's input validation refused it (RotriError)
+    IK_ONLY = "ik_only"  # executed without checks
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Attributes:
+        mode: ``executor`` (full pipeline) or ``ik_only``.
+        max_decisions: decision budget per episode.
+        min_keypose_step: a keypose before this dense index does not end the motion.
+        dwell: rest after each motion [recording periods], as the experts.
+        control_hz / record_hz / velocity / acceleration: the experts' timing (MotionConfig).
+    """
+
+    mode: str = "executor"
+    max_decisions: int = 6
+    min_keypose_step: int = 3
+    dwell: int = 1
+    control_hz: float = 100.0
+    record_hz: float = 20.0
+    velocity: float = 1.2
+    acceleration: float = 5.0
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ConfigError(f"`mode` must be one of {MODES}. Got {self.mode!r}")
+        for k in ("max_decisions", "min_keypose_step"):
+            if not (isinstance(getattr(self, k), int) and getattr(self, k) > 0):
+                raise ConfigError(f"`{k}` must be an integer > 0. Got {getattr(self, k)!r}")
+        if not (isinstance(self.dwell, int) and self.dwell >= 0):
+            raise ConfigError(f"`dwell` must be an integer >= 0. Got {self.dwell!r}")
+        for k in ("control_hz", "record_hz", "velocity", "acceleration"):
+            if not getattr(self, k) > 0:
+                raise ConfigError(f"`{k}` must be > 0. Got {getattr(self, k)!r}")
+
+
+@dataclass
+class Decision:
+    outcome: Outcome
+    steps: int  # dense steps of the executed cut
+    executed_samples: int
+    policy_ms: float
+    planning_ms: float
+    raw_collision: bool | None  # None: no raw report (unreachable / rejected before IK)
+    raw_closure: bool | None
+    executed_collision: bool
+    executed_closure: bool  # a bimanual hold broke during this decision
+    reason: str = ""
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["outcome"] = self.outcome.value
+        return d
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    seed: int
+    status: EpisodeStatus
+    reason: str
+    decisions: list[Decision] = field(default_factory=list)
+    time_s: float = 0.0
+    last_plan: object = None  # the last Plan (for the failure HTML)
+    last_proposal: object = None
+    last_scene: object = None
+
+    @property
+    def success(self) -> bool:
+        return self.status is EpisodeStatus.SUCCESS
+
+    def to_dict(self) -> dict:
+        return {"task": self.task, "seed": self.seed, "status": self.status.value, "reason": self.reason,
+                "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
+
+
+def cut_at_keypose(p: Proposal, min_step: int) -> Proposal:
+    """The proposal up to (and including) its first keypose at dense index >= ``min_step``."""
+    T = p.T
+    end = T - 1
+    kp = p.keyposes
+    if kp is not None and len(kp.index):
+        later = [int(i) for i in kp.index if i >= min(min_step, T - 1)]
+        if later:
+            end = min(later)
+    sl = slice(0, end + 1)
+    keys = None
+    if kp is not None:
+        keep = np.flatnonzero(np.asarray(kp.index) <= end)
+        if len(keep):
+            keys = Keyposes(ArmTrajectory(kp.left.pose[keep], kp.left.gripper[keep]),
+                            ArmTrajectory(kp.right.pose[keep], kp.right.gripper[keep]), np.asarray(kp.index)[keep])
+    return Proposal(p.state, ArmTrajectory(p.left.pose[sl], p.left.gripper[sl]),
+                    ArmTrajectory(p.right.pose[sl], p.right.gripper[sl]), p.dt, keys, p.scene, p.object,
+                    None if p.rotri is None else p.rotri[sl], None if p.pointflow is None or keys is None
+                    else p.pointflow[: len(keys.index)])
+
+
+def _failed(report, name: str) -> bool | None:
+    if report is None:
+        return None
+    c = report.check(name)
+    return None if c is None else not c.passed
+
+
+class ClosedLoop:
+    """Runs episodes of one task with one policy (``propose(ctx) -> Proposal``, see :mod:`.policies`)."""
+
+    def __init__(self, task, model: DualArmModel | None = None, config: EvalConfig | None = None, executor=None):
+        from rotri_exec.config import ExecutorConfig
+        from rotri_exec.pipeline import Executor
+        from rotri_exec.timing import TimingConfig
+
+        self.task = task
+        self.model = model or DualArmModel.load()
+        self.cfg = config or EvalConfig()
+        c = self.cfg
+        self.executor = executor or Executor(self.model, ExecutorConfig(timing=TimingConfig(
+            velocity=c.velocity, acceleration=c.acceleration, rate_hz=c.control_hz)))
+        self.sub = round(c.control_hz / c.record_hz)
+
+    def run_episode(self, policy, seed: int) -> EpisodeResult:
+        t0 = time.perf_counter()
+        c, model = self.cfg, self.model
+        inst = self.task.sample(seed)
+        world = World(self.task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
+                      config=WorldConfig())
+        q, grip = model.home.copy(), np.ones(2)
+        world.tcp = tcp_poses(model, q[None])[0]
+        world.step(world.tcp, grip)
+        policy.reset(self, inst, world)
+        res = EpisodeResult(self.task.name, seed, EpisodeStatus.BUDGET, "")
+        for k in range(c.max_decisions):
+            scene = world_scene(world)
+            tp = time.perf_counter()
+            prop = policy.propose(world, q, grip, scene, k)
+            policy_ms = 1e3 * (time.perf_counter() - tp)
+            prop = cut_at_keypose(prop, c.min_keypose_step)
+            d, timed, plan = self._plan(prop, scene, policy_ms)
+            res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene
+            if timed is not None:
+                q, grip, d = self._execute(world, timed, scene, d)
+            res.decisions.append(d)
+            if c.mode == "ik_only" and d.executed_collision:
+                res.status, res.reason = EpisodeStatus.COLLISION, f"decision {k}: executed path collided"
+                break
+            ok = self.task.success(world)
+            if ok:
+                res.status, res.reason = EpisodeStatus.SUCCESS, ok.reason
+                break
+            res.reason = ok.reason
+        res.time_s = time.perf_counter() - t0
+        return res
+
+    def _plan(self, prop: Proposal, scene, policy_ms: float):
+        ex = self.executor
+        tp = time.perf_counter()
+        if self.cfg.mode == "ik_only":
+            return self._ik_only(prop, scene, policy_ms, tp)
+        try:
+            plan = ex.plan(prop, scene=scene)
+        except RotriError as e:
+            return Decision(Outcome.REJECTED, prop.T, 0, policy_ms, 1e3 * (time.perf_counter() - tp), None, None,
+                            False, False, str(e)), None, None
+        ms = 1e3 * (time.perf_counter() - tp)
+        raw = plan.report_before
+        if raw is None:  # unreachable: check the raw IK path anyway (outside the planning time)
+            try:
+                raw = ex.check(prop, scene=scene)
+            except RotriError:
+                raw = None
+        out = Outcome(plan.status.value) if plan.status.value in Outcome._value2member_map_ else Outcome.INFEASIBLE
+        d = Decision(out, prop.T, 0, policy_ms, ms, _failed(raw, "collision"), _failed(raw, "rotri_closure"),
+                     False, False, plan.reason or "")
+        return d, (plan.timed if plan.feasible else None), plan
+
+    def _ik_only(self, prop: Proposal, scene, policy_ms: float, tp: float):
+        ex = self.executor
+        ik = ex.ik.solve(prop.targets(), prop.state.q)
+        path = JointTrajectory(np.clip(ik.q, self.model.lower, self.model.upper), prop.grippers(), prop.dt)
+        timing = ex.timer.parameterize(path)
+        if timing.status.name == "OK":
+            timed = timing.timed
+        else:  # TOPPRA refused the raw path: play the IK waypoints at the proposal's rate
+            n = len(path.q)
+            dt = prop.dt or 1.0 / self.cfg.record_hz
+            timed = TimedTrajectory(np.arange(n) * dt, path.q, np.gradient(path.q, dt, axis=0),
+                                    np.zeros_like(path.q), path.gripper, 1.0 / dt)
+        ms = 1e3 * (time.perf_counter() - tp)
+        raw = ex.checker.evaluate(path, scene, prop)
+        d = Decision(Outcome.IK_ONLY, prop.T, 0, policy_ms, ms, _failed(raw, "collision"),
+                     _failed(raw, "rotri_closure"), False, False, f"timing {timing.status.name}")
+        return d, timed, None
+
+    def _execute(self, world, timed: TimedTrajectory, scene, d: Decision):
+        """Step the world through the timed trajectory, then rest; check the executed path."""
+        n0 = len(world.events)
+        q, g = timed.q, timed.gripper
+        tcp = tcp_poses(self.model, q)
+        for i in range(1, len(q)):
+            world.step(tcp[i], g[i])
+        rest = (1 + self.cfg.dwell) * self.sub
+        for _ in range(rest):
+            world.step(tcp[-1], g[-1])
+        executed = self.executor.checker.evaluate(timed.as_joint_trajectory(), scene, None)
+        d.executed_samples = len(q) - 1 + rest
+        d.executed_collision = bool(_failed(executed, "collision"))
+        d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
+        return q[-1].copy(), np.asarray(g[-1], float).copy(), d

@@ -1,0 +1,105 @@
+"""Policies of the closed loop: RoTri-Diff from a checkpoint, and the expert replayed.
+
+A loop policy has ``reset(loop, instance, world)`` (once per episode) and
+``propose(world, q, gripper, scene, k) -> Proposal`` (decision k; q [12] rad, gripper [2]).
+
+* :class:`RoTriDiffLoopPolicy`: renders the observation (:class:`~.observe.WorldObserver`) and
+  calls :meth:`policy.inference.RoTriDiffPolicy.propose` with noise drawn from a generator
+  seeded by (episode seed, decision): deterministic, and a new draw after an infeasible plan.
+  Predicted gripper openness is clipped to [0, 1] (the wire format's range) before the
+  Proposal is built; ``time_ms`` of the last call separates rendering from inference.
+* :class:`ExpertReplayPolicy`: runs the task's scripted expert on the same instance once
+  (through the same executor), then proposes its recorded TCP path keypose by keypose.
+  Through the loop it must succeed exactly where the expert does: the loop loses nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
+
+log = logging.getLogger(__name__)
+
+
+class RoTriDiffLoopPolicy:
+    def __init__(self, policy, body: str | None = None):
+        from policy.inference import RoTriDiffPolicy
+
+        class _Clipped(RoTriDiffPolicy):
+            def predict(self, *a, **kw):
+                o = super().predict(*a, **kw)
+                clip = lambda g: None if g is None else np.clip(g, 0.0, 1.0)  # noqa: E731
+                return dataclasses.replace(o, dense_gripper=clip(o.dense_gripper), kp_gripper=clip(o.kp_gripper))
+
+        self.policy = _Clipped(policy.net)
+        self.body = body
+        self.observer = None
+        self.seed = 0
+        self.last = {"observe_ms": 0.0, "inference_ms": 0.0}
+
+    @classmethod
+    def from_checkpoint(cls, path, body: str | None = None) -> "RoTriDiffLoopPolicy":
+        from policy.inference import RoTriDiffPolicy
+
+        return cls(RoTriDiffPolicy.from_checkpoint(path), body)
+
+    def reset(self, loop, inst, world) -> None:
+        from policy.evaluation.observe import WorldObserver
+
+        body = self.body or loop.task.primary[0]
+        self.observer = WorldObserver(loop.model, inst, body)
+        self.seed = inst.seed
+
+    def propose(self, world, q, gripper, scene, k: int) -> Proposal:
+        t0 = time.perf_counter()
+        names = {o.name for o in scene.objects}
+        obj = self.observer.body if self.observer.body in names else None
+        obs = self.observer.observe(world, q, gripper, scene=scene, obj=obj)
+        t1 = time.perf_counter()
+        rng = np.random.default_rng([self.seed, k, 11])
+        noise = rng.standard_normal(self.policy.noise_shape)
+        p = self.policy.propose(obs, noise=noise, seed=int(self.seed * 100 + k))
+        self.last = {"observe_ms": 1e3 * (t1 - t0), "inference_ms": 1e3 * (time.perf_counter() - t1)}
+        return p
+
+
+class ExpertReplayPolicy:
+    """The scripted expert's recorded path, proposed one keypose-to-keypose piece per decision."""
+
+    def __init__(self):
+        self.rollout = None
+        self.pieces: list[tuple[int, int]] = []
+
+    def reset(self, loop, inst, world) -> None:
+        from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
+        from rotri_exec.tasks.expert import run_expert
+        from rotri_exec.tasks.motion import MotionConfig
+
+        c = loop.cfg
+        motion = MotionConfig(velocity=c.velocity, acceleration=c.acceleration, control_hz=c.control_hz,
+                              record_hz=c.record_hz)
+        planner = ExecutorSegmentPlanner(loop.model, motion, executor=loop.executor)
+        self.rollout = r = run_expert(loop.task, inst, loop.model, planner, dwell=c.dwell)
+        keys = sorted(set(int(k) for k in r.script_keyposes))
+        starts = [0] + keys[:-1]
+        self.pieces = [(a, b) for a, b in zip(starts, keys) if b > a]
+
+    @property
+    def expert_success(self) -> bool:
+        return bool(self.rollout is not None and self.rollout.success)
+
+    def propose(self, world, q, gripper, scene, k: int) -> Proposal:
+        r = self.rollout
+        a, b = self.pieces[min(k, len(self.pieces) - 1)]
+        sl = slice(a + 1, b + 1)
+        tcp, g = r.tcp[sl], r.gripper[sl]
+        left, right = ArmTrajectory.create(tcp[:, 0], g[:, 0], "left"), ArmTrajectory.create(tcp[:, 1], g[:, 1], "right")
+        kp = Keyposes(ArmTrajectory(tcp[-1:, 0], g[-1:, 0]), ArmTrajectory(tcp[-1:, 1], g[-1:, 1]),
+                      np.array([len(tcp) - 1]))
+        return Proposal(RobotStateIn.create(q, np.clip(gripper, 0, 1)), left, right, dt=1.0 / r.record_hz,
+                        keyposes=kp, scene=scene)
