@@ -151,25 +151,43 @@ class Frame:
 
 
 _RAYS: dict = {}
+BLOCK = 8  # [px] side of the pixel blocks used for culling
 
 
-def _camera_rays(camera: Camera) -> np.ndarray:
+def _camera_rays(camera: Camera):
+    """Rays [N, 3] (camera frame) and the culling blocks: unit centre directions [B, 3],
+    half-angles [B] covering every ray of the block, the block of every pixel [N]."""
     key = (camera.width, camera.height, camera.fov_y)
     if key not in _RAYS:
-        _RAYS[key] = camera.pixel_rays()
+        d = camera.pixel_rays()
+        H, W = camera.height, camera.width
+        v, u = np.divmod(np.arange(H * W), W)
+        block = (v // BLOCK) * ((W + BLOCK - 1) // BLOCK) + u // BLOCK
+        order = np.argsort(block, kind="stable")
+        ids, starts = np.unique(block[order], return_index=True)
+        groups = np.split(order, starts[1:])
+        centres = np.stack([d[g].mean(0) for g in groups])
+        centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+        half = np.array([np.arccos(np.clip(d[g] @ c, -1.0, 1.0)).max() for g, c in zip(groups, centres)])
+        block_of_pixel = np.empty(H * W, np.int64)
+        for k, g in enumerate(groups):
+            block_of_pixel[g] = k
+        _RAYS[key] = (d, centres, half + 1e-6, block_of_pixel)
     return _RAYS[key]
 
 
 def render(camera: Camera, cam_to_world: np.ndarray, prims: list[Primitive], far: float = 5.0) -> Frame:
     """Ray cast one image of the primitives.
 
-    Culling: a primitive is intersected only with the rays that pass its bounding sphere;
+    Culling: a primitive is intersected only with the rays of the 8 x 8 pixel blocks whose
+    cone meets its bounding sphere, and of those only with the rays that pass the sphere;
     primitives are visited nearest first, so that a ray that already hit something closer
     than a primitive's sphere skips it.
     """
-    dirs_c = _camera_rays(camera)  # [N, 3] camera frame
+    dirs_c, block_dirs, block_half, block_of_pixel = _camera_rays(camera)
     R, o = cam_to_world[:3, :3], cam_to_world[:3, 3]
     dirs = dirs_c @ R.T
+    bdirs = block_dirs @ R.T
     N = len(dirs)
     best = np.full(N, np.inf)
     seg = np.zeros(N, np.uint8)
@@ -178,11 +196,21 @@ def render(camera: Camera, cam_to_world: np.ndarray, prims: list[Primitive], far
     if prims:
         C = np.stack([p.T[:3, 3] for p in prims]) - o  # [P, 3]
         rad = np.array([p.radius for p in prims])
-        cc = np.sum(C * C, axis=1)
-        for i in np.argsort(np.sqrt(cc) - rad):
-            prim, c, r = prims[i], C[i], rad[i]
-            tc = dirs @ c
-            cand = np.flatnonzero((cc[i] - tc * tc <= r * r) & (tc + r > camera.near) & (tc - r < best))
+        dist = np.linalg.norm(C, axis=1)
+        for i in np.argsort(dist - rad):
+            prim, c, r, dc = prims[i], C[i], rad[i], dist[i]
+            if dc <= r * 1.001:
+                rays = np.arange(N)
+            else:
+                alpha = np.arcsin(r / dc)
+                ang = np.arccos(np.clip(bdirs @ (c / dc), -1.0, 1.0))
+                sel = ang <= block_half + alpha
+                if not sel.any():
+                    continue
+                rays = np.flatnonzero(sel[block_of_pixel]) if not sel.all() else np.arange(N)
+            tc = dirs[rays] @ c
+            keep = (dc * dc - tc * tc <= r * r) & (tc + r > camera.near) & (tc - r < best[rays])
+            cand = rays[keep]
             if len(cand) == 0:
                 continue
             t, n = intersect(prim, o, dirs[cand])
