@@ -164,7 +164,7 @@ def _camera_rays(camera: Camera):
         v, u = np.divmod(np.arange(H * W), W)
         block = (v // BLOCK) * ((W + BLOCK - 1) // BLOCK) + u // BLOCK
         order = np.argsort(block, kind="stable")
-        ids, starts = np.unique(block[order], return_index=True)
+        _, starts = np.unique(block[order], return_index=True)
         groups = np.split(order, starts[1:])
         centres = np.stack([d[g].mean(0) for g in groups])
         centres /= np.linalg.norm(centres, axis=1, keepdims=True)
