@@ -174,9 +174,9 @@ class EpisodeDataset(Dataset):
         rng = np.random.default_rng((self.seed, e, t))
         idx = np.sort(rng.choice(n_obs, n, replace=n_obs < n))
         pts = f["obs/points"][t][idx]
-        col = f["obs/colors"][t][idx] if "obs/colors" in f else np.full((n, 3), 0.5)
-        col = np.asarray(col, np.float32)
-        if col.max(initial=0) > 1.0:  # uint8 colours
+        raw = f["obs/colors"][t][idx] if "obs/colors" in f else np.full((n, 3), 0.5)
+        col = np.asarray(raw, np.float32)
+        if np.issubdtype(raw.dtype, np.integer):  # uint8 colours
             col = col / 255.0
         return pts.astype(np.float32), col
 
@@ -187,8 +187,9 @@ class EpisodeDataset(Dataset):
         for key in ("obs/rgb", "obs/intrinsics", "obs/extrinsics"):
             if key not in f:
                 raise EpisodeFormatError(f"{self.episodes[e].path.name}:{key}", "needed for feature='dino'")
-        rgb = np.asarray(f["obs/rgb"][t], np.float32)
-        out = {"rgb": rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb,
+        raw = f["obs/rgb"][t]
+        rgb = np.asarray(raw, np.float32)
+        out = {"rgb": rgb / 255.0 if np.issubdtype(raw.dtype, np.integer) else rgb,
                "intrinsics": np.asarray(f["obs/intrinsics"][()], np.float32),
                "extrinsics": np.asarray(f["obs/extrinsics"][()], np.float32)}
         if "obs/depth" in f:

@@ -116,3 +116,18 @@ def test_reader_without_f0_samples_the_object(tmp_path):
     ep = read_episode_arrays(p, 50)
     assert ep.f0.shape == (50, 3)
     assert np.all(np.abs(ep.f0 - ep.obj_pose[0, :3]).max(0) < 0.2)
+
+
+def test_uint8_colours_are_scaled_to_unit_range(tmp_path):
+    import h5py
+
+    from policy.synthetic import write_synthetic
+
+    (p,) = write_synthetic(tmp_path, n=1, T=10, n_points=128)
+    with h5py.File(p, "a") as f:
+        c = f["obs/colors"][()]
+        del f["obs/colors"]
+        f.create_dataset("obs/colors", data=np.round(c * 255).astype(np.uint8))
+    cfg = get_config("tiny", n_points=128, sa1_points=64, sa2_points=32)
+    s = EpisodeDataset([read_episode_arrays(p, 200)], cfg)[0]
+    assert s["colors"].max() <= 1.0 and abs(s["colors"].max() - 0.8) < 0.01
