@@ -1,0 +1,50 @@
+"""``rotri-exec eval``: closed-loop evaluation of a policy through the executor in the task simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "eval", help="closed-loop evaluation of a policy (policy -> executor -> simulation)",
+        description="Each decision: the policy proposes (keyposes + dense actions), the executor plans (or IK "
+                    "only with --no-executor), the task world executes until the next keypose; until success "
+                    "or --max-decisions. Prints a table; --out writes the results JSON and the first failure's HTML.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--task", required=True, help="task name")
+    p.add_argument("--checkpoint", default="policy/checkpoints/tiny",
+                   help="checkpoint folder or training run (RUN/best); 'expert' replays the scripted expert")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=1000, help="first episode seed (keep test seeds apart from training)")
+    p.add_argument("--no-executor", action="store_true", help="IK only: no checks, projection or planning")
+    p.add_argument("--max-decisions", type=int, default=6)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--out", default=None, help="folder for eval_<task>_<mode>.json and the failure HTML")
+    return p
+
+
+def run(args) -> int:
+    import torch
+
+    from policy.evaluation.loop import EvalConfig
+    from policy.evaluation.run import evaluate
+    from rotri_exec.exceptions import ConfigError
+
+    if args.episodes < 1:
+        raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
+    torch.set_num_threads(args.threads)
+    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions)
+
+    def progress(r):
+        print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
+              file=sys.stderr, flush=True)
+
+    res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress)
+    print(res["table"])
+    if res.get("results_json"):
+        print(f"results: {res['results_json']}")
+    if res.get("first_failure_html"):
+        print(f"first failure: {res['first_failure_html']}")
+    return 0

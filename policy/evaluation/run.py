@@ -1,0 +1,69 @@
+"""Evaluate a policy on a task: episodes on consecutive seeds, metrics, results JSON, failure HTML."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from policy.evaluation.loop import ClosedLoop, EpisodeResult, EvalConfig
+from policy.evaluation.metrics import summarize, table, write_results
+from rotri_exec.exceptions import NotFound, RotriError
+
+log = logging.getLogger(__name__)
+SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "tiny"
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint folder (config.json + weights): RUN/best when RUN is a training run."""
+    p = Path(path)
+    for c in (p, p / "best", p / "last"):
+        if (c / "config.json").is_file():
+            return c
+    raise NotFound("checkpoint", str(path), ["a folder with config.json", "a training run with best/"])
+
+
+def make_policy(checkpoint: str | Path | None):
+    """``None`` / ``'expert'``: the scripted expert replayed; otherwise RoTri-Diff from the checkpoint."""
+    from policy.evaluation.policies import ExpertReplayPolicy, RoTriDiffLoopPolicy
+
+    if checkpoint is None or str(checkpoint) == "expert":
+        return ExpertReplayPolicy()
+    return RoTriDiffLoopPolicy.from_checkpoint(resolve_checkpoint(checkpoint))
+
+
+def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | None:
+    """The meshcat page of an episode's last plan (None when there is nothing to draw)."""
+    from rotri_exec.viz import export_plan_html
+
+    if res.last_plan is None or (res.last_plan.timed is None and res.last_plan.path is None):
+        log.info("episode %d: no plan to draw (%s)", res.seed, res.decisions[-1].outcome.value if res.decisions else "-")
+        return None
+    try:
+        return Path(export_plan_html(loop.model, res.last_plan, res.last_proposal, res.last_scene, str(path)))
+    except (RotriError, ValueError) as e:  # drawing is for debugging: never fail the evaluation
+        log.warning("failure page not written: %s", e)
+        return None
+
+
+def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalConfig | None = None,
+             out: str | Path | None = None, progress=None) -> dict:
+    """Run ``episodes`` episodes on seeds ``seed .. seed+episodes-1``; returns the results dict."""
+    from rotri_exec.tasks.registry import get_task
+
+    loop = ClosedLoop(get_task(task_name), config=config)
+    policy = make_policy(checkpoint)
+    results, html = [], None
+    for s in range(seed, seed + episodes):
+        r = loop.run_episode(policy, s)
+        results.append(r)
+        if progress is not None:
+            progress(r)
+        if not r.success and html is None and out is not None:
+            html = failure_html(loop, r, Path(out) / f"first_failure_{task_name}_seed{s}.html")
+    summary = summarize(results)
+    meta = {"task": task_name, "checkpoint": str(checkpoint), "seeds": [seed, seed + episodes - 1],
+            "config": loop.cfg.__dict__, "first_failure_html": None if html is None else str(html)}
+    if out is not None:
+        meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}.json", meta,
+                                                 summary, results))
+    return {**meta, "metrics": summary, "results": results, "table": table({f"{task_name}/{loop.cfg.mode}": summary})}
