@@ -39,9 +39,12 @@ class TimingConfig:
             SDK's 20 rad/s^2. Default 10.
         rate_hz: controller rate of the sampled trajectory [Hz], in (0, 250].
         tcp_speed: optional limit on the linear speed of each TCP [m/s] (<= 1.0).
-        solver: ``"compiled"`` (default: :mod:`rotri_exec.timing.reach`, TOPP-RA on the
-            same discretized problem, compiled with numba, ~30x faster) or ``"toppra"``
-            (toppra's TOPPRA with the seidel solver wrapper); they agree to ~1e-8.
+        solver: ``"toppra"`` (default: toppra's TOPPRA with the seidel solver wrapper) or
+            ``"compiled"`` (:mod:`rotri_exec.timing.reach`: TOPP-RA on the same discretized
+            problem, compiled with numba, several times faster; the tests check that the
+            two agree to ~1e-8 in path speed and duration). The library is the default so
+            that what is executed is timed by TOPPRA itself; the compiled path is for
+            throughput (benchmarks/bench_timing.py measures both).
         gridpoints_per_interval: TOPPRA gridpoints per waypoint interval of the path
             spline (the gridpoints include every waypoint).
         min_gridpoints: fewest TOPPRA stages of a segment.
@@ -73,7 +76,7 @@ class TimingConfig:
     acceleration: float | np.ndarray = xd.PLAN_ACCELERATION
     rate_hz: float = 100.0
     tcp_speed: float | None = None
-    solver: str = "compiled"
+    solver: str = "toppra"
     gridpoints_per_interval: int = 6
     min_gridpoints: int = 20
     corrections: int = 1
