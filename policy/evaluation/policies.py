@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 
 
 class RoTriDiffLoopPolicy:
-    def __init__(self, policy, body: str | None = None):
+    def __init__(self, policy, body: str | None = None, steps: int | None = None):
         from policy.inference import RoTriDiffPolicy
 
         class _Clipped(RoTriDiffPolicy):
@@ -38,15 +38,16 @@ class RoTriDiffLoopPolicy:
 
         self.policy = _Clipped(policy.net)
         self.body = body
+        self.steps = steps  # denoising steps (None: the checkpoint's num_inference_steps)
         self.observer = None
         self.seed = 0
         self.last = {"observe_ms": 0.0, "inference_ms": 0.0}
 
     @classmethod
-    def from_checkpoint(cls, path, body: str | None = None) -> "RoTriDiffLoopPolicy":
+    def from_checkpoint(cls, path, body: str | None = None, steps: int | None = None) -> "RoTriDiffLoopPolicy":
         from policy.inference import RoTriDiffPolicy
 
-        return cls(RoTriDiffPolicy.from_checkpoint(path), body)
+        return cls(RoTriDiffPolicy.from_checkpoint(path), body, steps)
 
     def reset(self, loop, inst, world) -> None:
         from policy.evaluation.observe import WorldObserver
@@ -63,7 +64,7 @@ class RoTriDiffLoopPolicy:
         t1 = time.perf_counter()
         rng = np.random.default_rng([self.seed, k, 11])
         noise = rng.standard_normal(self.policy.noise_shape)
-        p = self.policy.propose(obs, noise=noise, seed=int(self.seed * 100 + k))
+        p = self.policy.propose(obs, noise=noise, steps=self.steps, seed=int(self.seed * 100 + k))
         self.last = {"observe_ms": 1e3 * (t1 - t0), "inference_ms": 1e3 * (time.perf_counter() - t1)}
         return p
 

@@ -1,0 +1,117 @@
+"""The closed-loop evaluation: the loop loses nothing, the executor stops collisions, counts add up."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from policy.evaluation.convert import hold_index
+from policy.evaluation.loop import ClosedLoop, EpisodeStatus, EvalConfig, Outcome, cut_at_keypose
+from policy.evaluation.metrics import summarize
+from policy.evaluation.policies import ExpertReplayPolicy
+from rotri_exec.exceptions import ConfigError, InvalidInput
+from rotri_exec.ik import tcp_poses
+from rotri_exec.tasks.registry import get_task
+from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
+
+SHIPPED = Path(__file__).resolve().parents[2] / "policy" / "checkpoints" / "tiny"
+
+
+def _proposal(T, kp_index):
+    pose = np.tile([0.3, 0.2, 0.3, 1.0, 0, 0, 0], (T, 1))
+    pose[:, 0] += 0.01 * np.arange(T)
+    g = np.linspace(1, 0, T)
+    idx = np.asarray(kp_index)
+    kp = Keyposes(ArmTrajectory(pose[idx], g[idx]), ArmTrajectory(pose[idx], g[idx]), idx)
+    return Proposal(RobotStateIn.create(np.zeros(12)), ArmTrajectory(pose, g), ArmTrajectory(pose.copy(), g), 0.05, kp)
+
+
+def test_cut_at_first_keypose_after_min_step():
+    p = cut_at_keypose(_proposal(10, [1, 4, 8]), min_step=3)
+    assert p.T == 5  # dense 0..4, ends on the keypose at index 4
+    assert p.keyposes.index.tolist() == [1, 4]
+    np.testing.assert_allclose(p.left.pose[-1], _proposal(10, [1, 4, 8]).left.pose[4])
+    whole = cut_at_keypose(_proposal(10, [0, 1]), min_step=3)  # no keypose late enough: the whole chunk
+    assert whole.T == 10
+
+
+def test_hold_index_is_latest_rendered_frame():
+    assert hold_index(np.array([0, 3, 7]), 9).tolist() == [0, 0, 0, 1, 1, 1, 1, 2, 2]
+    with pytest.raises(InvalidInput):
+        hold_index(np.array([2, 5]), 6)
+
+
+def test_config_validated():
+    with pytest.raises(ConfigError, match="`mode` must be one of"):
+        EvalConfig(mode="none")
+    with pytest.raises(ConfigError, match="`max_decisions` must be an integer > 0. Got 0"):
+        EvalConfig(max_decisions=0)
+
+
+@pytest.fixture(scope="module")
+def loop(dual_model):
+    return ClosedLoop(get_task("lift_tray"), dual_model)
+
+
+@pytest.mark.parametrize("task,seed", [("lift_tray", 1000), ("lift_tray", 1001), ("push_buttons", 1000)])
+def test_expert_replay_reaches_expert_success(dual_model, task, seed):
+    """The expert's own path, proposed keypose by keypose through the loop, succeeds where the
+    expert does (the loop -- cutting, planning, executing, resting -- loses nothing)."""
+    lp = ClosedLoop(get_task(task), dual_model)
+    pol = ExpertReplayPolicy()
+    res = lp.run_episode(pol, seed)
+    assert pol.expert_success, pol.rollout.reason
+    assert res.success == pol.expert_success, res.reason
+    assert len(res.decisions) <= len(pol.pieces)  # success may come before the last piece (a retreat)
+    assert all(not d.executed_collision for d in res.decisions)
+
+
+class _DownIntoTable:
+    """Both TCPs straight down from home to 4 cm below the table top (a proposal that collides)."""
+
+    def reset(self, loop, inst, world):
+        self.model = loop.model
+
+    def propose(self, world, q, gripper, scene, k):
+        tcp = tcp_poses(self.model, q[None])[0]
+        T = 20
+        s = np.linspace(0, 1, T)[:, None]
+        path = np.repeat(tcp[None], T, 0)
+        for a in range(2):
+            path[:, a, 2] = tcp[a, 2] + s[:, 0] * (self.model.table_top_z - 0.04 - tcp[a, 2])
+        path[:, :, 0] = tcp[None, :, 0]
+        path[:, 0, 1] += 0.15  # beside the tray, over the table
+        g = np.ones(T)
+        return Proposal(RobotStateIn.create(q, gripper), ArmTrajectory.create(path[:, 0], g),
+                        ArmTrajectory.create(path[:, 1], g), 0.05, scene=scene)
+
+
+def test_ik_only_executes_the_collision_the_executor_refuses(dual_model):
+    task = get_task("lift_tray")
+    raw = ClosedLoop(task, dual_model, EvalConfig(mode="ik_only", max_decisions=2)).run_episode(_DownIntoTable(), 1000)
+    assert raw.status is EpisodeStatus.COLLISION
+    assert raw.decisions[0].raw_collision and raw.decisions[0].executed_collision
+    safe = ClosedLoop(task, dual_model, EvalConfig(max_decisions=2)).run_episode(_DownIntoTable(), 1000)
+    assert all(not d.executed_collision for d in safe.decisions)
+    assert safe.decisions[0].raw_collision is not False  # the raw path collides (or is not even reachable)
+    assert safe.decisions[0].outcome is not Outcome.UNCHANGED
+
+
+def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model):
+    if not (SHIPPED / "config.json").is_file():
+        pytest.skip("no shipped checkpoint in policy/checkpoints/tiny")
+    from policy.evaluation.policies import RoTriDiffLoopPolicy
+
+    lp = ClosedLoop(get_task("lift_tray"), dual_model, EvalConfig(max_decisions=2))
+    pol = RoTriDiffLoopPolicy.from_checkpoint(SHIPPED, steps=2)  # 2 denoising steps: accounting, not quality
+    results = [lp.run_episode(pol, s) for s in (2000, 2001)]
+    m = summarize(results)
+    n = sum(len(r.decisions) for r in results)
+    assert m["episodes"] == 2 and m["successes"] + sum(not r.success for r in results) == 2
+    assert m["decisions"] == n and 2 <= n <= 4
+    assert sum(m["outcome_counts"].values()) == n
+    assert sum(v for v in m["outcome_shares"].values()) == pytest.approx(1.0)
+    assert m["raw_checked"] <= n and m["executed_decisions"] <= n
+    assert sum(m["status_counts"].values()) == 2
+    assert m["executed_decisions"] == sum(d.executed_samples > 0 for r in results for d in r.decisions)
+    assert m["executed_collisions"] == 0  # everything executed passed the executor's final check
