@@ -131,3 +131,17 @@ def test_corrupt_normaliser_fails_on_load(tmp_path, syn_episodes):
         load_checkpoint(d)
     with pytest.raises(InvalidInput, match="not a RoTri-Diff checkpoint"):
         load_checkpoint(tmp_path)
+
+
+def test_autoregressive_training_path_backpropagates_through_the_chain(syn_episodes):
+    """rotri_teacher_forcing=False (the paper config): segment j starts from the model's own
+    chain, so L_rotri reaches the RoTri head through every earlier segment."""
+    cfg = small_config(rotri_teacher_forcing=False)
+    net = fitted_net(cfg, syn_episodes).train()
+    b = make_batch(cfg, syn_episodes)
+    L = net(b, generator=torch.Generator().manual_seed(0))
+    L["L_rotri"].backward()
+    assert net.rotri_head[-1].weight.grad.abs().max() > 0
+    assert net.r_state_mlp[0].weight.grad.abs().max() > 0  # through the predicted segment starts
+    tf = fitted_net(small_config(), syn_episodes).train()
+    assert torch.isfinite(tf(b)["L_rotri"])
