@@ -35,7 +35,8 @@ def server():
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "rotri_exec.cli", "serve", "--port", str(port), "--workers", "2",
-                             "--token", TOKEN, "--max-steps", "3000", "--max-body", str(4 * 1024 * 1024)],
+                             "--token", TOKEN, "--max-steps", "3000", "--max-body", str(4 * 1024 * 1024),
+                             "--budget", "300"],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 120
