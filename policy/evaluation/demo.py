@@ -1,0 +1,43 @@
+"""The shipped policy on one task episode: observation -> RoTri-Diff proposal -> executor ->
+simulation, decision by decision; a printable report and the meshcat HTML of the last plan.
+
+``run_policy_demo()`` is what ``make demo`` calls after the bundled-proposal demo::
+
+    from policy.evaluation.demo import run_policy_demo
+    report = run_policy_demo(task="lift_tray", seed=1000, out="out/demo")
+    print(report["text"])
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from policy.evaluation.loop import ClosedLoop, EvalConfig
+from policy.evaluation.run import SHIPPED, failure_html, make_policy
+
+
+def report_lines(res) -> list[str]:
+    lines = [f"policy demo: {res.task}, seed {res.seed}: {res.status.value} after {len(res.decisions)} decisions "
+             f"({res.time_s:.1f} s): {res.reason}"]
+    for k, d in enumerate(res.decisions):
+        raw = "?" if d.raw_collision is None else ("collides" if d.raw_collision else "free")
+        lines.append(f"  decision {k}: {d.steps} dense steps, raw proposal {raw}, executor: {d.outcome.value}, "
+                     f"executed {d.executed_samples} samples, collision {'yes' if d.executed_collision else 'no'}; "
+                     f"policy {d.policy_ms:.0f} ms, planning {d.planning_ms:.0f} ms"
+                     + (f" ({d.reason[:90]})" if d.reason and d.outcome.value in ("infeasible", "rejected") else ""))
+    return lines
+
+
+def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str | Path | None = None,
+                    out: str | Path | None = "out/demo", max_decisions: int = 6) -> dict:
+    """One episode of the shipped (or given) checkpoint; returns {"result", "text", "html"}."""
+    from rotri_exec.tasks.registry import get_task
+
+    loop = ClosedLoop(get_task(task), config=EvalConfig(max_decisions=max_decisions))
+    res = loop.run_episode(make_policy(checkpoint or SHIPPED), seed)
+    html = None
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        html = failure_html(loop, res, Path(out) / "policy_demo.html")
+    lines = report_lines(res) + ([f"  last plan: {html}"] if html else [])
+    return {"result": res, "text": "\n".join(lines), "html": html}
