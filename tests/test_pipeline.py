@@ -146,3 +146,13 @@ def test_cli_plan_exit_codes(tmp_path):
     r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "plan", "--help"], capture_output=True, text=True,
                        cwd=ROOT)
     assert r.returncode == 0 and "examples:" in r.stdout
+
+
+def test_go_around_is_replanned_and_passes_every_check(executor):
+    p = proposal_from_dict(load_file(ROOT / "examples" / "proposal_go_around.json"))
+    plan = executor.plan(p)
+    assert not plan.report_before.feasible
+    assert plan.status is PlanStatus.REPLANNED
+    assert plan.planner and "RRT" in plan.planner
+    assert plan.report_after.feasible  # the sampled, timed trajectory at the controller rate
+    np.testing.assert_allclose(plan.timed.q[-1], plan.path[-1], atol=1e-9)
