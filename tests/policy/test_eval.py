@@ -53,11 +53,12 @@ def loop(dual_model):
     return ClosedLoop(get_task("lift_tray"), dual_model)
 
 
-@pytest.mark.parametrize("task,seed", [("lift_tray", 1000), ("lift_tray", 1001), ("push_buttons", 1000)])
+@pytest.mark.parametrize("task,seed", [("lift_tray", 1000), ("lift_tray", 1001), ("push_buttons", 1000),
+                                       ("handover_item", 1000)])
 def test_expert_replay_reaches_expert_success(dual_model, task, seed):
     """The expert's own path, proposed keypose by keypose through the loop, succeeds where the
     expert does (the loop -- cutting, planning, executing, resting -- loses nothing)."""
-    lp = ClosedLoop(get_task(task), dual_model)
+    lp = ClosedLoop(get_task(task), dual_model, EvalConfig(max_decisions=12))
     pol = ExpertReplayPolicy()
     res = lp.run_episode(pol, seed)
     assert pol.expert_success, pol.rollout.reason
