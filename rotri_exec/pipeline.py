@@ -208,6 +208,11 @@ class Executor:
 
     @staticmethod
     def _collision_only(proj) -> bool:
+        """The projection failed only on a collision it could not remove (the planner's case)."""
+        from rotri_exec.projection import ProjectionFailure
+
+        if proj.failure not in (ProjectionFailure.COLLISION_REMAINS, ProjectionFailure.CHECKER_REJECTS):
+            return False
         rep = getattr(proj, "report", None)
         if rep is None:
             return True

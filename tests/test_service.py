@@ -162,11 +162,12 @@ def test_body_too_large_and_too_long(server):
 
 def test_health_answers_while_a_slow_plan_runs(server):
     d = copy.deepcopy(EXAMPLE)
-    for a in ("left", "right"):  # a long, slow proposal: the demo repeated 20 times
-        d["dense"][a]["pose"] = d["dense"][a]["pose"][:30] * 20
-        d["dense"][a]["gripper"] = [1.0] * 600
     d.pop("rotri")
     d.pop("keyposes")
+    for a in ("left", "right"):  # a long proposal: the approach and its reverse, 1500 steps
+        there = d["dense"][a]["pose"][:30]
+        d["dense"][a]["pose"] = (there + there[::-1]) * 25
+        d["dense"][a]["gripper"] = [1.0] * 1500
     done = threading.Event()
 
     def slow():
@@ -175,16 +176,16 @@ def test_health_answers_while_a_slow_plan_runs(server):
 
     th = threading.Thread(target=slow)
     th.start()
-    time.sleep(0.3)
-    answered_during = 0
-    while not done.is_set():
+    answered_while_busy = 0
+    deadline = time.time() + 120
+    while not done.is_set() and time.time() < deadline:
         r = httpx.get(server + "/v1/health", timeout=5)
         assert r.status_code == 200
-        if not done.is_set():
-            answered_during += 1
-        time.sleep(0.05)
+        if r.json()["busy"] >= 1 and not done.is_set():
+            answered_while_busy += 1  # answered while the plan was being computed
+        time.sleep(0.02)
     th.join()
-    assert answered_during >= 1
+    assert answered_while_busy >= 1
 
 
 json_values = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=False, allow_infinity=False)

@@ -46,6 +46,9 @@ class ProjectionConfig:
             stay so; the correction-smoothness term decays within a few steps, so the
             answer is nearly the same and the QP much smaller (bench_projection.py
             measures both).
+        max_variables: most QP variables of one projection (200 steps x 12 joints): the
+            QP is assembled densely, so a longer stretch needing projection is reported
+            ``TOO_LARGE`` instead of exhausting memory.
     """
 
     w_position: float = 1.0
@@ -66,6 +69,7 @@ class ProjectionConfig:
     swept_resolution: float = 0.005
     qp_eps_abs: float = 1e-7
     window: int | None = 6
+    max_variables: int = 2400
 
     def __post_init__(self):
         for name in ("w_position", "w_rotation", "w_smooth", "velocity", "max_push", "max_step", "closure_tol",

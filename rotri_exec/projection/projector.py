@@ -216,6 +216,11 @@ class Projector:
                 break
             active_steps = self._active_steps(state, closures, dt, anchor, active_steps)
             active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
+            if len(active) > cfg.max_variables:
+                failure = ProjectionFailure.TOO_LARGE
+                reason = (f"{len(active_steps)} steps need projecting at once ({len(active)} QP variables, more "
+                          f"than max_variables = {cfg.max_variables}): send shorter chunks")
+                break
             state.active = np.zeros(T, bool)
             state.active[active_steps] = True
             problem = self.qp.build(state, costs, boxes, inequalities, closures, active)

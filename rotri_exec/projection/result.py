@@ -25,6 +25,7 @@ class ProjectionFailure(enum.Enum):
     QP_INFEASIBLE = "qp_infeasible"  # the linearised constraints have no solution
     BUDGET_EXHAUSTED = "budget_exhausted"  # iterations spent with a violation other than a collision
     CHECKER_REJECTS = "checker_rejects"  # constraints met at the samples, the checker still fails
+    TOO_LARGE = "too_large"  # more steps need projecting at once than ``max_variables`` allows
 
 
 @dataclass

@@ -77,7 +77,12 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
 
         state["model"] = DualArmModel.load()
         yield
+        # a worker may be in the middle of a long plan: end it with the server
+        procs = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
 
     app = FastAPI(title="rotri-exec", version=VERSION, lifespan=lifespan,
                   description="Keypose-to-trajectory service for dual xArm6: checks, QP projection, "
