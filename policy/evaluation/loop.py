@@ -103,6 +103,7 @@ class Decision:
     executed_collision: bool
     executed_closure: bool  # a bimanual hold broke during this decision
     reason: str = ""
+    observe_ms: float = 0.0  # part of policy_ms spent rendering the observation (RoTri-Diff policies)
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -194,6 +195,7 @@ class ClosedLoop:
             policy_ms = 1e3 * (time.perf_counter() - tp)
             prop = cut_at_keypose(prop, c.min_keypose_step)
             d, timed, plan = self._plan(prop, scene, policy_ms)
+            d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))
             res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene
             if timed is not None:
                 q, grip, d = self._execute(world, timed, scene, d)

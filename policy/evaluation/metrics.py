@@ -46,6 +46,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "executed_closure_drift_rate": _rate([d.executed_closure for d in ran]),
         "executed_collisions": sum(d.executed_collision for d in ran),
         "policy_ms_mean": _mean([d.policy_ms for d in ds]),
+        "observe_ms_mean": _mean([d.observe_ms for d in ds]),
         "planning_ms_mean": _mean([d.planning_ms for d in ds]),
         "episode_s_mean": _mean([r.time_s for r in results]),
     }
