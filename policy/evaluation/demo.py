@@ -17,8 +17,8 @@ from policy.evaluation.run import SHIPPED, failure_html, make_policy
 
 
 def report_lines(res) -> list[str]:
-    lines = [f"policy demo: {res.task}, seed {res.seed}: {res.status.value} after {len(res.decisions)} decisions "
-             f"({res.time_s:.1f} s): {res.reason}"]
+    lines = [(f"policy demo: {res.task}, seed {res.seed}: {res.status.value} after {len(res.decisions)} decisions "
+             f"({res.time_s:.1f} s): {res.reason}")]
     for k, d in enumerate(res.decisions):
         raw = "?" if d.raw_collision is None else ("collides" if d.raw_collision else "free")
         lines.append(f"  decision {k}: {d.steps} dense steps, raw proposal {raw}, executor: {d.outcome.value}, "

@@ -33,7 +33,7 @@ class RoTriDiffLoopPolicy:
         class _Clipped(RoTriDiffPolicy):
             def predict(self, *a, **kw):
                 o = super().predict(*a, **kw)
-                clip = lambda g: None if g is None else np.clip(g, 0.0, 1.0)  # noqa: E731
+                clip = lambda g: None if g is None else np.clip(g, 0.0, 1.0)
                 return dataclasses.replace(o, dense_gripper=clip(o.dense_gripper), kp_gripper=clip(o.kp_gripper))
 
         self.policy = _Clipped(policy.net)
@@ -44,7 +44,7 @@ class RoTriDiffLoopPolicy:
         self.last = {"observe_ms": 0.0, "inference_ms": 0.0}
 
     @classmethod
-    def from_checkpoint(cls, path, body: str | None = None, steps: int | None = None) -> "RoTriDiffLoopPolicy":
+    def from_checkpoint(cls, path, body: str | None = None, steps: int | None = None) -> RoTriDiffLoopPolicy:
         from policy.inference import RoTriDiffPolicy
 
         return cls(RoTriDiffPolicy.from_checkpoint(path), body, steps)
@@ -86,7 +86,7 @@ class ExpertReplayPolicy:
                               record_hz=c.record_hz)
         planner = ExecutorSegmentPlanner(loop.model, motion, executor=loop.executor)
         self.rollout = r = run_expert(loop.task, inst, loop.model, planner, dwell=c.dwell)
-        keys = sorted(set(int(k) for k in r.script_keyposes))
+        keys = sorted({int(k) for k in r.script_keyposes})
         starts = [0] + keys[:-1]
         self.pieces = [(a, b) for a, b in zip(starts, keys) if b > a]
 
