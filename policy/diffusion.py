@@ -24,7 +24,11 @@ class ActionDiffusion:
     """Noise for training and the reverse process for sampling, per dimension group."""
 
     def __init__(self, cfg: PolicyConfig):
-        kw = {"num_train_timesteps": cfg.num_train_timesteps, "prediction_type": "epsilon", "clip_sample": False}
+        # clip_sample: the x0 estimate is clipped to [-1, 1] (every token dimension is normalised
+        # into it); without it the first steps divide by sqrt(alpha_bar_T) ~ 0 (squaredcos_cap_v2)
+        # and the error of epsilon blows up into metres.
+        kw = {"num_train_timesteps": cfg.num_train_timesteps, "prediction_type": "epsilon", "clip_sample": True,
+              "clip_sample_range": 1.0}
         self.cfg = cfg
         self.train_pos = DDPMScheduler(beta_schedule=cfg.pos_beta_schedule, **kw)
         self.train_rot = DDPMScheduler(beta_schedule=cfg.rot_beta_schedule, **kw)

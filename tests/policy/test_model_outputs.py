@@ -145,3 +145,18 @@ def test_autoregressive_training_path_backpropagates_through_the_chain(syn_episo
     assert net.r_state_mlp[0].weight.grad.abs().max() > 0  # through the predicted segment starts
     tf = fitted_net(small_config(), syn_episodes).train()
     assert torch.isfinite(tf(b)["L_rotri"])
+
+
+def test_sampled_actions_stay_inside_the_workspace_box(syn_episodes):
+    """The x0 estimate is clipped to the normalised range in every step, so even an untrained
+    network cannot propose TCP targets outside the fitted workspace box (this caught samples
+    metres away when clip_sample was off: 1 / sqrt(alpha_bar_T) amplifies epsilon errors)."""
+    cfg = small_config()
+    net = fitted_net(cfg, syn_episodes).eval()
+    b = make_batch(cfg, syn_episodes)
+    lo, hi = net.normalizer.pos_min, net.normalizer.pos_max
+    for sched, steps in (("ddim", 5), ("ddpm", 10)):
+        out = sample(net, b, scheduler=sched, steps=steps, generator=torch.Generator().manual_seed(0))
+        for k in ("dense_pose", "kp_pose"):
+            xyz = out[k][..., :3]
+            assert torch.all(xyz >= lo - 1e-5) and torch.all(xyz <= hi + 1e-5), (sched, k)
