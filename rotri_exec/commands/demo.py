@@ -26,12 +26,24 @@ def add_parser(sub):
     return p
 
 
+def _drift(model, q, hold) -> float:
+    """Largest change of the left -> right TCP position over the hold steps [m]."""
+    from rotri_exec.ik import tcp_poses
+    from rotri_exec.rotri import relative_pose
+
+    tcp = tcp_poses(model, q[hold])
+    rel = relative_pose(tcp[:, 0], tcp[:, 1])
+    return float(np.linalg.norm(rel[:, :3] - rel[0, :3], axis=1).max())
+
+
 def _failed_lines(report) -> list[str]:
     lines = []
     for c in report.checks:
         if not c.passed:
             where = ", ".join(f"{k} {v}" for k, v in (c.where or {}).items() if v is not None)
-            lines.append(f"    - {c.name}: worst {c.worst:.4g} {c.unit} ({where})")
+            value = (f"margin {c.worst:.3g} x tolerance" if c.unit == "1"
+                     else f"worst {1e3 * c.worst:.1f} mm" if c.unit == "m" else f"worst {c.worst:.4g} {c.unit}")
+            lines.append(f"    - {c.name}: {value} ({where})")
     return lines
 
 
@@ -59,11 +71,13 @@ def run(args) -> int:
               + (f" (step {plan.deviation_step})" if plan.deviation_step is not None else ""))
     if plan.report_after is not None:
         col = plan.report_after.check("collision")
-        clo = plan.report_after.check("rotri_closure")
         if col is not None:
             print(f"    after: min distance {1e3 * col.worst:.1f} mm ({'free' if col.passed else 'COLLIDING'})")
-        if clo is not None:
-            print(f"    after: closure drift {clo.worst:.3g} {clo.unit} ({'rigid' if clo.passed else 'DRIFTING'})")
+        hold = np.flatnonzero((proposal.grippers() < 0.5).all(axis=1))
+        if len(hold) > 1 and plan.path is not None and len(plan.path) == proposal.T:
+            ik = executor.ik.solve(proposal.targets(), proposal.state.q).q
+            print(f"    closure drift over the bimanual hold: proposed {1e3 * _drift(executor.model, ik, hold):.1f} mm,"
+                  f" planned {1e3 * _drift(executor.model, plan.path, hold):.2f} mm (tolerance 2 mm)")
     (out / "plan.json").write_text(dumps(plan.to_dict()))
     print(f"  plan: {out / 'plan.json'}")
     if not plan.feasible:
