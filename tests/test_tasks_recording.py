@@ -121,10 +121,7 @@ def test_recorded_handover_passes_the_audit_with_no_findings(handover_file):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["lift_ball", "lift_lid", "push_buttons", "put_item_in_drawer",
-                                  pytest.param("lift_tray", marks=pytest.mark.xfail(
-                                      strict=True, reason="the checker keeps an object resting on a held "
-                                      "object (the item on the tray) at its first pose"))])
+@pytest.mark.parametrize("name", ["lift_ball", "lift_lid", "push_buttons", "put_item_in_drawer", "lift_tray"])
 def test_recorded_episodes_pass_the_audit(name, tmp_path):
     for seed in (0, 1, 2):
         s = episode(name, seed, str(tmp_path), SMALL)
@@ -133,11 +130,23 @@ def test_recorded_episodes_pass_the_audit(name, tmp_path):
         assert [f.message for f in a.findings if not f.passed] == []
 
 
-def test_lift_tray_audit_finding_is_only_the_rider(tray_file):
-    """The one known audit disagreement: the item riding on the lifted tray."""
+def test_lift_tray_audit_passes_with_the_item_riding_on_the_tray(tray_file):
+    """The item resting on the tray is carried by it in the checker: no tray/item collision, and
+    the checker's item pose agrees with the recorded one (the world's rider) while lifted."""
     a = _audit(tray_file)
-    bad = [f for f in a.findings if not f.passed]
-    assert bad and all(f.check == "collision" and sorted(f.where.get("pair", [])) == ["item", "tray"] for f in bad)
+    assert [f.message for f in a.findings if not f.passed] == [] and a.status.value == "passed"
+    from rotri_exec.checks import FeasibilityChecker
+    from rotri_exec.model import DualArmModel
+    from rotri_exec.types import JointTrajectory
+
+    ep = episodes.read_episode(tray_file)
+    sched = FeasibilityChecker(DualArmModel.load(), warmup=False).schedule(JointTrajectory(ep.q, ep.gripper, ep.dt),
+                                                                          ep.scene_at(0))
+    i_item, i_tray = sched.names.index("item"), sched.names.index("tray")
+    ride = np.flatnonzero(sched.carrier[:, i_item] == i_tray)
+    assert len(ride) and ride[-1] == len(ep.q) - 1  # from the grasp to the end
+    rec = pose_to_matrix(ep.objects["item"].pose)
+    assert np.abs(sched.object_poses[:, i_item] - rec).max() < 1e-6  # before, during and after the lift
 
 
 def test_generate_writes_a_card_and_the_cli_runs(tmp_path):

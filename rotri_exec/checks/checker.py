@@ -80,7 +80,8 @@ class FeasibilityChecker:
         return hit[1]
 
     def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
-        return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack, tcp)
+        return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack, tcp,
+                              self.cfg.contact_tol, self.cfg.carry_tilt_limit)
 
     def evaluate(self, traj: JointTrajectory, scene: Scene | None = None, proposal: Proposal | None = None,
                  object_poses: np.ndarray | None = None) -> FeasibilityReport:

@@ -43,10 +43,10 @@ class CollisionCheck:
         ids = np.zeros(T, np.int64)
         layouts = []
         names = schedule.names
-        for k, (first, last, _phase, _held) in enumerate(schedule.intervals()):
+        for k, (first, last, _phase, _held) in enumerate(schedule.intervals(carried=True)):
             held = schedule.held_at(first)
             free = {n: schedule.object_poses[first, i] for i, n in enumerate(names)}
-            layouts.append(self.world.layout(held, free))
+            layouts.append(self.world.layout(held, free, schedule.carried_at(first)))
             ids[first:last + 1] = k
         return ids, layouts
 

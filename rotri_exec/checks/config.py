@@ -42,6 +42,11 @@ class CheckConfig:
             with the executed one [m], [rad].
         contact_tol: a held object may touch what it rests on (table, free objects) down to
             this signed distance without a collision (resting contact at grasp and release) [m].
+            It is also how close an object must rest on a grasped object's top face to be
+            carried by it (:mod:`.carry`).
+        carry_tilt_limit: an object carried on a held object falls off (stops following it)
+            when the supporting face tilts beyond this from the vertical [rad]. Default 10 deg,
+            the task world's tilt limit.
         grasp_threshold: gripper openness below which a gripper is closed (grasping).
         grasp_slack: an object counts as between the fingers when its signed distance to
             the finger-pad region is at most this [m].
@@ -63,6 +68,7 @@ class CheckConfig:
     prediction_pos_tol: float = 0.01
     prediction_rot_tol: float = math.radians(5.0)
     contact_tol: float = 0.001
+    carry_tilt_limit: float = math.radians(10.0)
     grasp_threshold: float = 0.5
     grasp_slack: float = 0.005
     advisory: tuple = ("rotri_prediction",)
@@ -71,7 +77,7 @@ class CheckConfig:
 
     def __post_init__(self):
         for name in ("resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
-                     "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol"):
+                     "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol", "carry_tilt_limit"):
             _positive(name, getattr(self, name))
         for name in ("margin", "limit_tol", "grasp_slack", "contact_tol"):
             _nonneg(name, getattr(self, name))

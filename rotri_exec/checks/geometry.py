@@ -5,6 +5,9 @@ its world placement is ``oMi[joint[g]] @ local[g]``. Kinds: capsule (segment alo
 local z axis inflated by a radius; a sphere is a capsule of zero length), box, cylinder
 (along z). Which pairs are checked, and in which group, depends on what is held: a held
 object is re-attached to its TCP's joint and is not checked against the gripper holding it.
+An object carried on a held object (:mod:`.carry`) is attached to the same joint, checked
+like a held object against both arms, the table and other objects, but not against its
+carrier nor what rides on the same carrier (they move as one rigid body).
 """
 
 from __future__ import annotations
@@ -133,15 +136,23 @@ class GeometrySet:
             out.append(g)
         return out
 
-    def layout(self, held: dict | None = None, object_poses: dict | None = None) -> Layout:
+    def layout(self, held: dict | None = None, object_poses: dict | None = None,
+               carried: dict | None = None) -> Layout:
         """Attachments and pairs for a holding state.
 
         Args:
             held: ``{"left": (name, T_tcp_obj [4, 4]) | None, "right": ...}``.
             object_poses: world poses (4x4) of free objects that moved (released ones);
                 others stay at their scene pose.
+            carried: ``{name: (carrier name, T_carrier_obj [4, 4])}``, the carrier a held object
+                (see :meth:`GraspSchedule.carried_at`).
+        Raises:
+            ObjectNotFound: an unknown name; InvalidInput: a carrier that nobody holds.
         """
+        from rotri_exec.exceptions import InvalidInput, ObjectNotFound
+
         held = held or {}
+        carried = carried or {}
         joint = self.joint0.copy()
         local = self.local0.copy()
         frame = self.frame0.copy()
@@ -152,10 +163,15 @@ class GeometrySet:
                 continue
             name, T = h
             if name not in self.object_index:
-                from rotri_exec.exceptions import ObjectNotFound
-
                 raise ObjectNotFound(name, self.object_names)
             holders.setdefault(name, []).append(arm)
+        for name, (carrier, _) in carried.items():
+            for n in (name, carrier):
+                if n not in self.object_index:
+                    raise ObjectNotFound(n, self.object_names)
+            if carrier not in holders or name in holders:
+                raise InvalidInput(f"carried.{name}", f"rides on {carrier!r}, which must be held "
+                                   f"(held: {sorted(holders)}) while {name!r} is not")
         for name, (idx) in self.object_index.items():
             if name in holders:
                 arm = holders[name][0]
@@ -163,24 +179,34 @@ class GeometrySet:
                 joint[idx] = TCP_JOINT[arm]
                 local[idx] = (self.tcp_in_joint6 @ T)[:3]
                 frame[idx] = self.model.tcp_frame_ids[ARMS.index(arm)]
+            elif name in carried:
+                carrier, T_c = carried[name]
+                arm = holders[carrier][0]
+                T = np.asarray(held[arm][1], float) @ np.asarray(T_c, float)
+                joint[idx] = TCP_JOINT[arm]
+                local[idx] = (self.tcp_in_joint6 @ T)[:3]
+                frame[idx] = self.model.tcp_frame_ids[ARMS.index(arm)]
             elif object_poses and name in object_poses:
                 local[idx] = np.asarray(object_poses[name], float)[:3]
-        key = tuple(sorted((n, tuple(a)) for n, a in holders.items()))
+        rides = {n: c for n, (c, _) in carried.items()}
+        key = (tuple(sorted((n, tuple(a)) for n, a in holders.items())), tuple(sorted(rides.items())))
         if key not in self._layouts:
-            self._layouts[key] = self._pairs(holders)
+            self._layouts[key] = self._pairs(holders, rides)
         pairs, group = self._layouts[key]
         lay = Layout(joint, local, pairs, group, frame)
         lay.lever = self.lever_arms(lay)
         return lay
 
-    def _pairs(self, holders: dict) -> tuple[np.ndarray, np.ndarray]:
+    def _pairs(self, holders: dict, rides: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Checked pairs; ``holders``: held name -> arms; ``rides``: carried name -> carrier."""
+        rides = rides or {}
         pairs = [self.robot_pairs]
         groups = [self.robot_groups]
         extra, eg = [], []
-        held_names = set(holders)
+        body = {n: n for n in holders} | dict(rides)  # moving object -> the held object it moves with
         for name, idx in self.object_index.items():
-            if name in held_names:
-                arms = holders[name]
+            if name in body:
+                arms = holders.get(name, [])  # a carried object: nothing holds it, every link is checked
                 for arm in ARMS:
                     for g in self.robot_geoms(arm, exclude_holding=arm in arms):
                         extra.append((g, idx))
@@ -191,10 +217,10 @@ class GeometrySet:
                 for other, j in self.object_index.items():
                     if other == name:
                         continue
-                    if other not in held_names:
+                    if other not in body:
                         extra.append((idx, j))
                         eg.append(GROUP_ID["held_support"])
-                    elif other > name:  # two held objects: each pair once
+                    elif body[other] != body[name] and other > name:  # two moving bodies: each pair once
                         extra.append((idx, j))
                         eg.append(GROUP_ID["held"])
             else:

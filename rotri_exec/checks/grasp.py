@@ -6,12 +6,12 @@ most ``grasp_slack``); it releases when the gripper opens again. The grasp trans
 ``T_tcp_obj = TCP^-1 * object`` is fixed at grasp time: the object then follows the TCP.
 When both arms hold the same object the chain is closed (bimanual hold); the object
 follows the left TCP and the right arm's drift is what the RoTri closure check measures.
+Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`).
 """
 
 from __future__ import annotations
 
 import enum
-import itertools
 import logging
 from dataclasses import dataclass, field
 
@@ -21,8 +21,9 @@ import numpy as np
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound, ShapeError
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
-from rotri_exec.types import ARMS, JointTrajectory, Scene, Shape
+from rotri_exec.types import ARMS, JointTrajectory, Scene
 
+from .carry import coal_shape, riders, tf, tilt_of
 from .fk import JointFK
 
 log = logging.getLogger(__name__)
@@ -41,16 +42,7 @@ class GraspPhase(enum.IntEnum):
     SEPARATE = 4  # each gripper holds a different object
 
 
-def coal_shape(shape: Shape) -> coal.CollisionGeometry:
-    if shape.type == "box":
-        return coal.Box(*shape.size)
-    if shape.type == "cylinder":
-        return coal.Cylinder(shape.size[0], shape.size[1])
-    return coal.Sphere(shape.size[0])
-
-
-def _tf(T: np.ndarray) -> coal.Transform3s:
-    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+_tf = tf
 
 
 @dataclass
@@ -63,7 +55,11 @@ class GraspSchedule:
         grasp: [T, 2, 4, 4] TCP^-1 * object of the current hold (identity where none).
         object_poses: [T, N, 4, 4] world pose of every object at every step.
         phase: [T] :class:`GraspPhase`.
-        events: ``{"step", "arm", "event": "grasp"|"release", "object"}`` in order.
+        events: ``{"step", "arm", "event", "object"}`` in order; event "grasp"|"release" (arm
+            "left"|"right"), or "carry"|"set_down"|"fell_off" (arm None; ``"carrier"``: the
+            held object it rides on).
+        carrier: [T, N] index of the held object each object rides on, -1 for none.
+        carry: [T, N, 4, 4] carrier^-1 * object of the current ride (identity where none).
     """
 
     names: tuple[str, ...]
@@ -72,6 +68,15 @@ class GraspSchedule:
     object_poses: np.ndarray
     phase: np.ndarray
     events: list = field(default_factory=list)
+    carrier: np.ndarray | None = None
+    carry: np.ndarray | None = None
+
+    def __post_init__(self):
+        T, N = len(self.held), len(self.names)
+        if self.carrier is None:
+            self.carrier = np.full((T, N), -1, dtype=int)
+        if self.carry is None:
+            self.carry = np.tile(np.eye(4), (T, N, 1, 1))
 
     def __len__(self) -> int:
         return len(self.held)
@@ -84,14 +89,26 @@ class GraspSchedule:
             out[arm] = None if k < 0 else (self.names[k], self.grasp[t, a].copy())
         return out
 
-    def intervals(self) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
-        """Maximal runs of constant holding: (first step, last step, phase, held pair)."""
+    def carried_at(self, t: int) -> dict:
+        """``{name: (carrier name, T_carrier_obj [4, 4])}`` of the objects riding at step t."""
+        return {self.names[j]: (self.names[int(self.carrier[t, j])], self.carry[t, j].copy())
+                for j in np.flatnonzero(self.carrier[t] >= 0)}
+
+    def intervals(self, carried: bool = False) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
+        """Maximal runs of constant holding: (first step, last step, phase, held pair).
+
+        ``carried``: also start a run where what rides on a held object changes (the
+        collision layouts need that; the closure drift is measured per holding run).
+        """
         T = len(self)
         change = np.zeros(T, dtype=bool)
         change[0] = True
         if T > 1:
             change[1:] = (np.any(self.held[1:] != self.held[:-1], axis=1)
                           | np.any(self.grasp[1:] != self.grasp[:-1], axis=(1, 2, 3)))
+            if carried and self.names:
+                change[1:] |= (np.any(self.carrier[1:] != self.carrier[:-1], axis=1)
+                               | np.any(self.carry[1:] != self.carry[:-1], axis=(1, 2, 3)))
         starts = np.flatnonzero(change)
         ends = np.append(starts[1:] - 1, T - 1)
         return [(int(a), int(b), GraspPhase(int(self.phase[a])), (int(self.held[a, 0]), int(self.held[a, 1])))
@@ -129,11 +146,15 @@ def _fk_of(model: DualArmModel) -> JointFK:
 
 
 def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | None,
-                   threshold: float = 0.5, slack: float = 0.005, tcp: np.ndarray | None = None) -> GraspSchedule:
+                   threshold: float = 0.5, slack: float = 0.005, tcp: np.ndarray | None = None,
+                   contact_tol: float = 0.001, tilt_limit: float = np.deg2rad(10.0)) -> GraspSchedule:
     """Grasp phases of a trajectory in a scene (see the module docstring).
 
     Args:
         tcp: optional [T, 2, 4, 4] TCP placements of ``traj.q`` (computed when not given).
+        contact_tol: an object within this signed distance [m] of a grasped object's top
+            face (and above it) rides on it (:mod:`.carry`).
+        tilt_limit: a rider falls off when its support tilts beyond this [rad].
     Raises:
         ObjectNotFound: ``scene.held`` names an object that is not in the scene.
         InvalidInput: a held object at the start while that gripper is open; bad gripper data.
@@ -148,6 +169,7 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         raise InvalidInput("trajectory.gripper", "contains NaN or infinite values")
     names = tuple(sorted(scene.names))
     objs = [scene.object(n) for n in names]
+    scene_shapes = [o.shape for o in objs]
     shapes = [coal_shape(o.shape) for o in objs]
     pose = np.stack([pose_to_matrix(o.pose) for o in objs]) if objs else np.zeros((0, 4, 4))
     if tcp is None:
@@ -174,38 +196,94 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         if object_between_fingers(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
             log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
 
+    carried: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}  # rider -> (carrier, T_carrier_rider, n in carrier)
+    events: list = []
+
+    def pick_up(k: int, t: int) -> None:
+        """Objects resting on the newly grasped object k ride on it from step t."""
+        free = {j for j in range(len(names)) if j not in held and j not in carried}
+        for j, (rel, n) in riders(k, scene_shapes, pose, free, contact_tol, tilt_limit).items():
+            carried[j] = (k, rel, n)
+            events.append({"step": int(t), "arm": None, "event": "carry", "object": names[j], "carrier": names[k]})
+
+    def put_down(j: int, t: int, why: str) -> None:
+        k = carried.pop(j)[0]
+        events.append({"step": int(t), "arm": None, "event": why, "object": names[j], "carrier": names[k]})
+
+    for k in dict.fromkeys(h for h in held if h >= 0):
+        pick_up(k, 0)
+
     H = np.full((T, 2), -1, dtype=int)
     G = np.tile(np.eye(4), (T, 2, 1, 1))
     P = np.zeros((T, len(names), 4, 4))
-    events = []
+    C = np.full((T, len(names)), -1, dtype=int)
+    Rel = np.tile(np.eye(4), (T, len(names), 1, 1))
     closed = g < threshold  # [T, 2]
     event_steps = np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1
-    bounds = np.concatenate([[0], event_steps, [T]])
-    for t0, t1 in itertools.pairwise(bounds):
-        if t0 > 0:
-            # objects follow their TCP up to the event step, then the grippers open / close
+    bounds = list(event_steps) + [T]
+    t0, acted = 0, 0
+    while t0 < T:
+        t1 = next(b for b in bounds if b > t0)
+        if t0 > acted:
+            acted = t0
+            # objects follow their TCP (riders their carrier) up to the event step, then the grippers act
             for a in (1, 0):
                 if held[a] >= 0:
                     pose[held[a]] = tcp[t0, a] @ grasp[a]
+            for j, (k, rel, _) in carried.items():
+                pose[j] = pose[k] @ rel
             for a, arm in enumerate(ARMS):
                 was, now = closed[t0 - 1, a], closed[t0, a]
                 if was and not now and held[a] >= 0:
-                    events.append({"step": int(t0), "arm": arm, "event": "release", "object": names[held[a]]})
+                    k = held[a]
+                    events.append({"step": int(t0), "arm": arm, "event": "release", "object": names[k]})
                     held[a], grasp[a] = -1, np.eye(4)
+                    if k not in held:  # nobody holds it any more: what rides on it stays where it is
+                        for j in [j for j, c in carried.items() if c[0] == k]:
+                            put_down(j, t0, "set_down")
                 elif now and not was:
                     k = object_between_fingers(tcp[t0, a], shapes, pose, slack)
                     if k >= 0:
+                        new = k not in held
+                        if k in carried:  # picked off its carrier
+                            put_down(k, t0, "set_down")
                         held[a] = k
                         grasp[a] = np.linalg.inv(tcp[t0, a]) @ pose[k]
                         events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k]})
-        H[t0:t1] = held
-        G[t0:t1, 0], G[t0:t1, 1] = grasp
-        P[t0:t1] = pose
+                        if new:
+                            pick_up(k, t0)
+        sl = slice(t0, t1)
+        root = np.repeat(pose[None], t1 - t0, axis=0)  # [n, N, 4, 4] held objects follow their TCP
         for a in (1, 0):  # a bimanual hold: the object follows the left TCP
             if held[a] >= 0:
-                P[t0:t1, held[a]] = tcp[t0:t1, a] @ grasp[a]
+                root[:, held[a]] = tcp[sl, a] @ grasp[a]
+        # a rider falls off at the first step its support tilts beyond the limit
+        fall = {}
+        for j, (k, _, n) in carried.items():
+            over = tilt_of(root[:, k, :3, :3], n) > tilt_limit
+            if over.any():
+                fall[j] = int(np.argmax(over))
+        if fall:
+            s = min(fall.values())
+            if s == 0:
+                for j in [j for j, s_j in fall.items() if s_j == 0]:
+                    log.info("%s falls off at step %d (its support tilts > %.1f deg)", names[j], t0,
+                             np.degrees(tilt_limit))
+                    put_down(j, t0, "fell_off")
+                continue  # this step again, without them (the grippers have acted already)
+            t1 = t0 + s
+            sl = slice(t0, t1)
+            root = root[:s]
+        P[sl] = root
+        for j, (k, rel, _) in carried.items():
+            P[sl, j] = root[:, k] @ rel
+            C[sl, j] = k
+            Rel[sl, j] = rel
+        H[sl] = held
+        G[sl, 0], G[sl, 1] = grasp
         pose = P[t1 - 1].copy()
+        t0 = t1
     phase = np.where(H[:, 0] < 0, np.where(H[:, 1] < 0, GraspPhase.NONE, GraspPhase.RIGHT),
                      np.where(H[:, 1] < 0, GraspPhase.LEFT,
                               np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
-    return GraspSchedule(names, H, G, P, phase, events)
+    return GraspSchedule(names, H, G, P, phase, events, C, Rel)

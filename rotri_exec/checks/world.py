@@ -95,8 +95,9 @@ class CollisionWorld:
     def fast(self) -> bool:
         return self._kernel is not None
 
-    def layout(self, held: dict | None = None, object_poses: dict | None = None) -> Layout:
-        return self.geometry.layout(held, object_poses)
+    def layout(self, held: dict | None = None, object_poses: dict | None = None,
+               carried: dict | None = None) -> Layout:
+        return self.geometry.layout(held, object_poses, carried)
 
     # ---- exact distances -------------------------------------------------------------
     def pair_distance(self, W: np.ndarray, a: int, b: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -174,21 +175,22 @@ class CollisionWorld:
         return d, layout
 
     def min_distances(self, Q: np.ndarray, held: dict | None = None, object_poses: dict | None = None,
-                      groups: tuple[str, ...] | None = None) -> np.ndarray:
+                      groups: tuple[str, ...] | None = None, carried: dict | None = None) -> np.ndarray:
         """[N] exact minimum signed distance over all checked pairs (or the given groups) [m].
 
-        ``held``/``object_poses`` as in :meth:`layout`, the same for every row of Q [N, 12].
+        ``held``/``object_poses``/``carried`` as in :meth:`layout`, the same for every row of Q [N, 12].
         """
         Q = as_array(np.atleast_2d(Q), "Q", (None, 12))
-        dmin, _ = self.group_minima(Q, self.layout(held, object_poses))
+        dmin, _ = self.group_minima(Q, self.layout(held, object_poses, carried))
         cols = [GROUPS.index(g) for g in groups] if groups else slice(None)
         return dmin[:, cols].min(axis=1)
 
     def nearest_pairs(self, q: np.ndarray, held: dict | None = None, threshold: float = 0.05,
-                      object_poses: dict | None = None) -> list[PairProximity]:
-        """Every checked pair closer than ``threshold`` [m] at q [12], nearest first."""
+                      object_poses: dict | None = None, carried: dict | None = None) -> list[PairProximity]:
+        """Every checked pair closer than ``threshold`` [m] at q [12], nearest first
+        (``carried`` as in :meth:`GeometrySet.layout`)."""
         q = as_array(q, "q", (12,))
-        layout = self.layout(held, object_poses)
+        layout = self.layout(held, object_poses, carried)
         W = geometry_placements(self.fk.joints(q[None]), layout)[0]
         return self._nearest(W, layout, threshold)
 
