@@ -123,7 +123,10 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
     def answer(result: dict):
         if result.get("error"):
             return _error(422, result["field"], result["message"])
-        return result["body"]
+        # the worker built the body from the same wire format: send it as it is (the
+        # response_model still documents it in the OpenAPI schema) rather than validating
+        # thousands of floats a second time
+        return JSONResponse(content=result["body"])
 
     @app.get("/v1/health", response_model=M.Health)
     async def health():
