@@ -17,7 +17,7 @@ from _common import median_ms, row  # noqa: E402
 
 import placo  # noqa: E402
 
-from rotri_exec.ik import TrajectoryIK, tcp_poses  # noqa: E402
+from rotri_exec.ik import IKConfig, TrajectoryIK, tcp_poses  # noqa: E402
 from rotri_exec.model import DualArmModel  # noqa: E402
 from rotri_exec.spatial import pose_to_matrix  # noqa: E402
 
@@ -69,12 +69,15 @@ def main():
     res = ik.solve(targets, model.home)
     med, p95 = median_ms(lambda: ik.solve(targets, model.home))
     err = np.linalg.norm(tcp_poses(model, res.q)[..., :3] - targets[..., :3], axis=-1).max()
+    ik_np = TrajectoryIK(model, IKConfig(compiled=False))
+    med_np, p95_np = median_ms(lambda: ik_np.solve(targets, model.home))
     placo_loop = PlacoLoop(model)
     qp = placo_loop.solve(targets, model.home)
     med_p, p95_p = median_ms(lambda: placo_loop.solve(targets, model.home), runs=10, warmup=1)
     err_p = np.linalg.norm(tcp_poses(model, qp)[..., :3] - targets[..., :3], axis=-1).max()
     print("Trajectory IK, 50 waypoints x 2 arms (median of runs, same process)")
-    row("rotri_exec TrajectoryIK (batched LM)", f"{med:.2f} ms", f"p95 {p95:.2f} ms, max pos err {err * 1e3:.4f} mm")
+    row("rotri_exec TrajectoryIK (compiled Newton loop)", f"{med:.2f} ms", f"p95 {p95:.2f} ms, max pos err {err * 1e3:.4f} mm")
+    row("rotri_exec TrajectoryIK (numpy batched, same iteration)", f"{med_np:.2f} ms", f"p95 {p95_np:.2f} ms")
     row("baseline: placo per-waypoint loop", f"{med_p:.2f} ms", f"p95 {p95_p:.2f} ms, max pos err {err_p * 1e3:.4f} mm")
     row("goal", "<= 1.5 ms", "same accuracy")
 

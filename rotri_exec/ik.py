@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rotri_exec import ik_kernel
 from rotri_exec.exceptions import ConfigError, ShapeError
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import DualArmModel
@@ -48,6 +49,8 @@ class IKConfig:
         max_jump: largest joint change between neighbouring waypoints before the
             waypoint is solved again from its neighbour [rad] (inf-norm).
         seed: seed of the random restarts.
+        compiled: run the Newton loop in the compiled kernel (numba) instead of numpy;
+            both compute the same iteration.
     """
 
     pos_tol: float = 1e-4
@@ -58,6 +61,7 @@ class IKConfig:
     max_step: float = 0.6
     max_jump: float = 0.5
     seed: int = 0
+    compiled: bool = True
 
     def __post_init__(self):
         for name in ("pos_tol", "rot_tol", "max_step", "max_jump"):
@@ -123,6 +127,8 @@ class BatchIK:
         self.kin = ArmKinematics()
         self.lower = self.kin.lower
         self.upper = self.kin.upper
+        self._oR = np.ascontiguousarray(self.kin.origins[:, :3, :3])
+        self._ot = np.ascontiguousarray(self.kin.origins[:, :3, 3])
 
     def errors(self, q, Rt, pt):
         R, p, J = self.kin.jacobian_fast(q)
@@ -133,8 +139,20 @@ class BatchIK:
         """Newton steps on all problems until each converges (tolerances / 20).
 
         Returns q [B, 6], the iterations run, and the residuals (position [m], rotation
-        [rad]) at the returned q, so no extra FK pass is needed.
+        [rad]) at the returned q, so no extra FK pass is needed. Runs the compiled kernel
+        (rotri_exec.ik_kernel) when numba is available, else :meth:`iterate_numpy`.
         """
+        if ik_kernel.iterate is not None and self.cfg.compiled:
+            k = self.kin
+            q_out, its, ep, er = ik_kernel.iterate(
+                np.ascontiguousarray(q, float), np.ascontiguousarray(Rt, float), np.ascontiguousarray(pt, float),
+                self.lower, self.upper, self._oR, self._ot, float(k.tool[2, 3]), int(max_iter),
+                0.05 * self.cfg.pos_tol, 0.05 * self.cfg.rot_tol, float(self.cfg.damping), float(self.cfg.max_step))
+            return q_out, int(its), ep, er
+        return self.iterate_numpy(q, Rt, pt, max_iter)
+
+    def iterate_numpy(self, q: np.ndarray, Rt: np.ndarray, pt: np.ndarray, max_iter: int):
+        """The same iteration in numpy, batched over problems (reference and fallback)."""
         cfg = self.cfg
         q = q.copy()
         B = len(q)

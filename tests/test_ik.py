@@ -90,3 +90,14 @@ def test_bad_targets_raise_typed_errors(dual_model, ik):
 def test_config_validation():
     with pytest.raises(ValueError, match="`pos_tol` must be > 0"):
         IKConfig(pos_tol=-1)
+
+
+def test_compiled_kernel_matches_the_numpy_iteration(dual_model):
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(dual_model.lower, dual_model.upper, size=(200, 12))
+    targets = tcp_poses(dual_model, Q)[:, 0]
+    fast = TrajectoryIK(dual_model, IKConfig(compiled=True)).solve_poses("left", targets)
+    ref = TrajectoryIK(dual_model, IKConfig(compiled=False)).solve_poses("left", targets)
+    np.testing.assert_array_equal(fast.status, ref.status)
+    np.testing.assert_allclose(fast.q, ref.q, atol=1e-9)
+    np.testing.assert_allclose(fast.pos_err, ref.pos_err, atol=1e-12)
