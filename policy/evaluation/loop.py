@@ -119,7 +119,7 @@ class EpisodeResult:
     reason: str
     decisions: list[Decision] = field(default_factory=list)
     time_s: float = 0.0
-    last_plan: object = None  # the last Plan (for the failure HTML)
+    last_plan: object = None  # the last Plan with a path (for the failure HTML)
     last_proposal: object = None
     last_scene: object = None
 
@@ -196,7 +196,8 @@ class ClosedLoop:
             prop = cut_at_keypose(prop, c.min_keypose_step)
             d, timed, plan = self._plan(prop, scene, policy_ms)
             d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))
-            res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene
+            if plan is not None and (plan.timed is not None or plan.path is not None):  # the last drawable plan
+                res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene
             if timed is not None:
                 q, grip, d = self._execute(world, timed, scene, d)
             res.decisions.append(d)
