@@ -146,8 +146,28 @@ def to_jsonable(x: Any) -> Any:
     return x
 
 
+def _np_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
 def dumps(x: Any, indent: int | None = None) -> str:
-    return json.dumps(to_jsonable(x), indent=indent, allow_nan=False)
+    """JSON text; non-finite floats become null (valid JSON, never ``NaN``).
+
+    The common case (everything finite) is one ``json.dumps`` call; only when a
+    non-finite value is present is the structure walked to replace it.
+    """
+    try:
+        return json.dumps(x, indent=indent, allow_nan=False, default=_np_default)
+    except ValueError:
+        return json.dumps(to_jsonable(x), indent=indent, allow_nan=False)
 
 
 # ---- PerAct2 bimanual action layout -------------------------------------------------

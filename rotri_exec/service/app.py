@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from fastapi import Depends, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from rotri_exec.service import models as M
 from rotri_exec.service.worker import check_job, init_worker, plan_job
@@ -123,10 +123,10 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
     def answer(result: dict):
         if result.get("error"):
             return _error(422, result["field"], result["message"])
-        # the worker built the body from the same wire format: send it as it is (the
+        # the worker wrote the JSON text of the wire format: send it as it is (the
         # response_model still documents it in the OpenAPI schema) rather than validating
-        # thousands of floats a second time
-        return JSONResponse(content=result["body"])
+        # and encoding thousands of floats a second time in the server process
+        return Response(content=result["text"], media_type="application/json")
 
     @app.get("/v1/health", response_model=M.Health)
     async def health():

@@ -32,17 +32,17 @@ def _proposal(payload: dict):
 
 
 def plan_job(payload: dict) -> dict:
-    from rotri_exec.formats import to_jsonable
+    from rotri_exec.formats import dumps
 
     try:
         plan = _EXECUTOR.plan(_proposal(payload))
     except RotriError as exc:
         return {"error": True, "field": getattr(exc, "field", "body"), "message": str(exc)}
-    return {"body": to_jsonable(plan.to_dict())}
+    return {"text": dumps(plan.to_dict())}
 
 
 def check_job(payload: dict | None) -> dict:
-    from rotri_exec.formats import to_jsonable
+    from rotri_exec.formats import dumps
 
     if payload is None:  # warm-up
         return {"body": None}
@@ -50,4 +50,4 @@ def check_job(payload: dict | None) -> dict:
         report = _EXECUTOR.check(_proposal(payload))
     except RotriError as exc:
         return {"error": True, "field": getattr(exc, "field", "body"), "message": str(exc)}
-    return {"body": to_jsonable(report.to_dict())}
+    return {"text": dumps(report.to_dict())}
