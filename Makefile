@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench venv system-deps clean
+.PHONY: demo demo-policy test test-slow bench venv system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -26,6 +26,11 @@ system-deps:
 
 demo: $(STAMP)
 	$(BIN)/rotri-exec demo
+
+# The shipped tiny RoTri-Diff checkpoint in the closed loop (observation -> proposal ->
+# executor -> task simulation) on one held-out lift_tray seed; see docs/results.md.
+demo-policy: $(STAMP)
+	$(BIN)/python -c "from policy.evaluation.demo import run_policy_demo; print(run_policy_demo(task='lift_tray', seed=1000, out='out/demo')['text'])"
 
 test: $(STAMP) system-deps
 	$(BIN)/python -m pytest

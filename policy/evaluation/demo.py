@@ -24,7 +24,7 @@ def report_lines(res) -> list[str]:
         lines.append(f"  decision {k}: {d.steps} dense steps, raw proposal {raw}, executor: {d.outcome.value}, "
                      f"executed {d.executed_samples} samples, collision {'yes' if d.executed_collision else 'no'}; "
                      f"policy {d.policy_ms:.0f} ms, planning {d.planning_ms:.0f} ms"
-                     + (f" ({d.reason[:90]})" if d.reason and d.outcome.value in ("infeasible", "rejected") else ""))
+                     + (f" ({d.reason})" if d.reason and d.outcome.value in ("infeasible", "rejected") else ""))
     return lines
 
 
