@@ -12,7 +12,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Each decision: the policy proposes (keyposes + dense actions), the executor plans (or IK "
                     "only with --no-executor), the task world executes until the next keypose; until success "
                     "or --max-decisions. Prints a table; --out writes the results JSON and the first failure's HTML.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        epilog="examples:\n  rotri-exec eval --task lift_tray --checkpoint policy/checkpoints/tiny --episodes 10 --seed 1000\n  rotri-exec eval --task lift_tray --checkpoint expert --episodes 5 --seed 1000 --no-executor",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help="task name")
     p.add_argument("--checkpoint", default="policy/checkpoints/tiny",
                    help="checkpoint folder or training run (RUN/best); 'expert' replays the scripted expert")

@@ -16,7 +16,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "train", help="train the RoTri-Diff policy on HDF5 episodes",
         description="Train RoTri-Diff (AdamW, cosine warm-up, EMA, best-validation checkpoint). Resumes RUN/last "
                     "when present. Multi-GPU / multi-process: torchrun --nproc_per_node N $(which rotri-exec) train ...",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        epilog="examples:\n  rotri-exec train --data data/lift_tray --config tiny --out runs/tiny\n  torchrun --nproc_per_node 2 $(which rotri-exec) train --data data/lift_tray --config paper --out runs/paper",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", required=True, help="directory of rotri-episode/1 *.h5 files")
     p.add_argument("--config", default="tiny", choices=sorted(BASES), help="network size")
     p.add_argument("--ablation", default="full", choices=ABLATIONS, help="the paper's ablation variants")

@@ -14,7 +14,11 @@ import os
 
 def add_parser(sub):
     p = sub.add_parser("audit", help="audit datasets / policy outputs for collisions, limits and RoTri drift",
-                       description=__doc__.split("\n\n")[0])
+                       description=__doc__.split("\n\n")[0],
+                       epilog="examples:\n  rotri-exec audit data/lift_tray --out reports/lift_tray --workers 2\n"
+                              "  rotri-exec audit proposals.jsonl --out reports/policy --plan\n"
+                              "  rotri-exec audit data/ --out reports/all --ray local",
+                       formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("paths", nargs="+", metavar="PATH", help="episode directory, .h5 file, or proposals .jsonl")
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder (resumed if it exists)")
     p.add_argument("--workers", type=int, default=None,

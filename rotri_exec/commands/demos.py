@@ -6,8 +6,11 @@ import sys
 
 
 def add_parser(sub):
-    p = sub.add_parser("demos", help="generate scripted-expert demonstrations of a bimanual task (HDF5 + card)")
-    p.add_argument("--task", required=True, help="task name (see --list)")
+    p = sub.add_parser("demos", help="generate scripted-expert demonstrations of a bimanual task (HDF5 + card)",
+                       epilog="examples:\n  rotri-exec demos --task lift_tray --episodes 100 --workers 2 --out data/lift_tray\n"
+                              "  rotri-exec demos --task nope   # exit 2, lists the known tasks",
+                       formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+    p.add_argument("--task", required=True, help="task name (an unknown name lists the known tasks)")
     p.add_argument("--episodes", type=int, default=10, help="number of episodes (seeds SEED .. SEED+N-1)")
     p.add_argument("--out", default=None, help="output folder (default: data/<task>)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
