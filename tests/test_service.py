@@ -207,3 +207,11 @@ def test_random_mutations_never_give_500(server, path, value):
     node[path[-1]] = value
     r = post(server, "/v1/check", d)
     assert r.status_code in (200, 422), r.text[:300]
+
+
+def test_binding_elsewhere_needs_a_token():
+    env = {k: v for k, v in os.environ.items() if k != "ROTRI_TOKEN"}
+    r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "token" in (r.stdout + r.stderr)
