@@ -4,8 +4,10 @@ import copy
 import json
 import os
 import socket
+import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -22,6 +24,7 @@ from hypothesis import strategies as st  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = json.loads((ROOT / "examples" / "proposal_tray_lift.json").read_text())
 TOKEN = "s3cret-test-token"
+SERVER: dict = {}
 
 
 def _free_port() -> int:
@@ -34,15 +37,18 @@ def _free_port() -> int:
 def server():
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    log = tempfile.TemporaryFile()  # not a pipe: a full pipe would block the server
     proc = subprocess.Popen([sys.executable, "-m", "rotri_exec.cli", "serve", "--port", str(port), "--workers", "2",
                              "--token", TOKEN, "--max-steps", "3000", "--max-body", str(4 * 1024 * 1024),
                              "--budget", "300"],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+    SERVER["pid"] = proc.pid
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 120
     while time.time() < deadline:
         if proc.poll() is not None:
-            raise RuntimeError("server died: " + proc.stdout.read().decode())
+            log.seek(0)
+            raise RuntimeError("server died: " + log.read().decode())
         try:
             if httpx.get(url + "/v1/health", timeout=1.0).status_code == 200:
                 break
@@ -215,3 +221,32 @@ def test_binding_elsewhere_needs_a_token():
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert "token" in (r.stdout + r.stderr)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def test_a_dead_worker_gives_503_then_the_pool_is_restarted(server):
+    if not Path("/proc").exists():
+        pytest.skip("needs /proc to find the worker processes")
+    workers = [p for p in _children(SERVER["pid"])
+               if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
+    assert workers, "no planning workers found"
+    for p in workers:
+        os.kill(p, signal.SIGKILL)
+    time.sleep(0.5)
+    r = post(server, "/v1/check", EXAMPLE)
+    assert r.status_code == 503 and "restarted" in r.text
+    assert httpx.get(server + "/v1/health").status_code == 200
+    r = post(server, "/v1/check", EXAMPLE)
+    assert r.status_code == 200 and r.json()["format"] == "rotri-report/1"

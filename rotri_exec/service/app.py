@@ -13,6 +13,7 @@ import logging
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 
@@ -64,11 +65,14 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
     cfg = cfg or ServiceConfig()
     state: dict = {"busy": 0}
 
+    def new_pool() -> ProcessPoolExecutor:
+        ctx = multiprocessing.get_context("spawn")
+        return ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx, initializer=init_worker,
+                                   initargs=(cfg.config_path, cfg.max_steps))
+
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx, initializer=init_worker,
-                                   initargs=(cfg.config_path, cfg.max_steps))
+        pool = new_pool()
         state["pool"] = pool
         # warm the workers (model loading) before serving
         loop = asyncio.get_running_loop()
@@ -78,6 +82,7 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
         state["model"] = DualArmModel.load()
         yield
         # a worker may be in the middle of a long plan: end it with the server
+        pool = state["pool"]
         procs = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
@@ -117,6 +122,14 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
         try:
             fut = loop.run_in_executor(state["pool"], fn, payload)
             return await (asyncio.wait_for(fut, budget) if budget else fut)
+        except BrokenProcessPool:
+            # a planning process died (e.g. killed for memory): start a fresh pool and say so
+            log.error("a planning worker died; restarting the pool")
+            broken = state["pool"]
+            state["pool"] = new_pool()
+            broken.shutdown(wait=False, cancel_futures=True)
+            raise HTTPException(status_code=503, detail="a planning worker died; the pool was restarted: retry",
+                                headers={"Retry-After": "1"}) from None
         finally:
             state["busy"] -= 1
 
