@@ -1,7 +1,7 @@
 """TOPPRA timing of a 12-DOF, 50-waypoint path: our wrapper vs references, same run.
 
 Rows:
-* rotri_exec TimeParameterizer (default config): TOPP-RA (compiled solver) + constant path
+* rotri_exec TimeParameterizer with solver='compiled': TOPP-RA (compiled solver) + constant path
   acceleration, 6 gridpoints per waypoint interval, measured overshoot corrected, sampled
   at 100 Hz and every sample re-checked (the figure includes all of it); and the same
   with toppra's own TOPPRA (seidel solver wrapper) on the same discretized problem;
@@ -104,9 +104,9 @@ def cpu_ms(fn, runs=30, warmup=3):
 
 def bench(model, name, q):
     path = JointTrajectory.create(q)
-    cfg = TimingConfig()
+    cfg = TimingConfig(solver="compiled")
     ours = TimeParameterizer(model, cfg)
-    fine = TimeParameterizer(model, TimingConfig(gridpoints_per_interval=10 * cfg.gridpoints_per_interval))
+    fine = TimeParameterizer(model, TimingConfig(solver="compiled", gridpoints_per_interval=10 * cfg.gridpoints_per_interval))
     r, rf = ours.parameterize(path), fine.parameterize(path)
     assert r.ok and rf.ok, (r.reason, rf.reason)
     med, p95 = median_ms(lambda: ours.parameterize(path), runs=30)
@@ -124,10 +124,10 @@ def bench(model, name, q):
     trap = trapezoid_baseline(q)
     n_grid = r.segments[0].gridpoints
     print(f"\n{name}: 12 DOF, {len(q)} waypoints, v {V} rad/s, a {A} rad/s^2, 100 Hz")
-    row("rotri_exec TimeParameterizer (default, compiled)", f"{med:.2f} ms",
+    row("rotri_exec TimeParameterizer (solver='compiled')", f"{med:.2f} ms",
         f"p95 {p95:.2f} ms, cpu {cpu:.2f} ms, {n_grid} gridpoints, duration {r.duration:.4f} s, "
         f"sampled/limit vel {r.max_vel_ratio:.4f} acc {r.max_acc_ratio:.4f}")
-    row("  same with solver='toppra' (seidel)", f"{med_s:.2f} ms",
+    row("  same with solver='toppra' (seidel, the default)", f"{med_s:.2f} ms",
         f"cpu {cpu_s:.2f} ms, duration {rs.duration:.4f} s ({100 * (rs.duration / r.duration - 1):+.5f}%), "
         f"sampled/limit vel {rs.max_vel_ratio:.4f} acc {rs.max_acc_ratio:.4f}")
     row("  reference: same, 10x gridpoints", f"{med_f:.2f} ms",
