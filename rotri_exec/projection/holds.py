@@ -65,7 +65,20 @@ def holds_from_schedule(schedule) -> list[Hold]:
 
 
 def held_per_step(schedule, T: int):
-    """[T] held-object dicts for the collision world (None without a schedule)."""
+    """[T] held-object dicts for the collision world (None without a schedule).
+
+    Objects riding on a held object (the checks' carried objects) are listed under the
+    extra key ``"carried"`` (``{name: (carrier, T_carrier_obj)}``), so that the proximity
+    places them with their carrier instead of at their start pose.
+    """
     if schedule is None:
         return None
-    return [schedule.held_at(t) for t in range(T)]
+    carried_at = getattr(schedule, "carried_at", None)
+    out = []
+    for t in range(T):
+        h = dict(schedule.held_at(t))
+        c = carried_at(t) if carried_at is not None else None
+        if c:
+            h["carried"] = c
+        out.append(h)
+    return out

@@ -194,7 +194,8 @@ class WorldProximity:
         self.arm_kinematics = None
 
     def nearest_pairs(self, q: np.ndarray, held=None, threshold: float = np.inf):
-        return self.world.nearest_pairs(q, held=held or {"left": None, "right": None}, threshold=threshold)
+        held = held or {"left": None, "right": None}
+        return self.world.nearest_pairs(q, held=held, threshold=threshold, carried=held.get("carried") or None)
 
     def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf):
         """``held``: None or one held dict per row of Q."""

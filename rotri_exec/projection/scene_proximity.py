@@ -134,11 +134,14 @@ class HybridProximity:
         for n in range(len(Q)):
             h = None if held is None else held[n]
             held_names = {h[a][0] for a in ("left", "right") if h and h.get(a) is not None}
-            extra = self._free_pairs(Q[n], C[n], held_names, threshold)
-            if held_names and self._held_may_be_close(Q[n], C[n], h, threshold):
-                # held objects: the checks' semantics (no pairs with the holding fingers)
-                extra += [p for p in self.world.nearest_pairs(Q[n], held=h, threshold=threshold)
-                          if p.name_a in held_names or p.name_b in held_names]
+            carried = (h or {}).get("carried") or None
+            moving = held_names | set(carried or ())
+            extra = self._free_pairs(Q[n], C[n], moving, threshold)
+            if moving and (carried or self._held_may_be_close(Q[n], C[n], h, threshold)):
+                # held and carried objects: the checks' semantics (no pairs with the holding
+                # fingers, a rider placed on its carrier)
+                extra += [p for p in self.world.nearest_pairs(Q[n], held=h, threshold=threshold, carried=carried)
+                          if p.name_a in moving or p.name_b in moving]
             if extra:
                 out[n] = sorted(out[n] + extra, key=lambda p: p.distance)
         return out
