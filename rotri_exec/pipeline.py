@@ -79,6 +79,15 @@ class Executor:
                            for arm in ("left", "right")}
 
     # ---- input validation (broken contracts raise) ---------------------------------
+    def _within_workspace(self, field: str, arm: str, poses: np.ndarray) -> None:
+        """Raise when a pose [N, 7] is farther than ``workspace_radius`` from the arm's shoulder."""
+        d = np.linalg.norm(poses[:, :3] - self._shoulders[arm], axis=1)
+        if np.any(d > self.config.workspace_radius):
+            i = int(np.argmax(d))
+            raise InvalidInput(f"{field}[{i}]", f"target {np.round(poses[i, :3], 3).tolist()} is {d[i]:.2f} m "
+                               f"from the {arm} shoulder: outside the workspace "
+                               f"(radius {self.config.workspace_radius} m)")
+
     def _validate(self, proposal: Proposal, state: RobotStateIn, scene: Scene) -> None:
         if proposal.T > self.config.max_steps:
             raise InvalidInput("dense", f"{proposal.T} steps exceed the limit of {self.config.max_steps}")
@@ -88,22 +97,10 @@ class Executor:
             j = int(np.argmax((q < m.lower - 1e-9) | (q > m.upper + 1e-9)))
             raise InvalidInput(f"state.q[{j}]", f"{m.description.joint_names[j]} = {q[j]:.4f} rad is outside "
                                f"[{m.lower[j]:.4f}, {m.upper[j]:.4f}]")
-        targets = proposal.targets()
-        for a, arm in enumerate(("left", "right")):
-            d = np.linalg.norm(targets[:, a, :3] - self._shoulders[arm], axis=1)
-            if np.any(d > self.config.workspace_radius):
-                i = int(np.argmax(d))
-                raise InvalidInput(f"dense.{arm}.pose[{i}]", f"target {np.round(targets[i, a, :3], 3).tolist()} is "
-                                   f"{d[i]:.2f} m from the {arm} shoulder: outside the workspace "
-                                   f"(radius {self.config.workspace_radius} m)")
-        if proposal.keyposes is not None:
-            for arm in ("left", "right"):
-                kp = getattr(proposal.keyposes, arm).pose
-                d = np.linalg.norm(kp[:, :3] - self._shoulders[arm], axis=1)
-                if np.any(d > self.config.workspace_radius):
-                    i = int(np.argmax(d))
-                    raise InvalidInput(f"keyposes.{arm}.pose[{i}]", f"keypose is {d[i]:.2f} m from the {arm} "
-                                       "shoulder: outside the workspace")
+        for arm in ("left", "right"):
+            self._within_workspace(f"dense.{arm}.pose", arm, getattr(proposal, arm).pose)
+            if proposal.keyposes is not None:
+                self._within_workspace(f"keyposes.{arm}.pose", arm, getattr(proposal.keyposes, arm).pose)
         start = self.checker.evaluate(JointTrajectory(q[None], state.gripper[None], None), scene, None)
         col = start.check("collision")
         if col is not None and not col.passed:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -27,19 +26,18 @@ def add_parser(sub):
 
 def run(args) -> int:
     from rotri_exec.checks import CheckConfig, FeasibilityChecker
-    from rotri_exec.formats import dumps, load_file, loads, proposal_from_dict
+    from rotri_exec.commands.plan import read_proposal
+    from rotri_exec.formats import dumps
     from rotri_exec.ik import TrajectoryIK
     from rotri_exec.model import DualArmModel
-    from rotri_exec.types import JointTrajectory, Scene, SceneObject
+    from rotri_exec.pipeline import default_scene
+    from rotri_exec.types import JointTrajectory
 
-    data = loads(sys.stdin.read()) if args.proposal == "-" else load_file(args.proposal)
-    proposal = proposal_from_dict(data)
+    proposal = read_proposal(args.proposal)
     cfg = CheckConfig(resolution=args.resolution, margin=args.margin)
     model = DualArmModel.load()
-    scene = proposal.scene
-    if scene is None:  # design.md: a missing scene means the robot's default scene
-        scene = Scene(tuple(SceneObject.from_dict(o, f"default_scene.objects[{i}]")
-                            for i, o in enumerate(model.scene_data.get("objects", []))))
+    # design.md: a missing scene means the robot's default scene
+    scene = proposal.scene if proposal.scene is not None else default_scene(model)
     ik = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q)
     print(ik.summary())
     traj = JointTrajectory.create(ik.q, proposal.grippers(), proposal.dt)
