@@ -8,6 +8,7 @@ its shard of a global batch (with the given diffusion noise) through
 
 from __future__ import annotations
 
+import datetime
 import socket
 
 import torch
@@ -31,7 +32,9 @@ def gradient_worker(rank: int, world: int, port: int, checkpoint: str, inputs: s
     from policy.checkpoint import load_checkpoint
 
     torch.set_num_threads(1)
-    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+    # a bounded rendezvous: a peer that never arrives is an error, not a hang
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world,
+                            timeout=datetime.timedelta(seconds=120))
     try:
         net = load_checkpoint(checkpoint).train()
         model = torch.nn.parallel.DistributedDataParallel(net)

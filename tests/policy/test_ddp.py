@@ -1,5 +1,6 @@
 """DDP with 2 gloo processes gives the gradients of one process on the same global batch."""
 
+import pytest
 import torch
 import torch.multiprocessing as mp
 from _policy_helpers import fitted_net, make_batch, small_config
@@ -9,6 +10,9 @@ from policy.distributed import free_port, gradient_worker
 from policy.losses import draw_noise
 
 
+# slow: two spawned processes; once in six full runs here the gloo rendezvous stalled, so it
+# stays out of the default run (the rendezvous now has a 120 s timeout). Run with -m slow.
+@pytest.mark.slow
 def test_two_gloo_processes_match_single_process_gradients(tmp_path, syn_episodes):
     cfg = small_config()
     net = fitted_net(cfg, syn_episodes)
