@@ -15,6 +15,8 @@ import zlib
 import torch
 from torch import nn
 
+from rotri_exec.exceptions import ConfigError
+
 _WORD = re.compile(r"[a-z0-9]+")
 
 
@@ -54,8 +56,17 @@ class CLIPTextEncoder(nn.Module):
 
         self.tokenizer = CLIPTokenizer.from_pretrained(path, local_files_only=True)
         self.model = CLIPTextModel.from_pretrained(path, local_files_only=True).eval().requires_grad_(False)
+        n_pos = int(self.model.config.max_position_embeddings)
+        if max_tokens > n_pos:  # fail when the network is built, not at its first batch
+            raise ConfigError(f"`max_tokens` must be <= max_position_embeddings={n_pos} of the CLIP model at "
+                              f"{path}. Got {max_tokens}")
         self.max_tokens = max_tokens
         self.proj = nn.Linear(self.model.config.hidden_size, d_model)
+
+    def train(self, mode: bool = True):  # the frozen tower stays in eval mode (no dropout)
+        super().train(mode)
+        self.model.eval()
+        return self
 
     def forward(self, texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
         tok = self.tokenizer(list(texts), padding="max_length", truncation=True, max_length=self.max_tokens,
