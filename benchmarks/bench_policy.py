@@ -58,7 +58,7 @@ def naive_sample(net, obs, steps):
         tb = torch.full((B,), int(t))
         cond = net.condition(cache, tb)
         g = net.guide(cache, cond, net.kp_offsets_from_timing(cache))
-        e_kp, e_d = net.denoise(cache, g, x_kp, x_d, cond)
+        e_kp, e_d = net.denoise(cache, g, x_kp, x_d, cond, tb)
         x_kp, x_d = sampler.step(e_kp, int(t), x_kp, None), sampler.step(e_d, int(t), x_d, None)
     return x_d
 

@@ -1,10 +1,14 @@
 """Attention blocks of RoTri-Diff (the 3D Diffuser Actor / PPI forms).
 
 - :class:`RotaryPositionEncoding3D`: the head dimension is split in thirds for x, y, z;
-  frequencies ``exp(-ln(10000) * 2i / (d/3))``, each duplicated pairwise; applied to
-  queries and keys only, so every logit depends on the relative 3D offset of its two
-  tokens (translating all positions by one vector leaves the output unchanged).
-  Positions are the workspace-normalised coordinates in [-1, 1].
+  each duplicated pairwise; applied to queries and keys only, so every logit depends on
+  the relative 3D offset of its two tokens (translating all positions by one vector leaves
+  the output unchanged). Positions are the workspace-normalised coordinates in [-1, 1].
+  Frequencies: 3D Diffuser Actor's ``exp(-ln(10000) * 2i / (d/3))`` (``freq_range=None``),
+  or geometrically spaced in ``freq_range = (lo, hi)`` [rad per normalised unit]. With a
+  small head (d/3 = 8: four frequencies) the 3DDA form spans 1 ... 1e-3 rad/unit, so two
+  tokens 1 cm apart differ by ~0.03 rad at most: attention cannot resolve the centimetre
+  offsets a grasp needs. The configs use (1, 100): the finest wavelength ~2 cm.
 - :class:`AdaLN`: FiLM as adaptive LayerNorm, SiLU -> Linear(d, 2d) zero-initialised, so
   a new block starts as plain LayerNorm; conditioned on diffusion timestep + proprioception.
 - :class:`AttentionLayer`: pre-norm block whose queries attend to positional tokens
@@ -23,12 +27,18 @@ from torch import nn
 
 
 class RotaryPositionEncoding3D(nn.Module):
-    def __init__(self, head_dim: int):
+    def __init__(self, head_dim: int, freq_range: tuple[float, float] | None = None):
         super().__init__()
         if head_dim % 6:
             raise ValueError(f"rotary 3D needs a head dim divisible by 6. Got {head_dim}")
         d_axis = head_dim // 3
-        inv = torch.exp(-math.log(10000.0) * torch.arange(0, d_axis, 2, dtype=torch.float32) / d_axis)
+        if freq_range is None:
+            inv = torch.exp(-math.log(10000.0) * torch.arange(0, d_axis, 2, dtype=torch.float32) / d_axis)
+        else:
+            lo, hi = float(freq_range[0]), float(freq_range[1])
+            if not 0 < lo <= hi:
+                raise ValueError(f"rotary freq_range must be 0 < lo <= hi. Got {freq_range!r}")
+            inv = torch.logspace(math.log10(hi), math.log10(lo), d_axis // 2, dtype=torch.float32)
         self.register_buffer("inv_freq", inv, persistent=False)  # [d_axis / 2]
 
     def forward(self, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -55,13 +65,15 @@ class MultiHeadAttention(nn.Module):
     denoisers (scene, pointflow, language, RoTri) is fixed across the denoising steps.
     """
 
-    def __init__(self, d_model: int, n_heads: int, rotary: bool):
+    def __init__(self, d_model: int, n_heads: int, rotary: bool, freq_range: tuple[float, float] | None = None,
+                 rotary_values: bool = False):
         super().__init__()
         self.h, self.dh = n_heads, d_model // n_heads
+        self.rotary_values = bool(rotary and rotary_values)
         self.q = nn.Linear(d_model, d_model)
         self.kv = nn.Linear(d_model, 2 * d_model)
         self.o = nn.Linear(d_model, d_model)
-        self.rope = RotaryPositionEncoding3D(self.dh) if rotary else None
+        self.rope = RotaryPositionEncoding3D(self.dh, freq_range) if rotary else None
 
     def project_q(self, x: torch.Tensor, pos: torch.Tensor | None) -> torch.Tensor:
         """[B, N, d] -> [B, H, N, dh] (rotated by pos when rotary)."""
@@ -71,20 +83,30 @@ class MultiHeadAttention(nn.Module):
     def project_kv(self, ctx: torch.Tensor, pos: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """[B, N, d] -> keys, values [B, H, N, dh] (keys rotated when rotary; values never)."""
         k, v = self.kv(ctx).unflatten(-1, (2, self.h, self.dh)).permute(2, 0, 3, 1, 4)
-        return (apply_rotary(k, *self._cos_sin(pos)) if self.rope is not None else k), v
+        if self.rope is None:
+            return k, v
+        cos, sin = self._cos_sin(pos)
+        return apply_rotary(k, cos, sin), (apply_rotary(v, cos, sin) if self.rotary_values else v)
 
     def _cos_sin(self, pos):
         """pos [B, N, 3], or its precomputed (cos, sin) (shared by layers of one head size)."""
         return pos if isinstance(pos, tuple) else self.rope(pos)
 
-    def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None,
+               q_pos=None) -> torch.Tensor:
+        """With ``rotary_values`` the values were rotated by their keys' positions; the output is
+        rotated back by the query's (``q_pos``), so each value enters as R(p_key - p_query) v:
+        the output sees the relative offsets of what it attended to, not only the weights."""
         out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask[:, None])
+        if self.rotary_values:
+            cos, sin = self._cos_sin(q_pos)
+            out = apply_rotary(out, cos, -sin)
         return self.o(out.transpose(1, 2).flatten(2))
 
     def forward(self, x: torch.Tensor, ctx: torch.Tensor, x_pos: torch.Tensor | None = None,
                 ctx_pos: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         """x [B, Nq, d] attends to ctx [B, Nk, d]; mask [B, Nq, Nk] or [B, 1, Nk] bool (True = attend)."""
-        return self.attend(self.project_q(x, x_pos), *self.project_kv(ctx, ctx_pos), mask)
+        return self.attend(self.project_q(x, x_pos), *self.project_kv(ctx, ctx_pos), mask, x_pos)
 
 
 class AdaLN(nn.Module):
@@ -108,11 +130,11 @@ class AttentionLayer(nn.Module):
     parallel, to non-positional tokens; FiLM (AdaLN) on the query side; feed-forward."""
 
     def __init__(self, d_model: int, n_heads: int, ffn_mult: int = 2, rotary: bool = True, parallel: bool = True,
-                 context: bool = True):
+                 context: bool = True, freq_range: tuple[float, float] | None = None, rotary_values: bool = False):
         super().__init__()
         self.norm_q = AdaLN(d_model)
         self.norm_ctx = nn.LayerNorm(d_model) if context else None
-        self.attn = MultiHeadAttention(d_model, n_heads, rotary)
+        self.attn = MultiHeadAttention(d_model, n_heads, rotary, freq_range, rotary_values)
         self.par = MultiHeadAttention(d_model, n_heads, rotary=False) if parallel else None
         self.norm_par = nn.LayerNorm(d_model) if parallel else None
         self.norm_ff = AdaLN(d_model)
@@ -162,7 +184,7 @@ class AttentionLayer(nn.Module):
         if "k" in static:
             ks.append(static["k"])
             vs.append(static["v"])
-        a = self.attn.attend(self.attn.project_q(h, x_pos), torch.cat(ks, 2), torch.cat(vs, 2), mask)
+        a = self.attn.attend(self.attn.project_q(h, x_pos), torch.cat(ks, 2), torch.cat(vs, 2), mask, x_pos)
         if self.par is not None and ("pk" in static or plain is not None):
             pk, pv = (static["pk"], static["pv"]) if "pk" in static else self.par.project_kv(self.norm_par(plain), None)
             a = a + self.par.attend(self.par.project_q(h, None), pk, pv, plain_mask)

@@ -77,6 +77,17 @@ class PolicyConfig:
     n_dense_layers: int = 2
     n_agg_layers: int = 1  # multi-object RoTri aggregator
     pf_context_points: int = 32  # pointflow points per keypose used as context tokens
+    # rotary 3D frequencies [rad per normalised unit], geometric in (lo, hi); None: 3D Diffuser
+    # Actor's 10000^(-2i/d) (too coarse for centimetre offsets with small heads: see attention.py)
+    rope_freq_range: tuple[float, float] | None = (1.0, 100.0)
+    # values rotated by their keys' positions and outputs back by the query's (relative offsets
+    # reach the output features; still translation invariant); False: 3DDA (rotary logits only)
+    rotary_values: bool = True
+    # object-centric frame: every position the network sees or predicts (scene, F0, proprioception,
+    # pointflow, actions) is taken relative to F0's centroid (rotary attention is translation
+    # invariant already; this makes the absolute-coordinate inputs and the diffused targets so
+    # too). False: the workspace frame.
+    object_centric: bool = True
     # RoTri and ablations
     rotri: str = "full"  # full | off | keypose_only
     keypose_module: bool = True  # False: continuous-only ablation
@@ -90,6 +101,14 @@ class PolicyConfig:
     rot_beta_schedule: str = "squaredcos_cap_v2"  # 6D rotation
     scheduler: str = "ddim"
     num_inference_steps: int = 20
+    # what the denoiser heads output: "epsilon" directly, or "sample" (an x0 estimate converted to
+    # epsilon, eps = (x_t - sqrt(abar) x0_hat) / sqrt(1 - abar), before the loss and the scheduler:
+    # both still see epsilon; a preconditioning, see diffusion.py)
+    denoiser_output: str = "sample"
+    # L_c / L_k on epsilon (the paper) or on the x0 estimate ("sample", our default for tiny: the
+    # epsilon loss weights an x0 error by sqrt(SNR_t), ~0.07 at t = T, so on a CPU budget the
+    # network never learns the keyposes' conditional mean; see docs/results.md for the measurements)
+    loss_target: str = "sample"
     # loss weights (paper: w_c = w_k = 0.05, w_pf = w_rotri = 1.0)
     w_c: float = 0.05
     w_k: float = 0.05
@@ -109,12 +128,20 @@ class PolicyConfig:
             _check(getattr(self, k) > 0, k, "> 0", getattr(self, k))
         for k in ("w_c", "w_k", "w_pf", "w_rotri", "w_time"):
             _check(getattr(self, k) >= 0, k, ">= 0", getattr(self, k))
+        _check(self.rope_freq_range is None or (len(self.rope_freq_range) == 2 and
+                                                0 < self.rope_freq_range[0] <= self.rope_freq_range[1]),
+               "rope_freq_range", "None or (lo, hi) with 0 < lo <= hi", self.rope_freq_range)
         _check(self.d_model % self.n_heads == 0, "d_model", f"divisible by n_heads={self.n_heads}", self.d_model)
         _check((self.d_model // self.n_heads) % 6 == 0, "n_heads",
                "such that d_model / n_heads is divisible by 6 (rotary 3D)", self.n_heads)
         _check(self.rotri in ROTRI_MODES, "rotri", f"one of {ROTRI_MODES}", self.rotri)
         _check(self.feature in FEATURES, "feature", f"one of {FEATURES}", self.feature)
         _check(self.language in LANGUAGES, "language", f"one of {LANGUAGES}", self.language)
+        _check(self.denoiser_output in ("epsilon", "sample"), "denoiser_output", "'epsilon' or 'sample'",
+               self.denoiser_output)
+        _check(self.loss_target in ("epsilon", "sample"), "loss_target", "'epsilon' or 'sample'", self.loss_target)
+        _check(self.loss_target == "epsilon" or self.denoiser_output == "sample", "loss_target",
+               "'epsilon' unless denoiser_output='sample'", self.loss_target)
         _check(self.scheduler in SCHEDULERS, "scheduler", f"one of {SCHEDULERS}", self.scheduler)
         _check(self.feature != "dino" or bool(self.dino_path), "dino_path", "set when feature='dino'", self.dino_path)
         _check(self.language != "clip" or bool(self.clip_path), "clip_path", "set when language='clip'",
@@ -148,6 +175,8 @@ class PolicyConfig:
         d = dict(d)
         if "sa_channels" in d:
             d["sa_channels"] = tuple(d["sa_channels"])
+        if d.get("rope_freq_range") is not None:
+            d["rope_freq_range"] = tuple(float(v) for v in d["rope_freq_range"])
         return cls(**d)
 
 
@@ -170,6 +199,8 @@ class TrainConfig:
     seed: int = 0
     num_workers: int = 0
     log_every: int = 10
+    sample_steps: str = "all"  # all: every step; decisions: step 0 and the keyposes (where the closed loop decides)
+    decision_window: int = 0  # with sample_steps='decisions': also the steps this close to a decision
 
     def __post_init__(self):
         for k in ("batch_size", "max_steps", "val_every", "val_batches", "log_every"):
@@ -183,6 +214,9 @@ class TrainConfig:
         _check(0 <= self.val_fraction < 1, "val_fraction", "in [0, 1)", self.val_fraction)
         _check(self.grad_clip > 0, "grad_clip", "> 0", self.grad_clip)
         _check(self.num_workers >= 0, "num_workers", ">= 0", self.num_workers)
+        _check(self.sample_steps in ("all", "decisions"), "sample_steps", "'all' or 'decisions'", self.sample_steps)
+        _check(isinstance(self.decision_window, int) and self.decision_window >= 0, "decision_window",
+               "an integer >= 0", self.decision_window)
 
     def replace(self, **kw) -> TrainConfig:
         return dataclasses.replace(self, **kw)
@@ -204,7 +238,8 @@ def tiny() -> PolicyConfig:
 
 
 def paper() -> PolicyConfig:
-    """The paper's / PPI's sizes: ~6k scene points, ~1k scene tokens, 200 object points, DDPM 1000.
+    """The paper's / PPI's sizes: ~6k scene points, ~1k scene tokens, 200 object points, DDPM 1000,
+    and the paper's plain epsilon head and epsilon loss.
 
     d_model 192 with 8 heads (head dim 24, divisible by 6 for rotary 3D); PointNet++ radii
     0.04 then 0.08 m; guidance (pointflow, RoTri) recomputed in every denoising step as
@@ -214,7 +249,8 @@ def paper() -> PolicyConfig:
         name="paper", n_points=6000, sa1_points=2048, sa1_samples=32, sa2_points=1024, sa2_samples=32,
         sa_channels=(64, 128), d_model=192, n_heads=8, ffn_mult=4, n_obs_layers=2, n_pf_layers=2,
         n_rotri_layers=2, n_kp_layers=4, n_dense_layers=4, n_agg_layers=2, pf_context_points=200,
-        max_tokens=77, guidance_per_step=True, rotri_teacher_forcing=False, scheduler="ddpm", num_inference_steps=1000)
+        max_tokens=77, guidance_per_step=True, rotri_teacher_forcing=False, scheduler="ddpm", num_inference_steps=1000,
+        denoiser_output="epsilon", loss_target="epsilon")
 
 
 BASES = {"tiny": tiny, "paper": paper}

@@ -149,14 +149,34 @@ def episode_paths(data: str | Path) -> list[Path]:
     return paths
 
 
+SAMPLE_STEPS = ("all", "decisions")
+
+
+def sample_steps(ep: EpisodeArrays, steps: str = "all", window: int = 0) -> list[int]:
+    """The training steps of one episode (see :class:`EpisodeDataset`)."""
+    last = max(ep.T - 1, 1)
+    if steps == "all":
+        return list(range(last))
+    centres = np.concatenate([[0], ep.keyposes[ep.keyposes < ep.T - 1]])
+    near = (centres[:, None] + np.arange(-window, window + 1)[None]).ravel()
+    return sorted({int(t) for t in near if 0 <= t < last})
+
+
 class EpisodeDataset(Dataset):
     """Samples (episode, step) of a list of episodes; see the module docstring."""
 
-    def __init__(self, episodes: list[EpisodeArrays], cfg: PolicyConfig, seed: int = 0):
+    def __init__(self, episodes: list[EpisodeArrays], cfg: PolicyConfig, seed: int = 0, steps: str = "all",
+                 window: int = 0):
+        """``steps='all'``: every step t < T-1; ``'decisions'``: only where the closed loop decides
+        (step 0 and every keypose before the last step), each widened by ``window`` steps either side."""
         if not episodes:
             raise InvalidInput("episodes", "empty list")
+        if steps not in SAMPLE_STEPS:
+            raise InvalidInput("steps", f"must be one of {SAMPLE_STEPS}, got {steps!r}")
+        if not isinstance(window, int) or window < 0:
+            raise InvalidInput("window", f"must be an integer >= 0, got {window!r}")
         self.episodes, self.cfg, self.seed = episodes, cfg, seed
-        self.index = [(e, t) for e, ep in enumerate(episodes) for t in range(max(ep.T - 1, 1))]
+        self.index = [(e, t) for e, ep in enumerate(episodes) for t in sample_steps(ep, steps, window)]
         self._files: dict[int, object] = {}
         self._sa_cache: dict[int, dict] = {}  # FPS / ball-query indices depend only on the points
 

@@ -27,8 +27,9 @@ class ActionDiffusion:
         # clip_sample: the x0 estimate is clipped to [-1, 1] (every token dimension is normalised
         # into it); without it the first steps divide by sqrt(alpha_bar_T) ~ 0 (squaredcos_cap_v2)
         # and the error of epsilon blows up into metres.
+        # Object-centric positions span up to twice the workspace box: clipped to [-2, 2] there.
         kw = {"num_train_timesteps": cfg.num_train_timesteps, "prediction_type": "epsilon", "clip_sample": True,
-              "clip_sample_range": 1.0}
+              "clip_sample_range": 2.0 if cfg.object_centric else 1.0}
         self.cfg = cfg
         self.train_pos = DDPMScheduler(beta_schedule=cfg.pos_beta_schedule, **kw)
         self.train_rot = DDPMScheduler(beta_schedule=cfg.rot_beta_schedule, **kw)
@@ -42,6 +43,15 @@ class ActionDiffusion:
         out = torch.empty_like(x)
         out[..., POS_DIMS] = self.train_pos.add_noise(x[..., POS_DIMS], noise[..., POS_DIMS], t)
         out[..., ROT_DIMS] = self.train_rot.add_noise(x[..., ROT_DIMS], noise[..., ROT_DIMS], t)
+        return out
+
+    def eps_from_sample(self, x: torch.Tensor, x0: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The epsilon that takes clean ``x0`` to noisy ``x`` at timesteps ``t`` [B] (per dimension
+        group): eps = (x - sqrt(abar_t) x0) / sqrt(1 - abar_t)."""
+        out = torch.empty_like(x)
+        for dims, sch in ((POS_DIMS, self.train_pos), (ROT_DIMS, self.train_rot)):
+            ab = sch.alphas_cumprod.to(x.device, x.dtype)[t].reshape(-1, *([1] * (x.dim() - 1)))
+            out[..., dims] = (x[..., dims] - ab.sqrt() * x0[..., dims]) / (1 - ab).sqrt()
         return out
 
     def sampler(self, kind: str | None = None, steps: int | None = None) -> Sampler:

@@ -15,11 +15,11 @@ import torch.nn.functional as F
 from policy.model import RoTriDiffNet
 
 
-def targets(net: RoTriDiffNet, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
-    """Normalised clean tokens: keyposes [B, 2 h_k, 10], dense [B, 2 h_c, 10]."""
+def targets(net: RoTriDiffNet, batch: dict, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Normalised clean tokens relative to ``anchor`` [B, 3]: keyposes [B, 2 h_k, 10], dense [B, 2 h_c, 10]."""
     B = batch["dense_tcp"].shape[0]
-    kp = net.actions(batch["kp_tcp"], batch["kp_gripper"]).reshape(B, -1, 10)
-    dense = net.actions(batch["dense_tcp"], batch["dense_gripper"]).reshape(B, -1, 10)
+    kp = net.actions(batch["kp_tcp"], batch["kp_gripper"], anchor).reshape(B, -1, 10)
+    dense = net.actions(batch["dense_tcp"], batch["dense_gripper"], anchor).reshape(B, -1, 10)
     return kp, dense
 
 
@@ -39,19 +39,26 @@ def compute_losses(net: RoTriDiffNet, batch: dict, noise: dict | None = None,
     B = batch["dense_tcp"].shape[0]
     noise = noise or draw_noise(net, B, generator)
     t = noise["timesteps"]
-    kp0, dense0 = targets(net, batch)
     cache = net.encode(batch)
+    kp0, dense0 = targets(net, batch, cache.anchor)
     cond = net.condition(cache, t)
     g = net.guide(cache, cond if c.guidance_per_step else net.condition(cache, None), batch["kp_offset"],
                   nz.drotri(batch["drotri"]))
     x_kp = net.diffusion.add_noise(kp0, noise["noise_kp"], t) if c.keypose_module else None
     x_dense = net.diffusion.add_noise(dense0, noise["noise_dense"], t)
-    eps_kp, eps_dense = net.denoise(cache, g, x_kp, x_dense, cond)
     zero = dense0.new_zeros(())
+    if c.loss_target == "sample":  # L1 on the heads' x0 estimates (denoiser_output='sample')
+        x0_kp, x0_dense = net._denoise(cache, g, x_kp, x_dense, cond)
+        l_c = F.l1_loss(x0_dense, dense0)
+        l_k = F.l1_loss(x0_kp, kp0) if x0_kp is not None else zero
+    else:
+        eps_kp, eps_dense = net.denoise(cache, g, x_kp, x_dense, cond, t)
+        l_c = F.l1_loss(eps_dense, noise["noise_dense"])
+        l_k = F.l1_loss(eps_kp, noise["noise_kp"]) if eps_kp is not None else zero
     out = {
-        "L_c": F.l1_loss(eps_dense, noise["noise_dense"]),
-        "L_k": F.l1_loss(eps_kp, noise["noise_kp"]) if eps_kp is not None else zero,
-        "L_pf": F.l1_loss(g.pointflow, nz.pos(batch["pointflow"])),
+        "L_c": l_c,
+        "L_k": l_k,
+        "L_pf": F.l1_loss(g.pointflow, nz.pos(batch["pointflow"]) - cache.anchor[:, None, None]),
         "L_rotri": F.l1_loss(g.drotri, nz.drotri(batch["drotri"])) if g.drotri is not None else zero,
         "L_time": F.l1_loss(cache.kp_offset_pred, batch["kp_offset"].float() / c.h_c),
     }

@@ -13,7 +13,8 @@ segment, the segment's per-step Delta R is predicted from the previous segment's
 RoTri (R_cur first) attending to the scene, and accumulated R_t = R_{t-1} + Delta R_t.
 
 Denoising (:meth:`denoise`, every step): noised keypose tokens (one per arm and keypose,
-positioned at their noisy xyz) attend to the scene, the pointflow and, per keypose, the
+positioned at their noisy xyz) attend to the scene, the pointflow, the two arms' current
+state tokens (at their TCPs, as 3D Diffuser Actor's gripper-history tokens) and, per keypose, the
 RoTri token at that keypose's step; noised continuous tokens attend to everything before:
 scene, pointflow, the keypose tokens and the whole RoTri segment. FiLM (AdaLN) from the
 diffusion timestep + proprioception conditions every block.
@@ -61,6 +62,9 @@ class ObsCache:
     r0: torch.Tensor | None  # [B, 1, d]
     r_cur: torch.Tensor  # [B, 21] metric RoTri at the current step
     kp_offset_pred: torch.Tensor  # [B, h_k] predicted keypose offsets in units of h_c
+    anchor: torch.Tensor  # [B, 3] origin of the positions above (normalised units), see RoTriDiffNet.anchor
+    state: torch.Tensor  # [B, 2, d] one token per arm (its TCP pose and gripper), for the denoisers
+    state_pos: torch.Tensor  # [B, 2, 3] at the current TCP positions
 
 
 @dataclass
@@ -100,6 +104,7 @@ class RoTriDiffNet(nn.Module):
         super().__init__()
         self.cfg = c = cfg
         d, H = c.d_model, c.n_heads
+        fr, rv = c.rope_freq_range, c.rotary_values
         self.normalizer = Normalizer()
         self.diffusion = ActionDiffusion(c)
         in_feat = 3
@@ -112,11 +117,12 @@ class RoTriDiffNet(nn.Module):
                                           (c.sa2_points, c.sa2_radius, c.sa2_samples), c.sa_channels)
         self.lang = (CLIPTextEncoder(c.clip_path, d, c.max_tokens) if c.language == "clip"
                      else LearnedTextEncoder(d, c.vocab_size, c.max_tokens, H))
-        self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, context=False) for _ in range(c.n_obs_layers))
+        self.obs_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, context=False, freq_range=fr, rotary_values=rv) for _ in range(c.n_obs_layers))
         self.proprio_mlp = mlp(2 * ACTION_DIM, d)
+        self.state_mlp = mlp(ACTION_DIM, d, layers=2)  # per-arm state tokens at the current TCPs
         self.time_emb = SinusoidalEmbedding(d)
         self.f0_mlp = mlp(3, d)
-        self.pf_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_pf_layers))
+        self.pf_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, freq_range=fr, rotary_values=rv) for _ in range(c.n_pf_layers))
         self.pf_head = mlp(d, d, 3 * c.h_k, layers=2)
         self.kp_emb = nn.Parameter(0.02 * torch.randn(c.h_k, d))
         self.arm_emb = nn.Parameter(0.02 * torch.randn(2, d))
@@ -134,18 +140,30 @@ class RoTriDiffNet(nn.Module):
             self.rotri_head = mlp(d, d, 21, layers=2)
         if c.keypose_module:
             self.kp_in = mlp(ACTION_DIM, d, layers=2)
-            self.kp_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_kp_layers))
+            self.kp_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, freq_range=fr, rotary_values=rv) for _ in range(c.n_kp_layers))
             self.kp_head = mlp(d, d, ACTION_DIM, layers=2)
         self.dense_in = mlp(ACTION_DIM, d, layers=2)
         self.dense_step_emb = nn.Parameter(0.02 * torch.randn(c.h_c, d))
-        self.dense_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult) for _ in range(c.n_dense_layers))
+        self.dense_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, freq_range=fr, rotary_values=rv)
+                                          for _ in range(c.n_dense_layers))
         self.dense_head = mlp(d, d, ACTION_DIM, layers=2)
 
     # ---- normalisation helpers -------------------------------------------------
-    def actions(self, tcp: torch.Tensor, grip: torch.Tensor) -> torch.Tensor:
-        """tcp [..., 2, 7], grip [..., 2] (metric) -> [..., 2, 10] normalised action tokens."""
+    def anchor(self, f0: torch.Tensor) -> torch.Tensor:
+        """[B, Nq, 3] metric F0 -> [B, 3] origin of the network's frame in normalised units: F0's
+        centroid with ``object_centric`` (every position the network sees or predicts is relative
+        to the object as first observed), else the workspace centre (zeros)."""
+        if self.cfg.object_centric:
+            return self.normalizer.pos(f0).mean(1)
+        return f0.new_zeros(f0.shape[0], 3)
+
+    def actions(self, tcp: torch.Tensor, grip: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
+        """tcp [B, ..., 2, 7], grip [B, ..., 2] (metric), anchor [B, 3] -> [B, ..., 2, 10] action tokens
+        (normalised, positions relative to the anchor)."""
         p9 = pose7_to_pose9(tcp)
-        return torch.cat([self.normalizer.pos(p9[..., :3]), p9[..., 3:], self.normalizer.unit(grip)[..., None]], -1)
+        a = anchor.reshape(anchor.shape[0], *([1] * (tcp.dim() - 2)), 3)
+        return torch.cat([self.normalizer.pos(p9[..., :3]) - a, p9[..., 3:], self.normalizer.unit(grip)[..., None]],
+                         -1)
 
     # ---- per observation ---------------------------------------------------------
     def encode(self, obs: dict) -> ObsCache:
@@ -156,13 +174,16 @@ class RoTriDiffNet(nn.Module):
         feats = self.dino(obs) if c.feature == "dino" else nz.unit(obs["colors"])
         idx = {k: obs[k] for k in SA_KEYS} if all(k in obs for k in SA_KEYS) else None
         spos_m, scene = self.scene_enc(obs["points"], feats, idx)
-        spos = nz.pos(spos_m)
+        anchor = self.anchor(obs["f0"])
+        spos = nz.pos(spos_m) - anchor[:, None]
         lang, lmask = self.lang(obs["instruction"])
-        proprio = self.proprio_mlp(self.actions(obs["tcp"], obs["gripper"]).reshape(B, -1))
+        state = self.actions(obs["tcp"], obs["gripper"], anchor)  # [B, 2, 10]
+        proprio = self.proprio_mlp(state.reshape(B, -1))
+        state_tok = self.state_mlp(state) + self.arm_emb
         lplain_mask = lmask[:, None]
         for layer in self.obs_layers:
             scene = layer(scene, proprio, spos, plain=lang, plain_mask=lplain_mask)
-        f0_pos = nz.pos(obs["f0"])
+        f0_pos = nz.pos(obs["f0"]) - anchor[:, None]
         r0 = None
         if c.rotri != "off":
             r0 = self.r0_mlp(self.aggregator(nz.rotri(obs["r0"]), obs["r0_mask"].bool()))[:, None]
@@ -170,7 +191,7 @@ class RoTriDiffNet(nn.Module):
         timing = torch.cumsum(F.softplus(self.timing_head(torch.cat([scene.mean(1), proprio, lmean], -1))), -1)
         plain = scene + self.scene_pos_mlp(spos) if c.rotri != "off" else scene
         return ObsCache(scene, spos, plain, lang, lmask, proprio, self.f0_mlp(f0_pos),
-                        f0_pos, r0, obs["r_cur"], timing)
+                        f0_pos, r0, obs["r_cur"], timing, anchor, state_tok, state[..., :3])
 
     def kp_offsets_from_timing(self, cache: ObsCache) -> torch.Tensor:
         """[B, h_k] predicted keypose offsets in steps (>= 1)."""
@@ -250,8 +271,8 @@ class RoTriDiffNet(nn.Module):
         scene + pointflow (rotary) and language / R0 / RoTri (plain), projected once per layer."""
         c = self.cfg
         B, dev = cache.scene.shape[0], cache.scene.device
-        ctx = torch.cat([cache.scene, g.pf_ctx], 1)
-        ctx_pos = torch.cat([cache.scene_pos, g.pf_ctx_pos], 1)
+        ctx = torch.cat([cache.scene, g.pf_ctx, cache.state], 1)
+        ctx_pos = torch.cat([cache.scene_pos, g.pf_ctx_pos, cache.state_pos], 1)
         ones = lambda n, q=1: torch.ones(B, q, n, dtype=torch.bool, device=dev)
         kv = {"kp": [], "dense": []}
         if c.keypose_module:
@@ -273,14 +294,24 @@ class RoTriDiffNet(nn.Module):
         return kv
 
     def denoise(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
-                cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
+                cond: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
         """Epsilon of the noised tokens.
 
         Args:
             x_kp: [B, 2 * h_k, 10] noised keyposes (keypose-major, left then right), or None.
             x_dense: [B, 2 * h_c, 10] noised continuous actions.
             cond: [B, d] timestep + proprioception embedding.
+            t: [B] diffusion timesteps (for the ``sample`` parameterisation's conversion).
         """
+        eps_kp, eps_d = self._denoise(cache, g, x_kp, x_dense, cond)
+        if self.cfg.denoiser_output == "sample":  # the heads estimate x0; epsilon follows from it
+            conv = self.diffusion.eps_from_sample
+            eps_kp = conv(x_kp, eps_kp, t) if eps_kp is not None else None
+            eps_d = conv(x_dense, eps_d, t)
+        return eps_kp, eps_d
+
+    def _denoise(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
+                 cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
         c = self.cfg
         if g.kv is None:
             g.kv = self._static_context(cache, g)

@@ -19,13 +19,15 @@ def noise_shape(net: RoTriDiffNet, batch: int = 1) -> tuple[int, int, int]:
     return batch, 2 * c.h_k * int(c.keypose_module) + 2 * c.h_c, 10
 
 
-def decode_tokens(net: RoTriDiffNet, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """[B, N, 10] normalised tokens -> (poses [B, N/2, 2, 7] metric, gripper [B, N/2, 2] in [0, 1])."""
+def decode_tokens(net: RoTriDiffNet, x: torch.Tensor, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """[B, N, 10] normalised tokens relative to ``anchor`` [B, 3] -> (poses [B, N/2, 2, 7] metric,
+    gripper [B, N/2, 2] in [0, 1])."""
     nz = net.normalizer
     B = x.shape[0]
     x = x.reshape(B, -1, 2, 10)
     quat = matrix_to_quat(sixd_to_matrix(x[..., 3:9]))
-    pose = torch.cat([nz.unpos(x[..., :3]), quat], -1)
+    # the absolute position is kept inside the fitted workspace box (the x0 clip bounds the relative one)
+    pose = torch.cat([nz.unpos((x[..., :3] + anchor[:, None, None]).clamp(-1.0, 1.0)), quat], -1)
     return pose, nz.ununit(x[..., 9]).clamp(0.0, 1.0)
 
 
@@ -58,14 +60,14 @@ def sample(net: RoTriDiffNet, obs: dict, noise: torch.Tensor | None = None,
         cond = net.condition(cache, tb)
         if c.guidance_per_step:
             g = net.guide(cache, cond, kp_offset)
-        eps_kp, eps_d = net.denoise(cache, g, x_kp, x_d, cond)
+        eps_kp, eps_d = net.denoise(cache, g, x_kp, x_d, cond, tb)
         if x_kp is not None:
             x_kp = sampler.step(eps_kp, int(t), x_kp, generator)
         x_d = sampler.step(eps_d, int(t), x_d, generator)
-    out = {"kp_offset": kp_offset, "pointflow": nz.unpos(g.pointflow)}
-    out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d)
+    out = {"kp_offset": kp_offset, "pointflow": nz.unpos(g.pointflow + cache.anchor[:, None, None])}
+    out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d, cache.anchor)
     if x_kp is not None:
-        out["kp_pose"], out["kp_gripper"] = decode_tokens(net, x_kp)
+        out["kp_pose"], out["kp_gripper"] = decode_tokens(net, x_kp, cache.anchor)
     if g.rotri is not None:
         out["rotri"] = g.rotri
     return out

@@ -120,8 +120,9 @@ def build(data: str | Path, cfg: PolicyConfig, tcfg: TrainConfig):
     seed_everything(tcfg.seed)
     net = RoTriDiffNet(cfg)
     net.normalizer.load_state_dict(Normalizer.fit(*fit_arrays(train_eps, cfg)).state_dict())
-    train_ds = EpisodeDataset(train_eps, cfg, seed=tcfg.seed)
-    val_ds = EpisodeDataset(val_eps, cfg, seed=tcfg.seed + 1) if val_eps else None
+    steps = {"steps": tcfg.sample_steps, "window": tcfg.decision_window}
+    train_ds = EpisodeDataset(train_eps, cfg, seed=tcfg.seed, **steps)
+    val_ds = EpisodeDataset(val_eps, cfg, seed=tcfg.seed + 1, **steps) if val_eps else None
     return net, train_ds, val_ds, [p.name for p in train_paths], [p.name for p in val_paths]
 
 

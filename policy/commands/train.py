@@ -29,6 +29,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--workers", type=int, default=None, help="DataLoader workers")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads per process")
+    p.add_argument("--sample-steps", choices=("all", "decisions"), default=None,
+                   help="train on every step (default) or only where the closed loop decides (step 0, keyposes)")
+    p.add_argument("--decision-window", type=int, default=None,
+                   help="with --sample-steps decisions: also the steps this close to a decision")
     p.add_argument("--no-resume", action="store_true", help="start over even if RUN/last exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -43,7 +47,8 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     cfg = get_config(args.config, args.ablation)
     over = {k: v for k, v in (("max_steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr),
-                              ("val_every", args.val_every), ("seed", args.seed), ("num_workers", args.workers))
+                              ("val_every", args.val_every), ("seed", args.seed), ("num_workers", args.workers),
+                              ("sample_steps", args.sample_steps), ("decision_window", args.decision_window))
             if v is not None}
     tcfg = TRAIN_BASES[args.config].replace(**over)
     res = train(args.data, args.out, cfg, tcfg, resume=not args.no_resume, progress=not args.no_progress)

@@ -1,5 +1,6 @@
 """Rotary 3D relative attention, AdaLN and the parallel attention block."""
 
+import pytest
 import torch
 
 from policy.attention import (
@@ -87,3 +88,33 @@ def test_precomputed_static_context_equals_direct_context():
     direct = layer(x, cond, px, ctx=ctx, ctx_pos=pc, plain=lang)
     cached = layer(x, cond, px, static=layer.static(ctx, pc, lang))
     assert torch.allclose(direct, cached, atol=1e-6)
+
+
+def test_rotary_frequency_range_is_geometric_and_resolves_centimetres():
+    rope = RotaryPositionEncoding3D(24, (1.0, 100.0))
+    assert torch.allclose(rope.inv_freq, torch.tensor([100.0, 100 ** (2 / 3), 100 ** (1 / 3), 1.0]), rtol=1e-5)
+    # two tokens 0.03 normalised units apart (~1 cm): the finest frequency turns by 3 rad
+    cos, _ = rope(torch.tensor([[[0.0, 0, 0], [0.03, 0, 0]]]))
+    assert float(cos[0, 0, 1, 0]) < 0.0 < float(cos[0, 0, 0, 0])
+    with pytest.raises(ValueError, match="freq_range"):
+        RotaryPositionEncoding3D(24, (2.0, 1.0))
+
+
+@pytest.mark.parametrize("freq_range", [None, (1.0, 100.0)])
+def test_rotary_values_stay_translation_invariant_and_see_offsets(freq_range):
+    torch.manual_seed(5)
+    attn = MultiHeadAttention(48, 2, rotary=True, freq_range=freq_range, rotary_values=True).eval()
+    x, ctx = torch.randn(2, 6, 48), torch.randn(2, 9, 48)
+    px, pc = torch.rand(2, 6, 3) * 2 - 1, torch.rand(2, 9, 3) * 2 - 1
+    shift = torch.tensor([0.31, -0.77, 0.52])
+    out = attn(x, ctx, px, pc)
+    assert torch.allclose(out, attn(x, ctx, px + shift, pc + shift), atol=1e-4)
+    # one key, so the attention weight is 1 whatever the logits: only rotary values can make the
+    # output depend on where that key is
+    one = attn(x, ctx[:, :1], px, pc[:, :1])
+    moved = attn(x, ctx[:, :1], px, pc[:, :1] + torch.tensor([0.05, 0.0, 0.0]))
+    assert (one - moved).abs().max() > 1e-3
+    plain = MultiHeadAttention(48, 2, rotary=True, freq_range=freq_range).eval()
+    plain.load_state_dict(attn.state_dict())
+    assert torch.allclose(plain(x, ctx[:, :1], px, pc[:, :1]),
+                          plain(x, ctx[:, :1], px, pc[:, :1] + torch.tensor([0.05, 0.0, 0.0])), atol=1e-6)

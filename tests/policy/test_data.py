@@ -1,6 +1,7 @@
 """The dataset over rotri-episode/1 files: targets, padding, pointflow, RoTri, normaliser."""
 
 import numpy as np
+import pytest
 import torch
 
 from policy.configs import get_config
@@ -10,10 +11,12 @@ from policy.data import (
     fit_arrays,
     read_episode_arrays,
     sample_primitive_surface,
+    sample_steps,
     split_episodes,
 )
 from policy.normalizer import Normalizer
 from rotri_exec.episodes import read_episode
+from rotri_exec.exceptions import InvalidInput
 from rotri_exec.rotri import rotri_vector
 from rotri_exec.spatial import quat_to_matrix
 from rotri_exec.types import Shape
@@ -131,3 +134,17 @@ def test_uint8_colours_are_scaled_to_unit_range(tmp_path):
     cfg = get_config("tiny", n_points=128, sa1_points=64, sa2_points=32)
     s = EpisodeDataset([read_episode_arrays(p, 200)], cfg)[0]
     assert s["colors"].max() <= 1.0 and abs(s["colors"].max() - 0.8) < 0.01
+
+
+def test_decision_steps_are_step_zero_and_the_keyposes(syn_episodes):
+    cfg = get_config("tiny")
+    ep = syn_episodes[0]  # T 60, keyposes [18, 45, 59]
+    assert sample_steps(ep, "all") == list(range(59))
+    assert sample_steps(ep, "decisions") == [0, 18, 45]  # the last step has no future to predict
+    assert sample_steps(ep, "decisions", window=2) == [0, 1, 2, 16, 17, 18, 19, 20, 43, 44, 45, 46, 47]
+    ds = EpisodeDataset(syn_episodes[:2], cfg, steps="decisions")
+    assert len(ds) == 6 and ds.index[3] == (1, 0)
+    full = EpisodeDataset(syn_episodes[:2], cfg)
+    np.testing.assert_array_equal(ds[1]["kp_tcp"], full[18]["kp_tcp"])  # the same sample as in 'all'
+    with pytest.raises(InvalidInput, match="steps"):
+        EpisodeDataset(syn_episodes, cfg, steps="keyframes")

@@ -10,7 +10,7 @@ from _policy_helpers import fitted_net, make_batch, small_config
 from policy.checkpoint import load_checkpoint, save_checkpoint
 from policy.configs import ABLATIONS, get_config
 from policy.inference import Observation, RoTriDiffPolicy
-from policy.losses import compute_losses, draw_noise
+from policy.losses import compute_losses, draw_noise, targets
 from policy.sampling import noise_shape, sample
 from rotri_exec.exceptions import ConfigError, InvalidInput
 from rotri_exec.types import Proposal, RobotStateIn
@@ -160,3 +160,90 @@ def test_sampled_actions_stay_inside_the_workspace_box(syn_episodes):
         for k in ("dense_pose", "kp_pose"):
             xyz = out[k][..., :3]
             assert torch.all(xyz >= lo - 1e-5) and torch.all(xyz <= hi + 1e-5), (sched, k)
+
+
+@pytest.mark.parametrize("object_centric", [True, False])
+def test_object_centric_frame_makes_the_network_translation_equivariant(syn_episodes, object_centric):
+    """Moving the whole sample (points, F0, TCPs and every target) by v leaves each loss term
+    unchanged and moves the pointflow by v -- in the object-centric frame only (the workspace
+    frame feeds absolute coordinates to its MLPs). RoTri is relative and does not move."""
+    cfg = small_config(object_centric=object_centric)
+    net = fitted_net(cfg, syn_episodes).eval()
+    for m in net.modules():  # make the zero-initialised FiLM non-trivial
+        if isinstance(m, torch.nn.Linear) and not m.weight.any():
+            torch.nn.init.normal_(m.weight, std=0.05)
+    b = make_batch(cfg, syn_episodes)
+    v = torch.tensor([0.012, -0.008, 0.005])
+    moved = dict(b)
+    for k in ("points", "f0", "pointflow"):
+        moved[k] = b[k] + v
+    for k in ("tcp", "dense_tcp", "kp_tcp"):
+        moved[k] = b[k].clone()
+        moved[k][..., :3] += v
+    noise = draw_noise(net, b["tcp"].shape[0], torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        l1, l2 = compute_losses(net, b, noise), compute_losses(net, moved, noise)
+        pf1 = sample(net, b, steps=2, generator=torch.Generator().manual_seed(0))["pointflow"]
+        pf2 = sample(net, moved, steps=2, generator=torch.Generator().manual_seed(0))["pointflow"]
+    gap = max(abs(float(l1[k] - l2[k])) for k in ("L_c", "L_k", "L_pf", "L_rotri"))
+    pf_err = float((pf2 - pf1 - v).abs().max())
+    if object_centric:
+        assert gap < 1e-5 and pf_err < 1e-5, (gap, pf_err)
+    else:
+        assert gap > 1e-4, gap
+
+
+def test_sample_output_converts_to_the_epsilon_the_scheduler_inverts(syn_episodes):
+    """denoiser_output='sample': the heads' x0 becomes epsilon by the forward-process identity,
+    and the schedulers' x0 formula (x - sqrt(1-abar) eps) / sqrt(abar) gives that x0 back."""
+    net = fitted_net(small_config(), syn_episodes)
+    x0 = torch.randn(3, 8, 10)
+    eps = torch.randn(3, 8, 10)
+    t = torch.tensor([0, 400, 999])
+    x = net.diffusion.add_noise(x0, eps, t)
+    back = net.diffusion.eps_from_sample(x, x0, t)
+    assert torch.allclose(back, eps, atol=2e-3)  # 1/sqrt(1-abar_0) ~ 34 amplifies float rounding
+    from policy.diffusion import POS_DIMS
+
+    ab = net.diffusion.train_pos.alphas_cumprod[t].reshape(-1, 1, 1)
+    rec = (x[..., POS_DIMS] - (1 - ab).sqrt() * back[..., POS_DIMS]) / ab.sqrt()
+    assert torch.allclose(rec, x0[..., POS_DIMS], atol=1e-4)
+
+
+@pytest.mark.parametrize("loss_target", ["epsilon", "sample"])
+def test_loss_targets_are_the_noise_or_the_clean_tokens(syn_episodes, loss_target):
+    """L_k / L_c against a hand computation from the heads' raw output."""
+    cfg = small_config(loss_target=loss_target)
+    net = fitted_net(cfg, syn_episodes).eval()
+    b = make_batch(cfg, syn_episodes)
+    noise = draw_noise(net, 4, torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        L = compute_losses(net, b, noise)
+        cache = net.encode(b)
+        kp0, d0 = targets(net, b, cache.anchor)
+        t = noise["timesteps"]
+        g = net.guide(cache, net.condition(cache, None), b["kp_offset"], net.normalizer.drotri(b["drotri"]))
+        xk = net.diffusion.add_noise(kp0, noise["noise_kp"], t)
+        raw_k, _ = net._denoise(cache, g, xk, net.diffusion.add_noise(d0, noise["noise_dense"], t),
+                                net.condition(cache, t))
+    want = (raw_k - kp0).abs().mean() if loss_target == "sample" else \
+        (net.diffusion.eps_from_sample(xk, raw_k, t) - noise["noise_kp"]).abs().mean()
+    assert torch.allclose(L["L_k"], want, rtol=1e-4)
+
+
+def test_state_tokens_let_the_denoiser_see_the_current_tcp(syn_episodes):
+    """With FiLM and the proprioception MLP cut off, moving one TCP still changes the keypose
+    estimate: the denoisers attend to the per-arm state tokens placed at the TCPs."""
+    cfg = small_config()
+    net = fitted_net(cfg, syn_episodes).eval()
+    with torch.no_grad():
+        for p in net.proprio_mlp.parameters():
+            p.zero_()
+    b = make_batch(cfg, syn_episodes)
+    moved = dict(b)
+    moved["tcp"] = b["tcp"].clone()
+    moved["tcp"][:, 0, 2] += 0.05
+    noise = draw_noise(net, 4, torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        a, c = compute_losses(net, b, noise), compute_losses(net, moved, noise)
+    assert abs(float(a["L_k"] - c["L_k"])) > 1e-5
