@@ -24,11 +24,13 @@ system-deps:
 	      || echo "warning: chromium could not be installed; browser tests will be skipped"; \
 	  else echo "warning: chromium missing and not installable here; browser tests will be skipped"; fi; }
 
+# The bundled proposal through the executor, then the shipped tiny RoTri-Diff checkpoint in the
+# closed loop (observation -> proposal -> executor -> task simulation) on one held-out lift_tray
+# seed of the default scene; see docs/results.md.
 demo: $(STAMP)
 	$(BIN)/rotri-exec demo
+	$(MAKE) --no-print-directory demo-policy
 
-# The shipped tiny RoTri-Diff checkpoint in the closed loop (observation -> proposal ->
-# executor -> task simulation) on one held-out lift_tray seed; see docs/results.md.
 demo-policy: $(STAMP)
 	$(BIN)/python -c "from policy.evaluation.demo import run_policy_demo; print(run_policy_demo(task='lift_tray', seed=1000, out='out/demo')['text'])"
 

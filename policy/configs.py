@@ -77,6 +77,7 @@ class PolicyConfig:
     n_dense_layers: int = 2
     n_agg_layers: int = 1  # multi-object RoTri aggregator
     pf_context_points: int = 32  # pointflow points per keypose used as context tokens
+    pf_context: str = "fps"  # which F0 points: farthest point sampling (extremes first) or "fixed" (evenly spaced)
     # rotary 3D frequencies [rad per normalised unit], geometric in (lo, hi); None: 3D Diffuser
     # Actor's 10000^(-2i/d) (too coarse for centimetre offsets with small heads: see attention.py)
     rope_freq_range: tuple[float, float] | None = (1.0, 100.0)
@@ -139,6 +140,7 @@ class PolicyConfig:
         _check(self.language in LANGUAGES, "language", f"one of {LANGUAGES}", self.language)
         _check(self.denoiser_output in ("epsilon", "sample"), "denoiser_output", "'epsilon' or 'sample'",
                self.denoiser_output)
+        _check(self.pf_context in ("fps", "fixed"), "pf_context", "'fps' or 'fixed'", self.pf_context)
         _check(self.loss_target in ("epsilon", "sample"), "loss_target", "'epsilon' or 'sample'", self.loss_target)
         _check(self.loss_target == "epsilon" or self.denoiser_output == "sample", "loss_target",
                "'epsilon' unless denoiser_output='sample'", self.loss_target)

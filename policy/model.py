@@ -37,7 +37,7 @@ from policy.attention import AttentionLayer, SinusoidalEmbedding, mlp
 from policy.configs import PolicyConfig
 from policy.diffusion import ACTION_DIM, ActionDiffusion
 from policy.encoders.language import CLIPTextEncoder, LearnedTextEncoder
-from policy.encoders.pointnet2 import PointNet2Encoder
+from policy.encoders.pointnet2 import PointNet2Encoder, farthest_point_sample
 
 SA_KEYS = ("sa1_centroids", "sa1_groups", "sa2_centroids", "sa2_groups")
 from policy.geometry import pose7_to_pose9
@@ -65,6 +65,7 @@ class ObsCache:
     anchor: torch.Tensor  # [B, 3] origin of the positions above (normalised units), see RoTriDiffNet.anchor
     state: torch.Tensor  # [B, 2, d] one token per arm (its TCP pose and gripper), for the denoisers
     state_pos: torch.Tensor  # [B, 2, 3] at the current TCP positions
+    pf_idx: torch.Tensor  # [B, P] F0 points whose pointflow the denoisers attend to
 
 
 @dataclass
@@ -191,7 +192,14 @@ class RoTriDiffNet(nn.Module):
         timing = torch.cumsum(F.softplus(self.timing_head(torch.cat([scene.mean(1), proprio, lmean], -1))), -1)
         plain = scene + self.scene_pos_mlp(spos) if c.rotri != "off" else scene
         return ObsCache(scene, spos, plain, lang, lmask, proprio, self.f0_mlp(f0_pos),
-                        f0_pos, r0, obs["r_cur"], timing, anchor, state_tok, state[..., :3])
+                        f0_pos, r0, obs["r_cur"], timing, anchor, state_tok, state[..., :3], self._pf_idx(f0_pos))
+
+    def _pf_idx(self, f0_pos: torch.Tensor) -> torch.Tensor:
+        """[B, Nq, 3] -> [B, P]: farthest point sampling of F0 (its extremes -- the edges a grasp
+        needs -- come first) with ``pf_context='fps'``, else a fixed evenly spaced subset."""
+        if self.cfg.pf_context == "fps":
+            return farthest_point_sample(f0_pos, self.cfg.pf_context_points)
+        return self.pf_ctx_idx.expand(f0_pos.shape[0], -1)
 
     def kp_offsets_from_timing(self, cache: ObsCache) -> torch.Tensor:
         """[B, h_k] predicted keypose offsets in steps (>= 1)."""
@@ -220,9 +228,10 @@ class RoTriDiffNet(nn.Module):
                       self_attend=False)  # F0 tokens attend to the scene
         off = self.pf_head(x).view(B, c.n_q, c.h_k, 3).permute(0, 2, 1, 3)
         pf = cache.f0_pos[:, None] + off  # [B, h_k, Nq, 3]
-        idx = self.pf_ctx_idx
-        pf_ctx = (x[:, None, idx] + self.kp_emb[None, :, None]).reshape(B, -1, c.d_model)
-        pf_ctx_pos = pf[:, :, idx].detach().reshape(B, -1, 3)
+        idx = cache.pf_idx  # [B, P] the context points of F0
+        xs = torch.gather(x, 1, idx[..., None].expand(-1, -1, c.d_model))
+        pf_ctx = (xs[:, None] + self.kp_emb[None, :, None]).reshape(B, -1, c.d_model)
+        pf_ctx_pos = torch.gather(pf, 2, idx[:, None, :, None].expand(-1, c.h_k, -1, 3)).detach().reshape(B, -1, 3)
         if c.rotri == "off":
             return Guidance(pf, pf_ctx, pf_ctx_pos, None, None, None, None)
         seg, kp_index = segment_ids(kp_offset, c.rotri_stride, c.n_rotri_tokens)
