@@ -85,7 +85,7 @@ class PolicyConfig:
     # reach the output features; still translation invariant); False: 3DDA (rotary logits only)
     rotary_values: bool = True
     # object-centric frame: every position the network sees or predicts (scene, F0, proprioception,
-    # pointflow, actions) is taken relative to F0's centroid (rotary attention is translation
+    # pointflow, actions) is taken relative to the centre of F0's bounding box (rotary attention is translation
     # invariant already; this makes the absolute-coordinate inputs and the diffused targets so
     # too). False: the workspace frame.
     object_centric: bool = True

@@ -151,11 +151,15 @@ class RoTriDiffNet(nn.Module):
 
     # ---- normalisation helpers -------------------------------------------------
     def anchor(self, f0: torch.Tensor) -> torch.Tensor:
-        """[B, Nq, 3] metric F0 -> [B, 3] origin of the network's frame in normalised units: F0's
-        centroid with ``object_centric`` (every position the network sees or predicts is relative
-        to the object as first observed), else the workspace centre (zeros)."""
+        """[B, Nq, 3] metric F0 -> [B, 3] origin of the network's frame in normalised units: the
+        centre of F0's axis-aligned bounding box with ``object_centric`` (every position the network
+        sees or predicts is relative to the object as first observed), else the workspace centre
+        (zeros). Not the mean: F0 comes from the observed (visible) surface, whose density is
+        biased towards the cameras (2.7 cm off the tray's centre on one lift_tray seed, and ~0.6 cm
+        of jitter between two draws of 200 points); the box centre is within a millimetre."""
         if self.cfg.object_centric:
-            return self.normalizer.pos(f0).mean(1)
+            p = self.normalizer.pos(f0)
+            return 0.5 * (p.amax(1) + p.amin(1))
         return f0.new_zeros(f0.shape[0], 3)
 
     def actions(self, tcp: torch.Tensor, grip: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
