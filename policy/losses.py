@@ -48,7 +48,7 @@ def compute_losses(net: RoTriDiffNet, batch: dict, noise: dict | None = None,
     x_dense = net.diffusion.add_noise(dense0, noise["noise_dense"], t)
     zero = dense0.new_zeros(())
     if c.loss_target == "sample":  # L1 on the heads' x0 estimates (denoiser_output='sample')
-        x0_kp, x0_dense = net._denoise(cache, g, x_kp, x_dense, cond)
+        x0_kp, x0_dense = net.denoise_raw(cache, g, x_kp, x_dense, cond)
         l_c = F.l1_loss(x0_dense, dense0)
         l_k = F.l1_loss(x0_kp, kp0) if x0_kp is not None else zero
     else:

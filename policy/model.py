@@ -316,15 +316,16 @@ class RoTriDiffNet(nn.Module):
             cond: [B, d] timestep + proprioception embedding.
             t: [B] diffusion timesteps (for the ``sample`` parameterisation's conversion).
         """
-        eps_kp, eps_d = self._denoise(cache, g, x_kp, x_dense, cond)
+        eps_kp, eps_d = self.denoise_raw(cache, g, x_kp, x_dense, cond)
         if self.cfg.denoiser_output == "sample":  # the heads estimate x0; epsilon follows from it
             conv = self.diffusion.eps_from_sample
             eps_kp = conv(x_kp, eps_kp, t) if eps_kp is not None else None
             eps_d = conv(x_dense, eps_d, t)
         return eps_kp, eps_d
 
-    def _denoise(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
-                 cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
+    def denoise_raw(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
+                    cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """What the keypose / dense heads output: epsilon, or x0 with ``denoiser_output='sample'``."""
         c = self.cfg
         if g.kv is None:
             g.kv = self._static_context(cache, g)

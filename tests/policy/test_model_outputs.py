@@ -224,7 +224,7 @@ def test_loss_targets_are_the_noise_or_the_clean_tokens(syn_episodes, loss_targe
         t = noise["timesteps"]
         g = net.guide(cache, net.condition(cache, None), b["kp_offset"], net.normalizer.drotri(b["drotri"]))
         xk = net.diffusion.add_noise(kp0, noise["noise_kp"], t)
-        raw_k, _ = net._denoise(cache, g, xk, net.diffusion.add_noise(d0, noise["noise_dense"], t),
+        raw_k, _ = net.denoise_raw(cache, g, xk, net.diffusion.add_noise(d0, noise["noise_dense"], t),
                                 net.condition(cache, t))
     want = (raw_k - kp0).abs().mean() if loss_target == "sample" else \
         (net.diffusion.eps_from_sample(xk, raw_k, t) - noise["noise_kp"]).abs().mean()
