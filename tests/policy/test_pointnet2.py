@@ -67,3 +67,13 @@ def test_encoding_of_a_sample_does_not_depend_on_its_batch(rng):
     _, all3 = enc(x, f)
     _, one = enc(x[1:2], f[1:2])
     assert torch.allclose(all3[1:2], one, atol=1e-6)
+
+
+def test_compiled_fps_gives_the_torch_loops_indices():
+    from policy.encoders.pointnet2 import farthest_point_sample, farthest_point_sample_torch
+
+    g = torch.Generator().manual_seed(7)
+    x = torch.rand(3, 300, 3, generator=g)
+    x[1, 150:] = x[1, :150]  # duplicated points: ties must resolve to the first maximum, as torch.argmax
+    for n in (1, 17, 64):
+        assert torch.equal(farthest_point_sample(x, n), farthest_point_sample_torch(x, n))
