@@ -81,7 +81,7 @@ class MultiHeadAttention(nn.Module):
         return apply_rotary(q, *self._cos_sin(pos)) if self.rope is not None else q
 
     def project_kv(self, ctx: torch.Tensor, pos: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """[B, N, d] -> keys, values [B, H, N, dh] (keys rotated when rotary; values never)."""
+        """[B, N, d] -> keys, values [B, H, N, dh] (keys rotated when rotary; values too with ``rotary_values``)."""
         k, v = self.kv(ctx).unflatten(-1, (2, self.h, self.dh)).permute(2, 0, 3, 1, 4)
         if self.rope is None:
             return k, v

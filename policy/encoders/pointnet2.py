@@ -39,8 +39,7 @@ def _fps_loop(X, npoint, out):  # X [B, N, 3] float32, out [B, npoint] int64 (co
             for n in range(N):
                 dx, dy, dz = X[b, n, 0] - cx, X[b, n, 1] - cy, X[b, n, 2] - cz
                 d = dx * dx + dy * dy + dz * dz
-                if d < dist[n]:
-                    dist[n] = d
+                dist[n] = min(dist[n], d)
                 if dist[n] > best:  # the first maximum, as torch.argmax
                     best, arg = dist[n], n
             far = arg

@@ -33,3 +33,20 @@ def fitted_net(cfg, episodes, seed: int = 0) -> RoTriDiffNet:
 def make_batch(cfg, episodes, idx=(0, 17, 33, 58)) -> dict:
     ds = EpisodeDataset(episodes, cfg)
     return collate([ds[i] for i in idx])
+
+
+def assert_same_network(net, net2, batch, steps: int) -> None:
+    """Two networks (e.g. before / after a checkpoint round trip) agree bit for bit: state dicts,
+    the training losses under one noise draw, and sampled outputs from one injected noise."""
+    from policy.losses import draw_noise
+    from policy.sampling import noise_shape, sample
+
+    for (k, v), (k2, v2) in zip(net.state_dict().items(), net2.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2), k
+    B = batch["tcp"].shape[0]
+    noise = draw_noise(net, B, torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        assert torch.equal(net(batch, noise)["loss"], net2(batch, noise)["loss"])
+    x = torch.randn(noise_shape(net, B), generator=torch.Generator().manual_seed(4))
+    o1, o2 = sample(net, batch, noise=x, steps=steps), sample(net2, batch, noise=x, steps=steps)
+    assert o1.keys() == o2.keys() and all(torch.equal(o1[k], o2[k]) for k in o1)

@@ -15,13 +15,12 @@ import torch
 
 transformers = pytest.importorskip("transformers")
 
-from _policy_helpers import fitted_net, make_batch, small_config
+from _policy_helpers import assert_same_network, fitted_net, make_batch, small_config
 from tokenizers import pre_tokenizers
 
 from policy.checkpoint import load_checkpoint, save_checkpoint
 from policy.encoders.language import CLIPTextEncoder
-from policy.losses import draw_noise
-from policy.sampling import noise_shape, sample
+from policy.sampling import sample
 from rotri_exec.exceptions import ConfigError
 
 MERGES = [("p", "i"), ("c", "k</w>"), ("pi", "ck</w>"), ("t", "h"), ("th", "e</w>"), ("u", "p</w>")]
@@ -151,11 +150,4 @@ def test_network_with_clip_text_trains_samples_and_round_trips(tmp_path, clip_di
     net2 = load_checkpoint(tmp_path / "ckpt")
     assert net2.cfg.clip_path == str(clip_dir) and isinstance(net2.lang, CLIPTextEncoder)
     assert not any(p.requires_grad for p in net2.lang.model.parameters())
-    for (k, v), (k2, v2) in zip(net.state_dict().items(), net2.state_dict().items()):
-        assert k == k2 and torch.equal(v, v2), k
-    noise = draw_noise(net, 4, torch.Generator().manual_seed(3))
-    with torch.no_grad():
-        assert torch.equal(net(b, noise)["loss"], net2(b, noise)["loss"])
-    x = torch.randn(noise_shape(net, 4), generator=torch.Generator().manual_seed(4))
-    o1, o2 = sample(net, b, noise=x, steps=2), sample(net2, b, noise=x, steps=2)
-    assert o1.keys() == o2.keys() and all(torch.equal(o1[k], o2[k]) for k in o1)
+    assert_same_network(net, net2, b, steps=2)

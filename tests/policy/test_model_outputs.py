@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from _policy_helpers import fitted_net, make_batch, small_config
+from _policy_helpers import assert_same_network, fitted_net, make_batch, small_config
 
 from policy.checkpoint import load_checkpoint, save_checkpoint
 from policy.configs import ABLATIONS, get_config
@@ -107,14 +107,7 @@ def test_save_load_round_trip_is_bit_exact(tmp_path, syn_episodes):
     save_checkpoint(net, tmp_path / "ckpt", meta={"note": "test"})
     net2 = load_checkpoint(tmp_path / "ckpt")
     net.eval()
-    for (k, v), (k2, v2) in zip(net.state_dict().items(), net2.state_dict().items()):
-        assert k == k2 and torch.equal(v, v2), k
-    noise = draw_noise(net, 4, torch.Generator().manual_seed(3))
-    with torch.no_grad():
-        assert torch.equal(net(b, noise)["loss"], net2(b, noise)["loss"])
-    x = torch.randn(noise_shape(net, 4), generator=torch.Generator().manual_seed(4))
-    o1, o2 = sample(net, b, noise=x, steps=3), sample(net2, b, noise=x, steps=3)
-    assert all(torch.equal(o1[k], o2[k]) for k in o1)
+    assert_same_network(net, net2, b, steps=3)
     norm = json.loads((tmp_path / "ckpt" / "normalizer.json").read_text())
     assert np.allclose(norm["pos_min"], net.normalizer.pos_min.numpy())
 
