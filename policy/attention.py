@@ -41,21 +41,34 @@ class RotaryPositionEncoding3D(nn.Module):
             inv = torch.logspace(math.log10(hi), math.log10(lo), d_axis // 2, dtype=torch.float32)
         self.register_buffer("inv_freq", inv, persistent=False)  # [d_axis / 2]
 
+        self.register_buffer("pair_sign", torch.tensor([-1.0, 1.0]).repeat(head_dim // 2), persistent=False)
+
     def forward(self, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """pos [B, N, 3] -> (cos, sin) [B, 1, N, head_dim]."""
+        """pos [B, N, 3] -> (cos, signed sin) [B, 1, N, head_dim], the form :func:`apply_rotary`
+        takes: the sine carries the pair sign (-sin, +sin, ...) so that the rotation needs one
+        swap of each pair instead of :func:`rotate_pairs`' negate-and-stack."""
         ang = pos[..., :, None] * self.inv_freq  # [B, N, 3, d_axis/2]
         ang = ang.repeat_interleave(2, dim=-1).flatten(-2)  # pairwise duplicated, x | y | z
-        return ang.cos()[:, None], ang.sin()[:, None]
+        return ang.cos()[:, None], (ang.sin() * self.pair_sign)[:, None]
 
 
 def rotate_pairs(x: torch.Tensor) -> torch.Tensor:
-    """(x0, x1, x2, x3, ...) -> (-x1, x0, -x3, x2, ...)."""
+    """(x0, x1, x2, x3, ...) -> (-x1, x0, -x3, x2, ...): the 90-degree rotation of each pair
+    (the reference form; :func:`apply_rotary` computes the same with a swap and a signed sine)."""
     x2 = x.unflatten(-1, (-1, 2))
     return torch.stack([-x2[..., 1], x2[..., 0]], -1).flatten(-2)
 
 
-def apply_rotary(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
-    return x * cos + rotate_pairs(x) * sin
+def swap_pairs(x: torch.Tensor) -> torch.Tensor:
+    """(x0, x1, x2, x3, ...) -> (x1, x0, x3, x2, ...)."""
+    return x.unflatten(-1, (-1, 2)).flip(-1).flatten(-2)
+
+
+def apply_rotary(x: torch.Tensor, cos: torch.Tensor, ssin: torch.Tensor) -> torch.Tensor:
+    """Rotate every pair of ``x`` by its angle: ``x cos + rotate_pairs(x) sin``, with the
+    (cos, signed sin) of :class:`RotaryPositionEncoding3D` (bit for bit the same: the sign moves
+    from the swapped entry to the sine). ``(cos, -ssin)`` rotates back."""
+    return torch.addcmul(x * cos, swap_pairs(x), ssin)
 
 
 class MultiHeadAttention(nn.Module):
@@ -119,10 +132,17 @@ class AdaLN(nn.Module):
         nn.init.zeros_(self.mod[1].weight)
         nn.init.zeros_(self.mod[1].bias)
 
-    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """x [B, N, d], cond [B, d]."""
-        scale, shift = self.mod(cond)[:, None].chunk(2, dim=-1)
-        return self.norm(x) * (1 + scale) + shift
+    def modulation(self, cond: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """cond [..., B, d] -> (1 + scale, shift), each [..., B, 1, d]. A leading axis batches
+        several conditions (the sampler computes every denoising step's at once)."""
+        scale, shift = self.mod(cond).unsqueeze(-2).chunk(2, dim=-1)
+        return 1 + scale, shift
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor | None = None,
+                mod: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """x [B, N, d]; cond [B, d], or its precomputed :meth:`modulation` ``mod``."""
+        scale1, shift = mod if mod is not None else self.modulation(cond)
+        return torch.addcmul(shift, self.norm(x), scale1)
 
 
 class AttentionLayer(nn.Module):
@@ -140,6 +160,45 @@ class AttentionLayer(nn.Module):
         self.norm_ff = AdaLN(d_model)
         self.ff = nn.Sequential(nn.Linear(d_model, ffn_mult * d_model), nn.GELU(), nn.Linear(ffn_mult * d_model, d_model))
 
+    def modulations(self, cond: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The FiLM of both norms for ``cond`` [..., B, d] (see :meth:`AdaLN.modulation`): pass one
+        step's slice as ``forward(mods=...)`` to skip recomputing it."""
+        return (*self.norm_q.modulation(cond), *self.norm_ff.modulation(cond))
+
+    def _fused_projection(self, linears: tuple[nn.Linear, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+        """One weight / bias for several projections of the same input (one matmul instead of
+        several). Without autograd the concatenation is cached until a weight changes (in-place
+        updates bump ``_version``; replaced tensors change ``data_ptr``)."""
+        if torch.is_grad_enabled():
+            return torch.cat([m.weight for m in linears]), torch.cat([m.bias for m in linears])
+        key = tuple((m.weight._version, m.bias._version, m.weight.data_ptr(), m.bias.data_ptr(),
+                     m.weight.device) for m in linears)
+        cached = self.__dict__.get("_fused")
+        if cached is None or cached[0] != key:
+            cached = (key, torch.cat([m.weight for m in linears]), torch.cat([m.bias for m in linears]))
+            self.__dict__["_fused"] = cached
+        return cached[1], cached[2]
+
+    def _self_projections(self, h: torch.Tensor, x_pos, with_par: bool):
+        """Queries, keys and values of the queries themselves (plus the parallel branch's queries
+        when ``with_par``) in one matmul; rotary applied to the stacked q / k (/ v) at once."""
+        attn = self.attn
+        linears = (attn.q, attn.kv, self.par.q) if with_par else (attn.q, attn.kv)
+        w, b = self._fused_projection(linears)
+        y = F.linear(h, w, b)
+        d = attn.h * attn.dh
+        qkv = y[..., :3 * d].unflatten(-1, (3, attn.h, attn.dh)).permute(2, 0, 3, 1, 4)  # [3, B, H, N, dh]
+        if attn.rope is not None:
+            cos, ssin = attn._cos_sin(x_pos)
+            n_rot = 3 if attn.rotary_values else 2
+            rot = apply_rotary(qkv[:n_rot], cos, ssin)
+            q, k = rot[0], rot[1]
+            v = rot[2] if attn.rotary_values else qkv[2]
+        else:
+            q, k, v = qkv.unbind(0)
+        pq = y[..., 3 * d:].unflatten(-1, (self.par.h, self.par.dh)).transpose(1, 2) if with_par else None
+        return q, k, v, pq
+
     def static(self, ctx: torch.Tensor | None = None, ctx_pos: torch.Tensor | None = None,
                plain: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Project a fixed context once: keys / values of the positional and the plain tokens."""
@@ -154,7 +213,8 @@ class AttentionLayer(nn.Module):
                 ctx: torch.Tensor | None = None, ctx_pos: torch.Tensor | None = None,
                 mask: torch.Tensor | None = None, plain: torch.Tensor | None = None,
                 plain_mask: torch.Tensor | None = None, self_attend: bool = True,
-                static: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+                static: dict[str, torch.Tensor] | None = None,
+                mods: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
         """One block.
 
         Args:
@@ -167,14 +227,18 @@ class AttentionLayer(nn.Module):
             self_attend: include the queries themselves among the keys.
             static: :meth:`static` of a fixed context (appended after ``ctx``; its plain part
                 replaces ``plain``).
+            mods: this block's precomputed :meth:`modulations` (then ``cond`` is not used).
         """
         static = static or {}
         if self.attn.rope is not None and torch.is_tensor(x_pos):
             x_pos = self.attn.rope(x_pos)  # (cos, sin) once for the queries' projections
-        h = self.norm_q(x, cond)
+        mq, mff = (mods[:2], mods[2:]) if mods is not None else (None, None)
+        h = self.norm_q(x, cond, mq)
+        with_par = self.par is not None and ("pk" in static or plain is not None)
         ks, vs = [], []
+        q = pq = None
         if self_attend:
-            k, v = self.attn.project_kv(h, x_pos)
+            q, k, v, pq = self._self_projections(h, x_pos, with_par)
             ks.append(k)
             vs.append(v)
         if ctx is not None:
@@ -184,12 +248,17 @@ class AttentionLayer(nn.Module):
         if "k" in static:
             ks.append(static["k"])
             vs.append(static["v"])
-        a = self.attn.attend(self.attn.project_q(h, x_pos), torch.cat(ks, 2), torch.cat(vs, 2), mask, x_pos)
-        if self.par is not None and ("pk" in static or plain is not None):
+        if q is None:
+            q = self.attn.project_q(h, x_pos)
+        a = self.attn.attend(q, torch.cat(ks, 2) if len(ks) > 1 else ks[0],
+                             torch.cat(vs, 2) if len(vs) > 1 else vs[0], mask, x_pos)
+        if with_par:
             pk, pv = (static["pk"], static["pv"]) if "pk" in static else self.par.project_kv(self.norm_par(plain), None)
-            a = a + self.par.attend(self.par.project_q(h, None), pk, pv, plain_mask)
+            if pq is None:
+                pq = self.par.project_q(h, None)
+            a = a + self.par.attend(pq, pk, pv, plain_mask)
         x = x + a
-        return x + self.ff(self.norm_ff(x, cond))
+        return x + self.ff(self.norm_ff(x, cond, mff))
 
 
 def mlp(d_in: int, d: int, d_out: int | None = None, layers: int = 3) -> nn.Sequential:

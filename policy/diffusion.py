@@ -33,6 +33,12 @@ class ActionDiffusion:
         self.cfg = cfg
         self.train_pos = DDPMScheduler(beta_schedule=cfg.pos_beta_schedule, **kw)
         self.train_rot = DDPMScheduler(beta_schedule=cfg.rot_beta_schedule, **kw)
+        # per-dimension sqrt(abar_t) and sqrt(1 - abar_t) [T, 10] of the two groups (eps <-> x0)
+        ab = torch.empty(cfg.num_train_timesteps, ACTION_DIM)
+        ab[:, POS_DIMS] = self.train_pos.alphas_cumprod[:, None]
+        ab[:, ROT_DIMS] = self.train_rot.alphas_cumprod[:, None]
+        self._sqrt_ab, self._sqrt_1m_ab = ab.sqrt(), (1 - ab).sqrt()
+        self._samplers: dict[tuple[str, int], Sampler] = {}
 
     @property
     def num_train_timesteps(self) -> int:
@@ -48,14 +54,18 @@ class ActionDiffusion:
     def eps_from_sample(self, x: torch.Tensor, x0: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """The epsilon that takes clean ``x0`` to noisy ``x`` at timesteps ``t`` [B] (per dimension
         group): eps = (x - sqrt(abar_t) x0) / sqrt(1 - abar_t)."""
-        out = torch.empty_like(x)
-        for dims, sch in ((POS_DIMS, self.train_pos), (ROT_DIMS, self.train_rot)):
-            ab = sch.alphas_cumprod.to(x.device, x.dtype)[t].reshape(-1, *([1] * (x.dim() - 1)))
-            out[..., dims] = (x[..., dims] - ab.sqrt() * x0[..., dims]) / (1 - ab).sqrt()
-        return out
+        shape = (-1, *([1] * (x.dim() - 2)), ACTION_DIM)
+        a = self._sqrt_ab.to(x.device, x.dtype)[t].reshape(shape)
+        b = self._sqrt_1m_ab.to(x.device, x.dtype)[t].reshape(shape)
+        return (x - a * x0) / b
 
     def sampler(self, kind: str | None = None, steps: int | None = None) -> Sampler:
-        return Sampler(self, kind or self.cfg.scheduler, steps or self.cfg.num_inference_steps)
+        """The inference schedulers for ``kind`` / ``steps`` (built once, then reused: building a
+        diffusers scheduler from its config costs milliseconds, and the steps keep no state)."""
+        key = (kind or self.cfg.scheduler, steps or self.cfg.num_inference_steps)
+        if key not in self._samplers:
+            self._samplers[key] = Sampler(self, *key)
+        return self._samplers[key]
 
 
 class Sampler:

@@ -323,25 +323,38 @@ class RoTriDiffNet(nn.Module):
             eps_d = conv(x_dense, eps_d, t)
         return eps_kp, eps_d
 
+    def denoiser_layers(self) -> list:
+        """The blocks that run in every denoising step (keypose, then dense)."""
+        return [*(self.kp_layers if self.cfg.keypose_module else []), *self.dense_layers]
+
+    def denoiser_modulations(self, cond: torch.Tensor) -> list[tuple[torch.Tensor, ...]]:
+        """FiLM of every denoising block for ``cond`` [..., B, d] (a leading axis: several steps at
+        once); index a step's slice and pass it to :meth:`denoise_raw` as ``mods``."""
+        return [layer.modulations(cond) for layer in self.denoiser_layers()]
+
     def denoise_raw(self, cache: ObsCache, g: Guidance, x_kp: torch.Tensor | None, x_dense: torch.Tensor,
-                    cond: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """What the keypose / dense heads output: epsilon, or x0 with ``denoiser_output='sample'``."""
+                    cond: torch.Tensor | None, mods: list[tuple[torch.Tensor, ...]] | None = None
+                    ) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """What the keypose / dense heads output: epsilon, or x0 with ``denoiser_output='sample'``.
+        ``mods``: this step's :meth:`denoiser_modulations` (then ``cond`` is not used)."""
         c = self.cfg
         if g.kv is None:
             g.kv = self._static_context(cache, g)
         kv = g.kv
+        n_kp = len(self.kp_layers) if c.keypose_module else 0
+        mods = mods if mods is not None else [None] * (n_kp + len(self.dense_layers))
         eps_kp, kp_ctx, kp_pos = None, None, None
         if c.keypose_module:
             h = self.kp_in(x_kp) + (self.kp_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
             kp_pos = self.kp_layers[0].attn.rope(x_kp[..., :3])  # (cos, sin), shared by the layers
-            for layer, st in zip(self.kp_layers, kv["kp"]):
-                h = layer(h, cond, kp_pos, plain_mask=kv["kp_mask"], static=st)
+            for layer, st, m in zip(self.kp_layers, kv["kp"], mods[:n_kp]):
+                h = layer(h, cond, kp_pos, plain_mask=kv["kp_mask"], static=st, mods=m)
             eps_kp = self.kp_head(h)
             kp_ctx = h  # the new keypose tokens, at their noisy positions
         h = self.dense_in(x_dense) + (self.dense_step_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
         d_pos = self.dense_layers[0].attn.rope(x_dense[..., :3])
-        for layer, st in zip(self.dense_layers, kv["dense"]):
-            h = layer(h, cond, d_pos, ctx=kp_ctx, ctx_pos=kp_pos, plain_mask=kv["dense_mask"], static=st)
+        for layer, st, m in zip(self.dense_layers, kv["dense"], mods[n_kp:]):
+            h = layer(h, cond, d_pos, ctx=kp_ctx, ctx_pos=kp_pos, plain_mask=kv["dense_mask"], static=st, mods=m)
         return eps_kp, self.dense_head(h)
 
     def forward(self, batch: dict, noise: dict | None = None, generator: torch.Generator | None = None) -> dict:

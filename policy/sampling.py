@@ -51,19 +51,24 @@ def sample(net: RoTriDiffNet, obs: dict, noise: torch.Tensor | None = None,
         noise = torch.randn(shape, generator=generator)
     if tuple(noise.shape) != shape:
         raise ValueError(f"noise must have shape {shape}. Got {tuple(noise.shape)}")
-    noise = noise.to(cache.scene.device, cache.scene.dtype)
+    x = noise.to(cache.scene.device, cache.scene.dtype)  # keyposes and dense actions, one tensor
     n_kp = 2 * c.h_k if c.keypose_module else 0
-    x_kp, x_d = (noise[:, :n_kp], noise[:, n_kp:]) if n_kp else (None, noise)
     g = None if c.guidance_per_step else net.guide(cache, net.condition(cache, None), kp_offset)
-    for t in sampler.timesteps:
-        tb = torch.full((B,), int(t), dtype=torch.long, device=noise.device)
-        cond = net.condition(cache, tb)
+    # every step's FiLM condition and block modulations at once (they depend only on t)
+    ts = [int(t) for t in sampler.timesteps]
+    tb_all = torch.tensor(ts, dtype=torch.long, device=x.device)[:, None].expand(-1, B)  # [S, B]
+    conds = cache.proprio + net.time_emb(tb_all.reshape(-1)).view(len(ts), B, -1)  # [S, B, d]
+    mods = net.denoiser_modulations(conds)
+    for i, t in enumerate(ts):
+        tb = tb_all[i]
         if c.guidance_per_step:
-            g = net.guide(cache, cond, kp_offset)
-        eps_kp, eps_d = net.denoise(cache, g, x_kp, x_d, cond, tb)
-        if x_kp is not None:
-            x_kp = sampler.step(eps_kp, int(t), x_kp, generator)
-        x_d = sampler.step(eps_d, int(t), x_d, generator)
+            g = net.guide(cache, conds[i], kp_offset)
+        out_kp, out_d = net.denoise_raw(cache, g, x[:, :n_kp] if n_kp else None, x[:, n_kp:], conds[i],
+                                        [tuple(m[i] for m in layer) for layer in mods])
+        out = torch.cat([out_kp, out_d], 1) if n_kp else out_d
+        eps = net.diffusion.eps_from_sample(x, out, tb) if c.denoiser_output == "sample" else out
+        x = sampler.step(eps, t, x, generator)  # both token kinds in one scheduler call per group
+    x_kp, x_d = (x[:, :n_kp], x[:, n_kp:]) if n_kp else (None, x)
     out = {"kp_offset": kp_offset, "pointflow": nz.unpos(g.pointflow + cache.anchor[:, None, None])}
     out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d, cache.anchor)
     if x_kp is not None:

@@ -9,6 +9,7 @@ from policy.attention import (
     MultiHeadAttention,
     RotaryPositionEncoding3D,
     apply_rotary,
+    rotate_pairs,
 )
 
 
@@ -118,3 +119,68 @@ def test_rotary_values_stay_translation_invariant_and_see_offsets(freq_range):
     plain.load_state_dict(attn.state_dict())
     assert torch.allclose(plain(x, ctx[:, :1], px, pc[:, :1]),
                           plain(x, ctx[:, :1], px, pc[:, :1] + torch.tensor([0.05, 0.0, 0.0])), atol=1e-6)
+
+
+def test_apply_rotary_is_the_pairwise_rotation():
+    """apply_rotary's swap-and-signed-sine form against the reference x cos + rotate_pairs(x) sin,
+    and (cos, -ssin) undoes it."""
+    torch.manual_seed(5)
+    rope = RotaryPositionEncoding3D(24, (1.0, 100.0))
+    x, pos = torch.randn(2, 3, 7, 24), torch.rand(2, 7, 3) * 2 - 1
+    cos, ssin = rope(pos)
+    ang = (pos[..., None] * rope.inv_freq).repeat_interleave(2, -1).flatten(-2)[:, None]
+    ref = x * ang.cos() + rotate_pairs(x) * ang.sin()
+    assert torch.allclose(apply_rotary(x, cos, ssin), ref, atol=1e-6)
+    assert torch.allclose(apply_rotary(apply_rotary(x, cos, ssin), cos, -ssin), x, atol=1e-5)
+    assert (ref - x).abs().max() > 0.1
+
+
+@pytest.mark.parametrize("rotary_values", [False, True])
+def test_fused_projections_match_the_separate_ones_and_follow_weight_updates(rotary_values):
+    """Without autograd a block projects q / k / v / parallel q with one cached matmul: the same
+    output as the autograd path (separate weights concatenated afresh), also after an in-place
+    weight update (the cache must notice) and after load_state_dict."""
+    torch.manual_seed(6)
+    layer = AttentionLayer(48, 2, freq_range=(1.0, 100.0), rotary_values=rotary_values)
+    for p in layer.parameters():
+        torch.nn.init.normal_(p, std=0.2)
+    x, ctx, lang, cond = torch.randn(2, 8, 48), torch.randn(2, 12, 48), torch.randn(2, 5, 48), torch.randn(2, 48)
+    px, pc = torch.rand(2, 8, 3), torch.rand(2, 12, 3)
+
+    def run():
+        return layer(x, cond, px, ctx=ctx, ctx_pos=pc, plain=lang)
+
+    with torch.no_grad():
+        fast = run()
+    ref = run().detach()  # autograd path: nothing cached
+    assert torch.allclose(fast, ref, atol=1e-5)
+    with torch.no_grad():
+        layer.attn.kv.weight.add_(0.3)  # in place: the cached concatenation is stale now
+        layer.par.q.bias.mul_(-1.0)
+        fast2 = run()
+    ref2 = run().detach()
+    assert (ref2 - ref).abs().max() > 1e-2
+    assert torch.allclose(fast2, ref2, atol=1e-5)
+    other = AttentionLayer(48, 2, freq_range=(1.0, 100.0), rotary_values=rotary_values)
+    other.load_state_dict({k: v + 0.1 for k, v in layer.state_dict().items()})
+    layer.load_state_dict(other.state_dict())
+    with torch.no_grad():
+        fast3 = run()
+    assert torch.allclose(fast3, run().detach(), atol=1e-5) and (fast3 - fast2).abs().max() > 1e-2
+
+
+def test_precomputed_modulations_equal_the_condition():
+    """forward(mods=modulations(cond)) is forward(cond); a leading axis batches several conditions."""
+    torch.manual_seed(7)
+    layer = AttentionLayer(48, 2).eval()
+    for p in layer.parameters():
+        torch.nn.init.normal_(p, std=0.2)
+    x, lang, px = torch.randn(2, 8, 48), torch.randn(2, 5, 48), torch.rand(2, 8, 3)
+    conds = torch.randn(3, 2, 48)  # three conditions at once
+    mods = layer.modulations(conds)
+    with torch.no_grad():
+        for i in range(3):
+            a = layer(x, conds[i], px, plain=lang)
+            b = layer(x, None, px, plain=lang, mods=tuple(m[i] for m in mods))
+            assert torch.allclose(a, b, rtol=1e-5, atol=1e-5)
+        assert (layer(x, conds[0], px, plain=lang) - layer(x, conds[1], px, plain=lang)).abs().max() > 1e-2

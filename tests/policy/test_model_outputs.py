@@ -240,3 +240,36 @@ def test_state_tokens_let_the_denoiser_see_the_current_tcp(syn_episodes):
     with torch.no_grad():
         a, c = compute_losses(net, b, noise), compute_losses(net, moved, noise)
     assert abs(float(a["L_k"] - c["L_k"])) > 1e-5
+
+
+@pytest.mark.parametrize("ablation", ["full", "continuous_only"])
+def test_sampler_fast_path_equals_the_plain_reverse_loop(ablation, syn_episodes):
+    """sample() precomputes every step's FiLM, projects each block with one matmul and steps
+    keyposes and dense actions in one scheduler call; a plain loop (condition per step,
+    net.denoise, one scheduler call per token kind) gives the same DDIM proposal."""
+    cfg = small_config(ablation)
+    net = fitted_net(cfg, syn_episodes).eval()
+    b = make_batch(cfg, syn_episodes)
+    obs = {k: v for k, v in b.items() if not k.startswith("sa")}
+    noise = torch.randn(noise_shape(net, 4), generator=torch.Generator().manual_seed(3))
+    fast = sample(net, obs, noise=noise, scheduler="ddim", steps=6)
+    with torch.no_grad():
+        cache = net.encode(obs)
+        kp_offset = net.kp_offsets_from_timing(cache)
+        g = net.guide(cache, net.condition(cache, None), kp_offset)
+        sampler = net.diffusion.sampler("ddim", 6)
+        n_kp = 2 * cfg.h_k if cfg.keypose_module else 0
+        x_kp, x_d = (noise[:, :n_kp], noise[:, n_kp:]) if n_kp else (None, noise)
+        for t in sampler.timesteps:
+            tb = torch.full((4,), int(t))
+            e_kp, e_d = net.denoise(cache, g, x_kp, x_d, net.condition(cache, tb), tb)
+            if n_kp:
+                x_kp = sampler.step(e_kp, int(t), x_kp, None)
+            x_d = sampler.step(e_d, int(t), x_d, None)
+    from policy.sampling import decode_tokens
+
+    pose, grip = decode_tokens(net, x_d, cache.anchor)
+    assert torch.allclose(fast["dense_pose"], pose, atol=1e-5) and torch.allclose(fast["dense_gripper"], grip, atol=1e-5)
+    if n_kp:
+        assert torch.allclose(fast["kp_pose"], decode_tokens(net, x_kp, cache.anchor)[0], atol=1e-5)
+    assert net.diffusion.sampler("ddim", 6) is sampler  # built once per (kind, steps)
