@@ -1,9 +1,10 @@
 """Copy a trained run's best checkpoint into the package with its provenance record.
 
-``python -m policy.evaluation.ship RUN DATA_DIR DEST --train-cmd "..." --data-cmd "..."`` copies
-RUN/best (config.json, normalizer.json, model.safetensors, meta.json) to DEST and writes
-DEST/provenance.json: the exact commands, the data card (dataset.json of DATA_DIR), the
-training seed, split and step, the validation loss and the file sizes. Refuses more than 20 MB.
+``python -m policy.evaluation.ship RUN DATA_DIR [DATA_DIR ...] DEST --train-cmd "..." --data-cmd "..."``
+copies RUN/best (config.json, normalizer.json, model.safetensors, meta.json) to DEST and writes
+DEST/provenance.json: the exact commands, the data cards (dataset.json of each DATA_DIR: one
+per ``rotri-exec demos`` call whose episodes were trained on), the training seed, split and
+step, the validation loss and the file sizes. Refuses more than 20 MB.
 """
 
 from __future__ import annotations
@@ -19,7 +20,16 @@ LIMIT_BYTES = 20_000_000
 FILES = ("config.json", "normalizer.json", "model.safetensors", "meta.json")
 
 
-def ship(run: str | Path, data: str | Path, dest: str | Path, commands: dict, notes: str = "") -> dict:
+def _card(data: Path) -> dict | None:
+    path = data / "dataset.json"
+    if not path.is_file():
+        return None
+    card = json.loads(path.read_text())
+    return {k: v for k, v in card.items() if k != "episodes"}  # the per-episode list is long
+
+
+def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: dict, notes: str = "") -> dict:
+    """Copy RUN/best to DEST with provenance; ``data`` is one demonstration directory or a list."""
     src = Path(run) / "best"
     missing = [f for f in FILES if not (src / f).is_file()]
     if missing:
@@ -32,10 +42,9 @@ def ship(run: str | Path, data: str | Path, dest: str | Path, commands: dict, no
     for f in FILES:
         shutil.copyfile(src / f, dest / f)
     meta = json.loads((src / "meta.json").read_text())
-    card_path = Path(data) / "dataset.json"
-    card = json.loads(card_path.read_text()) if card_path.is_file() else None
-    if card is not None:
-        card = {k: v for k, v in card.items() if k != "episodes"}  # the per-episode list is long
+    dirs = [Path(d) for d in (data if isinstance(data, (list, tuple)) else [data])]
+    cards = [_card(d) for d in dirs]
+    card = cards[0] if len(cards) == 1 else cards
     rec = {"format": "rotri-checkpoint-provenance/1", "commands": commands, "notes": notes,
            "train_seed": meta.get("train", {}).get("seed"), "step": meta.get("step"), "best_val": meta.get("best_val"),
            "train_episodes": meta.get("train_episodes"), "val_episodes": meta.get("val_episodes"),
@@ -47,14 +56,20 @@ def ship(run: str | Path, data: str | Path, dest: str | Path, commands: dict, no
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run")
-    p.add_argument("data")
-    p.add_argument("dest")
-    p.add_argument("--data-cmd", required=True)
-    p.add_argument("--convert-cmd", required=True)
+    p.add_argument("data", nargs="+", help="demonstration directories (their dataset.json), then DEST")
+    p.add_argument("--data-cmd", required=True, action="append", help="once per demonstration directory")
+    p.add_argument("--convert-cmd", required=True, action="append", help="the conversion / merging steps, in order")
     p.add_argument("--train-cmd", required=True)
     p.add_argument("--notes", default="")
     a = p.parse_args(argv)
-    rec = ship(a.run, a.data, a.dest, {"data": a.data_cmd, "convert": a.convert_cmd, "train": a.train_cmd}, a.notes)
+    if len(a.data) < 2:
+        p.error("need at least one DATA_DIR and DEST")
+    *data, dest = a.data
+    if len(a.data_cmd) != len(data):
+        p.error(f"{len(data)} data directories but {len(a.data_cmd)} --data-cmd")
+    data_cmd = a.data_cmd[0] if len(data) == 1 else a.data_cmd
+    convert_cmd = a.convert_cmd[0] if len(a.convert_cmd) == 1 else a.convert_cmd
+    rec = ship(a.run, data, dest, {"data": data_cmd, "convert": convert_cmd, "train": a.train_cmd}, a.notes)
     print(json.dumps({k: rec[k] for k in ("step", "best_val", "bytes", "train_seed")}))
     return 0
 

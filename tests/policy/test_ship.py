@@ -1,0 +1,67 @@
+"""Shipping a run's best checkpoint into the package: files copied byte for byte, provenance
+with every demonstration set's data card, the size limit enforced."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from policy.evaluation import ship as ship_mod
+from rotri_exec.exceptions import InvalidInput
+
+SHIPPED = Path(ship_mod.__file__).resolve().parents[1] / "checkpoints" / "tiny"
+
+
+def _run(tmp_path: Path) -> Path:
+    run = tmp_path / "run"
+    shutil.copytree(SHIPPED, run / "best")
+    (run / "best" / "provenance.json").unlink()
+    return run
+
+
+def _data(tmp_path: Path, name: str, count: int, seed: int) -> Path:
+    d = tmp_path / name
+    d.mkdir()
+    card = {"count": count, "seed": seed, "task": "lift_tray", "episodes": [{"seed": seed + i} for i in range(count)]}
+    (d / "dataset.json").write_text(json.dumps(card))
+    return d
+
+
+def test_ship_copies_the_checkpoint_and_records_every_data_card(tmp_path):
+    run = _run(tmp_path)
+    a, b = _data(tmp_path, "a", 3, 0), _data(tmp_path, "b", 5, 2000)
+    dest = tmp_path / "dest"
+    rc = ship_mod.main([str(run), str(a), str(b), str(dest), "--data-cmd", "demos a", "--data-cmd", "demos b",
+                        "--convert-cmd", "convert a", "--convert-cmd", "convert b", "--train-cmd", "train"])
+    assert rc == 0
+    for f in ship_mod.FILES:
+        assert (dest / f).read_bytes() == (run / "best" / f).read_bytes()
+    rec = json.loads((dest / "provenance.json").read_text())
+    assert rec["commands"] == {"data": ["demos a", "demos b"], "convert": ["convert a", "convert b"], "train": "train"}
+    assert [c["count"] for c in rec["data_card"]] == [3, 5]
+    assert all("episodes" not in c for c in rec["data_card"])
+    meta = json.loads((run / "best" / "meta.json").read_text())
+    assert rec["step"] == meta["step"] and rec["train_episodes"] == meta["train_episodes"]
+    assert rec["bytes"] == sum((dest / f).stat().st_size for f in ship_mod.FILES)
+
+
+def test_ship_with_one_data_dir_keeps_the_single_card(tmp_path):
+    run = _run(tmp_path)
+    a = _data(tmp_path, "a", 4, 0)
+    rec = ship_mod.ship(run, a, tmp_path / "dest", {"data": "d", "convert": "c", "train": "t"})
+    assert rec["data_card"]["count"] == 4
+
+
+def test_ship_refuses_a_checkpoint_over_the_limit_and_a_mismatched_command_list(tmp_path, monkeypatch):
+    run = _run(tmp_path)
+    a = _data(tmp_path, "a", 1, 0)
+    monkeypatch.setattr(ship_mod, "LIMIT_BYTES", 1000)
+    with pytest.raises(InvalidInput, match="MB"):
+        ship_mod.ship(run, a, tmp_path / "dest", {})
+    assert not (tmp_path / "dest").exists()
+    with pytest.raises(SystemExit):
+        ship_mod.main([str(run), str(a), str(tmp_path / "d2"), "--data-cmd", "x", "--data-cmd", "y",
+                       "--convert-cmd", "c", "--train-cmd", "t"])
