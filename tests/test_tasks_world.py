@@ -56,6 +56,20 @@ def test_closing_on_the_sites_grasps_and_off_site_does_not():
     assert w2.holders("tray") == ()
 
 
+def test_gripper_state_reads_the_binary_grippers_not_the_command():
+    task = LiftTray()
+    w = World(task, task.sample(0).bodies)
+    tray = w.bodies["tray"]
+    grasp = np.stack([tray.site_pose("end_left"), tray.site_pose("end_right")])
+    w.step(grasp, np.array([0.9, 0.7]))
+    assert w.gripper_state.tolist() == [1.0, 1.0]
+    w.step(grasp, np.array([0.3, 0.6]))  # left closes (below 0.5) on its site, right stays open
+    assert w.gripper_state.tolist() == [0.0, 1.0]
+    assert w.holders("tray") == ("left",)
+    w.step(grasp, np.array([0.49, 0.1]))
+    assert w.gripper_state.tolist() == [0.0, 0.0]
+
+
 def test_level_lift_carries_tray_and_item_exactly():
     _, w, grasp = tray_world()
     item0, tray0 = w.bodies["item"].pose.copy(), w.bodies["tray"].pose.copy()

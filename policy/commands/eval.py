@@ -21,6 +21,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (keep test seeds apart from training)")
     p.add_argument("--no-executor", action="store_true", help="IK only: no checks, projection or planning")
     p.add_argument("--max-decisions", type=int, default=6)
+    p.add_argument("--gripper-window", type=int, default=0,
+                   help="end a motion at the dense actions' gripper change when it lies this close to the "
+                        "keypose that changes the gripper (0: at the keypose head's index)")
+    p.add_argument("--gripper-events", action="store_true",
+                   help="end a motion at the next keypose that opens or closes a gripper (pass through the others)")
+    p.add_argument("--binary-gripper", action="store_true",
+                   help="feed back the world's binary gripper state (0 / 1) instead of the last command")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--out", default=None, help="folder for eval_<task>_<mode>.json and the failure HTML")
     return p
@@ -36,7 +43,9 @@ def run(args) -> int:
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     torch.set_num_threads(args.threads)
-    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions)
+    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
+                     gripper_window=args.gripper_window, binary_gripper=args.binary_gripper,
+                     gripper_events=args.gripper_events)
 
     def progress(r):
         print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",

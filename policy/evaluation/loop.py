@@ -65,6 +65,14 @@ class EvalConfig:
         mode: ``executor`` (full pipeline) or ``ik_only``.
         max_decisions: decision budget per episode.
         min_keypose_step: a keypose before this dense index does not end the motion.
+        gripper_window: where the keypose head puts a gripper change at the cut keypose, the
+            dense actions' own gripper change within this many steps of it ends the motion
+            instead (0: off); see :func:`cut_at_keypose`.
+        gripper_events: a motion ends at the next keypose that opens or closes a gripper, passing
+            through keyposes that do not (pre-grasp waypoints); see :func:`cut_at_keypose`.
+        binary_gripper: the measured gripper state after a motion is what the world's binary
+            grippers read (0 closed / 1 open, as the demonstrations record it) instead of the
+            last continuous command (e.g. 0.3, never seen in training).
         dwell: rest after each motion [recording periods], as the experts.
         control_hz / record_hz / velocity / acceleration: the experts' timing (MotionConfig).
     """
@@ -72,6 +80,9 @@ class EvalConfig:
     mode: str = "executor"
     max_decisions: int = 6
     min_keypose_step: int = 3
+    gripper_window: int = 0
+    binary_gripper: bool = False
+    gripper_events: bool = False
     dwell: int = 1
     control_hz: float = 100.0
     record_hz: float = 20.0
@@ -81,6 +92,8 @@ class EvalConfig:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ConfigError(f"`mode` must be one of {MODES}. Got {self.mode!r}")
+        if not (isinstance(self.gripper_window, int) and self.gripper_window >= 0):
+            raise ConfigError(f"`gripper_window` must be an integer >= 0. Got {self.gripper_window!r}")
         for k in ("max_decisions", "min_keypose_step"):
             if not (isinstance(getattr(self, k), int) and getattr(self, k) > 0):
                 raise ConfigError(f"`{k}` must be an integer > 0. Got {getattr(self, k)!r}")
@@ -132,15 +145,45 @@ class EpisodeResult:
                 "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
 
 
-def cut_at_keypose(p: Proposal, min_step: int) -> Proposal:
-    """The proposal up to (and including) its first keypose at dense index >= ``min_step``."""
+def _first_gripper_change(p: Proposal) -> int | None:
+    """The first dense index whose gripper command (open / closed at 0.5) differs from the
+    measured start state on either arm, or None."""
+    start = np.asarray(p.state.gripper) < 0.5
+    closed = np.stack([p.left.gripper, p.right.gripper], -1) < 0.5  # [T, 2]
+    hit = np.flatnonzero((closed != start).any(-1))
+    return int(hit[0]) if len(hit) else None
+
+
+def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
+    """The proposal up to (and including) its first keypose at dense index >= ``min_step``
+    (with ``gripper_events``: its first such keypose whose gripper differs from the start
+    state -- a grasp or release; keyposes that keep the grippers are passed through -- or the
+    first keypose when none changes them).
+
+    With ``gripper_window`` > 0 and a gripper change at that keypose (the keypose head's gripper
+    differs from the start state), the motion ends at the dense actions' own first gripper
+    change instead when it lies within ``gripper_window`` steps of the keypose: the keypose
+    heuristic's definition (a gripper change is a keypose), and the dense head's pose and
+    gripper then agree at the end of the motion (the two heads' timings can differ by a few
+    steps; cutting before the dense gripper closes executes no grasp at all)."""
     T = p.T
     end = T - 1
     kp = p.keyposes
     if kp is not None and len(kp.index):
+        start = np.asarray(p.state.gripper) < 0.5
+        kp_closed_all = np.stack([kp.left.gripper, kp.right.gripper], -1) < 0.5  # [K, 2]
         later = [int(i) for i in kp.index if i >= min(min_step, T - 1)]
+        if later and gripper_events:
+            events = [int(i) for i, c in zip(kp.index, kp_closed_all) if i >= min(min_step, T - 1) and (c != start).any()]
+            later = events or later
         if later:
             end = min(later)
+            j = int(np.flatnonzero(np.asarray(kp.index) == end)[0])
+            kp_closed = kp_closed_all[j]
+            change = _first_gripper_change(p) if gripper_window > 0 else None
+            if (change is not None and (kp_closed != start).any()
+                    and abs(change - end) <= gripper_window and change >= min(min_step, T - 1)):
+                end = change
     sl = slice(0, end + 1)
     keys = None
     if kp is not None:
@@ -193,7 +236,7 @@ class ClosedLoop:
             tp = time.perf_counter()
             prop = policy.propose(world, q, grip, scene, k)
             policy_ms = 1e3 * (time.perf_counter() - tp)
-            prop = cut_at_keypose(prop, c.min_keypose_step)
+            prop = cut_at_keypose(prop, c.min_keypose_step, c.gripper_window, c.gripper_events)
             d, timed, plan = self._plan(prop, scene, policy_ms)
             d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))
             if plan is not None and (plan.timed is not None or plan.path is not None):  # the last drawable plan
@@ -266,4 +309,5 @@ class ClosedLoop:
         d.executed_samples = len(q) - 1 + rest
         d.executed_collision = bool(_failed(executed, "collision"))
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
-        return q[-1].copy(), np.asarray(g[-1], float).copy(), d
+        grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
+        return q[-1].copy(), grip, d

@@ -111,6 +111,12 @@ class World:
         g = self.grasp[arm]
         return None if g is None else g[0]
 
+    @property
+    def gripper_state(self) -> np.ndarray:
+        """What the grippers' sensors read [2] (openness, left, right): the simulation's grippers
+        are binary, so 0.0 once a command below ``CLOSED_BELOW`` has closed them, else 1.0."""
+        return np.where(self._closed, 0.0, 1.0)
+
     def poses(self) -> dict[str, np.ndarray]:
         return {k: b.pose.copy() for k, b in self.bodies.items()}
 

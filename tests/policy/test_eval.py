@@ -35,6 +35,53 @@ def test_cut_at_first_keypose_after_min_step():
     assert whole.T == 10
 
 
+def _grasp_proposal(T, kp_index, kp_closed, close_at):
+    """Open grippers at the start; the dense actions close both at ``close_at``; keypose
+    grippers closed where ``kp_closed``."""
+    pose = np.tile([0.3, 0.2, 0.3, 1.0, 0, 0, 0], (T, 1))
+    pose[:, 0] += 0.01 * np.arange(T)
+    g = np.where(np.arange(T) >= close_at, 0.1, 0.9)
+    idx = np.asarray(kp_index)
+    kg = np.where(np.asarray(kp_closed), 0.0, 1.0)
+    kp = Keyposes(ArmTrajectory(pose[idx], kg), ArmTrajectory(pose[idx], kg), idx)
+    return Proposal(RobotStateIn.create(np.zeros(12), (1.0, 1.0)), ArmTrajectory(pose, g),
+                    ArmTrajectory(pose.copy(), g.copy()), 0.05, kp)
+
+
+@pytest.mark.parametrize(("close_at", "window", "expected_T"), [
+    (10, 0, 8),   # off: the keypose head's index, the gripper never closes in the motion
+    (10, 4, 11),  # the dense head closes 3 steps later: the motion ends on its closing sample
+    (5, 4, 6),    # ... 2 steps earlier: ends there (a gripper change is a keypose)
+    (14, 4, 8),   # beyond the window: the keypose head's index
+    (2, 4, 8),    # before min_step: not a decision end
+])
+def test_cut_follows_the_dense_gripper_change_near_a_grasp_keypose(close_at, window, expected_T):
+    p = _grasp_proposal(20, [7, 15], [True, True], close_at)
+    c = cut_at_keypose(p, min_step=3, gripper_window=window)
+    assert c.T == expected_T
+    np.testing.assert_allclose(c.left.pose, p.left.pose[:expected_T])
+    if expected_T == close_at + 1:
+        assert c.left.gripper[-1] < 0.5 and c.right.gripper[-1] < 0.5 and (c.left.gripper[:-1] > 0.5).all()
+    kept = [] if c.keyposes is None else c.keyposes.index.tolist()
+    assert kept == [i for i in [7, 15] if i <= expected_T - 1]
+
+
+def test_cut_ignores_dense_gripper_changes_at_a_keypose_without_one():
+    """The keypose keeps the grippers open (a pre-grasp): a dense closing nearby does not move the end."""
+    p = _grasp_proposal(20, [7, 15], [False, True], close_at=9)
+    assert cut_at_keypose(p, min_step=3, gripper_window=4).T == 8
+
+
+def test_cut_at_gripper_events_passes_through_waypoints():
+    """Keyposes at 5 (open: a pre-grasp waypoint) and 12 (closed: the grasp): the motion runs to
+    the grasp; with no gripper event among the keyposes, to the first keypose as before."""
+    p = _grasp_proposal(20, [5, 12], [False, True], close_at=12)
+    assert cut_at_keypose(p, min_step=3).T == 6
+    assert cut_at_keypose(p, min_step=3, gripper_events=True).T == 13
+    q = _grasp_proposal(20, [5, 12], [False, False], close_at=30)
+    assert cut_at_keypose(q, min_step=3, gripper_events=True).T == 6
+
+
 def test_hold_index_is_latest_rendered_frame():
     assert hold_index(np.array([0, 3, 7]), 9).tolist() == [0, 0, 0, 1, 1, 1, 1, 2, 2]
     with pytest.raises(InvalidInput):
