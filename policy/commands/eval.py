@@ -26,6 +26,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "keypose that changes the gripper (0: at the keypose head's index)")
     p.add_argument("--gripper-events", action="store_true",
                    help="end a motion at the next keypose that opens or closes a gripper (pass through the others)")
+    p.add_argument("--gripper-debounce", type=int, default=0,
+                   help="binarise dense gripper commands; a change counts when it holds this many steps (0: off)")
     p.add_argument("--binary-gripper", action="store_true",
                    help="feed back the world's binary gripper state (0 / 1) instead of the last command")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -45,7 +47,7 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
                      gripper_window=args.gripper_window, binary_gripper=args.binary_gripper,
-                     gripper_events=args.gripper_events)
+                     gripper_events=args.gripper_events, gripper_debounce=args.gripper_debounce)
 
     def progress(r):
         print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",

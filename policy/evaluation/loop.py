@@ -24,6 +24,7 @@ and use up a decision; the next proposal draws new noise.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import time
@@ -70,6 +71,8 @@ class EvalConfig:
             instead (0: off); see :func:`cut_at_keypose`.
         gripper_events: a motion ends at the next keypose that opens or closes a gripper, passing
             through keyposes that do not (pre-grasp waypoints); see :func:`cut_at_keypose`.
+        gripper_debounce: dense gripper commands binarised, a change taking effect only when it
+            holds this many steps (0: off); see :func:`debounce_grippers`.
         binary_gripper: the measured gripper state after a motion is what the world's binary
             grippers read (0 closed / 1 open, as the demonstrations record it) instead of the
             last continuous command (e.g. 0.3, never seen in training).
@@ -83,6 +86,7 @@ class EvalConfig:
     gripper_window: int = 0
     binary_gripper: bool = False
     gripper_events: bool = False
+    gripper_debounce: int = 0
     dwell: int = 1
     control_hz: float = 100.0
     record_hz: float = 20.0
@@ -92,8 +96,9 @@ class EvalConfig:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ConfigError(f"`mode` must be one of {MODES}. Got {self.mode!r}")
-        if not (isinstance(self.gripper_window, int) and self.gripper_window >= 0):
-            raise ConfigError(f"`gripper_window` must be an integer >= 0. Got {self.gripper_window!r}")
+        for k in ("gripper_window", "gripper_debounce"):
+            if not (isinstance(getattr(self, k), int) and getattr(self, k) >= 0):
+                raise ConfigError(f"`{k}` must be an integer >= 0. Got {getattr(self, k)!r}")
         for k in ("max_decisions", "min_keypose_step"):
             if not (isinstance(getattr(self, k), int) and getattr(self, k) > 0):
                 raise ConfigError(f"`{k}` must be an integer > 0. Got {getattr(self, k)!r}")
@@ -152,6 +157,28 @@ def _first_gripper_change(p: Proposal) -> int | None:
     closed = np.stack([p.left.gripper, p.right.gripper], -1) < 0.5  # [T, 2]
     hit = np.flatnonzero((closed != start).any(-1))
     return int(hit[0]) if len(hit) else None
+
+
+def debounce_grippers(p: Proposal, n: int) -> Proposal:
+    """Binarised gripper commands (0 closed / 1 open at 0.5) in which a change from the measured
+    start state takes effect only when it holds for ``n`` consecutive dense steps (or to the end
+    of the chunk): a one-sample blip of the dense head (e.g. "open" for the first sample of a
+    chunk whose grippers hold the object) is not a command a gripper could follow in 10 ms."""
+    if n <= 0:
+        return p
+    start = np.asarray(p.state.gripper) < 0.5
+    closed = np.stack([p.left.gripper, p.right.gripper], -1) < 0.5  # [T, 2]
+    T = len(closed)
+    out = np.empty_like(closed)
+    for a in range(2):
+        s = bool(start[a])
+        for i in range(T):
+            c = bool(closed[i, a])
+            if c != s and (closed[i:min(i + n, T), a] == c).all():
+                s = c
+            out[i, a] = s
+    g = np.where(out, 0.0, 1.0)
+    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, g[:, 0]), right=ArmTrajectory(p.right.pose, g[:, 1]))
 
 
 def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
@@ -236,6 +263,7 @@ class ClosedLoop:
             tp = time.perf_counter()
             prop = policy.propose(world, q, grip, scene, k)
             policy_ms = 1e3 * (time.perf_counter() - tp)
+            prop = debounce_grippers(prop, c.gripper_debounce)
             prop = cut_at_keypose(prop, c.min_keypose_step, c.gripper_window, c.gripper_events)
             d, timed, plan = self._plan(prop, scene, policy_ms)
             d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))

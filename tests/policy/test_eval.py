@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from policy.evaluation.convert import hold_index
-from policy.evaluation.loop import ClosedLoop, EpisodeStatus, EvalConfig, Outcome, cut_at_keypose
+from policy.evaluation.loop import (
+    ClosedLoop,
+    EpisodeStatus,
+    EvalConfig,
+    Outcome,
+    cut_at_keypose,
+    debounce_grippers,
+)
 from policy.evaluation.metrics import summarize
 from policy.evaluation.policies import ExpertReplayPolicy
 from rotri_exec.exceptions import ConfigError, InvalidInput
@@ -82,6 +89,29 @@ def test_cut_at_gripper_events_passes_through_waypoints():
     assert cut_at_keypose(q, min_step=3, gripper_events=True).T == 6
 
 
+def _with_grippers(gl, gr, start):
+    T = len(gl)
+    pose = np.tile([0.3, 0.2, 0.3, 1.0, 0, 0, 0], (T, 1))
+    return Proposal(RobotStateIn.create(np.zeros(12), start), ArmTrajectory(pose, np.asarray(gl, float)),
+                    ArmTrajectory(pose.copy(), np.asarray(gr, float)), 0.05)
+
+
+def test_debounce_filters_blips_and_keeps_lasting_changes():
+    # holding (closed at the start): a one-sample "open" at the chunk's start is ignored; the
+    # right arm's lasting opening from step 3 takes effect there
+    p = _with_grippers([0.93, 0.1, 0.1, 0.2, 0.1, 0.1], [0.1, 0.2, 0.3, 0.9, 0.8, 0.95], (0.0, 0.0))
+    d = debounce_grippers(p, 3)
+    assert d.left.gripper.tolist() == [0.0] * 6
+    assert d.right.gripper.tolist() == [0, 0, 0, 1, 1, 1]
+    np.testing.assert_array_equal(d.left.pose, p.left.pose)
+    # open at the start: a closing that lasts to the end of the chunk counts even if shorter than n
+    q = _with_grippers([0.9, 0.9, 0.9, 0.9, 0.2, 0.3], [0.9, 0.4, 0.9, 0.9, 0.9, 0.9], (1.0, 1.0))
+    e = debounce_grippers(q, 3)
+    assert e.left.gripper.tolist() == [1, 1, 1, 1, 0, 0]
+    assert e.right.gripper.tolist() == [1.0] * 6
+    assert debounce_grippers(q, 0) is q
+
+
 def test_hold_index_is_latest_rendered_frame():
     assert hold_index(np.array([0, 3, 7]), 9).tolist() == [0, 0, 0, 1, 1, 1, 1, 2, 2]
     with pytest.raises(InvalidInput):
@@ -93,6 +123,8 @@ def test_config_validated():
         EvalConfig(mode="none")
     with pytest.raises(ConfigError, match="`max_decisions` must be an integer > 0. Got 0"):
         EvalConfig(max_decisions=0)
+    with pytest.raises(ConfigError, match="`gripper_debounce` must be an integer >= 0"):
+        EvalConfig(gripper_debounce=-1)
 
 
 @pytest.fixture(scope="module")
