@@ -28,6 +28,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="end a motion at the next keypose that opens or closes a gripper (pass through the others)")
     p.add_argument("--gripper-debounce", type=int, default=0,
                    help="binarise dense gripper commands; a change counts when it holds this many steps (0: off)")
+    p.add_argument("--gripper-from-keyposes", action="store_true",
+                   help="dense gripper commands from the keypose head (each keypose's command from its index on)")
     p.add_argument("--binary-gripper", action="store_true",
                    help="feed back the world's binary gripper state (0 / 1) instead of the last command")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -47,7 +49,8 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
                      gripper_window=args.gripper_window, binary_gripper=args.binary_gripper,
-                     gripper_events=args.gripper_events, gripper_debounce=args.gripper_debounce)
+                     gripper_events=args.gripper_events, gripper_debounce=args.gripper_debounce,
+                     gripper_from_keyposes=args.gripper_from_keyposes)
 
     def progress(r):
         print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",

@@ -73,6 +73,8 @@ class EvalConfig:
             through keyposes that do not (pre-grasp waypoints); see :func:`cut_at_keypose`.
         gripper_debounce: dense gripper commands binarised, a change taking effect only when it
             holds this many steps (0: off); see :func:`debounce_grippers`.
+        gripper_from_keyposes: the dense gripper commands come from the keypose head (each
+            keypose's command from its dense index on); see :func:`grippers_from_keyposes`.
         binary_gripper: the measured gripper state after a motion is what the world's binary
             grippers read (0 closed / 1 open, as the demonstrations record it) instead of the
             last continuous command (e.g. 0.3, never seen in training).
@@ -87,6 +89,7 @@ class EvalConfig:
     binary_gripper: bool = False
     gripper_events: bool = False
     gripper_debounce: int = 0
+    gripper_from_keyposes: bool = False
     dwell: int = 1
     control_hz: float = 100.0
     record_hz: float = 20.0
@@ -181,6 +184,24 @@ def debounce_grippers(p: Proposal, n: int) -> Proposal:
     return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, g[:, 0]), right=ArmTrajectory(p.right.pose, g[:, 1]))
 
 
+def grippers_from_keyposes(p: Proposal) -> Proposal:
+    """Dense gripper commands taken from the keypose head: the measured start state until the
+    first keypose, then each keypose's command (binarised) from its dense index on. Without
+    keyposes the proposal is returned unchanged."""
+    kp = p.keyposes
+    if kp is None or not len(kp.index):
+        return p
+    idx = np.asarray(kp.index, int)
+    order = np.argsort(idx, kind="stable")
+    cmd = np.stack([kp.left.gripper, kp.right.gripper], -1)[order] >= 0.5  # [K, 2] open
+    T = p.T
+    g = np.repeat((np.asarray(p.state.gripper) >= 0.5)[None], T, 0)
+    for i, c in zip(idx[order], cmd):
+        g[min(max(i, 0), T):] = c
+    g = g.astype(float)
+    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, g[:, 0]), right=ArmTrajectory(p.right.pose, g[:, 1]))
+
+
 def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
     """The proposal up to (and including) its first keypose at dense index >= ``min_step``
     (with ``gripper_events``: its first such keypose whose gripper differs from the start
@@ -263,6 +284,8 @@ class ClosedLoop:
             tp = time.perf_counter()
             prop = policy.propose(world, q, grip, scene, k)
             policy_ms = 1e3 * (time.perf_counter() - tp)
+            if c.gripper_from_keyposes:
+                prop = grippers_from_keyposes(prop)
             prop = debounce_grippers(prop, c.gripper_debounce)
             prop = cut_at_keypose(prop, c.min_keypose_step, c.gripper_window, c.gripper_events)
             d, timed, plan = self._plan(prop, scene, policy_ms)

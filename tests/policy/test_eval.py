@@ -13,6 +13,7 @@ from policy.evaluation.loop import (
     Outcome,
     cut_at_keypose,
     debounce_grippers,
+    grippers_from_keyposes,
 )
 from policy.evaluation.metrics import summarize
 from policy.evaluation.policies import ExpertReplayPolicy
@@ -110,6 +111,21 @@ def test_debounce_filters_blips_and_keeps_lasting_changes():
     assert e.left.gripper.tolist() == [1, 1, 1, 1, 0, 0]
     assert e.right.gripper.tolist() == [1.0] * 6
     assert debounce_grippers(q, 0) is q
+
+
+def test_grippers_from_keyposes_switch_at_each_keypose():
+    # open at the start; keyposes at 4 (open) and 9 (closed); the dense head's own closing at 12 is replaced
+    p = _grasp_proposal(16, [9, 4], [True, False], close_at=12)  # keyposes in any order
+    g = grippers_from_keyposes(p)
+    expected = [1.0] * 9 + [0.0] * 7
+    assert g.left.gripper.tolist() == expected and g.right.gripper.tolist() == expected
+    np.testing.assert_array_equal(g.left.pose, p.left.pose)
+    # holding, every keypose closed: no sample re-opens, whatever the dense head says
+    h = _grasp_proposal(16, [3, 8], [True, True], close_at=20)
+    h = Proposal(RobotStateIn.create(np.zeros(12), (0.0, 0.0)), h.left, h.right, h.dt, h.keyposes)
+    assert (grippers_from_keyposes(h).left.gripper == 0.0).all()
+    bare = _with_grippers([0.9, 0.1], [0.9, 0.9], (1.0, 1.0))
+    assert grippers_from_keyposes(bare) is bare
 
 
 def test_hold_index_is_latest_rendered_frame():
