@@ -36,7 +36,7 @@ from rotri_exec.exceptions import ConfigError, RotriError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.executor_backend import world_scene
-from rotri_exec.tasks.world import World, WorldConfig
+from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
 from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, TimedTrajectory
 
 log = logging.getLogger(__name__)
@@ -153,35 +153,46 @@ class EpisodeResult:
                 "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
 
 
+def _closed(openness) -> np.ndarray:
+    """Openness -> closed flags, by the world's rule (``CLOSED_BELOW``)."""
+    return np.asarray(openness) < CLOSED_BELOW
+
+
+def _keypose_grippers(kp: Keyposes) -> np.ndarray:
+    """[K, 2] keypose gripper openness (left, right)."""
+    return np.stack([kp.left.gripper, kp.right.gripper], -1)
+
+
+def _with_grippers(p: Proposal, openness: np.ndarray) -> Proposal:
+    """``p`` with dense gripper commands ``openness`` [T, 2]."""
+    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, openness[:, 0]),
+                               right=ArmTrajectory(p.right.pose, openness[:, 1]))
+
+
 def _first_gripper_change(p: Proposal) -> int | None:
-    """The first dense index whose gripper command (open / closed at 0.5) differs from the
-    measured start state on either arm, or None."""
-    start = np.asarray(p.state.gripper) < 0.5
-    closed = np.stack([p.left.gripper, p.right.gripper], -1) < 0.5  # [T, 2]
-    hit = np.flatnonzero((closed != start).any(-1))
+    """The first dense index whose gripper command (open / closed) differs from the measured
+    start state on either arm, or None."""
+    hit = np.flatnonzero((_closed(p.grippers()) != _closed(p.state.gripper)).any(-1))
     return int(hit[0]) if len(hit) else None
 
 
 def debounce_grippers(p: Proposal, n: int) -> Proposal:
-    """Binarised gripper commands (0 closed / 1 open at 0.5) in which a change from the measured
+    """Binarised gripper commands (0 closed / 1 open) in which a change from the measured
     start state takes effect only when it holds for ``n`` consecutive dense steps (or to the end
     of the chunk): a one-sample blip of the dense head (e.g. "open" for the first sample of a
     chunk whose grippers hold the object) is not a command a gripper could follow in 10 ms."""
     if n <= 0:
         return p
-    start = np.asarray(p.state.gripper) < 0.5
-    closed = np.stack([p.left.gripper, p.right.gripper], -1) < 0.5  # [T, 2]
+    closed = _closed(p.grippers())  # [T, 2]
     T = len(closed)
     out = np.empty_like(closed)
-    for a in range(2):
-        s = bool(start[a])
+    for a, s in enumerate(_closed(p.state.gripper)):
         for i in range(T):
-            c = bool(closed[i, a])
-            if c != s and (closed[i:min(i + n, T), a] == c).all():
+            c = closed[i, a]
+            if c != s and (closed[i:i + n, a] == c).all():
                 s = c
             out[i, a] = s
-    g = np.where(out, 0.0, 1.0)
-    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, g[:, 0]), right=ArmTrajectory(p.right.pose, g[:, 1]))
+    return _with_grippers(p, np.where(out, 0.0, 1.0))
 
 
 def grippers_from_keyposes(p: Proposal) -> Proposal:
@@ -193,13 +204,10 @@ def grippers_from_keyposes(p: Proposal) -> Proposal:
         return p
     idx = np.asarray(kp.index, int)
     order = np.argsort(idx, kind="stable")
-    cmd = np.stack([kp.left.gripper, kp.right.gripper], -1)[order] >= 0.5  # [K, 2] open
-    T = p.T
-    g = np.repeat((np.asarray(p.state.gripper) >= 0.5)[None], T, 0)
-    for i, c in zip(idx[order], cmd):
-        g[min(max(i, 0), T):] = c
-    g = g.astype(float)
-    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, g[:, 0]), right=ArmTrajectory(p.right.pose, g[:, 1]))
+    closed = np.repeat(_closed(p.state.gripper)[None], p.T, 0)
+    for i, c in zip(idx[order], _closed(_keypose_grippers(kp))[order]):
+        closed[max(i, 0):] = c
+    return _with_grippers(p, np.where(closed, 0.0, 1.0))
 
 
 def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
@@ -218,19 +226,15 @@ def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_
     end = T - 1
     kp = p.keyposes
     if kp is not None and len(kp.index):
-        start = np.asarray(p.state.gripper) < 0.5
-        kp_closed_all = np.stack([kp.left.gripper, kp.right.gripper], -1) < 0.5  # [K, 2]
-        later = [int(i) for i in kp.index if i >= min(min_step, T - 1)]
-        if later and gripper_events:
-            events = [int(i) for i, c in zip(kp.index, kp_closed_all) if i >= min(min_step, T - 1) and (c != start).any()]
-            later = events or later
+        first = min(min_step, T - 1)
+        changes = (_closed(_keypose_grippers(kp)) != _closed(p.state.gripper)).any(-1)  # [K]
+        later = [(int(i), bool(c)) for i, c in zip(kp.index, changes) if i >= first]
+        ends = [i for i, c in later if c] if gripper_events else []
         if later:
-            end = min(later)
-            j = int(np.flatnonzero(np.asarray(kp.index) == end)[0])
-            kp_closed = kp_closed_all[j]
-            change = _first_gripper_change(p) if gripper_window > 0 else None
-            if (change is not None and (kp_closed != start).any()
-                    and abs(change - end) <= gripper_window and change >= min(min_step, T - 1)):
+            end = min(ends or [i for i, _ in later])
+            changes_here = next(c for i, c in later if i == end)  # the first keypose at that index
+            change = _first_gripper_change(p) if gripper_window > 0 and changes_here else None
+            if change is not None and change >= first and abs(change - end) <= gripper_window:
                 end = change
     sl = slice(0, end + 1)
     keys = None
