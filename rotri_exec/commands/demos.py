@@ -20,6 +20,10 @@ def add_parser(sub):
     p.add_argument("--image-size", type=int, default=128, help="camera resolution [px]")
     p.add_argument("--planner", choices=("executor", "chain"), default="executor",
                    help="segment planner: the project's Executor (default) or the plain IK + TOPPRA + checks chain")
+    p.add_argument("--perturb-pos", type=float, default=0.0, metavar="M",
+                   help="DART-style noise: per-axis std of the free-space approach waypoints' positions [m] (default 0)")
+    p.add_argument("--perturb-rot", type=float, default=0.0, metavar="RAD",
+                   help="per-axis std of their rotation vectors [rad] (default 0)")
     p.add_argument("--keep-failed", action="store_true", help="also write episodes whose expert failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -34,7 +38,8 @@ def run(args) -> int:
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     cfg = GenerateConfig(workers=args.workers, keep_failed=args.keep_failed, obs_every=args.obs_every,
-                         image_size=args.image_size, backend=args.planner)
+                         image_size=args.image_size, backend=args.planner,
+                         perturb_pos=args.perturb_pos, perturb_rot=args.perturb_rot)
     out = args.out or f"data/{args.task}"
     bar = None
     if not args.no_progress:

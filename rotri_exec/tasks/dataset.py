@@ -35,6 +35,9 @@ class GenerateConfig:
         obs_every: render every n-th step besides the first and the keyposes (0: none).
         image_size: camera resolution [px] (square).
         backend: segment planner, ``executor`` (the project's Executor) or ``chain``.
+        perturb_pos, perturb_rot: DART-style noise on the expert's free-space approach
+            waypoints, per-axis standard deviations [m] / [rad] (0: the exact script;
+            :mod:`rotri_exec.tasks.perturb`).
     """
 
     workers: int = 1
@@ -42,8 +45,13 @@ class GenerateConfig:
     obs_every: int = 0
     image_size: int = 128
     backend: str = "executor"
+    perturb_pos: float = 0.0
+    perturb_rot: float = 0.0
 
     def __post_init__(self):
+        from rotri_exec.tasks.perturb import Perturbation
+
+        Perturbation(self.perturb_pos, self.perturb_rot)  # ConfigError on bad noise levels
         if self.backend not in ("executor", "chain"):
             raise ConfigError(f"`backend` must be 'executor' or 'chain'. Got {self.backend!r}")
         if self.workers < 1:
@@ -52,6 +60,12 @@ class GenerateConfig:
             raise ConfigError(f"`obs_every` must be >= 0. Got {self.obs_every}")
         if self.image_size < 8:
             raise ConfigError(f"`image_size` must be >= 8. Got {self.image_size}")
+
+    @property
+    def perturbation(self):
+        from rotri_exec.tasks.perturb import Perturbation
+
+        return Perturbation(self.perturb_pos, self.perturb_rot)
 
 
 @dataclass
@@ -97,7 +111,7 @@ def episode(task_name: str, seed: int, out_dir: str | None, cfg: GenerateConfig 
     w = _tools(task_name, cfg)
     task, model = w["task"], w["model"]
     inst = task.sample(seed)
-    roll = run_expert(task, inst, model, w["planner"])
+    roll = run_expert(task, inst, model, w["planner"], perturb=cfg.perturbation)
     path, size, k, m = None, 0, 0, None
     if roll.success or cfg.keep_failed:
         names = tuple(sorted(p.name for b in inst.bodies.values() for p in b.parts))
@@ -178,5 +192,6 @@ def make_card(task, results: list[EpisodeSummary], wall_s: float, cfg: GenerateC
                               "recall_mean": float(np.mean(rec)) if rec else None, "tolerance_steps": 0},
         "rate_hz": 20.0,
         "generation": {"wall_s": wall_s, "workers": cfg.workers, "obs_every": cfg.obs_every, "planner": cfg.backend,
+                       "perturbation": cfg.perturbation.as_dict(),
                        "episodes_per_s": len(results) / wall_s if wall_s > 0 else None},
     }

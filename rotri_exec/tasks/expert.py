@@ -22,7 +22,8 @@ from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.base import Task, TaskInstance
 from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
-from rotri_exec.tasks.world import Event, World, WorldConfig
+from rotri_exec.tasks.perturb import Perturbation, is_free_approach, perturbation_rng
+from rotri_exec.tasks.world import ARMS, Event, World, WorldConfig
 
 log = logging.getLogger(__name__)
 
@@ -112,8 +113,12 @@ def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionC
 
 def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
                motion: MotionConfig | None = None, world_config: WorldConfig | None = None,
-               dwell: int = 1, max_segments: int = 40) -> Rollout:
-    """Execute the task's script on its instance; never raises for an infeasible motion."""
+               dwell: int = 1, max_segments: int = 40, perturb: Perturbation | None = None) -> Rollout:
+    """Execute the task's script on its instance; never raises for an infeasible motion.
+
+    ``perturb`` (DART-style, :mod:`rotri_exec.tasks.perturb`) moves the target of every free-space
+    approach segment by a random offset drawn from the instance's seed; when the perturbed
+    waypoint cannot be planned the segment falls back to the script's own target."""
     t0 = time.perf_counter()
     planner = planner or make_planner(model, "executor", motion)
     cfg = planner.cfg
@@ -131,6 +136,7 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
     plans: list[str] = []
     status, reason = RolloutStatus.SUCCESS, ""
     script = task.expert(inst, world)
+    rng = perturbation_rng(inst.seed) if perturb is not None and perturb.active else None
     for n_seg, seg in enumerate(script):
         if n_seg >= max_segments:
             status, reason = RolloutStatus.PLANNING_FAILED, f"script exceeded {max_segments} segments"
@@ -144,14 +150,24 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
         if not (moves or np.all(np.asarray(seg.gripper) == grip)):
             plans.append("gripper only")
         if moves or np.all(np.asarray(seg.gripper) == grip):
+            nominal = target
+            if rng is not None and moves and is_free_approach(seg, grip, any(world.held_by(a) for a in ARMS)):
+                target = perturb.apply(target, rng)
             targets = planner.waypoints(start, target, seg.path)
             targets[0] = start
             res = planner.plan(q, targets, world, seg.allow, gripper=grip)
+            if not res.ok and target is not nominal:
+                log.info("segment %d '%s': perturbed waypoint not plannable (%s), using the script's target",
+                         n_seg, seg.name, res.reason)
+                target = nominal
+                targets = planner.waypoints(start, target, seg.path)
+                targets[0] = start
+                res = planner.plan(q, targets, world, seg.allow, gripper=grip)
             if not res.ok:
                 status = RolloutStatus.PLANNING_FAILED
                 reason = f"segment {n_seg} '{seg.name}': {res.status.value}: {res.reason}"
                 break
-            plans.append(res.reason or "planned")
+            plans.append((res.reason or "planned") + (" (perturbed waypoint)" if target is not nominal else ""))
             n = len(res.q)
             tcps = tcp_poses(model, res.q[1:])
             rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps)
