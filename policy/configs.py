@@ -89,6 +89,12 @@ class PolicyConfig:
     # invariant already; this makes the absolute-coordinate inputs and the diffused targets so
     # too). False: the workspace frame.
     object_centric: bool = True
+    # object summary: a PointNet global feature of F0 (shared MLP on each point's position in the
+    # network's frame, max-pooled over the points) added to the proprioception that conditions
+    # every FiLM layer and the timing head. Without it the keypose heads must find the object's
+    # extent through attention alone; measured on lift_tray (docs/results.md, 2026-12-18 b), a tiny
+    # model then predicts the same grasp separation for every tray length (slope 0.14).
+    object_summary: bool = False
     # RoTri and ablations
     rotri: str = "full"  # full | off | keypose_only
     keypose_module: bool = True  # False: continuous-only ablation
@@ -236,7 +242,7 @@ class TrainConfig:
 
 def tiny() -> PolicyConfig:
     """Small enough to train and run on 2 CPU cores (the goals: <= 150 ms DDIM-20, >= 50 samples/s)."""
-    return PolicyConfig(name="tiny")  # d_model 72, 3 heads, teacher-forced RoTri chain in training
+    return PolicyConfig(name="tiny", object_summary=True)  # d_model 72, 3 heads, teacher-forced RoTri chain
 
 
 def paper() -> PolicyConfig:
@@ -248,7 +254,7 @@ def paper() -> PolicyConfig:
     in the paper.
     """
     return PolicyConfig(
-        name="paper", n_points=6000, sa1_points=2048, sa1_samples=32, sa2_points=1024, sa2_samples=32,
+        name="paper", object_summary=True, n_points=6000, sa1_points=2048, sa1_samples=32, sa2_points=1024, sa2_samples=32,
         sa_channels=(64, 128), d_model=192, n_heads=8, ffn_mult=4, n_obs_layers=2, n_pf_layers=2,
         n_rotri_layers=2, n_kp_layers=4, n_dense_layers=4, n_agg_layers=2, pf_context_points=200,
         max_tokens=77, guidance_per_step=True, rotri_teacher_forcing=False, scheduler="ddpm", num_inference_steps=1000,

@@ -123,6 +123,9 @@ class RoTriDiffNet(nn.Module):
         self.state_mlp = mlp(ACTION_DIM, d, layers=2)  # per-arm state tokens at the current TCPs
         self.time_emb = SinusoidalEmbedding(d)
         self.f0_mlp = mlp(3, d)
+        if c.object_summary:
+            self.f0_point_mlp = mlp(3, d)  # PointNet global feature of F0 (max-pooled)
+            self.f0_summary = nn.Linear(d, d)
         self.pf_layers = nn.ModuleList(AttentionLayer(d, H, c.ffn_mult, freq_range=fr, rotary_values=rv) for _ in range(c.n_pf_layers))
         self.pf_head = mlp(d, d, 3 * c.h_k, layers=2)
         self.kp_emb = nn.Parameter(0.02 * torch.randn(c.h_k, d))
@@ -184,11 +187,13 @@ class RoTriDiffNet(nn.Module):
         lang, lmask = self.lang(obs["instruction"])
         state = self.actions(obs["tcp"], obs["gripper"], anchor)  # [B, 2, 10]
         proprio = self.proprio_mlp(state.reshape(B, -1))
+        f0_pos = nz.pos(obs["f0"]) - anchor[:, None]
+        if c.object_summary:
+            proprio = proprio + self.f0_summary(self.f0_point_mlp(f0_pos).amax(1))
         state_tok = self.state_mlp(state) + self.arm_emb
         lplain_mask = lmask[:, None]
         for layer in self.obs_layers:
             scene = layer(scene, proprio, spos, plain=lang, plain_mask=lplain_mask)
-        f0_pos = nz.pos(obs["f0"]) - anchor[:, None]
         r0 = None
         if c.rotri != "off":
             r0 = self.r0_mlp(self.aggregator(nz.rotri(obs["r0"]), obs["r0_mask"].bool()))[:, None]

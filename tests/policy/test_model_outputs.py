@@ -273,3 +273,25 @@ def test_sampler_fast_path_equals_the_plain_reverse_loop(ablation, syn_episodes)
     if n_kp:
         assert torch.allclose(fast["kp_pose"], decode_tokens(net, x_kp, cache.anchor)[0], atol=1e-5)
     assert net.diffusion.sampler("ddim", 6) is sampler  # built once per (kind, steps)
+
+
+def test_object_summary_reads_f0_order_free_and_old_configs_load_without_it(syn_episodes):
+    cfg = small_config()
+    assert cfg.object_summary  # the tiny preset has it
+    net = fitted_net(cfg, syn_episodes).eval()
+    b = make_batch(cfg, syn_episodes)
+    with torch.no_grad():
+        base = net.encode(b).proprio
+        perm = dict(b, f0=b["f0"][:, torch.randperm(b["f0"].shape[1], generator=torch.Generator().manual_seed(0))])
+        assert torch.allclose(net.encode(perm).proprio, base, atol=1e-6)  # max-pooled: point order is irrelevant
+        c = 0.5 * (b["f0"].amax(1, keepdim=True) + b["f0"].amin(1, keepdim=True))  # the anchor stays put
+        longer = dict(b, f0=c + (b["f0"] - c) * torch.tensor([1.0, 1.2, 1.0]))  # the object 20 % longer along y
+        assert (net.encode(longer).proprio - base).abs().amax() > 1e-3  # its extent reaches the FiLM condition
+        off = cfg.replace(object_summary=False)
+        net_off = fitted_net(off, syn_episodes).eval()
+        assert torch.allclose(net_off.encode(longer).proprio, net_off.encode(b).proprio, atol=1e-6)  # attention only
+    # a checkpoint config written before the field existed loads with it off (the old network)
+    d = cfg.to_dict()
+    del d["object_summary"]
+    assert not type(cfg).from_dict(d).object_summary
+    assert not any(k.startswith("f0_summary") for k in net_off.state_dict())
