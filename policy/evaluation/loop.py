@@ -37,7 +37,14 @@ from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.executor_backend import world_scene
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
-from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, TimedTrajectory
+from rotri_exec.types import (
+    ArmTrajectory,
+    JointTrajectory,
+    Keyposes,
+    Proposal,
+    Scene,
+    TimedTrajectory,
+)
 
 log = logging.getLogger(__name__)
 MODES = ("executor", "ik_only")
@@ -249,6 +256,17 @@ def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_
                     else p.pointflow[: len(keys.index)])
 
 
+def released(scene, gripper0, threshold: float) -> Scene:
+    """``scene`` without the holds of the arms whose gripper is open at the first sample: in IK-only
+    mode nothing refuses such a proposal, the gripper opens and the world lets go (the checker would
+    raise on the contradiction). The executor's own path never gets here: it rejects the proposal."""
+    if scene is None:
+        return scene
+    is_open = np.asarray(gripper0) >= threshold  # the checker's rule
+    held = {a: (None if is_open[i] else scene.held.get(a)) for i, a in enumerate(("left", "right"))}
+    return scene if held == scene.held else Scene(scene.objects, held)
+
+
 def _failed(report, name: str) -> bool | None:
     if report is None:
         return None
@@ -345,7 +363,7 @@ class ClosedLoop:
             timed = TimedTrajectory(np.arange(n) * dt, path.q, np.gradient(path.q, dt, axis=0),
                                     np.zeros_like(path.q), path.gripper, 1.0 / dt)
         ms = 1e3 * (time.perf_counter() - tp)
-        raw = ex.checker.evaluate(path, scene, prop)
+        raw = ex.checker.evaluate(path, released(scene, path.gripper[0], ex.checker.cfg.grasp_threshold), prop)
         d = Decision(Outcome.IK_ONLY, prop.T, 0, policy_ms, ms, _failed(raw, "collision"),
                      _failed(raw, "rotri_closure"), False, False, f"timing {timing.status.name}")
         return d, timed, None
@@ -360,7 +378,8 @@ class ClosedLoop:
         rest = (1 + self.cfg.dwell) * self.sub
         for _ in range(rest):
             world.step(tcp[-1], g[-1])
-        executed = self.executor.checker.evaluate(timed.as_joint_trajectory(), scene, None)
+        executed = self.executor.checker.evaluate(timed.as_joint_trajectory(),
+                                                   released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
         d.executed_samples = len(q) - 1 + rest
         d.executed_collision = bool(_failed(executed, "collision"))
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])

@@ -211,3 +211,17 @@ def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model):
     assert sum(m["status_counts"].values()) == 2
     assert m["executed_decisions"] == sum(d.executed_samples > 0 for r in results for d in r.decisions)
     assert m["executed_collisions"] == 0  # everything executed passed the executor's final check
+
+
+def test_ik_only_scene_lets_go_where_the_gripper_opens():
+    """IK-only executes a proposal that opens a holding gripper (the executor rejects it); its raw and
+    executed checks then see the object released, instead of the checker raising on the contradiction."""
+    from policy.evaluation.loop import released
+    from rotri_exec.types import Scene, SceneObject
+
+    box = SceneObject("tray", {"type": "box", "size": [0.1, 0.3, 0.02]}, np.array([0.45, 0, 0.1, 0, 0, 0, 1.0]))
+    scene = Scene((box,), {"left": "tray", "right": "tray"})
+    out = released(scene, np.array([0.0, 0.99]), 0.5)
+    assert out.held == {"left": "tray", "right": None} and out.objects == scene.objects
+    assert released(scene, np.array([0.2, 0.4]), 0.5) is scene  # both closed: unchanged
+    assert released(None, np.ones(2), 0.5) is None
