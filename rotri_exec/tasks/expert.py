@@ -111,6 +111,13 @@ def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionC
     raise NotFound("planner backend", backend, BACKENDS)
 
 
+def _plan_segment(planner, q, start, target, seg, world, grip):
+    """Plan one segment's motion from joints q (TCPs ``start``) to ``target``."""
+    targets = planner.waypoints(start, target, seg.path)
+    targets[0] = start
+    return planner.plan(q, targets, world, seg.allow, gripper=grip)
+
+
 def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
                motion: MotionConfig | None = None, world_config: WorldConfig | None = None,
                dwell: int = 1, max_segments: int = 40, perturb: Perturbation | None = None) -> Rollout:
@@ -153,16 +160,12 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
             nominal = target
             if rng is not None and moves and is_free_approach(seg, grip, any(world.held_by(a) for a in ARMS)):
                 target = perturb.apply(target, rng)
-            targets = planner.waypoints(start, target, seg.path)
-            targets[0] = start
-            res = planner.plan(q, targets, world, seg.allow, gripper=grip)
+            res = _plan_segment(planner, q, start, target, seg, world, grip)
             if not res.ok and target is not nominal:
                 log.info("segment %d '%s': perturbed waypoint not plannable (%s), using the script's target",
                          n_seg, seg.name, res.reason)
                 target = nominal
-                targets = planner.waypoints(start, target, seg.path)
-                targets[0] = start
-                res = planner.plan(q, targets, world, seg.allow, gripper=grip)
+                res = _plan_segment(planner, q, start, target, seg, world, grip)
             if not res.ok:
                 status = RolloutStatus.PLANNING_FAILED
                 reason = f"segment {n_seg} '{seg.name}': {res.status.value}: {res.reason}"
