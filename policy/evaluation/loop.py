@@ -38,6 +38,7 @@ from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.executor_backend import world_scene
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
 from rotri_exec.types import (
+    ARMS,
     ArmTrajectory,
     JointTrajectory,
     Keyposes,
@@ -263,7 +264,7 @@ def released(scene, gripper0, threshold: float) -> Scene:
     if scene is None:
         return scene
     is_open = np.asarray(gripper0) >= threshold  # the checker's rule
-    held = {a: (None if is_open[i] else scene.held.get(a)) for i, a in enumerate(("left", "right"))}
+    held = {a: (None if is_open[i] else scene.held.get(a)) for i, a in enumerate(ARMS)}
     return scene if held == scene.held else Scene(scene.objects, held)
 
 
