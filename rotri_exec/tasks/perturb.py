@@ -20,8 +20,7 @@ import numpy as np
 
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.spatial import normalize_quat, quat_exp, quat_mul
-
-OPEN_ABOVE = 0.5  # gripper openness above which a gripper counts as open (the keypose heuristic's)
+from rotri_exec.tasks.world import CLOSED_BELOW
 
 
 @dataclass(frozen=True)
@@ -70,9 +69,9 @@ class Perturbation:
 def is_free_approach(seg, gripper_before: np.ndarray, holding: bool) -> bool:
     """True for a segment the perturbation may move: no scripted path, both grippers open
     before and after it, and no body held by either arm."""
-    after = np.asarray(seg.gripper, float)
-    return (seg.path is None and not holding and bool(np.all(np.asarray(gripper_before) > OPEN_ABOVE))
-            and bool(np.all(after > OPEN_ABOVE)))
+    before_open = not np.any(np.asarray(gripper_before, float) < CLOSED_BELOW)  # the world's rule
+    after_open = not np.any(np.asarray(seg.gripper, float) < CLOSED_BELOW)
+    return seg.path is None and not holding and before_open and after_open
 
 
 def perturbation_rng(seed: int) -> np.random.Generator:
