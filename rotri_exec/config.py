@@ -41,6 +41,9 @@ class ExecutorConfig:
         max_steps: longest accepted dense trajectory.
         workspace_radius: a target farther than this from its arm's shoulder is bad input [m].
         replan: allow the OMPL fallback.
+        anchor_start: plan from the measured state: a proposal whose first sample is not the
+            state gets the state prepended as sample 0 (:mod:`rotri_exec.anchor`), so the move
+            to the first target is checked and timed and the plan starts at the measured joints.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -52,6 +55,7 @@ class ExecutorConfig:
     max_steps: int = 2000
     workspace_radius: float = 1.0
     replan: bool = True
+    anchor_start: bool = True
 
     def __post_init__(self):
         if not self.budget_s > 0:

@@ -23,6 +23,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from rotri_exec.anchor import anchor_at_state
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import InvalidInput
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
@@ -107,6 +108,28 @@ class Executor:
             raise InvalidInput("state.q", f"the start configuration is in collision: {col.where} "
                                f"(distance {col.worst:.4f} {col.unit})")
 
+    def anchor(self, proposal: Proposal, state: RobotStateIn):
+        """``(proposal planned from state, StartGap or None)``: :func:`rotri_exec.anchor.anchor_at_state`
+        (the proposal as it is when ``anchor_start`` is off)."""
+        if not self.config.anchor_start:
+            return proposal, None
+        tcp = tcp_poses(self.model, np.asarray(state.q, float)[None])[0]
+        return anchor_at_state(proposal, state, tcp, self.checker.cfg.grasp_threshold)
+
+    def solve_ik(self, proposal: Proposal, state: RobotStateIn, q_init: np.ndarray | None = None):
+        """``(anchored proposal, StartGap or None, IKResult)``: the proposal anchored at ``state``
+        (:meth:`anchor`) and its IK from ``state.q``; an anchored sample 0 is the measured joints
+        themselves, not an IK solution near them. ``q_init``: [T, 12] warm start for the proposal
+        as given (the state is prepended to it when the proposal is anchored)."""
+        proposal, gap = self.anchor(proposal, state)
+        anchored = gap is not None and not gap.at_state
+        if q_init is not None and anchored and len(q_init) == proposal.T - 1:
+            q_init = np.vstack([np.asarray(state.q, float)[None], q_init])
+        ik = self.ik.solve(proposal.targets(), state.q, q_init)
+        if anchored:
+            ik.q[0] = state.q
+        return proposal, gap, ik
+
     def check(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None):
         """IK the proposal and run every check (no projection): a ``FeasibilityReport``.
 
@@ -115,7 +138,7 @@ class Executor:
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
         self._validate(proposal, state, scene)
-        ik = self.ik.solve(proposal.targets(), state.q)
+        proposal, _, ik = self.solve_ik(proposal, state)
         return self.checker.evaluate(JointTrajectory(ik.q, proposal.grippers(), proposal.dt), scene, proposal)
 
     # ---- the stages ---------------------------------------------------------------
@@ -137,10 +160,10 @@ class Executor:
             scene.object(proposal.object)
         with clock.stage("validate"):
             self._validate(proposal, state, scene)
-        grip = proposal.grippers()
 
         with clock.stage("ik"):
-            ik = self.ik.solve(proposal.targets(), state.q, q_init)
+            proposal, gap, ik = self.solve_ik(proposal, state, q_init)
+        grip = proposal.grippers()
         if np.any(ik.status == IKStatus.UNREACHABLE):
             t, a = ik.unreachable[0]
             arm = ("left", "right")[a]
@@ -152,6 +175,8 @@ class Executor:
             before = self.checker.evaluate(path, scene, proposal)
         status = PlanStatus.UNCHANGED
         plan_kw: dict = {}
+        if gap is not None and not gap.at_state:
+            plan_kw["details"] = {"start_anchored": gap.to_dict()}
         if not before.feasible:
             with clock.stage("projection"):
                 proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q)
@@ -177,6 +202,13 @@ class Executor:
                 return Plan(PlanStatus.INFEASIBLE, proj.reason or "projection failed", code, path=path.q,
                             report_before=before, timings_ms=clock.ms)
 
+        if gap is not None and not gap.at_state and not np.array_equal(path.q[0], state.q):
+            # the projection may move step 0 by a trace (it is a QP variable): the plan starts at the
+            # measured joints; the final check below judges the result
+            log.debug("step 0 moved %.2e rad by the projection: reset to the state", np.abs(path.q[0] - state.q).max())
+            q = np.array(path.q, float, copy=True)
+            q[0] = state.q
+            path = JointTrajectory(q, path.gripper, path.dt)
         with clock.stage("timing"):
             timing = self.timer.parameterize(path)
         if timing.status.name != "OK":

@@ -316,6 +316,9 @@ class ClosedLoop:
             if plan is not None and (plan.timed is not None or plan.path is not None):  # the last drawable plan
                 res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene
             if timed is not None:
+                gap = float(np.abs(timed.q[0] - q).max())
+                if gap > 1e-6:  # the world would jump there: only with ExecutorConfig(anchor_start=False)
+                    log.warning("decision %d: the plan starts %.4f rad from the state (not anchored)", k, gap)
                 q, grip, d = self._execute(world, timed, scene, d)
             res.decisions.append(d)
             if c.mode == "ik_only" and d.executed_collision:
@@ -353,7 +356,7 @@ class ClosedLoop:
 
     def _ik_only(self, prop: Proposal, scene, policy_ms: float, tp: float):
         ex = self.executor
-        ik = ex.ik.solve(prop.targets(), prop.state.q)
+        prop, _, ik = ex.solve_ik(prop, prop.state)  # anchored at the state, as the executor's plans
         path = JointTrajectory(np.clip(ik.q, self.model.lower, self.model.upper), prop.grippers(), prop.dt)
         timing = ex.timer.parameterize(path)
         if timing.status.name == "OK":
