@@ -95,6 +95,7 @@ class Plan:
             "max_ee_deviation": float(self.max_ee_deviation),
             "deviation_step": self.deviation_step,
             "planner": self.planner,
+            "start_anchored": self.details.get("start_anchored"),
         }
 
     def summary(self) -> str:

@@ -69,6 +69,8 @@ def test_the_plan_starts_at_the_measured_joints_and_the_backend_accepts_it(dual_
     np.testing.assert_array_equal(plan.timed.q[0], demo.state.q)  # exactly the measured joints
     assert plan.details["start_anchored"]["pos_mm"] == pytest.approx(
         (1e3 * start_gap(ahead, demo.state, tcp_poses(dual_model, demo.state.q[None])[0], 0.5).pos).round(3))
+    assert plan.to_dict()["start_anchored"] == plan.details["start_anchored"]  # on the wire (rotri-plan/1)
+    assert anchored.plan(demo).to_dict()["start_anchored"] is None  # the bundled proposal starts at its state
     sim = KinematicSim(dual_model, ahead.scene, q0=demo.state.q)
     with sim:
         assert sim.execute(plan.timed).status is ExecutionStatus.COMPLETED

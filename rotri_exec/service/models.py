@@ -139,6 +139,9 @@ class Plan(_Model):
     report_before: Report | None = None
     report_after: Report | None = None
     timings_ms: dict[str, float] = {}
+    start_anchored: dict | None = Field(
+        None, description="set when the proposal's first sample was not the measured state: the state was "
+                          "prepended as sample 0 (pos_mm, rot_deg per arm; gripper_changes)")
 
 
 class Health(_Model):
