@@ -119,3 +119,18 @@ def test_bad_input_is_rejected(dual_model):
         Projector(dual_model).project(short, case.proposal)
     with pytest.raises(RotriError):
         Projector(dual_model).project(case.traj, holds=[Hold(0, 99, np.eye(4))])
+
+
+def test_velocity_rows_leave_a_result_the_strict_velocity_check_accepts(dual_model, checker):
+    """A hold whose steps are faster than the joint speed limit at dt = 4 ms: the rows are
+    active at the solution, where the QP meets them only to its tolerance; they aim a hair
+    inside the limit so that the checker (strict) accepts the projection."""
+    case = hold_case(dual_model, dt=0.004)
+    v_raw = np.abs(np.diff(case.traj.q, axis=0)).max() / 0.004
+    assert v_raw > ProjectionConfig().velocity  # the input breaks the limit
+    res = Projector(dual_model).project(case.traj, case.proposal, case.scene)
+    assert res.status is ProjectionStatus.PROJECTED
+    vel = checker.evaluate(res.traj, case.scene).check("joint_velocity")
+    assert vel.passed and 0.0 <= vel.worst
+    v = np.abs(np.diff(res.traj.q, axis=0)).max() / 0.004
+    assert v == pytest.approx(ProjectionConfig().velocity, rel=1e-3)  # at the limit, not far inside it

@@ -7,6 +7,8 @@ import numpy as np
 from rotri_exec.projection.linear import LinearInequality
 from rotri_exec.types import NQ
 
+INNER = 1e-4  # relative margin inside the limit the rows aim at
+
 
 class VelocityLimit:
     """``|q[t+1] - q[t]| <= v_max * dt`` for every joint and step.
@@ -18,7 +20,9 @@ class VelocityLimit:
     """
 
     def __init__(self, v_max, dt: float, q_before: np.ndarray | None = None):
-        self.step = np.broadcast_to(np.asarray(v_max, float) * dt, (NQ,)).copy()  # [12] rad
+        # aimed a hair inside the limit: the QP meets its rows to its tolerance (~1e-6 rad/s over
+        # the limit when the row is active), the checker's velocity check is strict
+        self.step = np.broadcast_to(np.asarray(v_max, float) * dt * (1.0 - INNER), (NQ,)).copy()  # [12] rad
         self.q_before = None if q_before is None else np.asarray(q_before, float)
 
     def compute_qp_inequalities(self, state) -> LinearInequality:
