@@ -179,7 +179,8 @@ class Executor:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
         if not before.feasible:
             with clock.stage("projection"):
-                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q)
+                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q,
+                                              budget_s=self.config.budget_s - (time.perf_counter() - t_start))
             if proj.status.name == "PROJECTED":
                 path = proj.traj
                 status = PlanStatus.PROJECTED
@@ -197,7 +198,8 @@ class Executor:
                 status = PlanStatus.REPLANNED
                 plan_kw.update(planner=planner)
             else:
-                code = (InfeasibleReason.CLOSURE_IMPOSSIBLE if proj.reason and "closure" in proj.reason
+                code = (InfeasibleReason.BUDGET_EXCEEDED if proj.reason and "time budget" in proj.reason
+                        else InfeasibleReason.CLOSURE_IMPOSSIBLE if proj.reason and "closure" in proj.reason
                         else InfeasibleReason.PROJECTION_FAILED)
                 return Plan(PlanStatus.INFEASIBLE, proj.reason or "projection failed", code, path=path.q,
                             report_before=before, timings_ms=clock.ms)

@@ -156,3 +156,13 @@ def test_go_around_is_replanned_and_passes_every_check(executor):
     assert plan.planner and "RRT" in plan.planner
     assert plan.report_after.feasible  # the sampled, timed trajectory at the controller rate
     np.testing.assert_allclose(plan.timed.q[-1], plan.path[-1], atol=1e-9)
+
+
+def test_the_plan_budget_bounds_the_projection(dual_model, demo_plan):
+    """The bundled proposal needs the projection; with a budget spent before it starts, the plan
+    says so instead of running past it."""
+    p, plan = demo_plan
+    assert plan.status is PlanStatus.PROJECTED
+    tight = Executor(dual_model, ExecutorConfig(budget_s=1e-6)).plan(p)
+    assert tight.status is PlanStatus.INFEASIBLE and tight.reason_code.value == "budget_exceeded"
+    assert "time budget" in tight.reason

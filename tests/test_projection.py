@@ -134,3 +134,11 @@ def test_velocity_rows_leave_a_result_the_strict_velocity_check_accepts(dual_mod
     assert vel.passed and 0.0 <= vel.worst
     v = np.abs(np.diff(res.traj.q, axis=0)).max() / 0.004
     assert v == pytest.approx(ProjectionConfig().velocity, rel=1e-3)  # at the limit, not far inside it
+
+
+def test_a_spent_time_budget_stops_the_projection(dual_model):
+    case = graze_case(dual_model, T=9, penetration=0.005)
+    assert Projector(dual_model).project(case.traj, case.proposal).status is ProjectionStatus.PROJECTED
+    res = Projector(dual_model).project(case.traj, case.proposal, budget_s=0.0)
+    assert res.status is ProjectionStatus.INFEASIBLE and res.failure is ProjectionFailure.BUDGET_EXHAUSTED
+    assert "time budget" in res.reason and res.iterations == 0

@@ -125,7 +125,7 @@ class Projector:
         return make_proximity(self.model, scene, self.check_config, robot=self._robot_proximity)
 
     def project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
-                holds: list[Hold] | None = None, report=None) -> ProjectionResult:
+                holds: list[Hold] | None = None, report=None, budget_s: float | None = None) -> ProjectionResult:
         """Project a joint trajectory.
 
         Args:
@@ -137,8 +137,11 @@ class Projector:
             holds: explicit bimanual holds (default: from the checks' grasp schedule).
             report: the checker's report of ``traj`` when the caller has it (saves a check;
                 it must come from ``checker.evaluate(traj, scene, None)`` or with the proposal).
+            budget_s: wall-clock budget [s]; when it is spent between two SQP iterations the
+                projection stops, infeasible (``BUDGET_EXHAUSTED``). None: iterations only.
         """
         t_start = time.perf_counter()
+        deadline = None if budget_s is None else t_start + max(0.0, float(budget_s))
         cfg = self.cfg
         if not isinstance(traj, JointTrajectory):
             raise InvalidInput("traj", f"expected a JointTrajectory. Got {type(traj).__name__}")
@@ -213,6 +216,11 @@ class Projector:
                 forced |= new
                 continue
             if it >= cfg.max_iterations:
+                break
+            if deadline is not None and time.perf_counter() > deadline:
+                failure = ProjectionFailure.BUDGET_EXHAUSTED
+                reason = (f"the time budget ({budget_s:.2f} s) is spent after {it} SQP iterations "
+                          f"(distance {1e3 * dmin:.1f} mm, closure drift {1e3 * drift:.2f} mm)")
                 break
             active_steps = self._active_steps(state, closures, dt, anchor, active_steps)
             active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
