@@ -88,6 +88,9 @@ class EvalConfig:
             last continuous command (e.g. 0.3, never seen in training).
         dwell: rest after each motion [recording periods], as the experts.
         control_hz / record_hz / velocity / acceleration: the experts' timing (MotionConfig).
+        plan_budget_s: the executor's wall-clock budget per plan (``ExecutorConfig.budget_s``).
+            Larger than the deployment default (5 s) so that success does not depend on the
+            machine's load; planning times are reported per decision.
     """
 
     mode: str = "executor"
@@ -103,6 +106,7 @@ class EvalConfig:
     record_hz: float = 20.0
     velocity: float = 1.2
     acceleration: float = 5.0
+    plan_budget_s: float = 30.0
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -115,7 +119,7 @@ class EvalConfig:
                 raise ConfigError(f"`{k}` must be an integer > 0. Got {getattr(self, k)!r}")
         if not (isinstance(self.dwell, int) and self.dwell >= 0):
             raise ConfigError(f"`dwell` must be an integer >= 0. Got {self.dwell!r}")
-        for k in ("control_hz", "record_hz", "velocity", "acceleration"):
+        for k in ("control_hz", "record_hz", "velocity", "acceleration", "plan_budget_s"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"`{k}` must be > 0. Got {getattr(self, k)!r}")
 
@@ -287,7 +291,7 @@ class ClosedLoop:
         self.model = model or DualArmModel.load()
         self.cfg = config or EvalConfig()
         c = self.cfg
-        self.executor = executor or Executor(self.model, ExecutorConfig(timing=TimingConfig(
+        self.executor = executor or Executor(self.model, ExecutorConfig(budget_s=c.plan_budget_s, timing=TimingConfig(
             velocity=c.velocity, acceleration=c.acceleration, rate_hz=c.control_hz)))
         self.sub = round(c.control_hz / c.record_hz)
 
