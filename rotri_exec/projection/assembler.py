@@ -29,6 +29,14 @@ from dataclasses import dataclass
 import numpy as np
 import proxsuite
 
+from rotri_exec.projection.openmp import openmp_threads
+
+# proxsuite's inner-iteration cap per outer iteration (its default: 1500). A projection QP solves
+# in ~13 iterations in all; one that does not converge ran 300 outer x 1500 inner iterations:
+# 100-250 s on a loaded 2-core machine for a closed-loop decision whose plan budget is 5 s. With 25
+# the same QP gives up (MAX_ITER, as before) in 0.5-2 s; the projection tests' results are unchanged.
+MAX_ITER_IN = 25
+
 log = logging.getLogger(__name__)
 
 _INF = 1e20
@@ -88,9 +96,16 @@ class QPAssembler:
         max_iter: proxsuite iteration cap (a projection QP solves in tens of iterations;
             proving primal infeasibility can take thousands, so hitting the cap counts as
             infeasible).
+        sparse_above: more variables than this use proxsuite's sparse backend.
+        max_iter_in: proxsuite's inner-iteration cap per outer iteration (see ``MAX_ITER_IN``).
+        threads: OpenMP threads while proxsuite solves (:mod:`rotri_exec.projection.openmp`;
+            0 leaves OpenMP's setting).
     """
 
-    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 300, sparse_above: int = 200):
+    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 300, sparse_above: int = 200, threads: int = 1,
+                 max_iter_in: int = MAX_ITER_IN):
+        self.max_iter_in = max_iter_in
+        self.threads = threads  # OpenMP threads while proxsuite runs (:mod:`.openmp`; 0: unchanged)
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self.sparse_above = sparse_above
@@ -167,6 +182,7 @@ class QPAssembler:
         qp.settings.eps_abs = min(self.eps_abs, 1e-9)
         qp.settings.eps_rel = 0.0
         qp.settings.max_iter = self.max_iter
+        qp.settings.max_iter_in = self.max_iter_in
         qp.init(sp.triu(sp.csc_matrix(p.H), format="csc"), p.g, sp.csc_matrix(p.A), p.b, C, l, u)
         qp.solve()
         self._key = None  # the dense solver (if any) is stale now
@@ -188,6 +204,10 @@ class QPAssembler:
         return QPSolution(x, status, int(info.iter), 1e3 * (time.perf_counter() - t0), warm)
 
     def solve(self, p: QPProblem) -> QPSolution:
+        with openmp_threads(self.threads):
+            return self._solve(p)
+
+    def _solve(self, p: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
         if p.n > self.sparse_above:
             return self._solve_sparse(p, t0)
@@ -210,6 +230,7 @@ class QPAssembler:
             qp.settings.eps_abs = self.eps_abs
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
+            qp.settings.max_iter_in = self.max_iter_in
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
             qp.init(p.H, p.g, p.A, p.b, C, l, u, p.l_box, p.u_box)
             self._qp, self._key = qp, (p.n, len(p.b), cap)
