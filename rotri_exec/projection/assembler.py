@@ -29,12 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 import proxsuite
 
-from rotri_exec.projection.openmp import openmp_threads
-
 # proxsuite's inner-iteration cap per outer iteration (its default: 1500). A projection QP solves
-# in ~13 iterations in all; one that does not converge ran 300 outer x 1500 inner iterations:
-# 100-250 s on a loaded 2-core machine for a closed-loop decision whose plan budget is 5 s. With 25
-# the same QP gives up (MAX_ITER, as before) in 0.5-2 s; the projection tests' results are unchanged.
+# in ~13 iterations in all; one that does not converge (a closed-loop lift; reached on some runs
+# only: proxsuite's solution of the same earlier QP differs in the last bits from run to run) ran
+# up to 300 outer x 1500 inner iterations, 40 to 250 s in one solve, single-threaded, against a 5 s
+# plan budget. With 25 the same QP gives up (MAX_ITER, as with 1500) in 0.5-2 s; the projection
+# tests' results are unchanged.
 MAX_ITER_IN = 25
 
 log = logging.getLogger(__name__)
@@ -98,14 +98,11 @@ class QPAssembler:
             infeasible).
         sparse_above: more variables than this use proxsuite's sparse backend.
         max_iter_in: proxsuite's inner-iteration cap per outer iteration (see ``MAX_ITER_IN``).
-        threads: OpenMP threads while proxsuite solves (:mod:`rotri_exec.projection.openmp`;
-            0 leaves OpenMP's setting).
     """
 
-    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 300, sparse_above: int = 200, threads: int = 1,
+    def __init__(self, eps_abs: float = 1e-7, max_iter: int = 300, sparse_above: int = 200,
                  max_iter_in: int = MAX_ITER_IN):
         self.max_iter_in = max_iter_in
-        self.threads = threads  # OpenMP threads while proxsuite runs (:mod:`.openmp`; 0: unchanged)
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self.sparse_above = sparse_above
@@ -204,10 +201,6 @@ class QPAssembler:
         return QPSolution(x, status, int(info.iter), 1e3 * (time.perf_counter() - t0), warm)
 
     def solve(self, p: QPProblem) -> QPSolution:
-        with openmp_threads(self.threads):
-            return self._solve(p)
-
-    def _solve(self, p: QPProblem) -> QPSolution:
         t0 = time.perf_counter()
         if p.n > self.sparse_above:
             return self._solve_sparse(p, t0)

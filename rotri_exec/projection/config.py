@@ -40,9 +40,6 @@ class ProjectionConfig:
         swept_resolution: largest point motion between collision samples on flagged
             segments [m].
         qp_eps_abs: proxsuite absolute accuracy.
-        qp_threads: OpenMP threads while proxsuite solves (0: OpenMP's own setting). One by
-            default: the QPs are small, and on a loaded machine OpenMP's threads spin-wait
-            (:mod:`rotri_exec.projection.openmp`).
         window: only steps within this many steps of a step that needs fixing (a pair
             inside the margin, a hold, a limit) are variables; the others stay as they
             are (None: every step is a variable). Rows of fixed steps are satisfied and
@@ -73,7 +70,6 @@ class ProjectionConfig:
     qp_eps_abs: float = 1e-7
     window: int | None = 6
     max_variables: int = 2400
-    qp_threads: int = 1
 
     def __post_init__(self):
         for name in ("w_position", "w_rotation", "w_smooth", "velocity", "max_push", "max_step", "closure_tol",
@@ -89,8 +85,6 @@ class ProjectionConfig:
             raise ConfigError(f"`trigger` must be >= `margin` ({self.margin}). Got {self.trigger}")
         if not 0 < self.damper_gain <= 1:
             raise ConfigError(f"`damper_gain` must be in (0, 1]. Got {self.damper_gain}")
-        if not (isinstance(self.qp_threads, int) and self.qp_threads >= 0):
-            raise ConfigError(f"`qp_threads` must be an int >= 0. Got {self.qp_threads!r}")
         if self.window is not None and not (isinstance(self.window, int) and self.window >= 0):
             raise ConfigError(f"`window` must be None or an int >= 0. Got {self.window}")
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):

@@ -30,7 +30,6 @@ from rotri_exec.projection.config import ProjectionConfig
 from rotri_exec.projection.costs import CorrectionSmoothness, EETracking, IKProximity
 from rotri_exec.projection.holds import Hold, held_per_step, holds_from_schedule, schedule_for
 from rotri_exec.projection.joint_limit import JointLimitBox
-from rotri_exec.projection.openmp import openmp_threads
 from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.projection.result import ProjectionFailure, ProjectionResult, ProjectionStatus
 from rotri_exec.projection.swept import segment_samples
@@ -72,7 +71,7 @@ class Projector:
         if checker is None:
             checker = default_checker(model, check_config)
         self.checker = checker or None
-        self.qp = QPAssembler(self.cfg.qp_eps_abs, threads=self.cfg.qp_threads)
+        self.qp = QPAssembler(self.cfg.qp_eps_abs)
         self._robot_proximity = None
 
     # ---- helpers --------------------------------------------------------------------
@@ -127,14 +126,6 @@ class Projector:
 
     def project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
                 holds: list[Hold] | None = None, report=None, budget_s: float | None = None) -> ProjectionResult:
-        """Project a joint trajectory (see :meth:`_project`), with ``qp_threads`` OpenMP threads
-        for the whole projection (limiting them around the QP solves alone was measured not to
-        stop the spin-waits on a loaded machine: 40+ s against 2.6 s for the same input)."""
-        with openmp_threads(self.cfg.qp_threads):
-            return self._project(traj, proposal, scene, q_ik, holds, report, budget_s)
-
-    def _project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
-                 holds: list[Hold] | None = None, report=None, budget_s: float | None = None) -> ProjectionResult:
         """Project a joint trajectory.
 
         Args:
@@ -345,7 +336,7 @@ class Projector:
 
     def _why_infeasible(self, state, costs, boxes, inequalities, closures, active=None):
         """Name the constraint family that makes the QP infeasible (probe QPs without it)."""
-        probe = QPAssembler(self.cfg.qp_eps_abs, threads=self.cfg.qp_threads)
+        probe = QPAssembler(self.cfg.qp_eps_abs)
         solvable = (QPStatus.SOLVED, QPStatus.OTHER)
         if closures:
             p = self.qp.build(state, costs, boxes, inequalities, [], active)
