@@ -8,6 +8,7 @@ virtual clock makes the streaming rate exact and checkable without timing flakin
 """
 
 import _thread
+import signal
 import threading
 
 import numpy as np
@@ -230,8 +231,14 @@ def test_stop_request_and_interrupt_stop_both_arms(dual_model, timed):
     pair, log, _, _ = make_pair(dual_model, timed.q[0], XArmConfig(max_lag=10.0),
                                 right={"on_servo": lambda i: i == 3 and _thread.interrupt_main()})
     pair.clock = MonotonicClock()  # real time, so that the main thread is waiting when it comes
-    with pair:
-        rep = pair.execute(timed)
+    # interrupt_main() does nothing unless SIGINT has Python's default handler, which a library
+    # loaded by an earlier test may have replaced (one fresh-clone run came back COMPLETED): set it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pair:
+            rep = pair.execute(timed)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert rep.status is ExecutionStatus.INTERRUPTED and "keyboard" in rep.reason
     assert all(any(c[2] == (4,) for c in calls(log, ip, "set_state")) for ip in (LEFT, RIGHT))
     assert len(calls(log, LEFT, "set_servo_angle_j")) < len(timed.t)
