@@ -163,6 +163,7 @@ class Executor:
 
         with clock.stage("ik"):
             proposal, gap, ik = self.solve_ik(proposal, state, q_init)
+        anchored = gap is not None and not gap.at_state
         grip = proposal.grippers()
         if np.any(ik.status == IKStatus.UNREACHABLE):
             t, a = ik.unreachable[0]
@@ -175,7 +176,7 @@ class Executor:
             before = self.checker.evaluate(path, scene, proposal)
         status = PlanStatus.UNCHANGED
         plan_kw: dict = {}
-        if gap is not None and not gap.at_state:
+        if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
         if not before.feasible:
             with clock.stage("projection"):
@@ -204,7 +205,7 @@ class Executor:
                 return Plan(PlanStatus.INFEASIBLE, proj.reason or "projection failed", code, path=path.q,
                             report_before=before, timings_ms=clock.ms)
 
-        if gap is not None and not gap.at_state and not np.array_equal(path.q[0], state.q):
+        if anchored and not np.array_equal(path.q[0], state.q):
             # the projection may move step 0 by a trace (it is a QP variable): the plan starts at the
             # measured joints; the final check below judges the result
             log.debug("step 0 moved %.2e rad by the projection: reset to the state", np.abs(path.q[0] - state.q).max())
