@@ -19,8 +19,6 @@ import numpy as np
 
 from rotri_exec.exceptions import InvalidInput
 
-EXPERT = "expert"
-
 
 def variant_of(cfg: dict) -> str:
     """The :data:`policy.configs.ABLATIONS` name of a checkpoint's config dict (inverse of
@@ -63,22 +61,19 @@ class Evaluation:
         return self.raw_collisions / self.raw_checked if self.raw_checked else None
 
 
-def _checkpoint_identity(ckpt: str, base: Path) -> tuple[str, int | None]:
+def _checkpoint_identity(ckpt: str) -> tuple[str, int | None]:
+    from policy.evaluation.run import EXPERT, resolve_checkpoint
+
     if ckpt == EXPERT:
         return EXPERT, None
-    from policy.evaluation.run import resolve_checkpoint
-
-    p = Path(ckpt)
-    if not p.is_absolute() and not p.exists():
-        p = base / p
-    folder = resolve_checkpoint(p)
+    folder = resolve_checkpoint(ckpt)
     cfg = json.loads((folder / "config.json").read_text())
     meta_file = folder / "meta.json"
     seed = json.loads(meta_file.read_text()).get("train", {}).get("seed") if meta_file.is_file() else None
     return variant_of(cfg), seed
 
 
-def load(paths: list[str | Path], base: str | Path = ".") -> list[Evaluation]:
+def load(paths: list[str | Path]) -> list[Evaluation]:
     """Merge results files into evaluations (one per checkpoint, task and mode); a seed
     evaluated twice for the same key is an error (it would count twice)."""
     merged: dict[tuple, Evaluation] = {}
@@ -91,7 +86,7 @@ def load(paths: list[str | Path], base: str | Path = ".") -> list[Evaluation]:
         if d.get("format") != "rotri-eval/1":
             raise InvalidInput("results", f"{path}: format {d.get('format')!r}, expected 'rotri-eval/1'")
         ckpt, mode = str(d["checkpoint"]), d["config"]["mode"]
-        variant, seed = _checkpoint_identity(ckpt, Path(base))
+        variant, seed = _checkpoint_identity(ckpt)
         key = (str(Path(ckpt)), d["task"], mode)
         ev = merged.setdefault(key, Evaluation(ckpt, variant, seed, d["task"], mode))
         seeds = [int(e["seed"]) for e in d["episodes"]]

@@ -11,6 +11,7 @@ from rotri_exec.exceptions import NotFound, RotriError
 
 log = logging.getLogger(__name__)
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "tiny"
+EXPERT = "expert"  # the checkpoint name that replays the scripted expert
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -26,7 +27,7 @@ def make_policy(checkpoint: str | Path | None):
     """``None`` / ``'expert'``: the scripted expert replayed; otherwise RoTri-Diff from the checkpoint."""
     from policy.evaluation.policies import ExpertReplayPolicy, RoTriDiffLoopPolicy
 
-    if checkpoint is None or str(checkpoint) == "expert":
+    if checkpoint is None or str(checkpoint) == EXPERT:
         return ExpertReplayPolicy()
     return RoTriDiffLoopPolicy.from_checkpoint(resolve_checkpoint(checkpoint))
 
