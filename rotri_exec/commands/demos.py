@@ -24,6 +24,9 @@ def add_parser(sub):
                    help="DART-style noise: per-axis std of the free-space approach waypoints' positions [m] (default 0)")
     p.add_argument("--perturb-rot", type=float, default=0.0, metavar="RAD",
                    help="per-axis std of their rotation vectors [rad] (default 0)")
+    p.add_argument("--miss-rate", type=float, default=0.0, metavar="P",
+                   help="recovery demonstrations: fraction of episodes whose first grasp misses on purpose, then "
+                        "the expert opens, backs off and grasps again (default 0)")
     p.add_argument("--keep-failed", action="store_true", help="also write episodes whose expert failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -39,7 +42,7 @@ def run(args) -> int:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     cfg = GenerateConfig(workers=args.workers, keep_failed=args.keep_failed, obs_every=args.obs_every,
                          image_size=args.image_size, backend=args.planner,
-                         perturb_pos=args.perturb_pos, perturb_rot=args.perturb_rot)
+                         perturb_pos=args.perturb_pos, perturb_rot=args.perturb_rot, miss_rate=args.miss_rate)
     out = args.out or f"data/{args.task}"
     bar = None
     if not args.no_progress:

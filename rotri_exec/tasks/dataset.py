@@ -38,6 +38,8 @@ class GenerateConfig:
         perturb_pos, perturb_rot: DART-style noise on the expert's free-space approach
             waypoints, per-axis standard deviations [m] / [rad] (0: the exact script;
             :mod:`rotri_exec.tasks.perturb`).
+        miss_rate: fraction of episodes whose first grasp misses on purpose and is recovered
+            (open, back off, grasp again; :mod:`rotri_exec.tasks.recovery`; 0: none).
     """
 
     workers: int = 1
@@ -47,11 +49,14 @@ class GenerateConfig:
     backend: str = "executor"
     perturb_pos: float = 0.0
     perturb_rot: float = 0.0
+    miss_rate: float = 0.0
 
     def __post_init__(self):
         from rotri_exec.tasks.perturb import Perturbation
 
         Perturbation(self.perturb_pos, self.perturb_rot)  # ConfigError on bad noise levels
+        if not (np.isfinite(self.miss_rate) and 0.0 <= self.miss_rate <= 1.0):
+            raise ConfigError(f"`miss_rate` must be in [0, 1]. Got {self.miss_rate}")
         if self.backend not in ("executor", "chain"):
             raise ConfigError(f"`backend` must be 'executor' or 'chain'. Got {self.backend!r}")
         if self.workers < 1:
@@ -66,6 +71,12 @@ class GenerateConfig:
         from rotri_exec.tasks.perturb import Perturbation
 
         return Perturbation(self.perturb_pos, self.perturb_rot)
+
+    @property
+    def recovery(self):
+        from rotri_exec.tasks.recovery import MissedGrasp
+
+        return MissedGrasp(self.miss_rate)
 
 
 @dataclass
@@ -111,7 +122,7 @@ def episode(task_name: str, seed: int, out_dir: str | None, cfg: GenerateConfig 
     w = _tools(task_name, cfg)
     task, model = w["task"], w["model"]
     inst = task.sample(seed)
-    roll = run_expert(task, inst, model, w["planner"], perturb=cfg.perturbation)
+    roll = run_expert(task, inst, model, w["planner"], perturb=cfg.perturbation, recovery=cfg.recovery)
     path, size, k, m = None, 0, 0, None
     if roll.success or cfg.keep_failed:
         names = tuple(sorted(p.name for b in inst.bodies.values() for p in b.parts))
@@ -192,6 +203,6 @@ def make_card(task, results: list[EpisodeSummary], wall_s: float, cfg: GenerateC
                               "recall_mean": float(np.mean(rec)) if rec else None, "tolerance_steps": 0},
         "rate_hz": 20.0,
         "generation": {"wall_s": wall_s, "workers": cfg.workers, "obs_every": cfg.obs_every, "planner": cfg.backend,
-                       "perturbation": cfg.perturbation.as_dict(),
+                       "perturbation": cfg.perturbation.as_dict(), "recovery": cfg.recovery.as_dict(),
                        "episodes_per_s": len(results) / wall_s if wall_s > 0 else None},
     }

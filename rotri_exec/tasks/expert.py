@@ -23,6 +23,7 @@ from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.base import Task, TaskInstance
 from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
 from rotri_exec.tasks.perturb import Perturbation, is_free_approach, perturbation_rng
+from rotri_exec.tasks.recovery import MissedGrasp, closing_arms, recovery_segments
 from rotri_exec.tasks.world import ARMS, Event, World, WorldConfig
 
 log = logging.getLogger(__name__)
@@ -120,12 +121,17 @@ def _plan_segment(planner, q, start, target, seg, world, grip):
 
 def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
                motion: MotionConfig | None = None, world_config: WorldConfig | None = None,
-               dwell: int = 1, max_segments: int = 40, perturb: Perturbation | None = None) -> Rollout:
+               dwell: int = 1, max_segments: int = 40, perturb: Perturbation | None = None,
+               recovery: MissedGrasp | None = None) -> Rollout:
     """Execute the task's script on its instance; never raises for an infeasible motion.
 
     ``perturb`` (DART-style, :mod:`rotri_exec.tasks.perturb`) moves the target of every free-space
     approach segment by a random offset drawn from the instance's seed; when the perturbed
-    waypoint cannot be planned the segment falls back to the script's own target."""
+    waypoint cannot be planned the segment falls back to the script's own target.
+
+    ``recovery`` (:mod:`rotri_exec.tasks.recovery`) makes the first grasp of some episodes miss
+    (drawn from the seed); when the world then holds nothing for a missing arm, the recovery
+    segments (open, back off, the exact grasp again) run before the script goes on."""
     t0 = time.perf_counter()
     planner = planner or make_planner(model, "executor", motion)
     cfg = planner.cfg
@@ -142,9 +148,17 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
     names: list[str] = []
     plans: list[str] = []
     status, reason = RolloutStatus.SUCCESS, ""
-    script = task.expert(inst, world)
     rng = perturbation_rng(inst.seed) if perturb is not None and perturb.active else None
-    for n_seg, seg in enumerate(script):
+    miss = recovery.draw(inst.seed) if recovery is not None else None
+    pending: list = []  # recovery segments, run before the script's next one
+
+    def segments():
+        for s in task.expert(inst, world):
+            yield s
+            while pending:
+                yield pending.pop(0)
+
+    for n_seg, seg in enumerate(segments()):
         if n_seg >= max_segments:
             status, reason = RolloutStatus.PLANNING_FAILED, f"script exceeded {max_segments} segments"
             break
@@ -156,21 +170,26 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
         tcps = start[None]
         if not (moves or np.all(np.asarray(seg.gripper) == grip)):
             plans.append("gripper only")
+        closing = closing_arms(seg, grip)
+        grip_before, missing = grip.copy(), None
         if moves or np.all(np.asarray(seg.gripper) == grip):
             nominal = target
             if rng is not None and moves and is_free_approach(seg, grip, any(world.held_by(a) for a in ARMS)):
                 target = perturb.apply(target, rng)
+            if miss is not None and moves and bool((miss.arms & closing).any()):
+                target, missing, miss = miss.apply(target, closing), miss.arms & closing, None  # the first grasp only
             res = _plan_segment(planner, q, start, target, seg, world, grip)
             if not res.ok and target is not nominal:
-                log.info("segment %d '%s': perturbed waypoint not plannable (%s), using the script's target",
-                         n_seg, seg.name, res.reason)
-                target = nominal
+                log.info("segment %d '%s': %s waypoint not plannable (%s), using the script's target",
+                         n_seg, seg.name, "missed-grasp" if missing is not None else "perturbed", res.reason)
+                target, missing = nominal, None
                 res = _plan_segment(planner, q, start, target, seg, world, grip)
             if not res.ok:
                 status = RolloutStatus.PLANNING_FAILED
                 reason = f"segment {n_seg} '{seg.name}': {res.status.value}: {res.reason}"
                 break
-            plans.append((res.reason or "planned") + (" (perturbed waypoint)" if target is not nominal else ""))
+            tag = "" if target is nominal else " (missed grasp)" if missing is not None else " (perturbed waypoint)"
+            plans.append((res.reason or "planned") + tag)
             n = len(res.q)
             tcps = tcp_poses(model, res.q[1:])
             rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps)
@@ -189,6 +208,10 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
         else:
             keys.append(rec.frames - 1)  # the frame where the arms come to rest
         names.append(seg.name)
+        empty = [arm for a, arm in enumerate(ARMS) if missing is not None and missing[a] and not world.held_by(arm)]
+        if empty:
+            log.info("segment %d '%s': grasp missed on purpose by %s, recovering", n_seg, seg.name, empty)
+            pending.extend(recovery_segments(seg, start, tcps[-1], closing, grip_before))
     if status is RolloutStatus.SUCCESS:
         ok = task.success(world)
         if not ok:
