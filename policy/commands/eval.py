@@ -15,8 +15,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         epilog="examples:\n  rotri-exec eval --task lift_tray --checkpoint policy/checkpoints/tiny --episodes 10 --seed 1000\n  rotri-exec eval --task lift_tray --checkpoint expert --episodes 5 --seed 1000 --no-executor",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help="task name")
-    p.add_argument("--checkpoint", default="policy/checkpoints/tiny",
-                   help="checkpoint folder or training run (RUN/best); 'expert' replays the scripted expert")
+    p.add_argument("--checkpoint", default="shipped",
+                   help="checkpoint folder or training run (RUN/best); 'shipped' (default): the checkpoint shipped "
+                        "for the task (policy/checkpoints/); 'expert' replays the scripted expert")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (keep test seeds apart from training)")
     p.add_argument("--no-executor", action="store_true", help="IK only: no checks, projection or planning")

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from policy.evaluation.loop import ClosedLoop, EvalConfig
-from policy.evaluation.run import SHIPPED, failure_html, make_policy
+from policy.evaluation.run import failure_html, make_policy, shipped_for
 
 
 def report_lines(res) -> list[str]:
@@ -30,11 +30,11 @@ def report_lines(res) -> list[str]:
 
 def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str | Path | None = None,
                     out: str | Path | None = "out/demo", max_decisions: int = 6) -> dict:
-    """One episode of the shipped (or given) checkpoint; returns {"result", "text", "html"}."""
+    """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}."""
     from rotri_exec.tasks.registry import get_task
 
     loop = ClosedLoop(get_task(task), config=EvalConfig(max_decisions=max_decisions))
-    res = loop.run_episode(make_policy(checkpoint or SHIPPED), seed)
+    res = loop.run_episode(make_policy(checkpoint or shipped_for(task)), seed)
     html = None
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)

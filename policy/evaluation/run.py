@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -10,8 +11,32 @@ from policy.evaluation.metrics import summarize, table, write_results
 from rotri_exec.exceptions import NotFound, RotriError
 
 log = logging.getLogger(__name__)
-SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "tiny"
+CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
+SHIPPED = CHECKPOINTS / "tiny"  # the default scene's task (lift_tray)
 EXPERT = "expert"  # the checkpoint name that replays the scripted expert
+SHIPPED_NAME = "shipped"  # the checkpoint name that picks the shipped checkpoint of the task
+
+
+def shipped_checkpoints() -> dict[str, Path]:
+    """task -> the shipped checkpoint trained on it (the tasks of each folder's provenance data
+    cards; ``tiny`` first, then by name)."""
+    found: dict[str, Path] = {}
+    dirs = sorted((d for d in CHECKPOINTS.iterdir() if d.is_dir()), key=lambda d: (d != SHIPPED, d.name))
+    for d in dirs:
+        prov = d / "provenance.json"
+        if not (prov.is_file() and (d / "config.json").is_file()):
+            continue
+        for card in json.loads(prov.read_text()).get("data_card", []):
+            found.setdefault(str(card.get("task")), d)
+    return found
+
+
+def shipped_for(task: str) -> Path:
+    """The shipped checkpoint trained on ``task``; NotFound lists the tasks that have one."""
+    ships = shipped_checkpoints()
+    if task not in ships:
+        raise NotFound("shipped checkpoint for task", task, sorted(ships))
+    return ships[task]
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -52,6 +77,8 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
     from rotri_exec.tasks.registry import get_task
 
     loop = ClosedLoop(get_task(task_name), config=config)
+    if str(checkpoint) == SHIPPED_NAME:
+        checkpoint = shipped_for(task_name)
     policy = make_policy(checkpoint)
     results, html = [], None
     for s in range(seed, seed + episodes):

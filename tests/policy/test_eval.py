@@ -225,3 +225,26 @@ def test_ik_only_scene_lets_go_where_the_gripper_opens():
     assert out.held == {"left": "tray", "right": None} and out.objects == scene.objects
     assert released(scene, np.array([0.2, 0.4]), 0.5) is scene  # both closed: unchanged
     assert released(None, np.ones(2), 0.5) is None
+
+
+def test_shipped_checkpoint_is_found_by_the_task_of_its_data_cards(tmp_path, monkeypatch):
+    import json
+
+    from policy.evaluation import run as run_mod
+    from rotri_exec.exceptions import NotFound
+
+    if not (SHIPPED / "provenance.json").is_file():
+        pytest.skip("no shipped checkpoint in policy/checkpoints/tiny")
+    assert run_mod.shipped_for("lift_tray") == SHIPPED  # the default scene's task
+    # a folder per checkpoint: the task comes from its provenance's data cards, tiny wins a tie
+    for name, task in (("tiny", "lift_tray"), ("a_other", "lift_tray"), ("ball", "lift_ball"), ("bare", "x")):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "provenance.json").write_text(json.dumps({"data_card": [{"task": task}]}))
+        if name != "bare":  # no config.json: not a checkpoint
+            (d / "config.json").write_text("{}")
+    monkeypatch.setattr(run_mod, "CHECKPOINTS", tmp_path)
+    monkeypatch.setattr(run_mod, "SHIPPED", tmp_path / "tiny")
+    assert run_mod.shipped_checkpoints() == {"lift_tray": tmp_path / "tiny", "lift_ball": tmp_path / "ball"}
+    with pytest.raises(NotFound, match="lift_ball, lift_tray"):
+        run_mod.shipped_for("push_buttons")
