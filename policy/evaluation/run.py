@@ -26,7 +26,8 @@ def shipped_checkpoints() -> dict[str, Path]:
         prov = d / "provenance.json"
         if not (prov.is_file() and (d / "config.json").is_file()):
             continue
-        for card in json.loads(prov.read_text()).get("data_card", []):
+        cards = json.loads(prov.read_text()).get("data_card") or []
+        for card in [cards] if isinstance(cards, dict) else cards:  # one card, or one per demos call
             found.setdefault(str(card.get("task")), d)
     return found
 

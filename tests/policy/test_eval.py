@@ -240,7 +240,8 @@ def test_shipped_checkpoint_is_found_by_the_task_of_its_data_cards(tmp_path, mon
     for name, task in (("tiny", "lift_tray"), ("a_other", "lift_tray"), ("ball", "lift_ball"), ("bare", "x")):
         d = tmp_path / name
         d.mkdir()
-        (d / "provenance.json").write_text(json.dumps({"data_card": [{"task": task}]}))
+        cards = {"task": task} if name == "ball" else [{"task": task}]  # ship() writes a dict for one card
+        (d / "provenance.json").write_text(json.dumps({"data_card": cards}))
         if name != "bare":  # no config.json: not a checkpoint
             (d / "config.json").write_text("{}")
     monkeypatch.setattr(run_mod, "CHECKPOINTS", tmp_path)
