@@ -81,6 +81,9 @@ class EpisodeArrays:
     r0_all: np.ndarray  # [M, 21] per-object RoTri at step 0
     f0: np.ndarray  # [n_q, 3]
     n_obs_points: int
+    # steps before this one are not trained on (``gt/imitate_from`` of a recovery demonstration:
+    # its deliberate missed grasp; 0: every step)
+    imitate_from: int = 0
 
     @property
     def T(self) -> int:
@@ -126,6 +129,7 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
             raise EpisodeFormatError(f"{path.name}:obs/points", f"expected [{T}, N, 3], got {pts.shape}")
         n_obs = int(pts.shape[1])
         f0 = f["obs/f0"][()] if "obs/f0" in f else None
+        imitate_from = int(f["gt/imitate_from"][()]) if "gt/imitate_from" in f else 0
     rng = np.random.default_rng(seed)
     if f0 is None:
         if not name:
@@ -136,7 +140,10 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
         raise EpisodeFormatError(f"{path.name}:obs/f0", f"expected [N, 3], got {f0.shape}")
     if len(f0) != n_q:
         f0 = f0[rng.choice(len(f0), n_q, replace=len(f0) < n_q)]
-    return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs)
+    if imitate_from != 0 and not 0 < imitate_from < T - 1:
+        raise EpisodeFormatError(f"{path.name}:gt/imitate_from", f"must be in [0, {T - 1}), got {imitate_from}")
+    return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs,
+                         imitate_from)
 
 
 def episode_paths(data: str | Path) -> list[Path]:
@@ -153,13 +160,15 @@ SAMPLE_STEPS = ("all", "decisions")
 
 
 def sample_steps(ep: EpisodeArrays, steps: str = "all", window: int = 0) -> list[int]:
-    """The training steps of one episode (see :class:`EpisodeDataset`)."""
-    last = max(ep.T - 1, 1)
+    """The training steps of one episode (see :class:`EpisodeDataset`); none before
+    ``ep.imitate_from`` (a recovery demonstration's deliberate mistake), which is a decision step
+    itself (the first state the recovery starts from)."""
+    last, first = max(ep.T - 1, 1), ep.imitate_from
     if steps == "all":
-        return list(range(last))
-    centres = np.concatenate([[0], ep.keyposes[ep.keyposes < ep.T - 1]])
+        return list(range(first, last))
+    centres = np.concatenate([[0, first], ep.keyposes[ep.keyposes < ep.T - 1]])
     near = (centres[:, None] + np.arange(-window, window + 1)[None]).ravel()
-    return sorted({int(t) for t in near if 0 <= t < last})
+    return sorted({int(t) for t in near if first <= t < last})
 
 
 class EpisodeDataset(Dataset):

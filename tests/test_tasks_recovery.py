@@ -95,6 +95,9 @@ def test_missed_grasp_is_recovered_and_the_episode_succeeds(tray_recovery):
     assert np.allclose(rec.tcp[k[3], :, :3], exact.tcp[exact.script_keyposes[0], :, :3], atol=5e-4)
     assert np.allclose(rec.tcp[k[4], :, :3], exact.tcp[exact.script_keyposes[1], :, :3], atol=5e-4)
     assert rec.held["left"][k[4] + 1] == rec.held["right"][k[4] + 1] == "tray"
+    # training starts after the deliberate miss (the first frame with its gripper command closed)
+    assert exact.imitate_from == 0 and rec.imitate_from == k[1] + 1
+    assert np.all(rec.gripper[rec.imitate_from] < 0.5)
 
 
 def test_recovery_is_reproducible_per_seed(tray_recovery):

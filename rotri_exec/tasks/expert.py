@@ -57,6 +57,9 @@ class Rollout:
     events: list[Event] = field(default_factory=list)
     segment_plans: list[str] = field(default_factory=list)  # how each motion was planned
     time_ms: float = 0.0
+    # frames before this one show a deliberate mistake (a recovery demonstration's missed grasp
+    # and the approach to it): a policy should learn from the recovery after it, not imitate them
+    imitate_from: int = 0
 
     @property
     def T(self) -> int:
@@ -148,6 +151,7 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
     names: list[str] = []
     plans: list[str] = []
     status, reason = RolloutStatus.SUCCESS, ""
+    imitate_from = 0
     rng = perturbation_rng(inst.seed) if perturb is not None and perturb.active else None
     miss = recovery.draw(inst.seed) if recovery is not None else None
     pending: list = []  # recovery segments, run before the script's next one
@@ -212,6 +216,7 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
         if empty:
             log.info("segment %d '%s': grasp missed on purpose by %s, recovering", n_seg, seg.name, empty)
             pending.extend(recovery_segments(seg, start, tcps[-1], closing, grip_before))
+            imitate_from = keys[-1] + 1  # the first frame after the missed grasp's gripper command
     if status is RolloutStatus.SUCCESS:
         ok = task.success(world)
         if not ok:
@@ -223,4 +228,4 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
         keys.append(rec.frames - 1)
     return Rollout(status, reason, inst, cfg.record_hz, np.array(rec.q), np.array(rec.qd), np.array(rec.g),
                    np.array(rec.tcp), {k: np.array(v) for k, v in rec.poses.items()}, rec.held, keys, names,
-                   world.events, plans, 1e3 * (time.perf_counter() - t0))
+                   world.events, plans, 1e3 * (time.perf_counter() - t0), imitate_from)

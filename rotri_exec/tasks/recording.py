@@ -103,6 +103,7 @@ def build_episode(rollout: Rollout, renderer: SceneRenderer, task, config: Recor
         obs[c.name]["intrinsics"] = c.K
     obs["pcd"] = {k: np.stack(v) for k, v in pcd.items()}
     gt: dict = {"qd": rollout.qd, "script_keyposes": np.asarray(rollout.script_keyposes, np.int64),
+                "imitate_from": np.int64(rollout.imitate_from),
                 "pointflow": {}, "rotri": {}, "body_pose": {},
                 "events": json.dumps([e.__dict__ for e in rollout.events]),
                 "segments": json.dumps([{"name": n, "plan": p} for n, p in zip(rollout.segment_names,

@@ -148,3 +148,28 @@ def test_decision_steps_are_step_zero_and_the_keyposes(syn_episodes):
     np.testing.assert_array_equal(ds[1]["kp_tcp"], full[18]["kp_tcp"])  # the same sample as in 'all'
     with pytest.raises(InvalidInput, match="steps"):
         EpisodeDataset(syn_episodes, cfg, steps="keyframes")
+
+
+def test_no_steps_before_imitate_from(tmp_path, syn_episodes):
+    """A recovery demonstration's deliberate miss (``gt/imitate_from``) is never a training step;
+    the first state after it is a decision step."""
+    import dataclasses
+
+    import h5py
+
+    from policy.synthetic import write_synthetic
+    from rotri_exec.exceptions import EpisodeFormatError
+
+    ep = dataclasses.replace(syn_episodes[0], imitate_from=30)  # T 60, keyposes [18, 45, 59]
+    assert sample_steps(ep, "all") == list(range(30, 59))
+    assert sample_steps(ep, "decisions") == [30, 45]
+    assert sample_steps(ep, "decisions", window=2) == [30, 31, 32, 43, 44, 45, 46, 47]
+    (p,) = write_synthetic(tmp_path, n=1, T=10, n_points=128)
+    assert read_episode_arrays(p, 200).imitate_from == 0  # absent: every step
+    with h5py.File(p, "a") as f:
+        f.create_dataset("gt/imitate_from", data=np.int64(4))
+    assert read_episode_arrays(p, 200).imitate_from == 4
+    with h5py.File(p, "a") as f:
+        f["gt/imitate_from"][()] = 9  # T = 10: nothing left to train on
+    with pytest.raises(EpisodeFormatError, match="imitate_from"):
+        read_episode_arrays(p, 200)
