@@ -79,6 +79,11 @@ def bench_latency(name, cfg, eps, runs, ddpm_steps, quick):
     ours, p95 = median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs, warmup=2 if runs > 2 else 1)
     goal = "  goal <= 150 ms" if name == "tiny" else ""
     row(f"{name} DDIM 20, ours (encode once)", f"{ours:.1f} ms", f"p95 {p95:.1f} ms, {base / ours:.1f}x{goal}")
+    if name == "tiny":
+        torch.set_num_threads(1)
+        one, _ = median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs, warmup=1)
+        torch.set_num_threads(2)
+        row(f"{name} DDIM 20, ours, 1 thread", f"{one:.1f} ms", "(the evaluation loop's --threads default)")
     if cfg.guidance_per_step:
         fast = net.cfg.replace(guidance_per_step=False)
         net2 = RoTriDiffNet(fast)
@@ -121,6 +126,9 @@ def bench_training(eps, steps):
         opt.step()
 
     ms, _ = median_ms(step, runs=steps, warmup=2)
+    torch.set_num_threads(1)  # the same steps on one thread (small ops: the second thread may cost more than it gives)
+    ms1, _ = median_ms(step, runs=steps, warmup=1)
+    torch.set_num_threads(2)
     # baseline: plain transformer over all tokens (anchors.md: ~14 samples/s here)
     enc = torch.nn.TransformerEncoder(torch.nn.TransformerEncoderLayer(128, 4, 256, 0.0, batch_first=True), 4)
     x = torch.randn(16, 512, 128)
@@ -135,6 +143,8 @@ def bench_training(eps, steps):
     print("\ntraining (tiny, batch 16, forward + backward + AdamW)")
     row("baseline: plain transformer, 512 tokens, d=128", f"{16e3 / bms:.1f} samples/s")
     row("tiny RoTri-Diff", f"{16e3 / ms:.1f} samples/s", "goal >= 50 samples/s")
+    row("tiny RoTri-Diff, 1 thread", f"{16e3 / ms1:.1f} samples/s",
+        "(two 1-thread runs side by side use both cores: see the training notes)")
 
 
 def main() -> None:
