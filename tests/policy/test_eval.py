@@ -193,13 +193,16 @@ def test_ik_only_executes_the_collision_the_executor_refuses(dual_model):
     assert safe.decisions[0].outcome is not Outcome.UNCHANGED
 
 
-def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model):
-    if not (SHIPPED / "config.json").is_file():
-        pytest.skip("no shipped checkpoint in policy/checkpoints/tiny")
+@pytest.mark.parametrize("task", ["lift_tray", "lift_ball"])
+def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     from policy.evaluation.policies import RoTriDiffLoopPolicy
+    from policy.evaluation.run import shipped_checkpoints
 
-    lp = ClosedLoop(get_task("lift_tray"), dual_model, EvalConfig(max_decisions=2))
-    pol = RoTriDiffLoopPolicy.from_checkpoint(SHIPPED, steps=2)  # 2 denoising steps: accounting, not quality
+    ckpt = shipped_checkpoints().get(task)
+    if ckpt is None:
+        pytest.skip(f"no shipped checkpoint for {task} in policy/checkpoints")
+    lp = ClosedLoop(get_task(task), dual_model, EvalConfig(max_decisions=2))
+    pol = RoTriDiffLoopPolicy.from_checkpoint(ckpt, steps=2)  # 2 denoising steps: accounting, not quality
     results = [lp.run_episode(pol, s) for s in (2000, 2001)]
     m = summarize(results)
     n = sum(len(r.decisions) for r in results)
