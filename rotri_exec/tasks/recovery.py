@@ -6,8 +6,9 @@ gripper closes a centimetre or two beside its grasp site, the other holds, and t
 lifts with one arm or proposes nonsense -- its demonstrations never showed a missed grasp, so
 the state after one is out of distribution (the DART perturbation of :mod:`.perturb` moves the
 free-space waypoints only; every grasp there is exact). With a :class:`MissedGrasp`, a fraction
-of the episodes moves the target of the episode's first grasp segment backwards along the
-approach axis of one arm (or both), so that the gripper closes in front of its site and holds
+of the episodes draws one arm (or both) to miss; the first grasp segment in which a drawn arm
+closes has that arm's target moved backwards along its approach axis (and a little sideways), so
+that the gripper closes in front of its site and holds
 nothing (the world's own grasp rule decides); the expert then records the recovery the policy
 should learn: the arms that closed in that segment open again where they are, return to where
 the grasp motion started, and the script's exact grasp is repeated before the script goes on.
