@@ -61,16 +61,18 @@ class Evaluation:
         return self.raw_collisions / self.raw_checked if self.raw_checked else None
 
 
-def _checkpoint_identity(ckpt: str) -> tuple[str, int | None]:
+def _checkpoint_identity(ckpt: str) -> tuple[str, int | None, str]:
+    """(variant, training seed, the checkpoint folder's absolute path: one checkpoint however
+    a results file spelled it, e.g. a relative path or the ``shipped`` default's absolute one)."""
     from policy.evaluation.run import EXPERT, resolve_checkpoint
 
     if ckpt == EXPERT:
-        return EXPERT, None
+        return EXPERT, None, EXPERT
     folder = resolve_checkpoint(ckpt)
     cfg = json.loads((folder / "config.json").read_text())
     meta_file = folder / "meta.json"
     seed = json.loads(meta_file.read_text()).get("train", {}).get("seed") if meta_file.is_file() else None
-    return variant_of(cfg), seed
+    return variant_of(cfg), seed, str(folder.resolve())
 
 
 def load(paths: list[str | Path]) -> list[Evaluation]:
@@ -86,8 +88,8 @@ def load(paths: list[str | Path]) -> list[Evaluation]:
         if d.get("format") != "rotri-eval/1":
             raise InvalidInput("results", f"{path}: format {d.get('format')!r}, expected 'rotri-eval/1'")
         ckpt, mode = str(d["checkpoint"]), d["config"]["mode"]
-        variant, seed = _checkpoint_identity(ckpt)
-        key = (str(Path(ckpt)), d["task"], mode)
+        variant, seed, folder = _checkpoint_identity(ckpt)
+        key = (folder, d["task"], mode)
         ev = merged.setdefault(key, Evaluation(ckpt, variant, seed, d["task"], mode))
         seeds = [int(e["seed"]) for e in d["episodes"]]
         dup = sorted(set(seeds) & set(ev.eval_seeds))

@@ -54,6 +54,15 @@ def test_split_evaluation_merges_to_the_whole(tmp_path):
         load([a, b, a])
 
 
+def test_one_checkpoint_however_its_path_is_spelled(tmp_path, monkeypatch):
+    ck = _checkpoint(tmp_path, "full0", "full", 0)
+    monkeypatch.chdir(tmp_path)
+    a = _results(tmp_path / "a.json", "full0", [1000, 1001], [1, 0], raw_col=0)  # relative
+    b = _results(tmp_path / "b.json", ck.resolve(), [1002], [1], raw_col=0)  # absolute (the shipped default)
+    (ev,) = load([a, b])
+    assert (ev.episodes, ev.successes, sorted(ev.eval_seeds)) == (3, 2, [1000, 1001, 1002])
+
+
 def test_cell_is_mean_and_std_over_training_seeds(tmp_path):
     seeds = list(range(1000, 1010))
     rng = np.random.default_rng(3)
