@@ -37,6 +37,16 @@ from policy.synthetic import write_synthetic
 torch.set_num_threads(2)
 
 
+def on_threads(n, fn):
+    """fn() with torch on ``n`` threads (the previous count restored after)."""
+    prev = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        return fn()
+    finally:
+        torch.set_num_threads(prev)
+
+
 def build(cfg, eps):
     torch.manual_seed(0)
     net = RoTriDiffNet(cfg)
@@ -80,9 +90,8 @@ def bench_latency(name, cfg, eps, runs, ddpm_steps, quick):
     goal = "  goal <= 150 ms" if name == "tiny" else ""
     row(f"{name} DDIM 20, ours (encode once)", f"{ours:.1f} ms", f"p95 {p95:.1f} ms, {base / ours:.1f}x{goal}")
     if name == "tiny":
-        torch.set_num_threads(1)
-        one, _ = median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs, warmup=1)
-        torch.set_num_threads(2)
+        one, _ = on_threads(1, lambda: median_ms(lambda: sample(net, obs, scheduler="ddim", steps=20), runs=runs,
+                                                 warmup=1))
         row(f"{name} DDIM 20, ours, 1 thread", f"{one:.1f} ms", "(the evaluation loop's --threads default)")
     if cfg.guidance_per_step:
         fast = net.cfg.replace(guidance_per_step=False)
@@ -126,9 +135,7 @@ def bench_training(eps, steps):
         opt.step()
 
     ms, _ = median_ms(step, runs=steps, warmup=2)
-    torch.set_num_threads(1)  # the same steps on one thread (small ops: the second thread may cost more than it gives)
-    ms1, _ = median_ms(step, runs=steps, warmup=1)
-    torch.set_num_threads(2)
+    ms1, _ = on_threads(1, lambda: median_ms(step, runs=steps, warmup=1))  # the same steps on one thread
     # baseline: plain transformer over all tokens (anchors.md: ~14 samples/s here)
     enc = torch.nn.TransformerEncoder(torch.nn.TransformerEncoderLayer(128, 4, 256, 0.0, batch_first=True), 4)
     x = torch.randn(16, 512, 128)

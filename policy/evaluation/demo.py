@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from policy.evaluation.loop import ClosedLoop, EvalConfig
-from policy.evaluation.run import failure_html, make_policy, shipped_for
+from policy.evaluation.run import SHIPPED_NAME, checkpoint_for, failure_html, make_policy
 
 
 def report_lines(res) -> list[str]:
@@ -34,7 +34,7 @@ def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str |
     from rotri_exec.tasks.registry import get_task
 
     loop = ClosedLoop(get_task(task), config=EvalConfig(max_decisions=max_decisions))
-    res = loop.run_episode(make_policy(checkpoint or shipped_for(task)), seed)
+    res = loop.run_episode(make_policy(checkpoint_for(checkpoint or SHIPPED_NAME, task)), seed)
     html = None
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)

@@ -32,6 +32,11 @@ def shipped_checkpoints() -> dict[str, Path]:
     return found
 
 
+def checkpoint_for(checkpoint, task: str):
+    """``checkpoint`` as given, or the task's shipped folder for the name ``'shipped'``."""
+    return shipped_for(task) if str(checkpoint) == SHIPPED_NAME else checkpoint
+
+
 def shipped_for(task: str) -> Path:
     """The shipped checkpoint trained on ``task``; NotFound lists the tasks that have one."""
     ships = shipped_checkpoints()
@@ -78,8 +83,7 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
     from rotri_exec.tasks.registry import get_task
 
     loop = ClosedLoop(get_task(task_name), config=config)
-    if str(checkpoint) == SHIPPED_NAME:
-        checkpoint = shipped_for(task_name)
+    checkpoint = checkpoint_for(checkpoint, task_name)
     policy = make_policy(checkpoint)
     results, html = [], None
     for s in range(seed, seed + episodes):

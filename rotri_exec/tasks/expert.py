@@ -180,8 +180,9 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
             nominal = target
             if rng is not None and moves and is_free_approach(seg, grip, any(world.held_by(a) for a in ARMS)):
                 target = perturb.apply(target, rng)
-            if miss is not None and moves and bool((miss.arms & closing).any()):
-                target, missing, miss = miss.apply(target, closing), miss.arms & closing, None  # the first grasp only
+            hit = miss.arms & closing if miss is not None and moves else None
+            if hit is not None and hit.any():
+                target, missing, miss = miss.apply(target, hit), hit, None  # the first grasp only
             res = _plan_segment(planner, q, start, target, seg, world, grip)
             if not res.ok and target is not nominal:
                 log.info("segment %d '%s': %s waypoint not plannable (%s), using the script's target",

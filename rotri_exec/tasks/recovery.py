@@ -28,7 +28,7 @@ import numpy as np
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.spatial import quat_rotate
 from rotri_exec.tasks.base import Segment
-from rotri_exec.tasks.world import ARMS, CLOSED_BELOW
+from rotri_exec.tasks.world import CLOSED_BELOW
 
 
 @dataclass(frozen=True)
@@ -93,10 +93,6 @@ class Miss:
             x = quat_rotate(t[a, 3:], np.array([1.0, 0.0, 0.0]))
             t[a, :3] += -self.back[a] * z + self.lateral[a] * x
         return t
-
-    def as_dict(self) -> dict:
-        return {"arms": [ARMS[a] for a in np.flatnonzero(self.arms)], "back_m": self.back.round(4).tolist(),
-                "lateral_m": self.lateral.round(4).tolist()}
 
 
 def closing_arms(seg: Segment, gripper_before: np.ndarray) -> np.ndarray:
