@@ -81,7 +81,7 @@ class FeasibilityChecker:
 
     def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
         return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack, tcp,
-                              self.cfg.contact_tol, self.cfg.carry_tilt_limit)
+                              self.cfg.contact_tol, self.cfg.carry_tilt_limit, self.cfg.grasp_approach_distance)
 
     def evaluate(self, traj: JointTrajectory, scene: Scene | None = None, proposal: Proposal | None = None,
                  object_poses: np.ndarray | None = None) -> FeasibilityReport:

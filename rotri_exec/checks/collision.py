@@ -11,14 +11,14 @@ from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
 from .geometry import GROUP_ID, GROUPS
-
-SUPPORT = GROUP_ID["held_support"]
 from .grasp import GraspSchedule
 from .report import CheckReport
 from .sweep import arm_motion_bounds, subdivide, substep_counts
 from .world import CollisionWorld
 
 log = logging.getLogger(__name__)
+SUPPORT = GROUP_ID["held_support"]
+APPROACH = GROUP_ID["grasp_approach"]
 
 
 class CollisionCheck:
@@ -46,7 +46,7 @@ class CollisionCheck:
         for k, (first, last, _phase, _held) in enumerate(schedule.intervals(carried=True)):
             held = schedule.held_at(first)
             free = {n: schedule.object_poses[first, i] for i, n in enumerate(names)}
-            layouts.append(self.world.layout(held, free, schedule.carried_at(first)))
+            layouts.append(self.world.layout(held, free, schedule.carried_at(first), schedule.approaching_at(first)))
             ids[first:last + 1] = k
         return ids, layouts
 
@@ -68,10 +68,12 @@ class CollisionCheck:
             sel = np.flatnonzero(cfg_layout == k)
             if len(sel):
                 dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
-        # resting contact of a held object is not a collision: that group counts only below -contact_tol
+        # resting contact of a held object is not a collision: that group counts only below
+        # -contact_tol; nor is the touch of a hand on the object it is about to grasp, down to
+        # -grasp_approach_depth
         eff = dmin.copy()
-        sup = eff[:, SUPPORT]
-        eff[:, SUPPORT] = np.where(sup < -self.cfg.contact_tol, sup, np.inf)
+        for g, allowed in ((SUPPORT, self.cfg.contact_tol), (APPROACH, self.cfg.grasp_approach_depth)):
+            eff[:, g] = np.where(eff[:, g] < -allowed, eff[:, g], np.inf)
         dcfg = eff.min(axis=1)  # [N]
         gcfg = eff.argmin(axis=1)
         if not np.isfinite(dcfg).any():  # only resting contacts were checked
@@ -100,7 +102,11 @@ class CollisionCheck:
         swept_lb = float(swept.min()) if len(swept) else worst
         details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
                    "swept_lower_bound": min(swept_lb, worst), "certified_free": bool(min(swept_lb, worst) > 0),
-                   "colliding_configurations": int(np.sum(dcfg < 0))}
+                   "colliding_configurations": int(np.sum(dcfg < 0)),
+                   "grasp_approach_depth": self.cfg.grasp_approach_depth}
+        touch = dmin[:, APPROACH]
+        if np.any(touch < 0):  # allowed touch (or deeper: then it is also the collision above)
+            details["approach_touch_depth"] = float(-touch.min())
         if worst < 0:
             details["penetration_depth"] = -worst
         return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.margin, per_step, details,

@@ -50,6 +50,13 @@ class CheckConfig:
         grasp_threshold: gripper openness below which a gripper is closed (grasping).
         grasp_slack: an object counts as between the fingers when its signed distance to
             the finger-pad region is at most this [m].
+        grasp_approach_depth: allowed touch before a grasp: in the steps just before a
+            gripper closes on an object, its hand (link6, gripper body, fingers) may press
+            into that object down to this signed distance without a collision [m] (a squeeze
+            or pinch presses the open fingers onto the surface before they close; MoveIt's
+            allowed touch during a grasp approach, bounded here). 0 turns it off.
+        grasp_approach_distance: those steps: the TCP within this distance of where it
+            closes on the object [m].
         advisory: checks that are reported (and flagged) but do not make a report
             infeasible. Default: the predicted-RoTri comparison, a diagnostic of the policy.
         max_substeps: most sub-steps per segment before the input is rejected as a jump.
@@ -71,6 +78,8 @@ class CheckConfig:
     carry_tilt_limit: float = math.radians(10.0)
     grasp_threshold: float = 0.5
     grasp_slack: float = 0.005
+    grasp_approach_depth: float = 0.01
+    grasp_approach_distance: float = 0.02
     advisory: tuple = ("rotri_prediction",)
     max_substeps: int = 10_000
     fast: bool = True
@@ -79,7 +88,8 @@ class CheckConfig:
         for name in ("resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
                      "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol", "carry_tilt_limit"):
             _positive(name, getattr(self, name))
-        for name in ("margin", "limit_tol", "grasp_slack", "contact_tol"):
+        for name in ("margin", "limit_tol", "grasp_slack", "contact_tol", "grasp_approach_depth",
+                     "grasp_approach_distance"):
             _nonneg(name, getattr(self, name))
         if not 0.0 < self.grasp_threshold < 1.0:
             raise ConfigError(f"`grasp_threshold` must be in (0, 1). Got {self.grasp_threshold}")

@@ -27,9 +27,11 @@ from .grasp import coal_shape
 
 CAPSULE, BOX, CYLINDER = 0, 1, 2
 _JOINT_OFFSETS = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # [6] joint i from joint i-1 [m]
-GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support")
+GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support", "grasp_approach")
 # held_support: a held object against what it may rest on (the table, free objects). Touching
 # (|d| <= CheckConfig.contact_tol) is contact, not collision: a tray is grasped on the table.
+# grasp_approach: the hand of an arm about to grasp an object against that object; touching
+# down to CheckConfig.grasp_approach_depth is allowed (the fingers press onto what they close on).
 GROUP_ID = {g: i for i, g in enumerate(GROUPS)}
 # Links of an arm that touch what its gripper holds (not checked against the held object).
 HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")
@@ -137,7 +139,7 @@ class GeometrySet:
         return out
 
     def layout(self, held: dict | None = None, object_poses: dict | None = None,
-               carried: dict | None = None) -> Layout:
+               carried: dict | None = None, approach: dict | None = None) -> Layout:
         """Attachments and pairs for a holding state.
 
         Args:
@@ -146,6 +148,9 @@ class GeometrySet:
                 others stay at their scene pose.
             carried: ``{name: (carrier name, T_carrier_obj [4, 4])}``, the carrier a held object
                 (see :meth:`GraspSchedule.carried_at`).
+            approach: ``{arm: name}``, the object each arm is about to grasp (see
+                :meth:`GraspSchedule.approaching_at`): the pairs of its hand with that object
+                are group ``grasp_approach`` (an arm already holding the object has none).
         Raises:
             ObjectNotFound: an unknown name; InvalidInput: a carrier that nobody holds.
         """
@@ -153,6 +158,12 @@ class GeometrySet:
 
         held = held or {}
         carried = carried or {}
+        approach = {a: n for a, n in (approach or {}).items() if n is not None}
+        for arm, name in approach.items():
+            if arm not in ARMS:
+                raise InvalidInput("approach", f"unknown arm {arm!r}; valid: {list(ARMS)}")
+            if name not in self.object_index:
+                raise ObjectNotFound(name, self.object_names)
         joint = self.joint0.copy()
         local = self.local0.copy()
         frame = self.frame0.copy()
@@ -189,28 +200,38 @@ class GeometrySet:
             elif object_poses and name in object_poses:
                 local[idx] = np.asarray(object_poses[name], float)[:3]
         rides = {n: c for n, (c, _) in carried.items()}
-        key = (tuple(sorted((n, tuple(a)) for n, a in holders.items())), tuple(sorted(rides.items())))
+        key = (tuple(sorted((n, tuple(a)) for n, a in holders.items())), tuple(sorted(rides.items())),
+               tuple(sorted(approach.items())))
         if key not in self._layouts:
-            self._layouts[key] = self._pairs(holders, rides)
+            self._layouts[key] = self._pairs(holders, rides, approach)
         pairs, group = self._layouts[key]
         lay = Layout(joint, local, pairs, group, frame)
         lay.lever = self.lever_arms(lay)
         return lay
 
-    def _pairs(self, holders: dict, rides: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Checked pairs; ``holders``: held name -> arms; ``rides``: carried name -> carrier."""
+    def _pairs(self, holders: dict, rides: dict | None = None,
+               approach: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Checked pairs; ``holders``: held name -> arms; ``rides``: carried name -> carrier;
+        ``approach``: arm -> the object it is about to grasp."""
         rides = rides or {}
+        approach = approach or {}
+
+        def hand_pairs(idx: int, name: str, arms: list, group: str) -> None:
+            """Robot geometry of both arms against object idx (the holding arms' hands excepted)."""
+            for arm in ARMS:
+                hand = set(self.robot_geoms(arm)) - set(self.robot_geoms(arm, exclude_holding=True))
+                for g in self.robot_geoms(arm, exclude_holding=arm in arms):
+                    extra.append((g, idx))
+                    eg.append(GROUP_ID["grasp_approach" if g in hand and approach.get(arm) == name else group])
+
         pairs = [self.robot_pairs]
         groups = [self.robot_groups]
         extra, eg = [], []
         body = {n: n for n in holders} | dict(rides)  # moving object -> the held object it moves with
         for name, idx in self.object_index.items():
             if name in body:
-                arms = holders.get(name, [])  # a carried object: nothing holds it, every link is checked
-                for arm in ARMS:
-                    for g in self.robot_geoms(arm, exclude_holding=arm in arms):
-                        extra.append((g, idx))
-                        eg.append(GROUP_ID["held"])
+                # a carried object: nothing holds it, every link is checked
+                hand_pairs(idx, name, holders.get(name, []), "held")
                 if self.table >= 0:
                     extra.append((self.table, idx))
                     eg.append(GROUP_ID["held_support"])
@@ -224,9 +245,7 @@ class GeometrySet:
                         extra.append((idx, j))
                         eg.append(GROUP_ID["held"])
             else:
-                for g in self.robot_geoms():
-                    extra.append((g, idx))
-                    eg.append(GROUP_ID["object"])
+                hand_pairs(idx, name, [], "object")
         if extra:
             pairs.append(np.array(extra, dtype=np.int64))
             groups.append(np.array(eg, dtype=np.int64))

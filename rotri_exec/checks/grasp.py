@@ -7,6 +7,9 @@ most ``grasp_slack``); it releases when the gripper opens again. The grasp trans
 When both arms hold the same object the chain is closed (bimanual hold); the object
 follows the left TCP and the right arm's drift is what the RoTri closure check measures.
 Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`).
+In the steps just before an arm closes on an object (its TCP within ``approach_distance``
+of where it closes) the arm *approaches* that object: the collision check allows its hand
+a bounded touch of it (``CheckConfig.grasp_approach_depth``).
 """
 
 from __future__ import annotations
@@ -60,6 +63,9 @@ class GraspSchedule:
             held object it rides on).
         carrier: [T, N] index of the held object each object rides on, -1 for none.
         carry: [T, N, 4, 4] carrier^-1 * object of the current ride (identity where none).
+        approaching: [T, 2] index of the object each arm is about to grasp, -1 for none
+            (the steps before a grasp event whose TCP is within the approach distance of the
+            TCP at the event).
     """
 
     names: tuple[str, ...]
@@ -70,6 +76,7 @@ class GraspSchedule:
     events: list = field(default_factory=list)
     carrier: np.ndarray | None = None
     carry: np.ndarray | None = None
+    approaching: np.ndarray | None = None
 
     def __post_init__(self):
         T, N = len(self.held), len(self.names)
@@ -77,6 +84,8 @@ class GraspSchedule:
             self.carrier = np.full((T, N), -1, dtype=int)
         if self.carry is None:
             self.carry = np.tile(np.eye(4), (T, N, 1, 1))
+        if self.approaching is None:
+            self.approaching = np.full((T, 2), -1, dtype=int)
 
     def __len__(self) -> int:
         return len(self.held)
@@ -94,11 +103,16 @@ class GraspSchedule:
         return {self.names[j]: (self.names[int(self.carrier[t, j])], self.carry[t, j].copy())
                 for j in np.flatnonzero(self.carrier[t] >= 0)}
 
+    def approaching_at(self, t: int) -> dict:
+        """``{arm: name}`` of the objects the arms are about to grasp at step t (may be empty)."""
+        return {arm: self.names[int(k)] for arm, k in zip(ARMS, self.approaching[t]) if k >= 0}
+
     def intervals(self, carried: bool = False) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
         """Maximal runs of constant holding: (first step, last step, phase, held pair).
 
-        ``carried``: also start a run where what rides on a held object changes (the
-        collision layouts need that; the closure drift is measured per holding run).
+        ``carried``: also start a run where what rides on a held object or what an arm
+        approaches changes (the collision layouts need that; the closure drift is measured
+        per holding run).
         """
         T = len(self)
         change = np.zeros(T, dtype=bool)
@@ -108,7 +122,8 @@ class GraspSchedule:
                           | np.any(self.grasp[1:] != self.grasp[:-1], axis=(1, 2, 3)))
             if carried and self.names:
                 change[1:] |= (np.any(self.carrier[1:] != self.carrier[:-1], axis=1)
-                               | np.any(self.carry[1:] != self.carry[:-1], axis=(1, 2, 3)))
+                               | np.any(self.carry[1:] != self.carry[:-1], axis=(1, 2, 3))
+                               | np.any(self.approaching[1:] != self.approaching[:-1], axis=1))
         starts = np.flatnonzero(change)
         ends = np.append(starts[1:] - 1, T - 1)
         return [(int(a), int(b), GraspPhase(int(self.phase[a])), (int(self.held[a, 0]), int(self.held[a, 1])))
@@ -147,7 +162,8 @@ def _fk_of(model: DualArmModel) -> JointFK:
 
 def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | None,
                    threshold: float = 0.5, slack: float = 0.005, tcp: np.ndarray | None = None,
-                   contact_tol: float = 0.001, tilt_limit: float = np.deg2rad(10.0)) -> GraspSchedule:
+                   contact_tol: float = 0.001, tilt_limit: float = np.deg2rad(10.0),
+                   approach_distance: float = 0.02) -> GraspSchedule:
     """Grasp phases of a trajectory in a scene (see the module docstring).
 
     Args:
@@ -155,6 +171,8 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         contact_tol: an object within this signed distance [m] of a grasped object's top
             face (and above it) rides on it (:mod:`.carry`).
         tilt_limit: a rider falls off when its support tilts beyond this [rad].
+        approach_distance: the steps before a grasp whose TCP is within this distance [m]
+            of the TCP at the grasp approach the object (0: none).
     Raises:
         ObjectNotFound: ``scene.held`` names an object that is not in the scene.
         InvalidInput: a held object at the start while that gripper is open; bad gripper data.
@@ -286,4 +304,24 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     phase = np.where(H[:, 0] < 0, np.where(H[:, 1] < 0, GraspPhase.NONE, GraspPhase.RIGHT),
                      np.where(H[:, 1] < 0, GraspPhase.LEFT,
                               np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
-    return GraspSchedule(names, H, G, P, phase, events, C, Rel)
+    return GraspSchedule(names, H, G, P, phase, events, C, Rel,
+                         approach_steps(events, names, H, tcp, approach_distance))
+
+
+def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray, distance: float) -> np.ndarray:
+    """[T, 2] the object each arm approaches (-1: none): for every grasp event, the steps
+    just before it (back to the first whose TCP is farther than ``distance`` from the TCP
+    at the event, or where the arm still holds something)."""
+    A = np.full(held.shape, -1, dtype=int)
+    if distance <= 0:
+        return A
+    for e in events:
+        if e["event"] != "grasp":
+            continue
+        a, k, tg = ARMS.index(e["arm"]), names.index(e["object"]), int(e["step"])
+        p = tcp[tg, a, :3, 3]
+        t = tg - 1
+        while t >= 0 and held[t, a] < 0 and np.linalg.norm(tcp[t, a, :3, 3] - p) <= distance:
+            A[t, a] = k
+            t -= 1
+    return A

@@ -44,6 +44,7 @@ class PairProximity:
     point_b: np.ndarray
     normal: np.ndarray
     group: str = ""
+    allowance: float = 0.0  # how far the pair may penetrate without a collision [m] (allowed touch)
 
 
 def distance_request() -> coal.DistanceRequest:
@@ -96,8 +97,8 @@ class CollisionWorld:
         return self._kernel is not None
 
     def layout(self, held: dict | None = None, object_poses: dict | None = None,
-               carried: dict | None = None) -> Layout:
-        return self.geometry.layout(held, object_poses, carried)
+               carried: dict | None = None, approach: dict | None = None) -> Layout:
+        return self.geometry.layout(held, object_poses, carried, approach)
 
     # ---- exact distances -------------------------------------------------------------
     def pair_distance(self, W: np.ndarray, a: int, b: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -186,11 +187,13 @@ class CollisionWorld:
         return dmin[:, cols].min(axis=1)
 
     def nearest_pairs(self, q: np.ndarray, held: dict | None = None, threshold: float = 0.05,
-                      object_poses: dict | None = None, carried: dict | None = None) -> list[PairProximity]:
+                      object_poses: dict | None = None, carried: dict | None = None,
+                      approach: dict | None = None) -> list[PairProximity]:
         """Every checked pair closer than ``threshold`` [m] at q [12], nearest first
-        (``carried`` as in :meth:`GeometrySet.layout`)."""
+        (``carried``, ``approach`` as in :meth:`GeometrySet.layout`; a hand's pair with the
+        object it approaches carries ``allowance = grasp_approach_depth``)."""
         q = as_array(q, "q", (12,))
-        layout = self.layout(held, object_poses, carried)
+        layout = self.layout(held, object_poses, carried, approach)
         W = geometry_placements(self.fk.joints(q[None]), layout)[0]
         return self._nearest(W, layout, threshold)
 
@@ -225,7 +228,9 @@ class CollisionWorld:
             d, xa, xb, n = self.pair_distance(W, a, b)
             if d < threshold:
                 fa, fb = int(layout.frame[a]), int(layout.frame[b])
+                group = GROUPS[int(layout.group[p])]
                 out.append(PairProximity(names[a], names[b], None if fa < 0 else fa, None if fb < 0 else fb,
-                                         d, xa, xb, n, GROUPS[int(layout.group[p])]))
+                                         d, xa, xb, n, group,
+                                         self.cfg.grasp_approach_depth if group == "grasp_approach" else 0.0))
         out.sort(key=lambda x: x.distance)
         return out

@@ -48,7 +48,9 @@ def schedule_for(model, traj, scene, check_config=None):
         return None
     kw = {}
     if check_config is not None:
-        kw = {"threshold": check_config.grasp_threshold, "slack": check_config.grasp_slack}
+        kw = {"threshold": check_config.grasp_threshold, "slack": check_config.grasp_slack,
+              "contact_tol": check_config.contact_tol, "tilt_limit": check_config.carry_tilt_limit,
+              "approach_distance": check_config.grasp_approach_distance}
     return grasp_schedule(model, traj, scene, **kw)
 
 
@@ -69,7 +71,8 @@ def held_per_step(schedule, T: int):
 
     Objects riding on a held object (the checks' carried objects) are listed under the
     extra key ``"carried"`` (``{name: (carrier, T_carrier_obj)}``), so that the proximity
-    places them with their carrier instead of at their start pose.
+    places them with their carrier instead of at their start pose; the objects the arms are
+    about to grasp under ``"approach"`` (``{arm: name}``: the hand's touch of it is allowed).
     """
     if schedule is None:
         return None
@@ -80,5 +83,8 @@ def held_per_step(schedule, T: int):
         c = carried_at(t) if carried_at is not None else None
         if c:
             h["carried"] = c
+        ap = schedule.approaching_at(t) if hasattr(schedule, "approaching_at") else None
+        if ap:
+            h["approach"] = ap
         out.append(h)
     return out

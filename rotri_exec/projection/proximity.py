@@ -2,8 +2,9 @@
 
 Two sources, one interface ``nearest_pairs(q [12], held, threshold) -> list[pair]``
 where each pair carries ``name_a, name_b, frame_a, frame_b, distance, point_a, point_b,
-normal`` (points in the world, normal from a to b, frame = Pinocchio frame id carrying
-the geometry or None for world-fixed geometry):
+normal, allowance`` (points in the world, normal from a to b, frame = Pinocchio frame id
+carrying the geometry or None for world-fixed geometry; allowance: how far the pair may
+penetrate, the allowed touch of a hand on the object it is about to grasp):
 
 * :class:`WorldProximity` wraps ``rotri_exec.checks.CollisionWorld`` (robot, table, scene
   objects and held objects, issue 3);
@@ -40,6 +41,7 @@ class Proximity:
     point_a: np.ndarray  # [3] world
     point_b: np.ndarray  # [3] world
     normal: np.ndarray  # [3] unit, from a to b
+    allowance: float = 0.0  # [m] allowed penetration (a hand's touch of what it is about to grasp)
 
 
 class RobotProximity:
@@ -195,7 +197,8 @@ class WorldProximity:
 
     def nearest_pairs(self, q: np.ndarray, held=None, threshold: float = np.inf):
         held = held or {"left": None, "right": None}
-        return self.world.nearest_pairs(q, held=held, threshold=threshold, carried=held.get("carried") or None)
+        return self.world.nearest_pairs(q, held=held, threshold=threshold, carried=held.get("carried") or None,
+                                        approach=held.get("approach") or None)
 
     def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf):
         """``held``: None or one held dict per row of Q."""

@@ -54,6 +54,7 @@ class HybridProximity:
         self._radius_of = {o.name: float(o.shape.bounding_radius) for o in scene.objects}
         self._rest = {o.name: o.pose[:3].copy() for o in scene.objects}
         self._table_z = robot.model.table_top_z
+        self._approach_depth = float(world.cfg.grasp_approach_depth)
 
     def segment_motion(self, Q: np.ndarray) -> np.ndarray:
         # held objects move with a TCP: their extent is added to the robot's bound
@@ -66,11 +67,17 @@ class HybridProximity:
     def _holds(h) -> bool:
         return bool(h) and any(h.get(a) is not None for a in ("left", "right"))
 
-    def _free_pairs(self, q: np.ndarray, c: np.ndarray, held_names: set, threshold: float) -> list[Proximity]:
-        """Robot geometry against free objects at one configuration (c: [G, 3] centres)."""
+    def _free_pairs(self, q: np.ndarray, c: np.ndarray, held_names: set, threshold: float,
+                    approach: dict | None = None) -> list[Proximity]:
+        """Robot geometry against free objects at one configuration (c: [G, 3] centres);
+        ``approach``: arm -> the object it is about to grasp (its hand's pairs with that
+        object carry the allowed touch depth)."""
         import coal
 
         rp = self.robot
+        touch = {}  # object -> [G] hand geometry allowed to touch it
+        for arm, name in (approach or {}).items():
+            touch[name] = touch.get(name, np.zeros(len(self._moving), bool)) | self._holding_geoms[arm]
         out, placed = [], False
         for name, shape, M, half, radius in self._objects:
             if name in held_names:
@@ -96,8 +103,9 @@ class HybridProximity:
                                   coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()), req, res)
                 if d < threshold:
                     pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+                    allow = self._approach_depth if name in touch and touch[name][g] else 0.0
                     out.append(Proximity(rp._names[g], name, rp._frames[g], None, float(d), pa, pb,
-                                         np.array(res.normal)))
+                                         np.array(res.normal), allow))
         return out
 
     def _held_may_be_close(self, q: np.ndarray, c: np.ndarray, h: dict, threshold: float) -> bool:
@@ -135,12 +143,14 @@ class HybridProximity:
             h = None if held is None else held[n]
             held_names = {h[a][0] for a in ("left", "right") if h and h.get(a) is not None}
             carried = (h or {}).get("carried") or None
+            approach = (h or {}).get("approach") or None
             moving = held_names | set(carried or ())
-            extra = self._free_pairs(Q[n], C[n], moving, threshold)
+            extra = self._free_pairs(Q[n], C[n], moving, threshold, approach)
             if moving and (carried or self._held_may_be_close(Q[n], C[n], h, threshold)):
                 # held and carried objects: the checks' semantics (no pairs with the holding
-                # fingers, a rider placed on its carrier)
-                extra += [p for p in self.world.nearest_pairs(Q[n], held=h, threshold=threshold, carried=carried)
+                # fingers, a rider placed on its carrier, the approaching hand's allowed touch)
+                extra += [p for p in self.world.nearest_pairs(Q[n], held=h, threshold=threshold, carried=carried,
+                                                              approach=approach)
                           if p.name_a in moving or p.name_b in moving]
             if extra:
                 out[n] = sorted(out[n] + extra, key=lambda p: p.distance)

@@ -26,7 +26,8 @@ class SampleRows:
 
     Attributes:
         t0, t1, alpha: the sample is ``(1 - alpha) q[t0] + alpha q[t1]``.
-        distance: [k] signed distances [m]; pairs: k (name_a, name_b).
+        distance: [k] signed distances plus each pair's allowance [m] (the room left before
+            a collision: an allowed touch counts from its allowed depth); pairs: k (name_a, name_b).
         gradient: [k, 12] d distance / d q_s (lazy: only an iteration that solves a QP
             needs it).
     """
@@ -35,7 +36,7 @@ class SampleRows:
         self.t0, self.t1, self.alpha = t0, t1, alpha
         self.q = q
         self.proximities = proximities
-        self.distance = np.array([p.distance for p in proximities], float)
+        self.distance = np.array([p.distance + getattr(p, "allowance", 0.0) for p in proximities], float)
         self.pairs = tuple((p.name_a, p.name_b) for p in proximities)
         self._state = state
         self._gradient = None
