@@ -14,6 +14,14 @@ openness) as sample 0 whenever the first sample differs from it; everything down
 (IK, checks, projection, fallback planning, timing) then covers the whole motion, and the
 plan starts exactly at the measured joints. Keypose indices shift by one; a predicted RoTri
 segment gets its first sample repeated at the new step 0 (the prediction check is advisory).
+
+A first sample far from the state (a policy that restarts a motion it believes unfinished,
+after a missed grasp) would be one giant step: at the proposal's nominal rate it breaks the
+velocity limit and the projection, whose first sample is pinned to the state, cannot make it
+feasible. ``bridge_step`` / ``bridge_rot`` insert interpolated samples (positions linear,
+rotations along the geodesic, grippers as measured) so that no TCP moves farther than that
+per step on the way to the first target: the move is then checked at the same density,
+projected if needed and timed like the rest.
 """
 
 from __future__ import annotations
@@ -22,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from rotri_exec.spatial import rotation_angle
+from rotri_exec.spatial import quat_exp, quat_log, quat_mul, quat_conj, rotation_angle
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 POS_TOL = 1e-4  # [m] a first sample this close to the current TCP (and ROT_TOL) is the state itself
@@ -62,8 +70,29 @@ def start_gap(proposal: Proposal, state: RobotStateIn, tcp_now: np.ndarray, gras
     return StartGap(pos, rot, changes)
 
 
+def bridge_poses(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """[n, 7] poses strictly between poses a and b [7] at equal spacing (linear positions,
+    geodesic rotations)."""
+    s = (np.arange(1, n + 1) / (n + 1))[:, None]
+    w = quat_log(quat_mul(quat_conj(a[3:]), b[3:]))
+    rot = quat_mul(np.broadcast_to(a[3:], (n, 4)), quat_exp(s * w))
+    return np.concatenate([a[:3] + s * (b[:3] - a[:3]), rot], axis=1)
+
+
+def bridge_count(gap: StartGap, bridge_step: float | None, bridge_rot: float | None) -> int:
+    """Samples to insert between the state and the first target so that no TCP moves farther
+    than ``bridge_step`` [m] or turns more than ``bridge_rot`` [rad] per step (None: no limit)."""
+    n = 1
+    if bridge_step:
+        n = max(n, int(np.ceil(float(gap.pos.max()) / bridge_step - 1e-9)))
+    if bridge_rot:
+        n = max(n, int(np.ceil(float(gap.rot.max()) / bridge_rot - 1e-9)))
+    return n - 1
+
+
 def anchor_at_state(proposal: Proposal, state: RobotStateIn, tcp_now: np.ndarray,
-                    grasp_threshold: float = 0.5) -> tuple[Proposal, StartGap]:
+                    grasp_threshold: float = 0.5, bridge_step: float | None = None,
+                    bridge_rot: float | None = None) -> tuple[Proposal, StartGap]:
     """``(proposal with the measured state as sample 0, gap)``; the proposal is returned as it
     is (with ``state``) when its first sample already is the state (:attr:`StartGap.at_state`).
 
@@ -72,19 +101,24 @@ def anchor_at_state(proposal: Proposal, state: RobotStateIn, tcp_now: np.ndarray
         state: the measured joints and gripper openness.
         tcp_now: [2, 7] TCP poses of ``state.q`` (left, right).
         grasp_threshold: openness below which a gripper is closed (the checker's).
+        bridge_step, bridge_rot: the farthest [m] / largest turn [rad] of a TCP from the state
+            to the first target in one step; a larger gap gets interpolated samples between
+            them (module docstring). None: no bridge.
     """
     gap = start_gap(proposal, state, tcp_now, grasp_threshold)
     if gap.at_state:
         return (proposal if proposal.state is state else dataclasses.replace(proposal, state=state)), gap
     g0 = np.asarray(state.gripper, float)
+    n = bridge_count(gap, bridge_step, bridge_rot)
 
     def prepend(traj: ArmTrajectory, a: int) -> ArmTrajectory:
-        return ArmTrajectory.create(np.vstack([tcp_now[a][None], traj.pose]), np.concatenate([[g0[a]], traj.gripper]),
+        head = np.vstack([tcp_now[a][None], bridge_poses(np.asarray(tcp_now[a], float), traj.pose[0], n)])
+        return ArmTrajectory.create(np.vstack([head, traj.pose]), np.concatenate([np.full(1 + n, g0[a]), traj.gripper]),
                                     f"dense.{('left', 'right')[a]}")
 
     kp = proposal.keyposes
     if kp is not None:
-        kp = Keyposes(kp.left, kp.right, np.asarray(kp.index) + 1)
-    rotri = None if proposal.rotri is None else np.vstack([proposal.rotri[:1], proposal.rotri])
+        kp = Keyposes(kp.left, kp.right, np.asarray(kp.index) + 1 + n)
+    rotri = None if proposal.rotri is None else np.vstack([np.repeat(proposal.rotri[:1], 1 + n, 0), proposal.rotri])
     return dataclasses.replace(proposal, state=state, left=prepend(proposal.left, 0),
                                right=prepend(proposal.right, 1), keyposes=kp, rotri=rotri), gap

@@ -14,6 +14,7 @@ are dataclasses; YAML holds data). Example (every key optional)::
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,9 @@ class ExecutorConfig:
         anchor_start: plan from the measured state: a proposal whose first sample is not the
             state gets the state prepended as sample 0 (:mod:`rotri_exec.anchor`), so the move
             to the first target is checked and timed and the plan starts at the measured joints.
+        bridge_step, bridge_rot: with ``anchor_start``, a first target farther than this from
+            the state [m] (or turned more [rad]) gets interpolated samples on the way so that no
+            TCP moves more per step (:func:`rotri_exec.anchor.anchor_at_state`); 0 turns it off.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -56,8 +60,14 @@ class ExecutorConfig:
     workspace_radius: float = 1.0
     replan: bool = True
     anchor_start: bool = True
+    bridge_step: float = 0.02
+    bridge_rot: float = 0.2
 
     def __post_init__(self):
+        for name in ("bridge_step", "bridge_rot"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"`{name}` must be >= 0 (0: no bridge). Got {v}")
         if not self.budget_s > 0:
             raise ConfigError(f"`budget_s` must be > 0. Got {self.budget_s}")
         if not self.max_steps >= 1:

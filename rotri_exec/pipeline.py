@@ -114,17 +114,20 @@ class Executor:
         if not self.config.anchor_start:
             return proposal, None
         tcp = tcp_poses(self.model, np.asarray(state.q, float)[None])[0]
-        return anchor_at_state(proposal, state, tcp, self.checker.cfg.grasp_threshold)
+        c = self.config
+        return anchor_at_state(proposal, state, tcp, self.checker.cfg.grasp_threshold, c.bridge_step or None,
+                               c.bridge_rot or None)
 
     def solve_ik(self, proposal: Proposal, state: RobotStateIn, q_init: np.ndarray | None = None):
         """``(anchored proposal, StartGap or None, IKResult)``: the proposal anchored at ``state``
         (:meth:`anchor`) and its IK from ``state.q``; an anchored sample 0 is the measured joints
         themselves, not an IK solution near them. ``q_init``: [T, 12] warm start for the proposal
-        as given (the state is prepended to it when the proposal is anchored)."""
+        as given (the state's joints are prepended to it for the samples the anchoring adds)."""
         proposal, gap = self.anchor(proposal, state)
         anchored = gap is not None and not gap.at_state
-        if q_init is not None and anchored and len(q_init) == proposal.T - 1:
-            q_init = np.vstack([np.asarray(state.q, float)[None], q_init])
+        if q_init is not None and anchored and 0 < proposal.T - len(q_init) <= proposal.T - 1:
+            # the state (and any bridge samples to the first target) start from the state's joints
+            q_init = np.vstack([np.repeat(np.asarray(state.q, float)[None], proposal.T - len(q_init), 0), q_init])
         ik = self.ik.solve(proposal.targets(), state.q, q_init)
         if anchored:
             ik.q[0] = state.q

@@ -190,8 +190,9 @@ class CollisionWorld:
                       object_poses: dict | None = None, carried: dict | None = None,
                       approach: dict | None = None) -> list[PairProximity]:
         """Every checked pair closer than ``threshold`` [m] at q [12], nearest first
-        (``carried``, ``approach`` as in :meth:`GeometrySet.layout`; a hand's pair with the
-        object it approaches carries ``allowance = grasp_approach_depth``)."""
+        (``carried``, ``approach`` as in :meth:`GeometrySet.layout`; a pair the collision
+        check allows to touch carries that depth as ``allowance``: ``contact_tol`` for a held
+        object's resting contact, ``grasp_approach_depth`` for a hand on what it will grasp)."""
         q = as_array(q, "q", (12,))
         layout = self.layout(held, object_poses, carried, approach)
         W = geometry_placements(self.fk.joints(q[None]), layout)[0]
@@ -219,6 +220,8 @@ class CollisionWorld:
 
     def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
         r = self.geometry.radius
+        # what the collision check allows (resting contact, a touch before a grasp)
+        allowed = {"held_support": self.cfg.contact_tol, "grasp_approach": self.cfg.grasp_approach_depth}
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
         lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
         out = []
@@ -230,7 +233,6 @@ class CollisionWorld:
                 fa, fb = int(layout.frame[a]), int(layout.frame[b])
                 group = GROUPS[int(layout.group[p])]
                 out.append(PairProximity(names[a], names[b], None if fa < 0 else fa, None if fb < 0 else fb,
-                                         d, xa, xb, n, group,
-                                         self.cfg.grasp_approach_depth if group == "grasp_approach" else 0.0))
+                                         d, xa, xb, n, group, allowed.get(group, 0.0)))
         out.sort(key=lambda x: x.distance)
         return out
