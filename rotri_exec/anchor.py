@@ -30,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from rotri_exec.spatial import quat_exp, quat_log, quat_mul, quat_conj, rotation_angle
+from rotri_exec.spatial import quat_conj, quat_exp, quat_log, quat_mul, rotation_angle
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 POS_TOL = 1e-4  # [m] a first sample this close to the current TCP (and ROT_TOL) is the state itself
