@@ -137,6 +137,7 @@ class Decision:
     executed_closure: bool  # a bimanual hold broke during this decision
     reason: str = ""
     observe_ms: float = 0.0  # part of policy_ms spent rendering the observation (RoTri-Diff policies)
+    executed_touch_mm: float = 0.0  # deepest allowed touch in the executed path (a hand on what it grasps)
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -390,6 +391,8 @@ class ClosedLoop:
                                                    released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
         d.executed_samples = len(q) - 1 + rest
         d.executed_collision = bool(_failed(executed, "collision"))
+        col = executed.check("collision")
+        d.executed_touch_mm = 1e3 * float(col.details.get("approach_touch_depth", 0.0)) if col is not None else 0.0
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
         return q[-1].copy(), grip, d

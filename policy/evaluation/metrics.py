@@ -45,6 +45,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "executed_collision_rate": _rate([d.executed_collision for d in ran]),
         "executed_closure_drift_rate": _rate([d.executed_closure for d in ran]),
         "executed_collisions": sum(d.executed_collision for d in ran),
+        # the checker's allowed touch before a grasp (CheckConfig.grasp_approach_depth): not a collision
+        "executed_touch_mm_max": max((getattr(d, "executed_touch_mm", 0.0) for d in ran), default=0.0),
         "policy_ms_mean": _mean([d.policy_ms for d in ds]),
         "observe_ms_mean": _mean([d.observe_ms for d in ds]),
         "planning_ms_mean": _mean([d.planning_ms for d in ds]),

@@ -193,7 +193,7 @@ def test_ik_only_executes_the_collision_the_executor_refuses(dual_model):
     assert safe.decisions[0].outcome is not Outcome.UNCHANGED
 
 
-@pytest.mark.parametrize("task", ["lift_tray", "lift_ball"])
+@pytest.mark.parametrize("task", ["lift_tray", "lift_ball", "handover_item", "push_buttons"])
 def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     from policy.evaluation.policies import RoTriDiffLoopPolicy
     from policy.evaluation.run import shipped_checkpoints
@@ -214,6 +214,11 @@ def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     assert sum(m["status_counts"].values()) == 2
     assert m["executed_decisions"] == sum(d.executed_samples > 0 for r in results for d in r.decisions)
     assert m["executed_collisions"] == 0  # everything executed passed the executor's final check
+    # an allowed touch before a grasp is within the checker's depth, and it is what the summary reports
+    depth_mm = 1e3 * lp.executor.checker.cfg.grasp_approach_depth
+    touches = [d.executed_touch_mm for r in results for d in r.decisions if d.executed_samples > 0]
+    assert all(0.0 <= t <= depth_mm for t in touches)
+    assert m["executed_touch_mm_max"] == max(touches, default=0.0)
 
 
 def test_ik_only_scene_lets_go_where_the_gripper_opens():
