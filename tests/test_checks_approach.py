@@ -180,3 +180,23 @@ def test_the_executor_keeps_an_allowed_touch_and_pushes_out_without_it(dual_mode
         c = FeasibilityChecker(dual_model, CheckConfig(grasp_approach_depth=0.0)).evaluate(
             traj(plan0.path, g), scene).check("collision")
         assert c.passed and c.worst >= 0.0
+
+
+def test_the_world_batch_honours_the_approach_of_each_row(dual_model, descent):
+    """CollisionWorld.nearest_pairs_batch with the projection's per-step held dicts gives each
+    row what nearest_pairs gives it (the allowance where the row approaches the block)."""
+    from rotri_exec.checks import CollisionWorld
+
+    q, g, _ = descent
+    scene = block_scene()
+    world = CollisionWorld(dual_model, scene)
+    held = held_per_step(FeasibilityChecker(dual_model).schedule(traj(q, g), scene), len(q))
+    rows = [N - 5, N - 2, N - 1]
+    batch = world.nearest_pairs_batch(q[rows], [held[t] for t in rows], threshold=0.05)
+    for t, got in zip(rows, batch):
+        want = world.nearest_pairs(q[t], held=held[t], threshold=0.05, approach=held[t].get("approach"))
+        assert [(p.name_a, p.name_b, p.group, p.allowance) for p in got] == \
+            [(p.name_a, p.name_b, p.group, p.allowance) for p in want]
+        assert [p.distance for p in got] == pytest.approx([p.distance for p in want], abs=1e-9)
+    pads = [p for p in batch[-1] if p.name_b == "block" and "finger" in p.name_a]
+    assert pads and all(p.group == "grasp_approach" and p.allowance == pytest.approx(0.01) for p in pads)

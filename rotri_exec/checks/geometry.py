@@ -230,7 +230,7 @@ class GeometrySet:
         body = {n: n for n in holders} | dict(rides)  # moving object -> the held object it moves with
         for name, idx in self.object_index.items():
             if name in body:
-                # a carried object: nothing holds it, every link is checked
+                # (a carried object: nobody holds it, so every link of both arms is checked)
                 hand_pairs(idx, name, holders.get(name, []), "held")
                 if self.table >= 0:
                     extra.append((self.table, idx))

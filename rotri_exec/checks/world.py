@@ -17,7 +17,7 @@ import numpy as np
 
 from rotri_exec.exceptions import InvalidInput
 from rotri_exec.model import DualArmModel
-from rotri_exec.types import Scene, as_array
+from rotri_exec.types import ARMS, Scene, as_array
 
 from .config import CheckConfig
 from .fk import JointFK
@@ -45,6 +45,15 @@ class PairProximity:
     normal: np.ndarray
     group: str = ""
     allowance: float = 0.0  # how far the pair may penetrate without a collision [m] (allowed touch)
+
+
+def _holding_key(h: dict | None):
+    """A hashable key of a held dict (arms -> (name, T) | None, "carried", "approach")."""
+    if not h:
+        return None
+    arms = tuple((a, None if h.get(a) is None else (h[a][0], np.asarray(h[a][1]).tobytes())) for a in ARMS)
+    carried = tuple(sorted((n, c, np.asarray(T).tobytes()) for n, (c, T) in (h.get("carried") or {}).items()))
+    return arms, carried, tuple(sorted((h.get("approach") or {}).items()))
 
 
 def distance_request() -> coal.DistanceRequest:
@@ -200,7 +209,8 @@ class CollisionWorld:
 
     def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = 0.05) -> list[list[PairProximity]]:
         """:meth:`nearest_pairs` for every row of Q [N, 12]; ``held``: one dict for all rows,
-        or a list with one per row."""
+        or a list with one per row (the arms' holds, and optionally ``"carried"`` and
+        ``"approach"`` as :func:`rotri_exec.projection.holds.held_per_step` writes them)."""
         Q = as_array(np.atleast_2d(Q), "Q", (None, 12))
         per_row = isinstance(held, (list, tuple))
         J = self.fk.joints(Q)
@@ -208,11 +218,10 @@ class CollisionWorld:
         rows: dict = {}
         for n in range(len(Q)):
             h = held[n] if per_row else held
-            key = None if not h else tuple((a, None if v is None else (v[0], np.asarray(v[1]).tobytes()))
-                                           for a, v in sorted(h.items()))
-            rows.setdefault(key, (h, []))[1].append(n)
+            rows.setdefault(_holding_key(h), (h, []))[1].append(n)
         for h, idx in rows.values():
-            layout = self.layout(h)
+            h = h or {}
+            layout = self.layout(h, None, h.get("carried") or None, h.get("approach") or None)
             W = geometry_placements(J[idx], layout)
             for k, n in enumerate(idx):
                 out[n] = self._nearest(W[k], layout, threshold)
