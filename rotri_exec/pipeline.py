@@ -73,8 +73,9 @@ class Executor:
         c = self.config
         self.ik = TrajectoryIK(self.model, c.ik)
         self.checker = FeasibilityChecker(self.model, c.checks)
-        self.projector = Projector(self.model, c.projection)
-        self.planner = FallbackPlanner(self.model, c.planning)
+        # one checks config for every stage (grasp detection, allowed touches, swept resolution)
+        self.projector = Projector(self.model, c.projection, checker=self.checker, check_config=c.checks)
+        self.planner = FallbackPlanner(self.model, c.planning, check_config=c.checks, checker=self.checker)
         self.timer = TimeParameterizer(self.model, c.timing)
         self._shoulders = {arm: self.model.base_placements[arm][:3, 3] + np.array([0, 0, 0.267])
                            for arm in ("left", "right")}
@@ -123,11 +124,12 @@ class Executor:
         (:meth:`anchor`) and its IK from ``state.q``; an anchored sample 0 is the measured joints
         themselves, not an IK solution near them. ``q_init``: [T, 12] warm start for the proposal
         as given (the state's joints are prepended to it for the samples the anchoring adds)."""
+        T_given = proposal.T
         proposal, gap = self.anchor(proposal, state)
         anchored = gap is not None and not gap.at_state
-        if q_init is not None and anchored and 0 < proposal.T - len(q_init) <= proposal.T - 1:
+        if q_init is not None and anchored and len(q_init) == T_given:
             # the state (and any bridge samples to the first target) start from the state's joints
-            q_init = np.vstack([np.repeat(np.asarray(state.q, float)[None], proposal.T - len(q_init), 0), q_init])
+            q_init = np.vstack([np.repeat(np.asarray(state.q, float)[None], proposal.T - T_given, 0), q_init])
         ik = self.ik.solve(proposal.targets(), state.q, q_init)
         if anchored:
             ik.q[0] = state.q
@@ -292,6 +294,10 @@ class Executor:
             later = [int(k) for k in proposal.keyposes.index if k > last]
             if later:
                 b = min(later)
+        # the planner has no allowed touch: end before a hand's touch of what it grasps next
+        touching = np.any(self.checker.schedule(path, scene).approaching >= 0, axis=1)
+        while b > last + 1 and touching[b]:
+            b -= 1
         if a == b or b <= a:
             return False, "the start configuration is in collision", None, None
         held = self._held_at(path, scene, a)
@@ -310,9 +316,7 @@ class Executor:
         return True, None, new, getattr(res, "planner", "RRTConnect")
 
     def _held_at(self, path: JointTrajectory, scene: Scene, step: int):
-        from rotri_exec.checks import grasp_schedule
-
-        sched = grasp_schedule(self.model, path, scene)
+        sched = self.checker.schedule(path, scene)
         held_fn = getattr(sched, "held_at", None)
         return held_fn(step) if held_fn is not None else None
 

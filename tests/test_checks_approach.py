@@ -40,10 +40,11 @@ def descent(dual_model):
     return q, g, targets
 
 
-def block_scene(top_above_tcp: float = 0.010, height: float = 0.04) -> Scene:
-    """The block centred under the bottom TCP, its top ``top_above_tcp`` above it."""
-    c = BOTTOM + [0.0, 0.0, top_above_tcp - 0.5 * height]
-    return Scene.from_dict({"objects": [{"name": "block", "shape": {"type": "box", "size": [0.02, WIDTH, height]},
+def block_scene(top_above_tcp: float = 0.010, height: float = 0.04, width: float = WIDTH, dy: float = 0.0) -> Scene:
+    """The block under the bottom TCP (``dy`` off centre along the closing axis), its top
+    ``top_above_tcp`` above it."""
+    c = BOTTOM + [0.0, dy, top_above_tcp - 0.5 * height]
+    return Scene.from_dict({"objects": [{"name": "block", "shape": {"type": "box", "size": [0.02, width, height]},
                                          "pose": list(c) + [0, 0, 0, 1]}]})
 
 
@@ -173,13 +174,24 @@ def test_the_executor_keeps_an_allowed_touch_and_pushes_out_without_it(dual_mode
     scene = block_scene()
     plan = Executor(dual_model).plan(_proposal(q, g, targets, scene))
     assert plan.status is PlanStatus.UNCHANGED and plan.report_after.feasible
+    # without the allowance the grasp cannot be planned at all: the block is wider than the open
+    # gripper, so no motion that ends closed around it avoids the touch (every stage runs on the
+    # executor's checks config: the projection and the fallback planner refuse it as well)
     strict = Executor(dual_model, ExecutorConfig(checks=CheckConfig(grasp_approach_depth=0.0)))
     plan0 = strict.plan(_proposal(q, g, targets, scene))
-    assert plan0.status is not PlanStatus.UNCHANGED
-    if plan0.feasible:  # whatever it did, the fingers no longer enter the block
-        c = FeasibilityChecker(dual_model, CheckConfig(grasp_approach_depth=0.0)).evaluate(
-            traj(plan0.path, g), scene).check("collision")
-        assert c.passed and c.worst >= 0.0
+    assert not plan0.feasible
+    c = plan0.report_before.check("collision")
+    assert not c.passed and c.where["group"] == "grasp_approach" and c.worst == pytest.approx(-DEPTH, abs=1e-5)
+    # a block the open gripper clears (80 mm) set 5 mm off centre: one pad 2 mm in. Allowed, the
+    # plan keeps it; without the allowance the projection moves the hand off it
+    off = block_scene(width=0.080, dy=0.005)
+    assert Executor(dual_model).plan(_proposal(q, g, targets, off)).status is PlanStatus.UNCHANGED
+    plan1 = strict.plan(_proposal(q, g, targets, off))
+    assert plan1.status is PlanStatus.PROJECTED and plan1.report_after.feasible
+    c1 = FeasibilityChecker(dual_model, CheckConfig(grasp_approach_depth=0.0)).evaluate(
+        traj(plan1.path, g), off).check("collision")
+    assert c1.passed and c1.worst >= 0.0
+    assert strict.checker.schedule(traj(plan1.path, g), off).events[0]["event"] == "grasp"  # still grasped
 
 
 def test_the_world_batch_honours_the_approach_of_each_row(dual_model, descent):
@@ -200,3 +212,41 @@ def test_the_world_batch_honours_the_approach_of_each_row(dual_model, descent):
         assert [p.distance for p in got] == pytest.approx([p.distance for p in want], abs=1e-9)
     pads = [p for p in batch[-1] if p.name_b == "block" and "finger" in p.name_a]
     assert pads and all(p.group == "grasp_approach" and p.allowance == pytest.approx(0.01) for p in pads)
+
+
+def test_the_retreat_after_a_release_may_touch_what_was_let_go(dual_model, descent):
+    """Down, close on the block, open and rise the same way: after the release the open pads
+    overlap the block again (3 mm) while the TCP is within 20 mm of where it let go."""
+    q, g, _ = descent
+    up = q[::-1][1:]  # from the bottom back up (the bottom itself is the release step)
+    qq = np.vstack([q, q[-1:], up])
+    gg = np.vstack([g, np.tile([[1.0, 1.0]], (1 + len(up), 1))])
+    rel = N + 1  # the gripper opens here
+    s = FeasibilityChecker(dual_model).schedule(traj(qq, gg), block_scene())
+    assert [(e["event"], e["step"]) for e in s.events] == [("grasp", N), ("release", rel)]
+    # the open steps within 20 mm of the release TCP: 0, 0, 6, 12, 18 mm above it
+    assert np.flatnonzero(s.approaching[:, 0] >= 0).tolist() == [N - 4, N - 3, N - 2, N - 1] + list(range(rel, rel + 5))
+    c = collision(dual_model, qq, gg, block_scene())
+    assert c.passed and c.details["approach_touch_depth"] == pytest.approx(DEPTH, abs=1e-5)
+    c0 = collision(dual_model, qq, gg, block_scene(), grasp_approach_depth=0.0)
+    assert not c0.passed and c0.where["group"] == "grasp_approach"
+
+
+def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(dual_model, descent):
+    """Start at the bottom with the block between the open fingers but not held (a grasp the world
+    refused), rise: the first steps may touch it; the same without the allowance collide."""
+    q, g, _ = descent
+    up = q[::-1][1:]
+    for grip in (1.0, 0.0):  # open, or closed on nothing: the hand still around the block
+        gg = np.full((len(up), 2), 1.0)
+        gg[:, 0] = grip
+        s = FeasibilityChecker(dual_model).schedule(traj(up, gg), block_scene())
+        assert s.events == [] and np.flatnonzero(s.approaching[:, 0] >= 0).tolist() == [0, 1, 2, 3]
+        c = collision(dual_model, up, gg, block_scene())
+        assert c.passed and c.details["approach_touch_depth"] == pytest.approx(DEPTH, abs=1e-5)
+        assert not collision(dual_model, up, gg, block_scene(), grasp_approach_depth=0.0).passed
+    # a gripper that changes state ends the start window (closing here grasps the block instead)
+    gg = np.ones((len(up), 2))
+    gg[2:, 0] = 0.0
+    s = FeasibilityChecker(dual_model).schedule(traj(up, gg), block_scene())
+    assert np.flatnonzero(s.approaching[:, 0] >= 0).tolist() == [0, 1]

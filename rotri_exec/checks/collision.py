@@ -26,7 +26,8 @@ class CollisionCheck:
 
     Segments are subdivided so that no point moves more than ``resolution`` between checked
     configurations (:mod:`.sweep`). Reports the worst pair, step and sub-step, the per-group
-    worst (self_left, self_right, inter_arm, table, object, held), the penetration depth
+    worst (self_left, self_right, inter_arm, table, object, held, held_support, grasp_approach;
+    the last two are allowed touches down to ``contact_tol`` / ``grasp_approach_depth``), the penetration depth
     when colliding and a certified lower bound of the distance between checked configurations.
     """
 
@@ -98,7 +99,10 @@ class CollisionCheck:
         lev = levers[cfg_layout[:-1]]
         b = arm_motion_bounds(dq, lev) if len(dq) else np.zeros((0, 2))
         delta = 2.0 * b.max(axis=1) if len(b) else np.zeros(0)
-        swept = 0.5 * (dcfg[:-1] + dcfg[1:] - delta)
+        # (an allowed touch before a grasp counts from its depth: it may deepen between two checked
+        # configurations; resting contact does not move into what it rests on)
+        left = np.minimum(dcfg, dmin[:, APPROACH] + self.cfg.grasp_approach_depth)
+        swept = 0.5 * (left[:-1] + left[1:] - delta)
         swept_lb = float(swept.min()) if len(swept) else worst
         details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
                    "swept_lower_bound": min(swept_lb, worst), "certified_free": bool(min(swept_lb, worst) > 0),

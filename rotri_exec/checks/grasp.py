@@ -8,8 +8,10 @@ When both arms hold the same object the chain is closed (bimanual hold); the obj
 follows the left TCP and the right arm's drift is what the RoTri closure check measures.
 Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`).
 In the steps just before an arm closes on an object (its TCP within ``approach_distance``
-of where it closes) the arm *approaches* that object: the collision check allows its hand
-a bounded touch of it (``CheckConfig.grasp_approach_depth``).
+of where it closes, the gripper open) the arm *approaches* that object, and likewise in the
+steps just after it lets go of one (the retreat) and, from the start, for an object between
+its fingers that it does not hold: the collision check allows its hand a bounded touch
+of that object (``CheckConfig.grasp_approach_depth``; :func:`approach_steps`).
 """
 
 from __future__ import annotations
@@ -63,9 +65,8 @@ class GraspSchedule:
             held object it rides on).
         carrier: [T, N] index of the held object each object rides on, -1 for none.
         carry: [T, N, 4, 4] carrier^-1 * object of the current ride (identity where none).
-        approaching: [T, 2] index of the object each arm is about to grasp, -1 for none
-            (the steps before a grasp event whose TCP is within the approach distance of the
-            TCP at the event).
+        approaching: [T, 2] index of the object each arm's hand may touch, -1 for none
+            (the approach before a grasp, the retreat after a release: see :func:`approach_steps`).
     """
 
     names: tuple[str, ...]
@@ -171,8 +172,8 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         contact_tol: an object within this signed distance [m] of a grasped object's top
             face (and above it) rides on it (:mod:`.carry`).
         tilt_limit: a rider falls off when its support tilts beyond this [rad].
-        approach_distance: the steps before a grasp whose TCP is within this distance [m]
-            of the TCP at the grasp approach the object (0: none).
+        approach_distance: the steps before a grasp (after a release) whose TCP is within
+            this distance [m] of the TCP at the grasp (release) may touch the object (0: none).
     Raises:
         ObjectNotFound: ``scene.held`` names an object that is not in the scene.
         InvalidInput: a held object at the start while that gripper is open; bad gripper data.
@@ -304,24 +305,53 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     phase = np.where(H[:, 0] < 0, np.where(H[:, 1] < 0, GraspPhase.NONE, GraspPhase.RIGHT),
                      np.where(H[:, 1] < 0, GraspPhase.LEFT,
                               np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
+    at_start = {}
+    for a in range(2):  # an object between the fingers at the start that the arm does not hold
+        if H[0, a] < 0:
+            k = object_between_fingers(tcp[0, a], shapes, P[0], slack)
+            if k >= 0:
+                at_start[a] = k
     return GraspSchedule(names, H, G, P, phase, events, C, Rel,
-                         approach_steps(events, names, H, tcp, approach_distance))
+                         approach_steps(events, names, H, tcp, approach_distance, ~closed, at_start))
 
 
-def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray, distance: float) -> np.ndarray:
-    """[T, 2] the object each arm approaches (-1: none): for every grasp event, the steps
-    just before it (back to the first whose TCP is farther than ``distance`` from the TCP
-    at the event, or where the arm still holds something)."""
+def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray, distance: float,
+                   is_open: np.ndarray | None = None, at_start: dict | None = None) -> np.ndarray:
+    """[T, 2] the object each arm's hand may touch (-1: none) while the arm holds nothing and
+    its TCP is within ``distance`` [m] of where it was at the grasp, release or start:
+
+    * the steps just before a grasp event, the gripper open (the approach);
+    * the steps just after a release event, the gripper open (the retreat: the open fingers
+      leave what they let go);
+    * from step 0 while the gripper keeps its start state, ``at_start`` (``{arm index: object
+      index}``): an object between the fingers at the start that the arm does not hold (a
+      grasp the world refused, the fingers still around the object).
+
+    ``is_open``: [T, 2] bool (default: all open).
+    """
     A = np.full(held.shape, -1, dtype=int)
     if distance <= 0:
         return A
-    for e in events:
-        if e["event"] != "grasp":
-            continue
-        a, k, tg = ARMS.index(e["arm"]), names.index(e["object"]), int(e["step"])
-        p = tcp[tg, a, :3, 3]
-        t = tg - 1
-        while t >= 0 and held[t, a] < 0 and np.linalg.norm(tcp[t, a, :3, 3] - p) <= distance:
+    T = len(held)
+    is_open = np.ones(held.shape, bool) if is_open is None else np.asarray(is_open, bool)
+    free = (held < 0) & is_open
+
+    def mark(a: int, k: int, t0: int, step: int, ref: int, ok: np.ndarray) -> None:
+        """From step t0 on in direction ``step`` while ``ok`` and within ``distance`` of the TCP at ``ref``."""
+        p = tcp[ref, a, :3, 3]
+        t = t0
+        while 0 <= t < T and ok[t] and np.linalg.norm(tcp[t, a, :3, 3] - p) <= distance:
             A[t, a] = k
-            t -= 1
+            t += step
+
+    for e in events:
+        if e["arm"] is None or e["event"] not in ("grasp", "release"):
+            continue
+        a, k, t = ARMS.index(e["arm"]), names.index(e["object"]), int(e["step"])
+        if e["event"] == "grasp":
+            mark(a, k, t - 1, -1, t, free[:, a])
+        else:
+            mark(a, k, t, 1, t, free[:, a])
+    for a, k in (at_start or {}).items():
+        mark(a, k, 0, 1, 0, (held[:, a] < 0) & (is_open[:, a] == is_open[0, a]))
     return A

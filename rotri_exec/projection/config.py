@@ -21,8 +21,11 @@ class ProjectionConfig:
             that keeps the QP strictly convex).
         margin: signed distance every collision pair of the robot (and the table) must
             keep after projection [m].
-        object_margin: the same for pairs with scene objects [m]; 0 by default because a
-            grasp touches its object (the checker fails penetration, not contact).
+        object_margin: the same for pairs with scene objects [m]: small, because a grasp
+            approaches its object closely (the checker fails penetration, not contact; a
+            touch the checker allows counts from its allowed depth), but positive so that the
+            linearised rows converge on the free side instead of at 0 +- 1e-6 (which the
+            projection's own verification, distance > 0, would keep refusing).
         trigger: pairs closer than this get a collision row [m] (>= margin).
         damper_gain: velocity-damper gain in (0, 1]: a pair farther than ``margin`` may
             close at most this fraction of its gap per SQP step (mink/pink's damper).
@@ -56,7 +59,7 @@ class ProjectionConfig:
     w_smooth: float = 1e-2
     w_ik: float = 1e-4
     margin: float = 0.01
-    object_margin: float = 0.0
+    object_margin: float = 5e-4
     trigger: float = 0.04
     damper_gain: float = 0.5
     max_push: float = 0.05

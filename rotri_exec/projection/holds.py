@@ -37,21 +37,26 @@ class Hold:
             raise InvalidInput("holds.T_lr0", f"expected a 4x4 matrix. Got shape {np.shape(self.T_lr0)}")
 
 
-def schedule_for(model, traj, scene, check_config=None):
-    """The checks' grasp schedule of a trajectory, or None without a scene or the checks."""
+# The projection allows a touch in a slightly shorter window than the checker: the checker
+# recomputes the window on every candidate, and a QP step that moves the grasp TCP by a few mm
+# must not leave an allowed touch outside the checker's window.
+APPROACH_SHRINK = 0.005  # [m]
+
+
+def schedule_for(model, traj, scene, check_config=None, approach_shrink: float = 0.0):
+    """The checks' grasp schedule of a trajectory, or None without a scene or the checks
+    (``approach_shrink``: the allowed-touch window this much shorter than the checks')."""
     if scene is None:
         return None
     try:
-        from rotri_exec.checks import grasp_schedule
+        from rotri_exec.checks import CheckConfig, grasp_schedule
     except ImportError:
         log.debug("rotri_exec.checks is not available: no grasp schedule")
         return None
-    kw = {}
-    if check_config is not None:
-        kw = {"threshold": check_config.grasp_threshold, "slack": check_config.grasp_slack,
-              "contact_tol": check_config.contact_tol, "tilt_limit": check_config.carry_tilt_limit,
-              "approach_distance": check_config.grasp_approach_distance}
-    return grasp_schedule(model, traj, scene, **kw)
+    c = check_config or CheckConfig()
+    return grasp_schedule(model, traj, scene, c.grasp_threshold, c.grasp_slack, contact_tol=c.contact_tol,
+                          tilt_limit=c.carry_tilt_limit,
+                          approach_distance=max(0.0, c.grasp_approach_distance - approach_shrink))
 
 
 def holds_from_schedule(schedule) -> list[Hold]:
