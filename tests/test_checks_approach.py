@@ -235,7 +235,7 @@ def test_the_retreat_after_a_release_may_touch_what_was_let_go(dual_model, desce
 def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(dual_model, descent):
     """Start at the bottom with the block between the open fingers but not held (a grasp the world
     refused), rise: the first steps may touch it; the same without the allowance collide."""
-    q, g, _ = descent
+    q, _, _ = descent
     up = q[::-1][1:]
     for grip in (1.0, 0.0):  # open, or closed on nothing: the hand still around the block
         gg = np.full((len(up), 2), 1.0)

@@ -28,7 +28,13 @@ from rotri_exec.projection.closure import ClosureEquality
 from rotri_exec.projection.collision_avoidance import CollisionAvoidance
 from rotri_exec.projection.config import ProjectionConfig
 from rotri_exec.projection.costs import CorrectionSmoothness, EETracking, IKProximity
-from rotri_exec.projection.holds import APPROACH_SHRINK, Hold, held_per_step, holds_from_schedule, schedule_for
+from rotri_exec.projection.holds import (
+    APPROACH_SHRINK,
+    Hold,
+    held_per_step,
+    holds_from_schedule,
+    schedule_for,
+)
 from rotri_exec.projection.joint_limit import JointLimitBox
 from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.projection.result import ProjectionFailure, ProjectionResult, ProjectionStatus
