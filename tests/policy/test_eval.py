@@ -17,6 +17,7 @@ from policy.evaluation.loop import (
 )
 from policy.evaluation.metrics import summarize
 from policy.evaluation.policies import ExpertReplayPolicy
+from policy.evaluation.run import shipped_checkpoints
 from rotri_exec.exceptions import ConfigError, InvalidInput
 from rotri_exec.ik import tcp_poses
 from rotri_exec.tasks.registry import get_task
@@ -193,14 +194,19 @@ def test_ik_only_executes_the_collision_the_executor_refuses(dual_model):
     assert safe.decisions[0].outcome is not Outcome.UNCHANGED
 
 
-@pytest.mark.parametrize("task", ["lift_tray", "lift_ball", "handover_item", "push_buttons"])
+def test_the_shipped_checkpoints_name_real_tasks_the_demo_task_among_them():
+    """The shipped folders' data cards name registered tasks, and lift_tray (the demo's task) is one."""
+    from rotri_exec.tasks.registry import task_names
+
+    shipped = shipped_checkpoints()
+    assert "lift_tray" in shipped and set(shipped) <= set(task_names())
+
+
+@pytest.mark.parametrize("task", sorted(shipped_checkpoints()))
 def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     from policy.evaluation.policies import RoTriDiffLoopPolicy
-    from policy.evaluation.run import shipped_checkpoints
 
-    ckpt = shipped_checkpoints().get(task)
-    if ckpt is None:
-        pytest.skip(f"no shipped checkpoint for {task} in policy/checkpoints")
+    ckpt = shipped_checkpoints()[task]
     lp = ClosedLoop(get_task(task), dual_model, EvalConfig(max_decisions=2))
     pol = RoTriDiffLoopPolicy.from_checkpoint(ckpt, steps=2)  # 2 denoising steps: accounting, not quality
     results = [lp.run_episode(pol, s) for s in (2000, 2001)]
