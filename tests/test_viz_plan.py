@@ -436,3 +436,21 @@ def test_pair_with_the_held_object_is_drawn_where_the_object_is(dual_model, plan
     ghost = node_matrix(scene_nodes(vis)["/meshcat/highlights/right_finger1_box--box/b"])
     np.testing.assert_allclose(ghost, pose_to_matrix(poses["box"][step]), atol=1e-12)
     assert np.linalg.norm(poses["box"][step, :3] - poses["box"][0, :3]) > 0.05  # it moved with the gripper
+
+
+def test_a_collision_with_a_cylinder_object_is_highlighted(dual_model):
+    """A wrist inside a cylinder (the lift_lid jar's shape): the failure page draws the pair
+    (meshcat's cylinder has a top and a bottom radius, no ``radius``) with the checker's distance."""
+    from rotri_exec.checks import FeasibilityChecker
+    from rotri_exec.types import JointTrajectory, Scene
+
+    q = dual_model.home.copy()
+    p = tcp_poses(dual_model, q[None])[0, 0, :3]
+    scene = Scene.from_dict({"objects": [{"name": "jar", "shape": {"type": "cylinder", "radius": 0.10, "length": 0.12},
+                                          "pose": list(p) + [0, 0, 0, 1]}]})
+    rep = FeasibilityChecker(dual_model).evaluate(JointTrajectory.create(q[None]), scene)
+    col = rep.check("collision")
+    assert not col.passed and "jar" in col.where["pair"]
+    hits = highlight_pairs(offline_viewer(), dual_model, rep.to_dict(), q[None], scene)
+    jar = [h for h in hits if "jar" in (h.a, h.b)]
+    assert jar and min(h.distance for h in jar) == pytest.approx(col.worst, abs=1e-6)

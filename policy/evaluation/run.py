@@ -72,8 +72,8 @@ def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | Non
         return None
     try:
         return Path(export_plan_html(loop.model, res.last_plan, res.last_proposal, res.last_scene, str(path)))
-    except (RotriError, ValueError) as e:  # drawing is for debugging: never fail the evaluation
-        log.warning("failure page not written: %s", e)
+    except Exception as e:  # drawing is for debugging: never lose an evaluation's results to it
+        log.warning("failure page not written: %s: %s", type(e).__name__, e, exc_info=not isinstance(e, RotriError))
         return None
 
 

@@ -208,8 +208,8 @@ def _extent(geom) -> float:
         return float(max(geom.lengths))
     if isinstance(geom, mg.Sphere):
         return 2.0 * geom.radius
-    if isinstance(geom, mg.Cylinder):
-        return float(max(geom.height, 2.0 * geom.radius))
+    if isinstance(geom, mg.Cylinder):  # meshcat's cylinder has a top and a bottom radius
+        return float(max(geom.height, 2.0 * max(geom.radiusTop, geom.radiusBottom)))
     if isinstance(geom, mg.TriangularMeshGeometry):
         return float(np.ptp(geom.vertices, axis=0).max())
     return 0.0
