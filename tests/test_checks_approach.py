@@ -250,3 +250,21 @@ def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(du
     gg[2:, 0] = 0.0
     s = FeasibilityChecker(dual_model).schedule(traj(up, gg), block_scene())
     assert np.flatnonzero(s.approaching[:, 0] >= 0).tolist() == [0, 1]
+
+
+def test_two_held_objects_touching_is_resting_contact(dual_model):
+    """A lid held by one arm on a jar held by the other: their pair is resting contact
+    (held_support: a collision only below -contact_tol), as for a held object on a free one."""
+    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.checks.geometry import GROUPS
+
+    scene = Scene.from_dict({"objects": [
+        {"name": "jar", "shape": {"type": "cylinder", "radius": 0.03, "length": 0.12}, "pose": [0.4, 0, 0.06, 0, 0, 0, 1]},
+        {"name": "lid", "shape": {"type": "cylinder", "radius": 0.034, "length": 0.025}, "pose": [0.4, 0, 0.132, 0, 0, 0, 1]}]})
+    world = CollisionWorld(dual_model, scene)
+    geo = world.geometry
+    pair = {geo.object_index["jar"], geo.object_index["lid"]}
+    for held in ({"left": ("jar", np.eye(4)), "right": ("lid", np.eye(4))}, {"left": ("jar", np.eye(4))}):
+        lay = world.layout(held)
+        groups = [GROUPS[g] for (a, b), g in zip(lay.pairs, lay.group) if {int(a), int(b)} == pair]
+        assert groups == ["held_support"], held

@@ -28,7 +28,8 @@ from .grasp import coal_shape
 CAPSULE, BOX, CYLINDER = 0, 1, 2
 _JOINT_OFFSETS = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # [6] joint i from joint i-1 [m]
 GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support", "grasp_approach")
-# held_support: a held object against what it may rest on (the table, free objects). Touching
+# held_support: a held object against what it may rest on (the table, free objects, another
+# moving object). Touching
 # (|d| <= CheckConfig.contact_tol) is contact, not collision: a tray is grasped on the table.
 # grasp_approach: the hand of an arm about to grasp an object against that object; touching
 # down to CheckConfig.grasp_approach_depth is allowed (the fingers press onto what they close on).
@@ -242,8 +243,9 @@ class GeometrySet:
                         extra.append((idx, j))
                         eg.append(GROUP_ID["held_support"])
                     elif body[other] != body[name] and other > name:  # two moving bodies: each pair once
+                        # (resting contact as with a free object: a held lid on a held jar touches it)
                         extra.append((idx, j))
-                        eg.append(GROUP_ID["held"])
+                        eg.append(GROUP_ID["held_support"])
             else:
                 hand_pairs(idx, name, [], "object")
         if extra:
