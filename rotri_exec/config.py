@@ -76,7 +76,7 @@ class ExecutorConfig:
             raise ConfigError(f"`workspace_radius` must be > 0. Got {self.workspace_radius}")
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "ExecutorConfig":
+    def from_dict(cls, d: dict | None) -> ExecutorConfig:
         d = dict(d or {})
         base = cls()
         kwargs: dict[str, Any] = {}
@@ -99,7 +99,7 @@ class ExecutorConfig:
         return cls(**kwargs)
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "ExecutorConfig":
+    def from_yaml(cls, path: str | Path) -> ExecutorConfig:
         try:
             data = yaml.safe_load(Path(path).read_text())
         except (OSError, yaml.YAMLError) as exc:
