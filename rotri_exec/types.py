@@ -89,6 +89,10 @@ class Shape:
         if not isinstance(d, dict) or "type" not in d:
             raise InvalidInput(field, "expected {'type': 'box'|'cylinder'|'sphere', ...}")
         t = d["type"]
+        need = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",)}.get(t, ())
+        missing = [k for k in need if d.get(k) is None]
+        if missing:
+            raise InvalidInput(f"{field}.{missing[0]}", f"a {t} needs {' and '.join(need)}; missing {missing}")
         if t == "box":
             size = tuple(as_array(d.get("size"), f"{field}.size", (3,)))
         elif t == "cylinder":

@@ -53,3 +53,14 @@ def test_joint_trajectory():
     assert j.gripper.shape == (5, 2)
     with pytest.raises(ShapeError):
         JointTrajectory.create(np.zeros((5, 13)))
+
+
+@pytest.mark.parametrize("shape, missing", [({"type": "cylinder", "size": [0.05, 0.1]}, "radius"),
+                                            ({"type": "cylinder", "radius": 0.05}, "length"),
+                                            ({"type": "sphere"}, "radius"), ({"type": "box"}, "size")])
+def test_a_shape_without_its_dimensions_names_what_is_missing(shape, missing):
+    from rotri_exec.types import Shape
+
+    with pytest.raises(InvalidInput, match=rf"shape\.{missing}.*missing \[.{missing}.") as e:
+        Shape.from_dict(shape)
+    assert not isinstance(e.value, NonFiniteError)  # not "contains NaN": the field is absent
