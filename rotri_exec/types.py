@@ -64,7 +64,7 @@ class ArmTrajectory:
     gripper: np.ndarray  # [T]
 
     @classmethod
-    def create(cls, pose, gripper, field: str = "arm") -> "ArmTrajectory":
+    def create(cls, pose, gripper, field: str = "arm") -> ArmTrajectory:
         p = as_poses(pose, f"{field}.pose")
         if len(p) == 0:
             raise InvalidInput(f"{field}.pose", "empty trajectory (need at least 1 step)")
@@ -85,7 +85,7 @@ class Shape:
     size: tuple[float, ...]  # box: (sx, sy, sz); cylinder: (radius, length); sphere: (radius,)
 
     @classmethod
-    def from_dict(cls, d: dict, field: str = "shape") -> "Shape":
+    def from_dict(cls, d: dict, field: str = "shape") -> Shape:
         if not isinstance(d, dict) or "type" not in d:
             raise InvalidInput(field, "expected {'type': 'box'|'cylinder'|'sphere', ...}")
         t = d["type"]
@@ -129,7 +129,7 @@ class SceneObject:
     pose: np.ndarray  # [7] world
 
     @classmethod
-    def from_dict(cls, d: dict, field: str = "object") -> "SceneObject":
+    def from_dict(cls, d: dict, field: str = "object") -> SceneObject:
         if not isinstance(d, dict) or not isinstance(d.get("name"), str) or not d["name"]:
             raise InvalidInput(f"{field}.name", "expected a non-empty string")
         return cls(d["name"], Shape.from_dict(d.get("shape"), f"{field}.shape"),
@@ -166,7 +166,7 @@ class Scene:
         return tuple(o.name for o in self.objects)
 
     @classmethod
-    def from_dict(cls, d: dict | None, field: str = "scene") -> "Scene":
+    def from_dict(cls, d: dict | None, field: str = "scene") -> Scene:
         if d is None:
             return cls()
         if not isinstance(d, dict):
@@ -192,7 +192,7 @@ class RobotStateIn:
     gripper: np.ndarray  # [2] left, right
 
     @classmethod
-    def create(cls, q, gripper=(1.0, 1.0), field: str = "state") -> "RobotStateIn":
+    def create(cls, q, gripper=(1.0, 1.0), field: str = "state") -> RobotStateIn:
         if isinstance(gripper, dict):
             gripper = [gripper.get("left", 1.0), gripper.get("right", 1.0)]
         return cls(as_array(q, f"{field}.q", (NQ,)), as_gripper(gripper, f"{field}.gripper", 2))
@@ -258,7 +258,7 @@ class JointTrajectory:
     dt: float | None = None
 
     @classmethod
-    def create(cls, q, gripper=None, dt=None, field: str = "trajectory") -> "JointTrajectory":
+    def create(cls, q, gripper=None, dt=None, field: str = "trajectory") -> JointTrajectory:
         qa = as_array(q, f"{field}.q", (None, NQ))
         if len(qa) == 0:
             raise InvalidInput(f"{field}.q", "empty trajectory")

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from rotri_exec.exceptions import InvalidInput, NonFiniteError, ObjectNotFound, QuaternionError, ShapeError
+from rotri_exec.exceptions import (
+    InvalidInput,
+    NonFiniteError,
+    ObjectNotFound,
+    QuaternionError,
+    ShapeError,
+)
 from rotri_exec.types import ArmTrajectory, JointTrajectory, Proposal, RobotStateIn, Scene
 
 POSE = [0.4, 0.3, 0.2, 1.0, 0.0, 0.0, 0.0]
