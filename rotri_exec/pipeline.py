@@ -295,12 +295,13 @@ class Executor:
             if later:
                 b = min(later)
         # the planner has no allowed touch: end before a hand's touch of what it grasps next
-        touching = np.any(self.checker.schedule(path, scene).approaching >= 0, axis=1)
+        sched = self.checker.schedule(path, scene)
+        touching = np.any(sched.approaching >= 0, axis=1)
         while b > last + 1 and touching[b]:
             b -= 1
         if a == b or b <= a:
             return False, "the start configuration is in collision", None, None
-        held = self._held_at(path, scene, a)
+        held = sched.held_at(a)
         res = self.planner.plan(path.q[a], path.q[b], scene=scene, held=held, time_budget_s=budget_s)
         if res.status.name != "SOLVED":
             return False, f"fallback planner: {res.status.name.lower()}", None, None
@@ -315,8 +316,4 @@ class Executor:
             return False, f"the replanned path fails the checks ({failed})", None, None
         return True, None, new, getattr(res, "planner", "RRTConnect")
 
-    def _held_at(self, path: JointTrajectory, scene: Scene, step: int):
-        sched = self.checker.schedule(path, scene)
-        held_fn = getattr(sched, "held_at", None)
-        return held_fn(step) if held_fn is not None else None
 

@@ -14,7 +14,7 @@ from rotri_exec.types import JointTrajectory, Proposal, Scene, as_array
 from .collision import CollisionCheck
 from .config import CheckConfig
 from .fk import JointFK
-from .grasp import GraspSchedule, grasp_schedule
+from .grasp import GraspSchedule, schedule_with
 from .limits import JointLimitCheck, JointVelocityCheck
 from .reachability import ReachabilityCheck
 from .report import FeasibilityReport, NearMiss
@@ -80,8 +80,7 @@ class FeasibilityChecker:
         return hit[1]
 
     def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
-        return grasp_schedule(self.model, traj, scene, self.cfg.grasp_threshold, self.cfg.grasp_slack, tcp,
-                              self.cfg.contact_tol, self.cfg.carry_tilt_limit, self.cfg.grasp_approach_distance)
+        return schedule_with(self.model, traj, scene, self.cfg, tcp)
 
     def evaluate(self, traj: JointTrajectory, scene: Scene | None = None, proposal: Proposal | None = None,
                  object_poses: np.ndarray | None = None) -> FeasibilityReport:

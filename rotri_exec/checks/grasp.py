@@ -306,13 +306,21 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
                      np.where(H[:, 1] < 0, GraspPhase.LEFT,
                               np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
     at_start = {}
-    for a in range(2):  # an object between the fingers at the start that the arm does not hold
+    for a in range(2 if approach_distance > 0 else 0):  # an object between the fingers at the start, not held
         if H[0, a] < 0:
             k = object_between_fingers(tcp[0, a], shapes, P[0], slack)
             if k >= 0:
                 at_start[a] = k
     return GraspSchedule(names, H, G, P, phase, events, C, Rel,
                          approach_steps(events, names, H, tcp, approach_distance, ~closed, at_start))
+
+
+def schedule_with(model: DualArmModel, traj: JointTrajectory, scene: Scene | None, cfg,
+                  tcp: np.ndarray | None = None, approach_shrink: float = 0.0) -> GraspSchedule:
+    """:func:`grasp_schedule` with the tolerances of a ``CheckConfig`` (``approach_shrink``: the
+    allowed-touch window this much shorter than the config's)."""
+    return grasp_schedule(model, traj, scene, cfg.grasp_threshold, cfg.grasp_slack, tcp, cfg.contact_tol,
+                          cfg.carry_tilt_limit, max(0.0, cfg.grasp_approach_distance - approach_shrink))
 
 
 def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray, distance: float,

@@ -49,14 +49,12 @@ def schedule_for(model, traj, scene, check_config=None, approach_shrink: float =
     if scene is None:
         return None
     try:
-        from rotri_exec.checks import CheckConfig, grasp_schedule
+        from rotri_exec.checks import CheckConfig
+        from rotri_exec.checks.grasp import schedule_with
     except ImportError:
         log.debug("rotri_exec.checks is not available: no grasp schedule")
         return None
-    c = check_config or CheckConfig()
-    return grasp_schedule(model, traj, scene, c.grasp_threshold, c.grasp_slack, contact_tol=c.contact_tol,
-                          tilt_limit=c.carry_tilt_limit,
-                          approach_distance=max(0.0, c.grasp_approach_distance - approach_shrink))
+    return schedule_with(model, traj, scene, check_config or CheckConfig(), approach_shrink=approach_shrink)
 
 
 def holds_from_schedule(schedule) -> list[Hold]:
