@@ -138,10 +138,12 @@ class Decision:
     reason: str = ""
     observe_ms: float = 0.0  # part of policy_ms spent rendering the observation (RoTri-Diff policies)
     executed_touch_mm: float = 0.0  # deepest allowed touch in the executed path (a hand on what it grasps)
+    events: list[str] = field(default_factory=list)  # the world's events while executing, see :func:`event_text`
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
         d["outcome"] = self.outcome.value
+        d["events"] = list(self.events)
         return d
 
 
@@ -164,6 +166,11 @@ class EpisodeResult:
     def to_dict(self) -> dict:
         return {"task": self.task, "seed": self.seed, "status": self.status.value, "reason": self.reason,
                 "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
+
+
+def event_text(e) -> str:
+    """One world event as ``kind body [arm] [(detail)]``, e.g. ``grasp item left (top)``."""
+    return " ".join(x for x in (e.kind, e.body, e.arm or "", f"({e.detail})" if e.detail else "") if x)
 
 
 def _closed(openness) -> np.ndarray:
@@ -394,5 +401,6 @@ class ClosedLoop:
         col = executed.check("collision")
         d.executed_touch_mm = 1e3 * float(col.details.get("approach_touch_depth", 0.0)) if col is not None else 0.0
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
+        d.events = [event_text(e) for e in world.events[n0:]]
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
         return q[-1].copy(), grip, d

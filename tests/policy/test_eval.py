@@ -13,6 +13,7 @@ from policy.evaluation.loop import (
     Outcome,
     cut_at_keypose,
     debounce_grippers,
+    event_text,
     grippers_from_keyposes,
 )
 from policy.evaluation.metrics import summarize
@@ -161,6 +162,10 @@ def test_expert_replay_reaches_expert_success(dual_model, task, seed):
     assert res.success == pol.expert_success, res.reason
     assert len(res.decisions) <= len(pol.pieces)  # success may come before the last piece (a retreat)
     assert all(not d.executed_collision for d in res.decisions)
+    # the loop's per-decision events are the expert's grasps and releases, in the expert's order
+    seen = [e for d in res.decisions for e in d.events if e.split()[0] in ("grasp", "release")]
+    expert = [event_text(e) for e in pol.rollout.events if e.kind in ("grasp", "release")]
+    assert seen == expert[:len(seen)] and bool(seen) == bool(expert)
 
 
 class _DownIntoTable:
