@@ -21,7 +21,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (keep test seeds apart from training)")
     p.add_argument("--no-executor", action="store_true", help="IK only: no checks, projection or planning")
-    p.add_argument("--max-decisions", type=int, default=6)
+    p.add_argument("--max-decisions", type=int, default=None,
+                   help="decision budget per episode (default: the task's, about twice its expert's keyposes: "
+                        "10, or 20 for handover_item and put_item_in_drawer)")
     p.add_argument("--gripper-window", type=int, default=0,
                    help="end a motion at the dense actions' gripper change when it lies this close to the "
                         "keypose that changes the gripper (0: at the keypose head's index)")

@@ -29,7 +29,7 @@ def report_lines(res) -> list[str]:
 
 
 def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str | Path | None = None,
-                    out: str | Path | None = "out/demo", max_decisions: int = 6) -> dict:
+                    out: str | Path | None = "out/demo", max_decisions: int | None = None) -> dict:
     """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}."""
     from rotri_exec.tasks.registry import get_task
 

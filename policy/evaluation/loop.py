@@ -72,7 +72,8 @@ class Outcome(str, enum.Enum):
 class EvalConfig:
     """Attributes:
         mode: ``executor`` (full pipeline) or ``ik_only``.
-        max_decisions: decision budget per episode.
+        max_decisions: decision budget per episode (None: the task's ``decision_budget``, about
+            twice its expert's keyposes: 10 for the short tasks, 20 for handover and drawer).
         min_keypose_step: a keypose before this dense index does not end the motion.
         gripper_window: where the keypose head puts a gripper change at the cut keypose, the
             dense actions' own gripper change within this many steps of it ends the motion
@@ -94,7 +95,7 @@ class EvalConfig:
     """
 
     mode: str = "executor"
-    max_decisions: int = 6
+    max_decisions: int | None = None
     min_keypose_step: int = 3
     gripper_window: int = 0
     binary_gripper: bool = False
@@ -115,6 +116,8 @@ class EvalConfig:
             if not (isinstance(getattr(self, k), int) and getattr(self, k) >= 0):
                 raise ConfigError(f"`{k}` must be an integer >= 0. Got {getattr(self, k)!r}")
         for k in ("max_decisions", "min_keypose_step"):
+            if k == "max_decisions" and self.max_decisions is None:
+                continue
             if not (isinstance(getattr(self, k), int) and getattr(self, k) > 0):
                 raise ConfigError(f"`{k}` must be an integer > 0. Got {getattr(self, k)!r}")
         if not (isinstance(self.dwell, int) and self.dwell >= 0):
@@ -297,8 +300,9 @@ class ClosedLoop:
 
         self.task = task
         self.model = model or DualArmModel.load()
-        self.cfg = config or EvalConfig()
-        c = self.cfg
+        self.cfg = c = config or EvalConfig()
+        if c.max_decisions is None:
+            self.cfg = c = dataclasses.replace(c, max_decisions=task.decision_budget)
         self.executor = executor or Executor(self.model, ExecutorConfig(budget_s=c.plan_budget_s, timing=TimingConfig(
             velocity=c.velocity, acceleration=c.acceleration, rate_hz=c.control_hz)))
         self.sub = round(c.control_hz / c.record_hz)

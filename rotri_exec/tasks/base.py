@@ -173,6 +173,7 @@ class Task:
     coordination: Coordination = Coordination.SYNCHRONOUS
     phrasings: tuple[str, ...] = ()
     primary: tuple[str, ...] = ()  # bodies with F0 / pointflow / RoTri ground truth
+    decision_budget: int = 10  # closed-loop evaluation's default budget: about twice the expert's keyposes
 
     def sample(self, seed: int) -> TaskInstance:
         raise NotImplementedError

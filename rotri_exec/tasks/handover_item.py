@@ -43,6 +43,7 @@ class HandoverItem(Task):
                  "pick up the item with the left arm and pass it to the right arm",
                  "give the bar to the right gripper", "transfer the item between the arms")
     primary = ("item",)
+    decision_budget = 20  # nine keyposes
 
     def sample(self, seed: int) -> TaskInstance:
         rng = self.rng(seed)

@@ -75,6 +75,7 @@ class PutItemInDrawer(Task):
     phrasings = ("put the item in the drawer", "open the drawer and place the cube inside",
                  "pull the drawer out and drop the item into it", "store the item in the drawer")
     primary = ("item", "drawer")
+    decision_budget = 20  # ten keyposes
 
     def sample(self, seed: int) -> TaskInstance:
         rng = self.rng(seed)

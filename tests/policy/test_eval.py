@@ -21,7 +21,7 @@ from policy.evaluation.policies import ExpertReplayPolicy
 from policy.evaluation.run import shipped_checkpoints
 from rotri_exec.exceptions import ConfigError, InvalidInput
 from rotri_exec.ik import tcp_poses
-from rotri_exec.tasks.registry import get_task
+from rotri_exec.tasks.registry import get_task, task_names
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 SHIPPED = Path(__file__).resolve().parents[2] / "policy" / "checkpoints" / "tiny"
@@ -143,6 +143,39 @@ def test_config_validated():
         EvalConfig(max_decisions=0)
     with pytest.raises(ConfigError, match="`gripper_debounce` must be an integer >= 0"):
         EvalConfig(gripper_debounce=-1)
+
+
+@pytest.mark.parametrize("task", task_names())
+def test_default_decision_budget_is_about_twice_the_experts_keyposes(dual_model, task):
+    """Without ``max_decisions`` the loop takes the task's budget; the expert's keypose-to-keypose
+    pieces fit into half of it (a policy may retry about once per keypose)."""
+    lp = ClosedLoop(get_task(task), dual_model)
+    assert lp.cfg.max_decisions == get_task(task).decision_budget
+    pol = ExpertReplayPolicy()
+    pol.reset(lp, get_task(task).sample(1000), None)
+    n = len(pol.pieces)
+    assert 2 * n - 2 <= lp.cfg.max_decisions <= 2 * n + 4, (n, lp.cfg.max_decisions)
+
+
+class _Still:
+    """Proposes holding the measured TCPs for 10 steps: never succeeds, never collides."""
+
+    def reset(self, loop, inst, world):
+        self.model = loop.model
+
+    def propose(self, world, q, gripper, scene, k):
+        tcp = np.repeat(tcp_poses(self.model, q[None]), 10, 0)
+        g = np.repeat(np.asarray(gripper, float)[None], 10, 0)
+        return Proposal(RobotStateIn.create(q, gripper), ArmTrajectory.create(tcp[:, 0], g[:, 0]),
+                        ArmTrajectory.create(tcp[:, 1], g[:, 1]), 0.05, scene=scene)
+
+
+def test_an_episode_uses_the_whole_default_budget_and_records_no_events(dual_model):
+    lp = ClosedLoop(get_task("handover_item"), dual_model)
+    res = lp.run_episode(_Still(), 1000)
+    assert res.status is EpisodeStatus.BUDGET
+    assert len(res.decisions) == get_task("handover_item").decision_budget == 20
+    assert all(d.events == [] and not d.executed_collision for d in res.decisions)
 
 
 @pytest.fixture(scope="module")
