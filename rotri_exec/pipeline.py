@@ -183,6 +183,14 @@ class Executor:
         plan_kw: dict = {}
         if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
+        drop = before.check("release_support")
+        if drop is not None and not drop.passed:  # a gripper command: nothing the projection or planner moves
+            w = drop.where
+            return Plan(PlanStatus.INFEASIBLE, f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
+                        f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "
+                        f"({drop.details['support'] or 'none'}) and the other gripper does not hold it: it would "
+                        f"fall (release_drop {100 * self.checker.cfg.release_drop:.1f} cm)",
+                        InfeasibleReason.UNSUPPORTED_RELEASE, path=path.q, report_before=before, timings_ms=clock.ms)
         if not before.feasible:
             with clock.stage("projection"):
                 proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q,

@@ -34,6 +34,7 @@ class InfeasibleReason(str, enum.Enum):
     TIMING_FAILED = "timing_failed"
     FINAL_CHECK_FAILED = "final_check_failed"
     BUDGET_EXCEEDED = "budget_exceeded"
+    UNSUPPORTED_RELEASE = "unsupported_release"  # a gripper lets go of an object in mid-air
 
 
 @dataclass

@@ -17,6 +17,7 @@ from .fk import JointFK
 from .grasp import GraspSchedule, schedule_with
 from .limits import JointLimitCheck, JointVelocityCheck
 from .reachability import ReachabilityCheck
+from .release import ReleaseSupportCheck
 from .report import FeasibilityReport, NearMiss
 from .rotri_checks import RotriClosureCheck, RotriPredictionCheck
 from .world import CollisionWorld
@@ -42,7 +43,8 @@ def validate_trajectory(traj: JointTrajectory) -> JointTrajectory:
 
 
 class FeasibilityChecker:
-    """Joint limits, joint velocity, reachability, swept collisions and RoTri consistency.
+    """Joint limits, joint velocity, reachability, swept collisions, RoTri consistency and
+    release support (no object let go of in mid-air).
 
     Args:
         model: the dual-arm model (immutable; shared).
@@ -62,6 +64,7 @@ class FeasibilityChecker:
         self.reach = ReachabilityCheck(self.cfg)
         self.closure = RotriClosureCheck(self.cfg)
         self.prediction = RotriPredictionCheck(self.cfg)
+        self.release = ReleaseSupportCheck(self.cfg, model.table_top_z)
         self._worlds: dict = {}
         if warmup:
             w = self.world(None)
@@ -115,6 +118,7 @@ class FeasibilityChecker:
             CollisionCheck(self.world(scene), self.cfg).evaluate(traj, sched),
             self.closure.evaluate(sched, tcp, object_poses),
             self.prediction.evaluate(proposal, sched, tcp),
+            self.release.evaluate(sched, scene),
         ]
         near = []
         for c in checks:

@@ -10,7 +10,7 @@ import numpy as np
 from rotri_exec.exceptions import ConfigError
 
 CHECK_NAMES = ("joint_limits", "joint_velocity", "reachability", "collision",
-               "rotri_closure", "rotri_prediction")
+               "rotri_closure", "rotri_prediction", "release_support")
 
 
 def _positive(name: str, value: float) -> None:
@@ -57,6 +57,9 @@ class CheckConfig:
             allowed touch during a grasp approach, bounded here). 0 turns it off.
         grasp_approach_distance: those steps: the TCP within this distance of where it
             closes on the object [m].
+        release_drop: a gripper may let go of an object that the other gripper does not hold
+            only where the object rests within this gap of a support, the table or another
+            object (:mod:`.release`) [m]. ``math.inf`` turns the check off.
         advisory: checks that are reported (and flagged) but do not make a report
             infeasible. Default: the predicted-RoTri comparison, a diagnostic of the policy.
         max_substeps: most sub-steps per segment before the input is rejected as a jump.
@@ -80,6 +83,7 @@ class CheckConfig:
     grasp_slack: float = 0.005
     grasp_approach_depth: float = 0.01
     grasp_approach_distance: float = 0.02
+    release_drop: float = 0.03
     advisory: tuple = ("rotri_prediction",)
     max_substeps: int = 10_000
     fast: bool = True
@@ -91,6 +95,8 @@ class CheckConfig:
         for name in ("margin", "limit_tol", "grasp_slack", "contact_tol", "grasp_approach_depth",
                      "grasp_approach_distance"):
             _nonneg(name, getattr(self, name))
+        if not (isinstance(self.release_drop, (int, float)) and self.release_drop >= 0):
+            raise ConfigError(f"`release_drop` must be >= 0 (inf: off). Got {self.release_drop}")
         if not 0.0 < self.grasp_threshold < 1.0:
             raise ConfigError(f"`grasp_threshold` must be in (0, 1). Got {self.grasp_threshold}")
         v = np.asarray(self.velocity, float)

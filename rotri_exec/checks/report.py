@@ -42,7 +42,7 @@ class CheckReport:
 
     Attributes:
         name: stable check name (``joint_limits``, ``joint_velocity``, ``reachability``,
-            ``collision``, ``rotri_closure``, ``rotri_prediction``).
+            ``collision``, ``rotri_closure``, ``rotri_prediction``, ``release_support``).
         passed: True when the worst margin is acceptable (or nothing was to be checked).
         worst: worst margin over the trajectory, positive = safe; None when nothing applied.
         unit: unit of ``worst`` and ``values`` (``m``, ``rad``, ``rad/s``).

@@ -1,0 +1,80 @@
+"""Release support: a gripper must not let go of an object in mid-air.
+
+When a gripper opens on the object it holds (a ``release`` of the grasp schedule) and the
+other gripper does not hold that object, the object must rest on something at that step:
+its gap to the nearest support -- the table top (the height of its lowest point above it)
+or any other scene object (signed distance, Coal) -- is at most
+``CheckConfig.release_drop``. Otherwise it would fall that far (or, over an edge, farther)
+the moment the fingers open: a dropped part on a real cell, and in a handover the item
+lost because the receiving hand missed it. The nearest support is any surface, not
+necessarily the one below the object: an object let go beside a wall counts as supported,
+so the check is permissive where the geometry alone cannot tell.
+
+``worst`` is ``release_drop - gap`` of the worst release [m] (positive: supported); values
+are NaN except at release steps. A trajectory without a release passes with ``worst`` None.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from rotri_exec.types import ARMS, Scene
+
+from .carry import UP, lowest_along, signed_distance
+from .config import CheckConfig
+from .grasp import GraspSchedule
+from .report import CheckReport
+
+
+def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float) -> tuple[float, str]:
+    """(gap [m], support name) of object ``k`` to the nearest support: the table top at height
+    ``table_z`` (NaN: no table) or another object. ``shapes``: :class:`Shape` per object,
+    ``poses`` [N, 4, 4]. ``(inf, "")`` when there is nothing to rest on."""
+    best, name = np.inf, ""
+    if np.isfinite(table_z):
+        best, name = lowest_along(shapes[k], poses[k], UP) - table_z, "table"
+    for j in range(len(shapes)):
+        if j != k:
+            d = signed_distance(shapes[k], poses[k], shapes[j], poses[j])
+            if d < best:
+                best, name = d, j
+    return float(best), name
+
+
+class ReleaseSupportCheck:
+    """Each release of an object that no other gripper holds: gap to its nearest support."""
+
+    name = "release_support"
+
+    def __init__(self, config: CheckConfig, table_z: float):
+        self.cfg = config
+        self.table_z = float(table_z)
+
+    def evaluate(self, schedule: GraspSchedule | None, scene: Scene | None) -> CheckReport:
+        t0 = time.perf_counter()
+        T = 0 if schedule is None else len(schedule)
+        values = np.full(T, np.nan)
+        worst, where, details = None, {}, {"releases": 0}
+        if schedule is not None and scene is not None and schedule.names and np.isfinite(self.cfg.release_drop):
+            shapes = [scene.object(n).shape for n in schedule.names]
+            for e in schedule.events:
+                if e["event"] != "release" or e["arm"] is None:
+                    continue
+                t, a = int(e["step"]), ARMS.index(e["arm"])
+                k = schedule.names.index(e["object"])
+                details["releases"] += 1
+                if schedule.held[t, 1 - a] == k:  # the other hand holds it: a handover
+                    continue
+                gap, sup = support_gap(k, shapes, schedule.object_poses[t], self.table_z)
+                m = self.cfg.release_drop - gap
+                values[t] = m if np.isnan(values[t]) else min(values[t], m)
+                if worst is None or m < worst:
+                    worst = float(m)
+                    where = {"step": t, "arm": e["arm"], "object": e["object"]}
+                    details.update(drop_height=float(gap),
+                                   support=sup if isinstance(sup, str) else schedule.names[sup])
+        passed = worst is None or worst >= 0.0
+        return CheckReport(self.name, passed, worst, "m", where, 0.0, values, details,
+                           time_ms=1e3 * (time.perf_counter() - t0))

@@ -1,0 +1,135 @@
+"""Release support: letting go of an object in mid-air is refused, placing it is not.
+
+The case: the left TCP (pointing down) holds a box 20 x 50 x 80 mm between its pads, box
+centre 30 mm above the TCP; it stays still and opens its gripper at step 3. The box's
+bottom is then ``height`` above the table top: the drop height the check must report.
+Real model, IK, Coal and the executor.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hard_cases.helpers import pose, solve, traj
+
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
+from rotri_exec.checks.grasp import GraspPhase, GraspSchedule
+from rotri_exec.checks.release import ReleaseSupportCheck
+from rotri_exec.exceptions import ConfigError
+from rotri_exec.ik import tcp_poses
+from rotri_exec.pipeline import Executor, PlanStatus
+from rotri_exec.plan import InfeasibleReason
+from rotri_exec.spatial import pose_to_matrix
+from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene
+
+SIZE = (0.02, 0.05, 0.08)  # box [m]; y along the closing axis; its bottom 10 mm below the TCP
+ABOVE_TCP = 0.03  # box centre above the TCP [m]
+T, OPEN_AT = 6, 3
+
+
+def _box(name, centre, size=SIZE) -> dict:
+    return {"name": name, "shape": {"type": "box", "size": list(size)}, "pose": list(centre) + [0, 0, 0, 1]}
+
+
+def held_box(model, height: float, extra: list | None = None):
+    """(q [T, 12], gripper [T, 2], scene, tcp [2, 7]): the left holds the box with its bottom
+    ``height`` above the table; the gripper opens at OPEN_AT."""
+    z_tcp = model.table_top_z + height + 0.5 * SIZE[2] - ABOVE_TCP
+    left = pose([0.40, 0.20, z_tcp])
+    right = tcp_poses(model, model.home[None])[0, 1]
+    q = solve(model, np.repeat(np.stack([left, right])[None], T, 0))
+    g = np.zeros((T, 2))
+    g[:, 1] = 1.0
+    g[OPEN_AT:, 0] = 1.0
+    centre = [0.40, 0.20, z_tcp + ABOVE_TCP]
+    scene = Scene.from_dict({"objects": [_box("box", centre)] + (extra or []), "held": {"left": "box"}})
+    return q, g, scene, np.stack([left, right])
+
+
+def release(model, q, g, scene, **cfg):
+    return FeasibilityChecker(model, CheckConfig(**cfg)).evaluate(traj(q, g), scene).check("release_support")
+
+
+@pytest.mark.parametrize("height", [0.10, 0.25])
+def test_a_release_in_mid_air_is_a_drop_of_the_known_height(dual_model, height):
+    q, g, scene, _ = held_box(dual_model, height)
+    c = release(dual_model, q, g, scene)
+    assert not c.passed
+    assert c.where == {"step": OPEN_AT, "arm": "left", "object": "box"}
+    assert c.details["support"] == "table" and c.details["releases"] == 1
+    assert c.details["drop_height"] == pytest.approx(height, abs=1e-6)
+    assert c.worst == pytest.approx(0.03 - height, abs=1e-6)
+    assert np.isnan(c.values[:OPEN_AT]).all() and c.values[OPEN_AT] == pytest.approx(c.worst)
+
+
+@pytest.mark.parametrize("height,drop,passed", [(0.01, 0.03, True), (0.029, 0.03, True), (0.031, 0.03, False),
+                                                (0.01, 0.005, False), (0.30, math.inf, True)])
+def test_placing_within_release_drop_passes(dual_model, height, drop, passed):
+    q, g, scene, _ = held_box(dual_model, height)
+    c = release(dual_model, q, g, scene, release_drop=drop)
+    assert c.passed is passed
+    if math.isfinite(drop):
+        assert c.details["drop_height"] == pytest.approx(height, abs=1e-6)
+
+
+def test_the_nearest_support_may_be_another_object(dual_model):
+    """Released 15 cm above the table but 2 cm above a pillar standing under it."""
+    top = dual_model.table_top_z + 0.13
+    pillar = _box("pillar", [0.40, 0.20, 0.5 * (dual_model.table_top_z + top)], (0.05, 0.05, 0.13))
+    q, g, scene, _ = held_box(dual_model, 0.15, [pillar])
+    c = release(dual_model, q, g, scene)
+    assert c.passed and c.details["support"] == "pillar"
+    assert c.details["drop_height"] == pytest.approx(0.02, abs=1e-6)
+    assert not release(dual_model, q, g, scene, release_drop=0.015).passed
+
+
+def test_no_release_nothing_to_check(dual_model):
+    q, g, scene, _ = held_box(dual_model, 0.10)
+    g[:, 0] = 0.0  # keeps holding
+    c = release(dual_model, q, g, scene)
+    assert c.passed and c.worst is None and c.details["releases"] == 0
+
+
+def test_a_handover_release_is_not_a_drop():
+    """The left lets go while the right holds the same object (the schedule says so): no drop;
+    once the right has let go too, the left's release is one."""
+    n = 4
+    poses = np.tile(pose_to_matrix(np.array([0.4, 0.0, 0.5, 0, 0, 0, 1.0])), (n, 1, 1, 1))
+    held = np.array([[0, 0], [0, 0], [-1, 0], [-1, 0]])
+    sched = GraspSchedule(("item",), held, np.tile(np.eye(4), (n, 2, 1, 1)), poses,
+                          np.array([GraspPhase.BOTH] * 2 + [GraspPhase.RIGHT] * 2),
+                          [{"step": 2, "arm": "left", "event": "release", "object": "item"}])
+    scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
+    check = ReleaseSupportCheck(CheckConfig(), table_z=0.0)
+    c = check.evaluate(sched, scene)
+    assert c.passed and c.worst is None and c.details["releases"] == 1
+    sched.held[2:, 1] = -1  # nobody holds it after step 2
+    c = check.evaluate(sched, scene)
+    assert not c.passed and c.details["drop_height"] == pytest.approx(0.5 - 0.5 * SIZE[2])
+
+
+def test_the_executor_refuses_the_drop_without_projecting(dual_model):
+    q, g, scene, tcp = held_box(dual_model, 0.20)
+    ex = Executor(dual_model)
+    path = np.repeat(tcp[None], T, 0)
+    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
+                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    plan = ex.plan(prop)
+    assert plan.status is PlanStatus.INFEASIBLE and plan.reason_code is InfeasibleReason.UNSUPPORTED_RELEASE
+    assert "left gripper lets go of 'box'" in plan.reason and "20.0 cm" in plan.reason
+    assert "projection" not in plan.timings_ms
+    # placed 1 cm above the table: planned unchanged
+    q, g, scene, tcp = held_box(dual_model, 0.01)
+    path = np.repeat(tcp[None], T, 0)
+    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
+                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    plan = ex.plan(prop)
+    assert plan.feasible, plan.reason
+    assert plan.report_before.check("release_support").details["drop_height"] == pytest.approx(0.01, abs=1e-6)
+
+
+def test_release_drop_validated():
+    with pytest.raises(ConfigError, match="`release_drop` must be >= 0"):
+        CheckConfig(release_drop=-0.01)
+    with pytest.raises(ConfigError, match="`release_drop` must be >= 0"):
+        CheckConfig(release_drop=float("nan"))
