@@ -142,6 +142,8 @@ class Decision:
     observe_ms: float = 0.0  # part of policy_ms spent rendering the observation (RoTri-Diff policies)
     executed_touch_mm: float = 0.0  # deepest allowed touch in the executed path (a hand on what it grasps)
     events: list[str] = field(default_factory=list)  # the world's events while executing, see :func:`event_text`
+    raw_drop: bool | None = None  # the raw IK path lets go of an object in mid-air (check release_support)
+    executed_drop: bool = False
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -367,7 +369,7 @@ class ClosedLoop:
                 raw = None
         out = Outcome(plan.status.value) if plan.status.value in Outcome._value2member_map_ else Outcome.INFEASIBLE
         d = Decision(out, prop.T, 0, policy_ms, ms, _failed(raw, "collision"), _failed(raw, "rotri_closure"),
-                     False, False, plan.reason or "")
+                     False, False, plan.reason or "", raw_drop=_failed(raw, "release_support"))
         return d, (plan.timed if plan.feasible else None), plan
 
     def _ik_only(self, prop: Proposal, scene, policy_ms: float, tp: float):
@@ -385,7 +387,8 @@ class ClosedLoop:
         ms = 1e3 * (time.perf_counter() - tp)
         raw = ex.checker.evaluate(path, released(scene, path.gripper[0], ex.checker.cfg.grasp_threshold), prop)
         d = Decision(Outcome.IK_ONLY, prop.T, 0, policy_ms, ms, _failed(raw, "collision"),
-                     _failed(raw, "rotri_closure"), False, False, f"timing {timing.status.name}")
+                     _failed(raw, "rotri_closure"), False, False, f"timing {timing.status.name}",
+                     raw_drop=_failed(raw, "release_support"))
         return d, timed, None
 
     def _execute(self, world, timed: TimedTrajectory, scene, d: Decision):
@@ -402,6 +405,7 @@ class ClosedLoop:
                                                    released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
         d.executed_samples = len(q) - 1 + rest
         d.executed_collision = bool(_failed(executed, "collision"))
+        d.executed_drop = bool(_failed(executed, "release_support"))
         col = executed.check("collision")
         d.executed_touch_mm = 1e3 * float(col.details.get("approach_touch_depth", 0.0)) if col is not None else 0.0
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])

@@ -1,7 +1,8 @@
 """Per-task metrics of closed-loop episodes, the results JSON and the stdout table.
 
 Rates are over decisions that have the quantity: ``raw_*`` over decisions whose raw IK
-path was checked (an unreachable or rejected proposal has none); ``executed_*`` over
+path was checked (``raw_drop``: the path lets go of an object in mid-air, check
+``release_support``) (an unreachable or rejected proposal has none); ``executed_*`` over
 decisions that executed something. Outcome shares are over all decisions and add up to 1.
 """
 
@@ -41,10 +42,13 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "raw_checked": sum(d.raw_collision is not None for d in ds),
         "raw_collision_rate": _rate([d.raw_collision for d in ds]),
         "raw_closure_drift_rate": _rate([d.raw_closure for d in ds]),
+        "raw_drop_rate": _rate([d.raw_drop for d in ds]),
         "executed_decisions": len(ran),
         "executed_collision_rate": _rate([d.executed_collision for d in ran]),
         "executed_closure_drift_rate": _rate([d.executed_closure for d in ran]),
         "executed_collisions": sum(d.executed_collision for d in ran),
+        "executed_drop_rate": _rate([d.executed_drop for d in ran]),
+        "executed_drops": sum(d.executed_drop for d in ran),
         # the checker's allowed touch before a grasp (CheckConfig.grasp_approach_depth): not a collision
         "executed_touch_mm_max": max((getattr(d, "executed_touch_mm", 0.0) for d in ran), default=0.0),
         "policy_ms_mean": _mean([d.policy_ms for d in ds]),
@@ -63,7 +67,8 @@ def fmt(v, pct: bool = False) -> str:
 def table(rows: dict[str, dict]) -> str:
     """A short fixed-width table: one row per (task / mode) key."""
     head = (f"{'run':<28} {'succ':>7} {'eps':>4} {'dec':>4} {'unch':>6} {'proj':>6} {'repl':>6} {'infs':>6} "
-            f"{'rawcol':>7} {'rawclo':>7} {'execol':>7} {'execlo':>7} {'pol ms':>7} {'plan ms':>8}")
+            f"{'rawcol':>7} {'rawclo':>7} {'rawdrp':>7} {'execol':>7} {'execlo':>7} {'exedrp':>7} {'pol ms':>7} "
+            f"{'plan ms':>8}")
     lines = [head, "-" * len(head)]
     for name, m in rows.items():
         sh = m["outcome_shares"]
@@ -71,8 +76,9 @@ def table(rows: dict[str, dict]) -> str:
         lines.append(f"{name:<28} {fmt(m['success_rate'], True):>7} {m['episodes']:>4} {m['decisions']:>4} "
                      f"{fmt(sh['unchanged'], True):>6} {fmt(sh['projected'], True):>6} {fmt(sh['replanned'], True):>6} "
                      f"{fmt(inf, True):>6} {fmt(m['raw_collision_rate'], True):>7} "
-                     f"{fmt(m['raw_closure_drift_rate'], True):>7} {fmt(m['executed_collision_rate'], True):>7} "
-                     f"{fmt(m['executed_closure_drift_rate'], True):>7} {fmt(m['policy_ms_mean']):>7} "
+                     f"{fmt(m['raw_closure_drift_rate'], True):>7} {fmt(m.get('raw_drop_rate'), True):>7} "
+                     f"{fmt(m['executed_collision_rate'], True):>7} {fmt(m['executed_closure_drift_rate'], True):>7} "
+                     f"{fmt(m.get('executed_drop_rate'), True):>7} {fmt(m['policy_ms_mean']):>7} "
                      f"{fmt(m['planning_ms_mean']):>8}")
     return "\n".join(lines)
 

@@ -1,5 +1,6 @@
 """The closed-loop evaluation: the loop loses nothing, the executor stops collisions, counts add up."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -258,11 +259,42 @@ def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     assert sum(m["status_counts"].values()) == 2
     assert m["executed_decisions"] == sum(d.executed_samples > 0 for r in results for d in r.decisions)
     assert m["executed_collisions"] == 0  # everything executed passed the executor's final check
+    assert m["executed_drops"] == 0
     # an allowed touch before a grasp is within the checker's depth, and it is what the summary reports
     depth_mm = 1e3 * lp.executor.checker.cfg.grasp_approach_depth
     touches = [d.executed_touch_mm for r in results for d in r.decisions if d.executed_samples > 0]
     assert all(0.0 <= t <= depth_mm for t in touches)
     assert m["executed_touch_mm_max"] == max(touches, default=0.0)
+
+
+class _ReceiverMisses(ExpertReplayPolicy):
+    """handover_item's expert with the right gripper kept open: the receiving hand never closes,
+    so the left's release lets the item fall from the handover height (about 30 cm)."""
+
+    def propose(self, world, q, gripper, scene, k):
+        p = super().propose(world, q, gripper, scene, k)
+        p = dataclasses.replace(p, right=ArmTrajectory(p.right.pose, np.ones(p.T)))
+        kp = p.keyposes
+        return dataclasses.replace(p, keyposes=dataclasses.replace(
+            kp, right=ArmTrajectory(kp.right.pose, np.ones(len(kp.index)))))
+
+
+@pytest.mark.parametrize("mode", ["executor", "ik_only"])
+def test_a_release_in_mid_air_is_refused_by_the_executor_and_dropped_by_ik_only(dual_model, mode):
+    lp = ClosedLoop(get_task("handover_item"), dual_model, EvalConfig(mode=mode, max_decisions=9))
+    res = lp.run_episode(_ReceiverMisses(), 1000)
+    m = summarize([res])
+    assert not res.success
+    drops = [d for d in res.decisions if d.raw_drop]
+    assert drops and m["raw_drop_rate"] == pytest.approx(len(drops) / m["raw_checked"])
+    events = [e for d in res.decisions for e in d.events]
+    if mode == "executor":
+        assert all(d.outcome is Outcome.INFEASIBLE and "lets go of 'item'" in d.reason for d in drops)
+        assert "grasp item left (top)" in events and not any(e.startswith(("release", "drop")) for e in events)
+        assert m["executed_drops"] == 0
+    else:
+        assert "drop item (onto table)" in events
+        assert m["executed_drops"] >= 1 and all(d.executed_drop for d in drops)
 
 
 def test_ik_only_scene_lets_go_where_the_gripper_opens():
