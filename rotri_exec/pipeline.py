@@ -184,7 +184,7 @@ class Executor:
         if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
         drop = before.check("release_support")
-        if drop is not None and not drop.passed:  # a gripper command: nothing the projection or planner moves
+        if not (drop.passed or drop.advisory):  # a gripper command: nothing the projection or planner moves
             w = drop.where
             return Plan(PlanStatus.INFEASIBLE, f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
                         f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "

@@ -15,6 +15,7 @@ from hard_cases.helpers import pose, solve, traj
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.checks.grasp import GraspPhase, GraspSchedule
 from rotri_exec.checks.release import ReleaseSupportCheck
+from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.pipeline import Executor, PlanStatus
@@ -133,3 +134,15 @@ def test_release_drop_validated():
         CheckConfig(release_drop=-0.01)
     with pytest.raises(ConfigError, match="`release_drop` must be >= 0"):
         CheckConfig(release_drop=float("nan"))
+
+
+def test_an_advisory_release_check_reports_but_does_not_refuse(dual_model):
+    q, g, scene, tcp = held_box(dual_model, 0.20)
+    ex = Executor(dual_model, ExecutorConfig(checks=CheckConfig(advisory=("rotri_prediction", "release_support"))))
+    path = np.repeat(tcp[None], T, 0)
+    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
+                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    plan = ex.plan(prop)
+    assert plan.feasible, plan.reason
+    c = plan.report_before.check("release_support")
+    assert not c.passed and c.advisory and c.details["drop_height"] == pytest.approx(0.20, abs=1e-6)

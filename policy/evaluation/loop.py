@@ -148,7 +148,6 @@ class Decision:
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
         d["outcome"] = self.outcome.value
-        d["events"] = list(self.events)
         return d
 
 
