@@ -3,7 +3,7 @@
 Figures:
 * the swept check of a 50-waypoint trajectory at 5 mm resolution (subdivision + exact
   per-group minimum distance of every checked configuration), and the whole
-  ``FeasibilityChecker.evaluate`` (all six checks);
+  ``FeasibilityChecker.evaluate`` (all seven checks);
 * exact dual-arm configurations per second of the compiled kernel, along dense paths
   (consecutive configurations share bounds) and on independent random configurations;
 * baselines on the same configurations: ``pinocchio.computeCollisions`` over all 304 pairs
@@ -81,7 +81,7 @@ def main():
     med, p95 = median_ms(lambda: check.evaluate(traj), runs=100)
     row("CollisionCheck.evaluate (subdivide + kernel + report)", f"{med:.3f} ms", f"p95 {p95:.3f} ms")
     med, p95 = median_ms(lambda: checker.evaluate(traj), runs=50)
-    row("FeasibilityChecker.evaluate (all six checks)", f"{med:.3f} ms", f"p95 {p95:.3f} ms")
+    row("FeasibilityChecker.evaluate (all seven checks)", f"{med:.3f} ms", f"p95 {p95:.3f} ms")
 
     # throughput: dense paths (random smooth joint paths, ~5 mm apart) and independent configurations
     rng = np.random.default_rng(0)
