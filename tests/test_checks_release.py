@@ -91,22 +91,50 @@ def test_no_release_nothing_to_check(dual_model):
     assert c.passed and c.worst is None and c.details["releases"] == 0
 
 
-def test_a_handover_release_is_not_a_drop():
-    """The left lets go while the right holds the same object (the schedule says so): no drop;
-    once the right has let go too, the left's release is one."""
-    n = 4
+def _schedule(held: np.ndarray, events: list) -> GraspSchedule:
+    n = len(held)
     poses = np.tile(pose_to_matrix(np.array([0.4, 0.0, 0.5, 0, 0, 0, 1.0])), (n, 1, 1, 1))
-    held = np.array([[0, 0], [0, 0], [-1, 0], [-1, 0]])
-    sched = GraspSchedule(("item",), held, np.tile(np.eye(4), (n, 2, 1, 1)), poses,
-                          np.array([GraspPhase.BOTH] * 2 + [GraspPhase.RIGHT] * 2),
-                          [{"step": 2, "arm": "left", "event": "release", "object": "item"}])
+    phase = np.array([GraspPhase.BOTH if (h >= 0).all() else GraspPhase.NONE for h in held])
+    return GraspSchedule(("item",), held, np.tile(np.eye(4), (n, 2, 1, 1)), poses, phase, events)
+
+
+def test_a_handover_release_is_not_a_drop_the_last_hand_letting_go_is():
+    """Both hold; the left lets go at step 2 while the right holds (a handover: no drop); the
+    right lets go at step 3, nobody holds the item: a drop from its height."""
+    held = np.array([[0, 0], [0, 0], [-1, 0], [-1, -1]])
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
     check = ReleaseSupportCheck(CheckConfig(), table_z=0.0)
-    c = check.evaluate(sched, scene)
+    left = {"step": 2, "arm": "left", "event": "release", "object": "item"}
+    c = check.evaluate(_schedule(held, [left]), scene)
     assert c.passed and c.worst is None and c.details["releases"] == 1
-    sched.held[2:, 1] = -1  # nobody holds it after step 2
-    c = check.evaluate(sched, scene)
-    assert not c.passed and c.details["drop_height"] == pytest.approx(0.5 - 0.5 * SIZE[2])
+    right = {"step": 3, "arm": "right", "event": "release", "object": "item"}
+    c = check.evaluate(_schedule(held, [left, right]), scene)
+    assert not c.passed and c.details["releases"] == 2
+    assert c.where == {"step": 3, "arm": "right", "object": "item"}
+    assert c.details["drop_height"] == pytest.approx(0.5 - 0.5 * SIZE[2])
+
+
+def test_without_a_table_or_other_objects_a_release_is_not_checked():
+    held = np.array([[0, -1], [0, -1], [-1, -1]])
+    scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
+    c = ReleaseSupportCheck(CheckConfig(), table_z=-np.inf).evaluate(
+        _schedule(held, [{"step": 2, "arm": "left", "event": "release", "object": "item"}]), scene)
+    assert c.passed and c.worst is None and c.details == {"releases": 1, "unchecked": 1}
+
+
+def test_what_rides_on_the_released_object_is_not_its_support(dual_model):
+    """A small box rests on the held box's top face (it rides along); releasing the held box
+    20 cm above the table is a 20 cm drop, not a 0 mm one onto its own rider."""
+    q, g, scene, _ = held_box(dual_model, 0.20)
+    held_top = scene.object("box").pose[2] + 0.5 * SIZE[2]
+    rider = _box("rider", [0.40, 0.20, held_top + 0.01], (0.02, 0.04, 0.02))
+    q, g, scene, _ = held_box(dual_model, 0.20, [rider])
+    ch = FeasibilityChecker(dual_model)
+    s = ch.schedule(traj(q, g), scene)
+    assert s.carrier[0, s.names.index("rider")] == s.names.index("box")  # it rides on the held box
+    c = ch.evaluate(traj(q, g), scene).check("release_support")
+    assert not c.passed and c.details["support"] == "table"
+    assert c.details["drop_height"] == pytest.approx(0.20, abs=1e-6)
 
 
 def test_the_executor_refuses_the_drop_without_projecting(dual_model):

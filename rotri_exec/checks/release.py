@@ -8,7 +8,9 @@ or any other scene object (signed distance, Coal) -- is at most
 the moment the fingers open: a dropped part on a real cell, and in a handover the item
 lost because the receiving hand missed it. The nearest support is any surface, not
 necessarily the one below the object: an object let go beside a wall counts as supported,
-so the check is permissive where the geometry alone cannot tell.
+so the check is permissive where the geometry alone cannot tell. What rides on the released
+object (its carried riders) is not a support; with no table and no other object there is
+nothing to measure against and the release is not checked (counted in ``unchecked``).
 
 ``worst`` is ``release_drop - gap`` of the worst release [m] (positive: supported); values
 are NaN except at release steps. A trajectory without a release passes with ``worst`` None.
@@ -28,15 +30,17 @@ from .grasp import GraspSchedule
 from .report import CheckReport
 
 
-def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float) -> tuple[float, str]:
-    """(gap [m], support name) of object ``k`` to the nearest support: the table top at height
-    ``table_z`` (NaN: no table) or another object. ``shapes``: :class:`Shape` per object,
-    ``poses`` [N, 4, 4]. ``(inf, "")`` when there is nothing to rest on."""
+def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float,
+                exclude: frozenset = frozenset()) -> tuple[float, str | int]:
+    """(gap [m], support) of object ``k`` to the nearest support: ``"table"`` (its top at
+    ``table_z``; not finite: no table) or the index of another object not in ``exclude``.
+    ``shapes``: :class:`Shape` per object, ``poses`` [N, 4, 4]. ``(inf, "")`` when there is
+    nothing to rest on."""
     best, name = np.inf, ""
     if np.isfinite(table_z):
         best, name = lowest_along(shapes[k], poses[k], UP) - table_z, "table"
     for j in range(len(shapes)):
-        if j != k:
+        if j != k and j not in exclude:
             d = signed_distance(shapes[k], poses[k], shapes[j], poses[j])
             if d < best:
                 best, name = d, j
@@ -56,7 +60,7 @@ class ReleaseSupportCheck:
         t0 = time.perf_counter()
         T = 0 if schedule is None else len(schedule)
         values = np.full(T, np.nan)
-        worst, where, details = None, {}, {"releases": 0}
+        worst, where, details = None, {}, {"releases": 0, "unchecked": 0}
         if schedule is not None and scene is not None and schedule.names and np.isfinite(self.cfg.release_drop):
             shapes = [scene.object(n).shape for n in schedule.names]
             for e in schedule.events:
@@ -67,7 +71,11 @@ class ReleaseSupportCheck:
                 details["releases"] += 1
                 if schedule.held[t, 1 - a] == k:  # the other hand holds it: a handover
                     continue
-                gap, sup = support_gap(k, shapes, schedule.object_poses[t], self.table_z)
+                riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
+                gap, sup = support_gap(k, shapes, schedule.object_poses[t], self.table_z, riders)
+                if not np.isfinite(gap):  # no table, nothing else: nothing to measure against
+                    details["unchecked"] += 1
+                    continue
                 m = self.cfg.release_drop - gap
                 values[t] = m if np.isnan(values[t]) else min(values[t], m)
                 if worst is None or m < worst:
