@@ -1,8 +1,8 @@
 """Per-task metrics of closed-loop episodes, the results JSON and the stdout table.
 
 Rates are over decisions that have the quantity: ``raw_*`` over decisions whose raw IK
-path was checked (``raw_drop``: the path lets go of an object in mid-air, check
-``release_support``) (an unreachable or rejected proposal has none); ``executed_*`` over
+path was checked (an unreachable or rejected proposal has none; ``raw_drop``: the path lets
+go of an object in mid-air, check ``release_support``); ``executed_*`` over
 decisions that executed something. Outcome shares are over all decisions and add up to 1.
 """
 
