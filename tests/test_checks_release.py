@@ -47,6 +47,13 @@ def held_box(model, height: float, extra: list | None = None):
     return q, g, scene, np.stack([left, right])
 
 
+def still_proposal(q, g, scene, tcp) -> Proposal:
+    """The TCPs held at ``tcp`` [2, 7] for T steps with grippers ``g``, from state (q[0], g[0])."""
+    path = np.repeat(tcp[None], T, 0)
+    return Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
+                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+
+
 def release(model, q, g, scene, **cfg):
     return FeasibilityChecker(model, CheckConfig(**cfg)).evaluate(traj(q, g), scene).check("release_support")
 
@@ -140,18 +147,14 @@ def test_what_rides_on_the_released_object_is_not_its_support(dual_model):
 def test_the_executor_refuses_the_drop_without_projecting(dual_model):
     q, g, scene, tcp = held_box(dual_model, 0.20)
     ex = Executor(dual_model)
-    path = np.repeat(tcp[None], T, 0)
-    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
-                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    prop = still_proposal(q, g, scene, tcp)
     plan = ex.plan(prop)
     assert plan.status is PlanStatus.INFEASIBLE and plan.reason_code is InfeasibleReason.UNSUPPORTED_RELEASE
     assert "left gripper lets go of 'box'" in plan.reason and "20.0 cm" in plan.reason
     assert "projection" not in plan.timings_ms
     # placed 1 cm above the table: planned unchanged
     q, g, scene, tcp = held_box(dual_model, 0.01)
-    path = np.repeat(tcp[None], T, 0)
-    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
-                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    prop = still_proposal(q, g, scene, tcp)
     plan = ex.plan(prop)
     assert plan.feasible, plan.reason
     assert plan.report_before.check("release_support").details["drop_height"] == pytest.approx(0.01, abs=1e-6)
@@ -167,9 +170,7 @@ def test_release_drop_validated():
 def test_an_advisory_release_check_reports_but_does_not_refuse(dual_model):
     q, g, scene, tcp = held_box(dual_model, 0.20)
     ex = Executor(dual_model, ExecutorConfig(checks=CheckConfig(advisory=("rotri_prediction", "release_support"))))
-    path = np.repeat(tcp[None], T, 0)
-    prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
-                    ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
+    prop = still_proposal(q, g, scene, tcp)
     plan = ex.plan(prop)
     assert plan.feasible, plan.reason
     c = plan.report_before.check("release_support")
