@@ -2,8 +2,9 @@
 
 Each results file is one evaluation of one checkpoint on one task. The checkpoint's own
 ``config.json`` and ``meta.json`` say which variant it is (full RoTri-Diff or one of the
-paper's ablations, :func:`variant_of`) and which training seed made it, so nothing about the
-table is typed by hand. Files of the same checkpoint, task and mode are merged (an
+paper's ablations, :func:`variant_of`) and which training seed made it; ``rotri-exec eval``
+copies both into the results file (key ``policy``), so nothing about the table is typed by
+hand and the table does not need the checkpoint any more. Files of the same checkpoint, task and mode are merged (an
 evaluation split over several processes, e.g. seeds 1000-1004 and 1005-1009); a merged
 evaluation gives one success rate per training seed, and a table cell is the mean and
 standard deviation over training seeds (population std; 0 with one seed, shown with n).
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotri_exec.exceptions import InvalidInput
+from rotri_exec.exceptions import InvalidInput, RotriError
 
 
 def variant_of(cfg: dict) -> str:
@@ -61,18 +62,35 @@ class Evaluation:
         return self.raw_collisions / self.raw_checked if self.raw_checked else None
 
 
-def _checkpoint_identity(ckpt: str) -> tuple[str, int | None, str]:
-    """(variant, training seed, the checkpoint folder's absolute path: one checkpoint however
-    a results file spelled it, e.g. a relative path or the ``shipped`` default's absolute one)."""
+def checkpoint_identity(ckpt: str) -> dict:
+    """``{"variant", "train_seed", "folder"}`` of a checkpoint as an evaluation names it: the
+    variant and training seed from its own ``config.json`` / ``meta.json``, and the folder's
+    absolute path (one checkpoint however it was spelled, e.g. a relative path or the
+    ``shipped`` default's absolute one). ``rotri-exec eval`` records it in the results file
+    (key ``policy``), so the table can be made after the checkpoint has moved or gone."""
     from policy.evaluation.run import EXPERT, resolve_checkpoint
 
-    if ckpt == EXPERT:
-        return EXPERT, None, EXPERT
+    if str(ckpt) == EXPERT:
+        return {"variant": EXPERT, "train_seed": None, "folder": EXPERT}
     folder = resolve_checkpoint(ckpt)
     cfg = json.loads((folder / "config.json").read_text())
     meta_file = folder / "meta.json"
     seed = json.loads(meta_file.read_text()).get("train", {}).get("seed") if meta_file.is_file() else None
-    return variant_of(cfg), seed, str(folder.resolve())
+    return {"variant": variant_of(cfg), "train_seed": seed, "folder": str(folder.resolve())}
+
+
+def _identity_of(d: dict, path: Path) -> tuple[str, int | None, str]:
+    """(variant, training seed, folder) from the results file's own record, or, for a file
+    written before eval recorded it, from the checkpoint folder it names."""
+    ident = d.get("policy")
+    if ident is None:
+        try:
+            ident = checkpoint_identity(str(d["checkpoint"]))
+        except RotriError as e:
+            raise InvalidInput("results", f"{path}: records no policy identity (written before rotri-exec eval "
+                                          f"recorded one) and its checkpoint {d['checkpoint']!r} cannot be read "
+                                          f"({e}); re-run the evaluation or restore the checkpoint") from e
+    return str(ident["variant"]), ident.get("train_seed"), str(ident["folder"])
 
 
 def load(paths: list[str | Path]) -> list[Evaluation]:
@@ -88,7 +106,7 @@ def load(paths: list[str | Path]) -> list[Evaluation]:
         if d.get("format") != "rotri-eval/1":
             raise InvalidInput("results", f"{path}: format {d.get('format')!r}, expected 'rotri-eval/1'")
         ckpt, mode = str(d["checkpoint"]), d["config"]["mode"]
-        variant, seed, folder = _checkpoint_identity(ckpt)
+        variant, seed, folder = _identity_of(d, path)
         key = (folder, d["task"], mode)
         ev = merged.setdefault(key, Evaluation(ckpt, variant, seed, d["task"], mode))
         seeds = [int(e["seed"]) for e in d["episodes"]]

@@ -6,6 +6,7 @@ import json
 import logging
 from pathlib import Path
 
+from policy.evaluation.compare import checkpoint_identity
 from policy.evaluation.loop import ClosedLoop, EpisodeResult, EvalConfig
 from policy.evaluation.metrics import summarize, table, write_results
 from rotri_exec.exceptions import NotFound, RotriError
@@ -83,7 +84,7 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
     from rotri_exec.tasks.registry import get_task
 
     loop = ClosedLoop(get_task(task_name), config=config)
-    checkpoint = checkpoint_for(checkpoint, task_name)
+    checkpoint = EXPERT if checkpoint is None else checkpoint_for(checkpoint, task_name)
     policy = make_policy(checkpoint)
     results, html = [], None
     for s in range(seed, seed + episodes):
@@ -94,8 +95,8 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
         if not r.success and html is None and out is not None:
             html = failure_html(loop, r, Path(out) / f"first_failure_{task_name}_seed{s}.html")
     summary = summarize(results)
-    meta = {"task": task_name, "checkpoint": str(checkpoint), "seeds": [seed, seed + episodes - 1],
-            "config": loop.cfg.__dict__, "first_failure_html": None if html is None else str(html)}
+    meta = {"task": task_name, "checkpoint": str(checkpoint), "policy": checkpoint_identity(str(checkpoint)),
+            "seeds": [seed, seed + episodes - 1], "config": loop.cfg.__dict__, "first_failure_html": None if html is None else str(html)}
     if out is not None:
         meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}.json", meta,
                                                  summary, results))

@@ -103,3 +103,22 @@ def test_cli_merges_a_glob_and_reports_missing_files(tmp_path, capsys):
     assert "| rotri_off | executor | 75 ± 0 (n=1) | 75 | 0 |" in capsys.readouterr().out
     assert main(["compare", str(tmp_path / "none" / "*.json")]) == EXIT_BAD_INPUT
     assert "no such file" in capsys.readouterr().err
+
+
+def test_table_from_recorded_identity_after_the_checkpoint_is_gone(tmp_path):
+    import shutil
+
+    from policy.evaluation.compare import checkpoint_identity
+
+    ck = _checkpoint(tmp_path, "sp5", "sparse5", 2)
+    ident = checkpoint_identity(str(ck))
+    assert ident == {"variant": "sparse5", "train_seed": 2, "folder": str((ck / "best").resolve())}
+    a = _results(tmp_path / "a.json", ck, [1000, 1001], [1, 0], 0)
+    legacy = _results(tmp_path / "legacy.json", ck, [1002], [1], 0)
+    d = json.loads(a.read_text())
+    a.write_text(json.dumps({**d, "policy": ident}))  # as rotri-exec eval writes it
+    shutil.rmtree(ck)
+    (ev,) = load([a])
+    assert (ev.variant, ev.train_seed, ev.episodes) == ("sparse5", 2, 2)
+    with pytest.raises(InvalidInput, match="records no policy identity"):
+        load([legacy])

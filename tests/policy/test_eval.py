@@ -333,3 +333,29 @@ def test_shipped_checkpoint_is_found_by_the_task_of_its_data_cards(tmp_path, mon
     assert run_mod.shipped_checkpoints() == {"lift_tray": tmp_path / "tiny", "lift_ball": tmp_path / "ball"}
     with pytest.raises(NotFound, match="lift_ball, lift_tray"):
         run_mod.shipped_for("push_buttons")
+
+
+def test_eval_cli_writes_results_that_name_their_policy(tmp_path, capsys):
+    """``rotri-exec eval --out``: the results file records the policy's identity (variant, training
+    seed, folder) so ``rotri-exec compare`` reads it without the checkpoint; the expert succeeds."""
+    import json
+
+    from policy.evaluation.compare import checkpoint_identity, load
+    from policy.evaluation.run import shipped_for
+    from rotri_exec.cli import main
+
+    assert main(["eval", "--task", "lift_ball", "--checkpoint", "expert", "--episodes", "1", "--seed", "1000",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    path = tmp_path / "eval_lift_ball_executor.json"
+    assert f"results: {path}" in out
+    d = json.loads(path.read_text())
+    assert d["format"] == "rotri-eval/1" and d["policy"] == {"variant": "expert", "train_seed": None,
+                                                             "folder": "expert"}
+    (ev,) = load([path])
+    assert (ev.variant, ev.episodes, ev.successes, ev.eval_seeds) == ("expert", 1, 1, [1000])
+    assert ev.decisions == d["metrics"]["decisions"] == len(d["episodes"][0]["decisions"])
+    ship = shipped_for("lift_tray")
+    meta = json.loads((ship / "meta.json").read_text())
+    assert checkpoint_identity(str(ship)) == {"variant": "full", "train_seed": meta["train"]["seed"],
+                                              "folder": str(ship.resolve())}
