@@ -141,10 +141,17 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class Scene:
-    """Movable objects and what each gripper holds at the start. The table is the robot's."""
+    """Movable objects and what each gripper holds at the start. The table is the robot's.
+
+    ``attached``: ``{name: name}``, an object rigidly fixed to another (the parts of one
+    multi-part body, e.g. a drawer's walls and its handle). Attachment is symmetric and
+    transitive: the connected objects form one rigid body, and when a gripper holds any of
+    them all of them move with it (:meth:`rigid_group`).
+    """
 
     objects: tuple[SceneObject, ...] = ()
     held: dict = field(default_factory=lambda: {"left": None, "right": None})
+    attached: dict = field(default_factory=dict)
 
     def __post_init__(self):
         names = [o.name for o in self.objects]
@@ -154,6 +161,12 @@ class Scene:
             h = self.held.get(arm)
             if h is not None and h not in names:
                 raise ObjectNotFound(h, names)
+        for part, to in self.attached.items():
+            for n in (part, to):
+                if n not in names:
+                    raise ObjectNotFound(n, names)
+            if part == to:
+                raise InvalidInput(f"scene.attached.{part}", "an object cannot be attached to itself")
 
     def object(self, name: str) -> SceneObject:
         for o in self.objects:
@@ -164,6 +177,22 @@ class Scene:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(o.name for o in self.objects)
+
+    def rigid_group(self, name: str) -> frozenset[str]:
+        """The other objects rigidly attached to ``name`` (directly or through others)."""
+        if name not in self.names:
+            raise ObjectNotFound(name, list(self.names))
+        links: dict[str, set[str]] = {}
+        for a, b in self.attached.items():
+            links.setdefault(a, set()).add(b)
+            links.setdefault(b, set()).add(a)
+        seen, frontier = {name}, [name]
+        while frontier:
+            for m in links.get(frontier.pop(), ()):
+                if m not in seen:
+                    seen.add(m)
+                    frontier.append(m)
+        return frozenset(seen - {name})
 
     @classmethod
     def from_dict(cls, d: dict | None, field: str = "scene") -> Scene:
@@ -178,10 +207,17 @@ class Scene:
         held = d.get("held") or {}
         if not isinstance(held, dict) or set(held) - set(ARMS):
             raise InvalidInput(f"{field}.held", "expected {'left': name|null, 'right': name|null}")
-        return cls(objects, {"left": held.get("left"), "right": held.get("right")})
+        attached = d.get("attached") or {}
+        if not isinstance(attached, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                                     for k, v in attached.items()):
+            raise InvalidInput(f"{field}.attached", "expected {object name: the object name it is fixed to}")
+        return cls(objects, {"left": held.get("left"), "right": held.get("right")}, dict(attached))
 
     def to_dict(self) -> dict:
-        return {"objects": [o.to_dict() for o in self.objects], "held": dict(self.held)}
+        out = {"objects": [o.to_dict() for o in self.objects], "held": dict(self.held)}
+        if self.attached:
+            out["attached"] = dict(self.attached)
+        return out
 
 
 @dataclass(frozen=True)

@@ -80,7 +80,7 @@ def test_plain_chain_backend_gives_the_same_kind_of_demo(name, dual_model, chain
     assert m.precision == 1.0 and m.recall == 1.0
 
 
-def test_executor_scene_holds_the_grasped_part_and_omits_riders(dual_model):
+def test_executor_scene_holds_the_grasped_part_attaches_the_others_and_omits_riders(dual_model):
     task = get_task("lift_tray")
     inst = task.sample(0)
     w = World(task, inst.bodies)
@@ -97,7 +97,11 @@ def test_executor_scene_holds_the_grasped_part_and_omits_riders(dual_model):
     w.step(tcp, np.ones(2))
     w.step(tcp, np.array([1.0, 0.0]))
     sc = world_scene(w)
-    assert sc.held["right"] == "drawer_handle" and "drawer_front" not in sc.names and "cabinet" in sc.names
+    assert sc.held["right"] == "drawer_handle" and "cabinet" in sc.names
+    # every part of the held drawer is in the scene, attached to its first part; the static cabinet is not
+    drawer_parts = {p.name for p in w.bodies["drawer"].parts}
+    assert drawer_parts <= set(sc.names) and sc.rigid_group("drawer_handle") == drawer_parts - {"drawer_handle"}
+    assert sc.attached["drawer_front"] == "drawer" and not set(sc.attached) & {"cabinet", "cabinet_back"}
 
 
 def test_an_expert_that_skips_the_hold_fails(dual_model, planner):

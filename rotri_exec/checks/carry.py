@@ -96,19 +96,21 @@ def rests_on(top: Shape, P_top: np.ndarray, obj: Shape, P_obj: np.ndarray, conta
 
 
 def riders(carrier: int, shapes: list, poses: np.ndarray, candidates: set[int], contact_tol: float,
-           tilt_limit: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+           tilt_limit: float, supports: list[int] | None = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Objects carried by object ``carrier`` (directly or stacked), among ``candidates``.
 
     Args:
         shapes: :class:`Shape` per object; poses: [N, 4, 4] world poses now.
+        supports: the objects moving with the carrier that others may rest on (default: the
+            carrier alone; a multi-part body: all its parts).
     Returns:
         ``{index: (T_carrier_obj [4, 4], n [3])}`` with n the normal of the supporting face
         in the carrier's frame (its tilt decides when the object falls off).
     """
     out: dict = {}
     inv = np.linalg.inv(poses[carrier])
-    frontier = [carrier]
-    left = set(candidates) - {carrier}
+    frontier = list(supports) if supports is not None else [carrier]
+    left = set(candidates) - {carrier} - set(frontier)
     while frontier and left:
         s = frontier.pop()
         for j in sorted(left):

@@ -6,7 +6,9 @@ most ``grasp_slack``); it releases when the gripper opens again. The grasp trans
 ``T_tcp_obj = TCP^-1 * object`` is fixed at grasp time: the object then follows the TCP.
 When both arms hold the same object the chain is closed (bimanual hold); the object
 follows the left TCP and the right arm's drift is what the RoTri closure check measures.
-Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`).
+Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`), and
+so are the objects rigidly attached to it (``Scene.attached``: the other parts of its body),
+which never fall off; what rests on those rides along too.
 In the steps just before an arm closes on an object (its TCP within ``approach_distance``
 of where it closes, the gripper open) the arm *approaches* that object, and likewise in the
 steps just after it lets go of one (the retreat) and, from the start, for an object between
@@ -215,13 +217,22 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         if object_between_fingers(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
             log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
 
-    carried: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}  # rider -> (carrier, T_carrier_rider, n in carrier)
+    carried: dict[int, tuple[int, np.ndarray, np.ndarray | None]] = {}  # rider -> (carrier, T_carrier_rider,
+    #                                                                       n in carrier; None: attached)
+    group = [{names.index(m) for m in scene.rigid_group(n)} for n in names]  # rigidly attached objects
     events: list = []
 
     def pick_up(k: int, t: int) -> None:
-        """Objects resting on the newly grasped object k ride on it from step t."""
+        """From step t, what is attached to the newly grasped object k moves with it rigidly (never
+        falls off: ``n`` None), and objects resting on k or on those ride on it."""
         free = {j for j in range(len(names)) if j not in held and j not in carried}
-        for j, (rel, n) in riders(k, scene_shapes, pose, free, contact_tol, tilt_limit).items():
+        inv = np.linalg.inv(pose[k])
+        for j in sorted(group[k] & free):
+            carried[j] = (k, inv @ pose[j], None)
+            events.append({"step": int(t), "arm": None, "event": "carry", "object": names[j], "carrier": names[k]})
+        body = [k, *sorted(group[k] & free)]
+        for j, (rel, n) in riders(k, scene_shapes, pose, free - set(body), contact_tol, tilt_limit,
+                                  supports=body).items():
             carried[j] = (k, rel, n)
             events.append({"step": int(t), "arm": None, "event": "carry", "object": names[j], "carrier": names[k]})
 
@@ -279,6 +290,8 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         # a rider falls off at the first step its support tilts beyond the limit
         fall = {}
         for j, (k, _, n) in carried.items():
+            if n is None:  # attached: never falls off
+                continue
             over = tilt_of(root[:, k, :3, :3], n) > tilt_limit
             if over.any():
                 fall[j] = int(np.argmax(over))

@@ -8,8 +8,10 @@ or any other scene object (signed distance, Coal) -- is at most
 the moment the fingers open: a dropped part on a real cell, and in a handover the item
 lost because the receiving hand missed it. The nearest support is any surface, not
 necessarily the one below the object: an object let go beside a wall counts as supported,
-so the check is permissive where the geometry alone cannot tell. What rides on the released
-object (its carried riders) is not a support; with no table and no other object there is
+so the check is permissive where the geometry alone cannot tell. A part of a multi-part body
+(``Scene.attached``) is let go with its whole body: the gap is the smallest of its parts'
+(a drawer let go by its handle rests on its floor). What rides on the released
+object (its carried riders) and the body's own parts are not supports; with no table and no other object there is
 nothing to measure against and the release is not checked (counted in ``unchecked``).
 
 ``worst`` is ``release_drop - gap`` of the worst release [m] (positive: supported); values
@@ -72,7 +74,10 @@ class ReleaseSupportCheck:
                 if schedule.held[t, 1 - a] == k:  # the other hand holds it: a handover
                     continue
                 riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
-                gap, sup = support_gap(k, shapes, schedule.object_poses[t], self.table_z, riders)
+                body = [k, *sorted(schedule.names.index(m) for m in scene.rigid_group(e["object"]))]
+                exclude = riders | frozenset(body)
+                gap, sup = min((support_gap(m, shapes, schedule.object_poses[t], self.table_z, exclude)
+                                for m in body), key=lambda gs: gs[0])
                 if not np.isfinite(gap):  # no table, nothing else: nothing to measure against
                     details["unchecked"] += 1
                     continue

@@ -81,6 +81,9 @@ class Held(_Model):
 class Scene(_Model):
     objects: list[SceneObject] = []
     held: Held = Held()
+    attached: dict[str, str] = Field(
+        default={}, description="object name -> the object it is rigidly fixed to (the parts of one body move "
+                                "together when any of them is held)")
 
 
 class Proposal(_Model):

@@ -8,8 +8,8 @@ into a checked, possibly projected or replanned, TOPPRA-timed trajectory at the
 controller rate that passed its final check. That trajectory is then slowed down
 uniformly to a whole number of recording periods (the segment ends on a recorded frame,
 at rest; speeds and accelerations only shrink) and re-checked against the world's
-bodies that the executor's scene cannot express (objects riding on a held one, the other
-parts of a held multi-part body), with the segment's allowances.
+bodies that the executor's scene cannot express (objects riding on a held one), with the
+segment's allowances.
 """
 
 from __future__ import annotations
@@ -28,37 +28,38 @@ log = logging.getLogger(__name__)
 
 
 def omitted_bodies(world) -> set[str]:
-    """Bodies whose motion the executor's scene cannot express: riders of held bodies and
-    held multi-part bodies (only their grasped part is in the scene)."""
+    """Bodies whose motion the executor's scene cannot express: the riders of held bodies
+    (they are left out of the scene; a held multi-part body is in it, its parts attached)."""
     held_bodies = {world.held_by(a) for a in ("left", "right")} - {None}
-    riders = {r for r, (sup, _) in world.riders.items() if sup in held_bodies}
-    return riders | {b for b in held_bodies if len(world.bodies[b].parts) > 1}
+    return {r for r, (sup, _) in world.riders.items() if sup in held_bodies}
 
 
 def world_scene(world) -> Scene:
-    """The executor's view of the world: parts of the bodies, the grasped part as held.
+    """The executor's view of the world: every part of the bodies, the grasped part as held.
 
-    A held multi-part body is represented by the part nearest to the holding TCP (the one
-    between the fingers); bodies riding on a held body are left out (they move with it).
+    A held multi-part body is held by the part nearest to the holding TCP (the one between
+    the fingers); the parts of a movable multi-part body are attached to its first part
+    (``Scene.attached``), so the checker moves all of them with the held one. Bodies riding
+    on a held body are left out (they move with it; the segment planner re-checks them).
     """
     held_bodies = {world.held_by(a) for a in ("left", "right")} - {None}
     riders = {r for r, (sup, _) in world.riders.items() if sup in held_bodies}
-    objs, held = [], {"left": None, "right": None}
+    objs, held, attached = [], {"left": None, "right": None}, {}
     for name, b in world.bodies.items():
         if name in riders:
             continue
         poses = b.part_poses()
-        keep = range(len(b.parts))
         if name in held_bodies:
             arms = [a for a in ("left", "right") if world.held_by(a) == name]
             a = ("left", "right").index(arms[0])
             k = int(np.argmin(np.linalg.norm(poses[:, :3] - world.tcp[a, :3], axis=1)))
-            keep = [k]
             for arm in arms:
                 held[arm] = b.parts[k].name
-        for k in keep:
-            objs.append(SceneObject(b.parts[k].name, b.parts[k].shape, poses[k]))
-    return Scene(tuple(objs), held)
+        for k, part in enumerate(b.parts):
+            objs.append(SceneObject(part.name, part.shape, poses[k]))
+            if k and b.movable:
+                attached[part.name] = b.parts[0].name
+    return Scene(tuple(objs), held, attached)
 
 
 class ExecutorSegmentPlanner:
