@@ -41,6 +41,17 @@ def default_scene(model: DualArmModel) -> Scene:
     return Scene(objs, {"left": None, "right": None})
 
 
+def scene_at(schedule, scene: Scene, t: int) -> Scene:
+    """``scene`` with every object where the grasp schedule has it at step ``t`` (what was
+    carried or let go before t has moved) and what is held at t as held."""
+    from rotri_exec.spatial import matrix_to_pose
+
+    poses = {n: matrix_to_pose(schedule.object_poses[t, i]) for i, n in enumerate(schedule.names)}
+    objs = tuple(SceneObject(o.name, o.shape, poses.get(o.name, o.pose)) for o in scene.objects)
+    held = {a: (h[0] if h else None) for a, h in schedule.held_at(t).items()}
+    return Scene(objs, held, dict(scene.attached))
+
+
 class _Clock:
     def __init__(self):
         self.ms: dict[str, float] = {}
@@ -310,7 +321,8 @@ class Executor:
         if a == b or b <= a:
             return False, "the start configuration is in collision", None, None
         held = sched.held_at(a)
-        res = self.planner.plan(path.q[a], path.q[b], scene=scene, held=held, time_budget_s=budget_s)
+        res = self.planner.plan(path.q[a], path.q[b], scene=scene_at(sched, scene, a), held=held,
+                                time_budget_s=budget_s, carried=sched.carried_at(a))
         if res.status.name != "SOLVED":
             return False, f"fallback planner: {res.status.name.lower()}", None, None
         seg = np.asarray(res.path)

@@ -244,7 +244,15 @@ def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(du
         assert s.events == [] and np.flatnonzero(s.approaching[:, 0] >= 0).tolist() == [0, 1, 2, 3]
         c = collision(dual_model, up, gg, block_scene())
         assert c.passed and c.details["approach_touch_depth"] == pytest.approx(DEPTH, abs=1e-5)
-        assert not collision(dual_model, up, gg, block_scene(), grasp_approach_depth=0.0).passed
+        assert not collision(dual_model, up, gg, block_scene(), grasp_approach_depth=0.0,
+                             start_contact_depth=0.0).passed
+        # without the approach allowance the start contact allowance takes it: the touch the
+        # trajectory starts in (3 mm) may last, no deeper than at the start plus contact_tol
+        c = collision(dual_model, up, gg, block_scene(), grasp_approach_depth=0.0)
+        depths = [x["depth"] for x in c.details["start_contacts"]]  # both fingers, 3 mm each
+        assert c.passed and depths == pytest.approx([DEPTH] * len(depths), abs=1e-5) and len(depths) == 2
+        assert all("block" in x["pair"] for x in c.details["start_contacts"])
+        assert c.details["start_contact_allowed"] == pytest.approx(DEPTH + 0.001, abs=1e-5)
     # a gripper that changes state ends the start window (closing here grasps the block instead)
     gg = np.ones((len(up), 2))
     gg[2:, 0] = 0.0

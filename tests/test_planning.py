@@ -126,3 +126,35 @@ def test_projection_hands_the_go_around_to_the_fallback(dual_model, around, chec
     plan = FallbackPlanner(dual_model).plan(around.traj.q[0], around.traj.q[-1], time_budget_s=5.0)
     assert plan.status is PlanningStatus.SOLVED
     assert checker.evaluate(JointTrajectory.create(plan.path)).feasible
+
+
+def test_a_start_within_the_padding_is_planned_from_and_not_approached(dual_model):
+    """The left fingers 4 mm above the table (inside the planner's 10 mm margin, a state the checker
+    accepts): the start is where the robot is, so the planner plans from it, no closer to the table."""
+    from hard_cases.helpers import DOWN, pose, solve
+
+    from rotri_exec.checks import CollisionWorld
+
+    world = CollisionWorld(dual_model)
+    right = tcp_poses(dual_model, dual_model.home[None])[0, 1]
+
+    def at(z):
+        q = solve(dual_model, np.stack([pose([0.40, 0.20, z], DOWN), right])[None])[0]
+        return q, float(world.min_distances(q[None], groups=("table",))[0])
+
+    lo, hi = dual_model.table_top_z, dual_model.table_top_z + 0.1
+    for _ in range(40):  # bisection on the TCP height: table distance 4 mm
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if at(mid)[1] < 0.004 else (lo, mid)
+    q0, d0 = at(hi)
+    assert 0.0039 < d0 < 0.0041
+    validity = StateValidity(dual_model, PlannerConfig().margin)
+    assert not validity(q0)  # the premise: inside the margin
+    q1 = at(dual_model.table_top_z + 0.15)[0]
+    res = FallbackPlanner(dual_model).plan(q0, q1, time_budget_s=5.0)
+    assert res.status is PlanningStatus.SOLVED, res.reason
+    np.testing.assert_allclose(res.path[0], q0, atol=1e-9)
+    d = world.min_distances(interpolate(res.path, 0.01), groups=("table",))
+    assert d.min() >= d0 - 2e-4
+    # a start deeper in collision than CheckConfig.start_contact_depth (5 mm) stays invalid
+    assert validity.allow_contacts_at(at(dual_model.table_top_z)[0], 0.005) is False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -19,6 +20,7 @@ from .world import CollisionWorld
 log = logging.getLogger(__name__)
 SUPPORT = GROUP_ID["held_support"]
 APPROACH = GROUP_ID["grasp_approach"]
+START = GROUP_ID["start_contact"]
 
 
 class CollisionCheck:
@@ -27,7 +29,9 @@ class CollisionCheck:
     Segments are subdivided so that no point moves more than ``resolution`` between checked
     configurations (:mod:`.sweep`). Reports the worst pair, step and sub-step, the per-group
     worst (self_left, self_right, inter_arm, table, object, held, held_support, grasp_approach;
-    the last two are allowed touches down to ``contact_tol`` / ``grasp_approach_depth``), the penetration depth
+    the last two are allowed touches down to ``contact_tol`` / ``grasp_approach_depth``; start_contact:
+    the pairs the trajectory starts in collision with, down to ``start_contact_depth``, which may
+    stay in contact no deeper than at the start plus ``contact_tol``), the penetration depth
     when colliding and a certified lower bound of the distance between checked configurations.
     """
 
@@ -61,20 +65,22 @@ class CollisionCheck:
         counts = substep_counts(q, seg_lever, self.cfg.resolution, self.cfg.max_substeps)
         Q, step, sub = subdivide(q, counts)
         cfg_layout = lid[step]
+        dmin, arg = self._minima(Q, cfg_layout, layouts)
+        start_contacts, start_allowed = [], 0.0
+        allowed = {SUPPORT: self.cfg.contact_tol, APPROACH: self.cfg.grasp_approach_depth}
+        if self.cfg.start_contact_depth > 0 and np.any(self._effective(dmin[:1], allowed) < 0):
+            relabeled = self._start_contact_layouts(q[0], layouts, lid[0], allowed)
+            if relabeled is not None:
+                layouts, start_contacts = relabeled
+                start_allowed = max(c["depth"] for c in start_contacts) + self.cfg.contact_tol
+                allowed[START] = start_allowed
+                dmin, arg = self._minima(Q, cfg_layout, layouts)
         N = len(Q)
-        ng = len(GROUPS)
-        dmin = np.full((N, ng), np.inf)
-        arg = np.full((N, ng), -1, np.int64)
-        for k, lay in enumerate(layouts):
-            sel = np.flatnonzero(cfg_layout == k)
-            if len(sel):
-                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
         # resting contact of a held object is not a collision: that group counts only below
         # -contact_tol; nor is the touch of a hand on the object it is about to grasp, down to
-        # -grasp_approach_depth
-        eff = dmin.copy()
-        for g, allowed in ((SUPPORT, self.cfg.contact_tol), (APPROACH, self.cfg.grasp_approach_depth)):
-            eff[:, g] = np.where(eff[:, g] < -allowed, eff[:, g], np.inf)
+        # -grasp_approach_depth, nor a contact the trajectory starts in, down to its start depth
+        # plus contact_tol
+        eff = self._effective(dmin, allowed)
         dcfg = eff.min(axis=1)  # [N]
         gcfg = eff.argmin(axis=1)
         if not np.isfinite(dcfg).any():  # only resting contacts were checked
@@ -102,6 +108,8 @@ class CollisionCheck:
         # (an allowed touch before a grasp counts from its depth: it may deepen between two checked
         # configurations; resting contact does not move into what it rests on)
         left = np.minimum(dcfg, dmin[:, APPROACH] + self.cfg.grasp_approach_depth)
+        if start_contacts:
+            left = np.minimum(left, dmin[:, START] + start_allowed)
         swept = 0.5 * (left[:-1] + left[1:] - delta)
         swept_lb = float(swept.min()) if len(swept) else worst
         details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
@@ -111,10 +119,51 @@ class CollisionCheck:
         touch = dmin[:, APPROACH]
         if np.any(touch < 0):  # allowed touch (or deeper: then it is also the collision above)
             details["approach_touch_depth"] = float(-touch.min())
+        if start_contacts:
+            details["start_contacts"] = start_contacts
+            details["start_contact_allowed"] = start_allowed
         if worst < 0:
             details["penetration_depth"] = -worst
         return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.margin, per_step, details,
                            time_ms=1e3 * (time.perf_counter() - t0))
+
+    def _minima(self, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list) -> tuple[np.ndarray, np.ndarray]:
+        """Per checked configuration and group: minimum signed distance and its pair."""
+        dmin = np.full((len(Q), len(GROUPS)), np.inf)
+        arg = np.full((len(Q), len(GROUPS)), -1, np.int64)
+        for k, lay in enumerate(layouts):
+            sel = np.flatnonzero(cfg_layout == k)
+            if len(sel):
+                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
+        return dmin, arg
+
+    @staticmethod
+    def _effective(dmin: np.ndarray, allowed: dict) -> np.ndarray:
+        """``dmin`` with the allowed touches of a group (``{group id: depth}``) set to inf."""
+        eff = dmin.copy()
+        for g, depth in allowed.items():
+            eff[:, g] = np.where(eff[:, g] < -depth, eff[:, g], np.inf)
+        return eff
+
+    def _start_contact_layouts(self, q0: np.ndarray, layouts: list, first: int, allowed: dict):
+        """(layouts with the pairs colliding at q0 in group ``start_contact``, their
+        ``[{"pair", "depth"}]``), or None when a pair at q0 is deeper than
+        ``start_contact_depth`` (the start is in collision)."""
+        lay0 = layouts[first]
+        contacts = [(p, d) for p, d in self.world.colliding_pairs(q0, lay0)
+                    if d < -allowed.get(int(lay0.group[p]), 0.0)]
+        if not contacts or min(d for _, d in contacts) < -self.cfg.start_contact_depth:
+            return None
+        geoms = {tuple(sorted(map(int, lay0.pairs[p]))) for p, _ in contacts}
+        out = []
+        for lay in layouts:
+            key = np.sort(lay.pairs, axis=1)
+            hit = np.array([tuple(map(int, k)) in geoms for k in key], bool) if len(key) else np.zeros(0, bool)
+            out.append(dataclasses.replace(lay, group=np.where(hit, START, lay.group)))
+        names = [{"pair": self._pair_names(lay0, p), "depth": -d} for p, d in contacts]
+        log.info("trajectory starts in contact: %s", ", ".join(f"{'-'.join(c['pair'])} {1e3 * c['depth']:.1f} mm"
+                                                             for c in names))
+        return out, names
 
     def _pair_names(self, layout, p: int) -> list[str]:
         if p < 0:

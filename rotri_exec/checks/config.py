@@ -57,6 +57,12 @@ class CheckConfig:
             allowed touch during a grasp approach, bounded here). 0 turns it off.
         grasp_approach_distance: those steps: the TCP within this distance of where it
             closes on the object [m].
+        start_contact_depth: a pair already in collision at the first configuration of a
+            trajectory (the measured start: a lid the jar pushed 2 mm into, a finger left in
+            a drawer that slipped) no deeper than this is allowed to stay in contact, no deeper
+            than at the start plus ``contact_tol``, so that the executor can move out of a shallow
+            contact it finds itself in instead of refusing every plan from there [m]. Deeper
+            start collisions are collisions. 0 turns it off.
         release_drop: a gripper may let go of an object that the other gripper does not hold
             only where the object rests within this gap of a support, the table or another
             object (:mod:`.release`) [m]. ``math.inf`` turns the check off.
@@ -83,6 +89,7 @@ class CheckConfig:
     grasp_slack: float = 0.005
     grasp_approach_depth: float = 0.01
     grasp_approach_distance: float = 0.02
+    start_contact_depth: float = 0.005
     release_drop: float = 0.03
     advisory: tuple = ("rotri_prediction",)
     max_substeps: int = 10_000
@@ -93,7 +100,7 @@ class CheckConfig:
                      "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol", "carry_tilt_limit"):
             _positive(name, getattr(self, name))
         for name in ("margin", "limit_tol", "grasp_slack", "contact_tol", "grasp_approach_depth",
-                     "grasp_approach_distance"):
+                     "grasp_approach_distance", "start_contact_depth"):
             _nonneg(name, getattr(self, name))
         if not (isinstance(self.release_drop, (int, float)) and self.release_drop >= 0):
             raise ConfigError(f"`release_drop` must be >= 0 (inf: off). Got {self.release_drop}")

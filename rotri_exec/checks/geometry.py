@@ -27,12 +27,16 @@ from .grasp import coal_shape
 
 CAPSULE, BOX, CYLINDER = 0, 1, 2
 _JOINT_OFFSETS = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # [6] joint i from joint i-1 [m]
-GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support", "grasp_approach")
+GROUPS = ("self_left", "self_right", "inter_arm", "table", "object", "held", "held_support", "grasp_approach",
+          "start_contact")
 # held_support: a held object against what it may rest on (the table, free objects, another
 # moving object). Touching
 # (|d| <= CheckConfig.contact_tol) is contact, not collision: a tray is grasped on the table.
 # grasp_approach: the hand of an arm about to grasp an object against that object; touching
 # down to CheckConfig.grasp_approach_depth is allowed (the fingers press onto what they close on).
+# start_contact: a pair already in collision at a trajectory's first configuration (the measured
+# start), down to CheckConfig.start_contact_depth; it may stay in contact, no deeper than at the
+# start plus CheckConfig.contact_tol (:meth:`CollisionCheck.evaluate`).
 GROUP_ID = {g: i for i, g in enumerate(GROUPS)}
 # Links of an arm that touch what its gripper holds (not checked against the held object).
 HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")

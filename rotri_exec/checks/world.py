@@ -184,6 +184,20 @@ class CollisionWorld:
         d = np.array([self.pair_distance(W, int(a), int(b))[0] for a, b in layout.pairs])
         return d, layout
 
+    def colliding_pairs(self, q: np.ndarray, layout: Layout) -> list[tuple[int, float]]:
+        """``[(pair index into layout.pairs, signed distance)]`` of the pairs with a negative
+        signed distance at q [12] (Coal; bounding spheres prune the others)."""
+        W = geometry_placements(self.fk.joints(np.asarray(q, float)[None]), layout)[0]
+        r = self.geometry.radius
+        pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
+        out = []
+        for p in np.flatnonzero(lb < 0.0):
+            d = self.pair_distance(W, int(pa[p]), int(pb[p]))[0]
+            if d < 0.0:
+                out.append((int(p), float(d)))
+        return out
+
     def min_distances(self, Q: np.ndarray, held: dict | None = None, object_poses: dict | None = None,
                       groups: tuple[str, ...] | None = None, carried: dict | None = None) -> np.ndarray:
         """[N] exact minimum signed distance over all checked pairs (or the given groups) [m].

@@ -139,7 +139,8 @@ class FallbackPlanner:
 
         grip = np.ones((n, 2))
         if not held or all(held.get(a) is None for a in ("left", "right")):
-            return (Scene(scene.objects, {"left": None, "right": None}) if scene is not None else None), grip
+            return (Scene(scene.objects, {"left": None, "right": None}, dict(scene.attached))
+                    if scene is not None else None), grip
         tcp = self.model.tcp_poses(q0)
         from rotri_exec.spatial import pose_to_matrix
 
@@ -156,7 +157,7 @@ class FallbackPlanner:
             objects[name] = SceneObject(name, objects[name].shape, pose)
             names[arm] = name
             grip[:, a] = 0.0
-        return Scene(tuple(objects.values()), names), grip
+        return Scene(tuple(objects.values()), names, dict(scene.attached) if scene is not None else {}), grip
 
     def _get_checker(self):
         if self._checker is None:
@@ -169,12 +170,14 @@ class FallbackPlanner:
                 self._checker = FeasibilityChecker(self.model, cc)
         return self._checker or None
 
-    def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0) -> PlanningResult:
+    def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0, carried=None) -> PlanningResult:
         """Plan from ``q_from`` [12] to ``q_to`` [12].
 
         Args:
             scene: objects to avoid; held: ``{"left": (name, T_tcp_obj) | None, "right": ...}``
                 (both the same object: a bimanual hold, planned under the closure).
+            carried: ``{name: (carrier, T_carrier_obj)}``: objects moving with a held one (what
+                rides on it, the other parts of its body); without it they stay where the scene has them.
             time_budget_s: wall-clock budget for everything, re-check included [s].
         """
         t0 = time.perf_counter()
@@ -197,12 +200,24 @@ class FallbackPlanner:
                 return done(PlanningStatus.CLOSURE_IMPOSSIBLE,
                             f"start or goal violates the closure of the hold by {1e3 * err:.1f} mm")
 
+        floor = getattr(self.check_config, "start_contact_depth", 0.005)  # CheckConfig's default without one
+
+        def validity_for(margin: float):
+            """The state validity, or the status of an end it refuses. A start (goal) within the
+            padding or in a shallow contact is where the robot is (must go): those pairs keep
+            their distance there instead of the margin (:meth:`StateValidity.allow_contacts_at`)."""
+            v = StateValidity(self.model, margin, scene, held, self.check_config, carried)
+            for q, status in ((q_from, PlanningStatus.START_INVALID), (q_to, PlanningStatus.GOAL_INVALID)):
+                if not v(q) and not (v.allow_contacts_at(q, floor) and v(q)):
+                    return status
+            return v
+
         margin = cfg.margin
-        validity = StateValidity(self.model, margin, scene, held, self.check_config)
-        if not validity(q_from):
-            return done(PlanningStatus.START_INVALID, "the start is in collision or outside the limits")
-        if not validity(q_to):
-            return done(PlanningStatus.GOAL_INVALID, "the goal is in collision or outside the limits")
+        validity = validity_for(margin)
+        if validity is PlanningStatus.START_INVALID:
+            return done(validity, "the start is in collision or outside the limits")
+        if validity is PlanningStatus.GOAL_INVALID:
+            return done(validity, "the goal is in collision or outside the limits")
 
         # the straight segment may already be free
         if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
@@ -218,7 +233,7 @@ class FallbackPlanner:
             if left <= 0:
                 break
             attempts += 1
-            validity = StateValidity(self.model, margin, scene, held, self.check_config)
+            validity = validity_for(margin)  # (the ends pass at any margin once they passed at one)
             ts = time.perf_counter()
             raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt)
             solve_ms += 1e3 * (time.perf_counter() - ts) - simp_ms

@@ -32,12 +32,15 @@ def _coal_shape(shape):
     return coal.Sphere(shape.size[0])
 
 
-def _with_objects(model: DualArmModel, scene, held) -> tuple[pin.GeometryModel, set[int]]:
+def _with_objects(model: DualArmModel, scene, held, carried=None) -> tuple[pin.GeometryModel, set[int]]:
     """The model's geometry plus the scene objects (free ones fixed in the world, held ones
-    on their holder's last joint) and their pairs; returns (geometry, object pair indices).
+    on their holder's last joint, carried ones -- ``{name: (carrier, T_carrier_obj)}``, what
+    rides on a held object or is attached to it -- on their carrier's) and their pairs;
+    returns (geometry, object pair indices).
 
     Held objects get no pair with the holding arm's flange, gripper and fingers (they
-    touch it) nor with another held object of the same holder.
+    touch it); objects moving with the same holder (held or carried) get no pair with each
+    other. A carried object is checked against every link, as in the feasibility checker.
     """
     from rotri_exec.spatial import pose_to_matrix
 
@@ -51,6 +54,12 @@ def _with_objects(model: DualArmModel, scene, held) -> tuple[pin.GeometryModel, 
         if h is not None:
             holder.setdefault(h[0], (arm, np.asarray(h[1], float)))
             holding.setdefault(h[0], set()).add(arm)
+    moving = dict(holding)  # name -> the arms it moves with
+    for name, (carrier, T_c) in (carried or {}).items():
+        if carrier in holder and name not in holder:
+            arm, T = holder[carrier]
+            holder[name] = (arm, T @ np.asarray(T_c, float))
+            moving[name] = holding[carrier]
     objs = []
     for o in scene.objects if scene is not None else ():
         if o.name in holder:
@@ -62,9 +71,9 @@ def _with_objects(model: DualArmModel, scene, held) -> tuple[pin.GeometryModel, 
             arm, joint, f, M = None, 0, 0, pose_to_matrix(o.pose)
         g = pin.GeometryObject(o.name, joint, pin.SE3(M[:3, :3], M[:3, 3]), _coal_shape(o.shape))
         g.parentFrame = f
-        objs.append((gm.addGeometryObject(g), arm, holding.get(o.name, set())))
+        objs.append((gm.addGeometryObject(g), arm, holding.get(o.name, set()), moving.get(o.name, set())))
     pairs = set()
-    for k, arm, arms in objs:
+    for k, arm, arms, moves in objs:
         for r in range(n_robot):
             link = model.link_of(r)
             if model.arm_of(link) in arms and link.split("_", 1)[1] in HOLDING_LINKS:
@@ -75,8 +84,8 @@ def _with_objects(model: DualArmModel, scene, held) -> tuple[pin.GeometryModel, 
                 continue  # a free object rests on the table: static, not the planner's business
             gm.addCollisionPair(pin.CollisionPair(r, k))
             pairs.add(len(gm.collisionPairs) - 1)
-        for k2, arm2, arms2 in objs:
-            if k2 > k and (arm is not None or arm2 is not None) and not (arms & arms2):
+        for k2, arm2, _arms2, moves2 in objs:
+            if k2 > k and (arm is not None or arm2 is not None) and not (moves & moves2):
                 gm.addCollisionPair(pin.CollisionPair(k, k2))
                 pairs.add(len(gm.collisionPairs) - 1)
     return gm, pairs
@@ -90,13 +99,14 @@ class StateValidity:
     pairs and the table, 0 for pairs with scene objects (touching an object is what a
     grasp does; penetrating it is invalid). Scene objects are added to a copy of the
     geometry model: free ones fixed in the world, held ones (``held``:
-    ``{"left": (name, T_tcp_obj) | None, ...}``) attached to their holder's last joint.
+    ``{"left": (name, T_tcp_obj) | None, ...}``) attached to their holder's last joint, and
+    ``carried`` ones (``{name: (carrier, T_carrier_obj)}``) to their carrier's.
     """
 
-    def __init__(self, model: DualArmModel, margin: float, scene=None, held=None, check_config=None):
+    def __init__(self, model: DualArmModel, margin: float, scene=None, held=None, check_config=None, carried=None):
         self.model = model
         self.margin = margin
-        self.geom_model, object_pairs = _with_objects(model, scene, held)
+        self.geom_model, object_pairs = _with_objects(model, scene, held, carried)
         self.data = model.model.createData()
         self.geom_data = pin.GeometryData(self.geom_model)
         for k, r in enumerate(self.geom_data.collisionRequests):
@@ -105,6 +115,25 @@ class StateValidity:
             model.model, self.geom_model, self.geom_data)
         self.calls = 0
         self._lower, self._upper = model.lower, model.upper
+
+    def allow_contacts_at(self, q: np.ndarray, floor: float) -> bool:
+        """Lower the margin of every pair closer than its margin at ``q`` [12] to its distance
+        there (less 0.1 mm), so that a path may start (or end) where the robot already is, within
+        the padding or in a shallow contact, and not come closer; False (nothing changed) when a
+        pair at q penetrates deeper than ``floor`` [m]. The planner's path is re-checked by the
+        feasibility checker, which alone decides what is a collision."""
+        q = np.asarray(q, float)
+        pin.computeDistances(self.model.model, self.data, self.geom_model, self.geom_data, q)
+        d = np.array([r.min_distance for r in self.geom_data.distanceResults])
+        reqs = self.geom_data.collisionRequests
+        close = [k for k, r in enumerate(reqs) if d[k] < r.security_margin]
+        if any(d[k] < -floor for k in close):
+            return False
+        for k in close:
+            log.debug("planning: pair %d starts at %.2f mm (margin %.1f mm): margin lowered", k, 1e3 * d[k],
+                      1e3 * reqs[k].security_margin)
+            reqs[k].security_margin = float(d[k]) - 1e-4
+        return True
 
     def __call__(self, q: np.ndarray) -> bool:
         self.calls += 1
