@@ -8,7 +8,7 @@ to it; a post stands where the fin passes and the bar does not (beyond the bar's
 
 import numpy as np
 import pytest
-from hard_cases.helpers import traj
+from hard_cases.helpers import drawer_held_by_right, traj
 from test_checks_carried import BAR, bar_moves
 
 from rotri_exec.checks import CheckConfig, FeasibilityChecker, grasp_schedule
@@ -111,22 +111,12 @@ def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_mode
     """put_item_in_drawer's world as the executor sees it: the right pulls the handle 10 cm along the
     rail (a fake TCP) and opens; every drawer part moves by the same 10 cm, the cabinet stays, and the
     release is supported (before the parts were attached it was measured from the handle alone)."""
-    from rotri_exec.tasks.executor_backend import world_scene
-    from rotri_exec.tasks.registry import get_task
-    from rotri_exec.tasks.world import World
-
-    task = get_task("put_item_in_drawer")
-    w = World(task, task.sample(0).bodies)
-    handle = w.bodies["drawer"].site_pose("handle")
-    tcp0 = np.stack([dual_model.tcp_poses(dual_model.home)[0], handle])
-    w.step(tcp0, np.ones(2))
-    w.step(tcp0, np.array([1.0, 0.0]))
-    sc = world_scene(w)
+    w, sc, handle = drawer_held_by_right(dual_model)
     T = 12
     R = pose_to_matrix(handle)
     rail = pose_to_matrix(w.bodies["drawer"].pose)[:3, 0]
     tcp = np.tile(np.eye(4), (T, 2, 1, 1))
-    tcp[:, 0] = pose_to_matrix(tcp0[0])
+    tcp[:, 0] = pose_to_matrix(dual_model.tcp_poses(dual_model.home)[0])
     tcp[:, 1] = R
     tcp[:, 1, :3, 3] = R[:3, 3] - np.minimum(np.linspace(0.0, 0.11, T), 0.10)[:, None] * rail
     grip = np.tile([[1.0, 0.0]], (T, 1))

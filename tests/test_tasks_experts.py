@@ -5,6 +5,7 @@ The fast tests run 2 seeds per task; ``-m slow`` runs the 50 seeds of the issue 
 
 import numpy as np
 import pytest
+from hard_cases.helpers import drawer_held_by_right
 
 from rotri_exec.ik import tcp_poses
 from rotri_exec.tasks import get_task, task_names
@@ -90,13 +91,7 @@ def test_executor_scene_holds_the_grasped_part_attaches_the_others_and_omits_rid
     w.step(grasp, np.zeros(2))
     sc = world_scene(w)
     assert sc.held == {"left": "tray", "right": "tray"} and "item" not in sc.names and "stand" in sc.names
-    task = get_task("put_item_in_drawer")
-    w = World(task, task.sample(0).bodies)
-    h = w.bodies["drawer"].site_pose("handle")
-    tcp = np.stack([dual_model.tcp_poses(dual_model.home)[0], h])
-    w.step(tcp, np.ones(2))
-    w.step(tcp, np.array([1.0, 0.0]))
-    sc = world_scene(w)
+    w, sc, _ = drawer_held_by_right(dual_model)
     assert sc.held["right"] == "drawer_handle" and "cabinet" in sc.names
     # every part of the held drawer is in the scene, attached to its first part; the static cabinet is not
     drawer_parts = {p.name for p in w.bodies["drawer"].parts}

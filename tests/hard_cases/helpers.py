@@ -32,3 +32,19 @@ def solve(model, targets, q0=None) -> np.ndarray:
 def traj(q, gripper=None, dt=None) -> JointTrajectory:
     q = np.atleast_2d(np.asarray(q, float))
     return JointTrajectory.create(q, None if gripper is None else np.asarray(gripper, float), dt)
+
+
+def drawer_held_by_right(model):
+    """put_item_in_drawer (seed 0) with the right gripper closed on the drawer's handle, the left
+    at home: (world, the executor's scene of it, the handle site pose [7])."""
+    from rotri_exec.tasks.executor_backend import world_scene
+    from rotri_exec.tasks.registry import get_task
+    from rotri_exec.tasks.world import World
+
+    task = get_task("put_item_in_drawer")
+    w = World(task, task.sample(0).bodies)
+    handle = w.bodies["drawer"].site_pose("handle")
+    tcp = np.stack([model.tcp_poses(model.home)[0], handle])
+    w.step(tcp, np.ones(2))
+    w.step(tcp, np.array([1.0, 0.0]))
+    return w, world_scene(w), handle
