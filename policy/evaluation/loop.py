@@ -144,6 +144,8 @@ class Decision:
     events: list[str] = field(default_factory=list)  # the world's events while executing, see :func:`event_text`
     raw_drop: bool | None = None  # the raw IK path lets go of an object in mid-air (check release_support)
     executed_drop: bool = False
+    # deepest contact the executed path started in and was allowed to leave (collision group start_contact)
+    executed_start_contact_mm: float = 0.0
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -407,6 +409,8 @@ class ClosedLoop:
         d.executed_drop = bool(_failed(executed, "release_support"))
         col = executed.check("collision")
         d.executed_touch_mm = 1e3 * float(col.details.get("approach_touch_depth", 0.0)) if col is not None else 0.0
+        starts = col.details.get("start_contacts", []) if col is not None else []
+        d.executed_start_contact_mm = 1e3 * max((c["depth"] for c in starts), default=0.0)
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
         d.events = [event_text(e) for e in world.events[n0:]]
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()

@@ -51,6 +51,9 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "executed_drops": sum(d.executed_drop for d in ran),
         # the checker's allowed touch before a grasp (CheckConfig.grasp_approach_depth): not a collision
         "executed_touch_mm_max": max((getattr(d, "executed_touch_mm", 0.0) for d in ran), default=0.0),
+        # executed paths that started in a shallow contact and left it (collision group start_contact)
+        "executed_start_contacts": sum(getattr(d, "executed_start_contact_mm", 0.0) > 0 for d in ran),
+        "executed_start_contact_mm_max": max((getattr(d, "executed_start_contact_mm", 0.0) for d in ran), default=0.0),
         "policy_ms_mean": _mean([d.policy_ms for d in ds]),
         "observe_ms_mean": _mean([d.observe_ms for d in ds]),
         "planning_ms_mean": _mean([d.planning_ms for d in ds]),

@@ -265,6 +265,11 @@ def test_shipped_checkpoint_two_episodes_counts_add_up(dual_model, task):
     touches = [d.executed_touch_mm for r in results for d in r.decisions if d.executed_samples > 0]
     assert all(0.0 <= t <= depth_mm for t in touches)
     assert m["executed_touch_mm_max"] == max(touches, default=0.0)
+    # a contact an executed path started in is within the checker's bound, and counted
+    starts = [d.executed_start_contact_mm for r in results for d in r.decisions if d.executed_samples > 0]
+    assert all(0.0 <= s <= 1e3 * lp.executor.checker.cfg.start_contact_depth for s in starts)
+    assert m["executed_start_contacts"] == sum(s > 0 for s in starts)
+    assert m["executed_start_contact_mm_max"] == max(starts, default=0.0)
 
 
 class _ReceiverMisses(ExpertReplayPolicy):
