@@ -161,6 +161,10 @@ class Scene:
             h = self.held.get(arm)
             if h is not None and h not in names:
                 raise ObjectNotFound(h, names)
+        if not isinstance(self.attached, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                                          for k, v in self.attached.items()):
+            raise InvalidInput("scene.attached", f"expected {{object name: the object name it is fixed to}}. "
+                                                 f"Got {self.attached!r}")
         for part, to in self.attached.items():
             for n in (part, to):
                 if n not in names:
@@ -207,10 +211,12 @@ class Scene:
         held = d.get("held") or {}
         if not isinstance(held, dict) or set(held) - set(ARMS):
             raise InvalidInput(f"{field}.held", "expected {'left': name|null, 'right': name|null}")
-        attached = d.get("attached") or {}
-        if not isinstance(attached, dict) or not all(isinstance(k, str) and isinstance(v, str)
-                                                     for k, v in attached.items()):
-            raise InvalidInput(f"{field}.attached", "expected {object name: the object name it is fixed to}")
+        attached = d.get("attached")
+        if attached is None:
+            attached = {}
+        if not isinstance(attached, dict):
+            raise InvalidInput(f"{field}.attached", f"expected {{object name: the object name it is fixed to}}. "
+                                                    f"Got {attached!r}")
         return cls(objects, {"left": held.get("left"), "right": held.get("right")}, dict(attached))
 
     def to_dict(self) -> dict:

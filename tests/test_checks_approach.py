@@ -252,7 +252,7 @@ def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(du
         depths = [x["depth"] for x in c.details["start_contacts"]]  # both fingers, 3 mm each
         assert c.passed and depths == pytest.approx([DEPTH] * len(depths), abs=1e-5) and len(depths) == 2
         assert all("block" in x["pair"] for x in c.details["start_contacts"])
-        assert c.details["start_contact_allowed"] == pytest.approx(DEPTH + 0.001, abs=1e-5)
+        assert all(x["allowed"] == pytest.approx(DEPTH + 0.001, abs=1e-5) for x in c.details["start_contacts"])
     # a gripper that changes state ends the start window (closing here grasps the block instead)
     gg = np.ones((len(up), 2))
     gg[2:, 0] = 0.0

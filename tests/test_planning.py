@@ -158,3 +158,38 @@ def test_a_start_within_the_padding_is_planned_from_and_not_approached(dual_mode
     assert d.min() >= d0 - 2e-4
     # a start deeper in collision than CheckConfig.start_contact_depth (5 mm) stays invalid
     assert validity.allow_contacts_at(at(dual_model.table_top_z)[0], 0.005) is False
+
+
+def test_attached_parts_move_with_the_held_one_in_the_planner(dual_model):
+    """A fin attached to a held bar: the planner's geometry carries it on the holder's joint (not left
+    standing where the scene had it), and bar and fin, one body, are no pair."""
+    from rotri_exec.planning.planner import attached_to_held
+    from rotri_exec.spatial import pose_to_matrix
+    from rotri_exec.types import Scene
+
+    box = lambda name, x: {"name": name, "shape": {"type": "box", "size": [0.02, 0.3, 0.04]},
+                           "pose": [x, 0.0, 0.3, 0, 0, 0, 1]}
+    scene = Scene.from_dict({"objects": [box("bar", 0.45), box("fin", 0.40)], "attached": {"fin": "bar"}})
+    tcp = pose_to_matrix(tcp_poses(dual_model, dual_model.home[None])[0, 0])
+    T_tcp_bar = np.linalg.inv(tcp) @ pose_to_matrix(scene.object("bar").pose)
+    held = {"left": ("bar", T_tcp_bar), "right": None}
+    carried = attached_to_held(scene, held)
+    assert set(carried) == {"fin"} and carried["fin"][0] == "bar"
+    np.testing.assert_allclose(carried["fin"][1][:3, 3], [-0.05, 0.0, 0.0], atol=1e-12)
+    v = StateValidity(dual_model, 0.01, scene, held, carried=carried)
+    gm = v.geom_model
+    names = [g.name for g in gm.geometryObjects]
+    joint = dual_model.model.frames[dual_model.tcp_frame_ids[0]].parentJoint
+    assert gm.geometryObjects[names.index("fin")].parentJoint == joint
+    assert gm.geometryObjects[names.index("bar")].parentJoint == joint
+    pairs = {frozenset((names[p.first], names[p.second])) for p in gm.collisionPairs}
+    assert frozenset(("bar", "fin")) not in pairs
+    assert any("fin" in p and any(n.startswith("right_") for n in p) for p in pairs)  # checked against the arms
+    # placed where the held bar's transform puts it: the fin at the left TCP, 5 cm along -x of the bar
+    import pinocchio as pin
+
+    data = dual_model.model.createData()
+    gd = pin.GeometryData(gm)
+    pin.updateGeometryPlacements(dual_model.model, data, gm, gd, dual_model.home)
+    np.testing.assert_allclose(gd.oMg[names.index("fin")].translation, (tcp @ T_tcp_bar @ carried["fin"][1])[:3, 3],
+                               atol=1e-9)

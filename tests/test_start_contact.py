@@ -21,14 +21,16 @@ HEIGHT = 0.10  # box bottom above the table [m]
 T = 11
 
 
-def start_in(model, depth: float, dz: float):
-    """(proposal: the left TCP moves ``dz`` along z in T steps, holding the box; its scene; q [T, 12])."""
+def start_in(model, depth: float, dz, extra=()):
+    """(proposal: the left TCP moves along z by ``dz`` in T steps (or through the offsets ``dz``
+    [n]), holding the box; its scene; q [n, 12]). ``extra``: more objects."""
     top = model.table_top_z + HEIGHT + depth
     pillar = _box("pillar", [0.40, 0.20, 0.5 * (model.table_top_z + top)], (0.05, 0.05, top - model.table_top_z))
-    q, g, scene, tcp = held_box(model, HEIGHT, [pillar])
-    path = np.repeat(tcp[None], T, 0)
-    path[:, 0, 2] += np.linspace(0.0, dz, T)
-    g = np.tile([[0.0, 1.0]], (T, 1))
+    q, g, scene, tcp = held_box(model, HEIGHT, [pillar, *extra])
+    offsets = np.linspace(0.0, dz, T) if np.ndim(dz) == 0 else np.asarray(dz, float)
+    path = np.repeat(tcp[None], len(offsets), 0)
+    path[:, 0, 2] += offsets
+    g = np.tile([[0.0, 1.0]], (len(offsets), 1))
     prop = Proposal(RobotStateIn.create(q[0], g[0]), ArmTrajectory.create(path[:, 0], g[:, 0]),
                     ArmTrajectory.create(path[:, 1], g[:, 1]), 0.05, scene=scene)
     return prop, scene, solve(model, path, q[0])
@@ -51,7 +53,8 @@ def test_a_plan_leaves_the_contact_it_starts_in(dual_model):
     col = plan.report_after.check("collision")
     (c,) = col.details["start_contacts"]
     assert sorted(c["pair"]) == ["box", "pillar"] and c["depth"] == pytest.approx(0.002, abs=1e-6)
-    assert col.details["start_contact_allowed"] == pytest.approx(0.003, abs=1e-6)  # depth + contact_tol
+    assert c["group"] == "held_support" and c["allowed"] == pytest.approx(0.003, abs=1e-6)  # depth + contact_tol
+    assert 0 < c["until_step"] < len(plan.timed.q) - 1  # separated on the way up
     # without the allowance the same measured state is refused before anything is planned
     ex = Executor(dual_model, ExecutorConfig(checks=CheckConfig(start_contact_depth=0.0)))
     with pytest.raises(InvalidInput, match="start configuration is in collision"):
@@ -64,6 +67,7 @@ def test_a_plan_may_not_press_deeper_than_it_starts(dual_model):
     col = ch.evaluate(traj(q, np.tile([[0.0, 1.0]], (T, 1))), scene).check("collision")
     assert not col.passed and col.where["group"] == "start_contact"
     assert col.worst == pytest.approx(-0.012, abs=1e-4)  # 12 mm deep at the end
+    assert col.details["start_contacts"][0]["until_step"] == T - 1  # never separated
     plan = Executor(dual_model).plan(prop)  # projected: never deeper than the start depth plus contact_tol
     assert plan.status is PlanStatus.PROJECTED, plan.reason
     d = ch.evaluate(plan.timed.as_joint_trajectory(), scene).check("collision")
@@ -74,3 +78,45 @@ def test_a_deep_start_collision_is_refused(dual_model):
     prop, _, _ = start_in(dual_model, 0.006, 0.05)  # 6 mm > start_contact_depth (5 mm)
     with pytest.raises(InvalidInput, match="start configuration is in collision"):
         Executor(dual_model).plan(prop)
+
+
+def _check(model, q, scene):
+    return FeasibilityChecker(model).evaluate(traj(q, np.tile([[0.0, 1.0]], (len(q), 1))), scene).check("collision")
+
+
+def test_each_start_contact_keeps_its_own_depth(dual_model):
+    """Box 1.5 mm into the pillar and 4 mm into a wall beside it, lowered 3 mm: the pillar pair goes
+    to 4.5 mm, past its own 2.5 mm though within the wall's 5 mm: a collision of the pillar pair."""
+    face = 0.40 + 0.5 * SIZE[0]  # the box's +x face
+    z = dual_model.table_top_z + HEIGHT + 0.5 * SIZE[2]
+    wall = _box("wall", [face - 0.004 + 0.02, 0.20, z], (0.04, 0.02, 0.04))  # between the pads (y +-25 mm)
+    _, scene, q = start_in(dual_model, 0.0015, -0.003, [wall])
+    col = _check(dual_model, q, scene)
+    depths = {c["pair"][0] if c["pair"][0] != "box" else c["pair"][1]: c["depth"] for c in col.details["start_contacts"]}
+    assert depths == pytest.approx({"pillar": 0.0015, "wall": 0.004}, abs=1e-6)
+    assert not col.passed and sorted(col.where["pair"]) == ["box", "pillar"]
+    assert col.worst == pytest.approx(-0.0045, abs=1e-4)
+    _, scene, q = start_in(dual_model, 0.0015, -0.0009, [wall])  # 2.4 mm: within its own bound
+    assert _check(dual_model, q, scene).passed
+
+
+def test_a_start_contact_once_left_is_not_allowed_back(dual_model):
+    """2 mm into the pillar, up 3 cm clear of it, back down 2.9 mm into it: the allowance ended
+    when the pair separated, so the way back is a collision of its own group again."""
+    down = np.concatenate([np.linspace(0.0, 0.03, 7), np.linspace(0.03, -0.0009, 8)[1:]])
+    _, scene, q = start_in(dual_model, 0.002, down)
+    col = _check(dual_model, q, scene)
+    assert not col.passed and col.where["group"] == "held_support" and sorted(col.where["pair"]) == ["box", "pillar"]
+    assert col.worst == pytest.approx(-0.0029, abs=1e-4)
+    assert col.where["step"] == len(down) - 1
+    up = np.linspace(0.0, 0.03, 7)  # only up: fine
+    _, scene, q = start_in(dual_model, 0.002, up)
+    assert _check(dual_model, q, scene).passed
+
+
+def test_the_robot_may_not_start_inside_itself(dual_model):
+    """An inter-arm collision at the start is no start contact, however shallow."""
+    from rotri_exec.checks.collision import START_GROUPS
+    from rotri_exec.checks.geometry import GROUP_ID
+
+    assert not {GROUP_ID[g] for g in ("self_left", "self_right", "inter_arm")} & START_GROUPS

@@ -90,6 +90,8 @@ def _identity_of(d: dict, path: Path) -> tuple[str, int | None, str]:
             raise InvalidInput("results", f"{path}: records no policy identity (written before rotri-exec eval "
                                           f"recorded one) and its checkpoint {d['checkpoint']!r} cannot be read "
                                           f"({e}); re-run the evaluation or restore the checkpoint") from e
+    if not (isinstance(ident, dict) and {"variant", "folder"} <= set(ident)):
+        raise InvalidInput("results", f"{path}: `policy` must be {{'variant', 'train_seed', 'folder'}}. Got {ident!r}")
     return str(ident["variant"]), ident.get("train_seed"), str(ident["folder"])
 
 

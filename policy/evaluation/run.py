@@ -85,6 +85,7 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
 
     loop = ClosedLoop(get_task(task_name), config=config)
     checkpoint = EXPERT if checkpoint is None else checkpoint_for(checkpoint, task_name)
+    identity = checkpoint_identity(str(checkpoint))  # before the episodes: a training may rewrite RUN/best
     policy = make_policy(checkpoint)
     results, html = [], None
     for s in range(seed, seed + episodes):
@@ -95,7 +96,7 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
         if not r.success and html is None and out is not None:
             html = failure_html(loop, r, Path(out) / f"first_failure_{task_name}_seed{s}.html")
     summary = summarize(results)
-    meta = {"task": task_name, "checkpoint": str(checkpoint), "policy": checkpoint_identity(str(checkpoint)),
+    meta = {"task": task_name, "checkpoint": str(checkpoint), "policy": identity,
             "seeds": [seed, seed + episodes - 1], "config": loop.cfg.__dict__, "first_failure_html": None if html is None else str(html)}
     if out is not None:
         meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}.json", meta,

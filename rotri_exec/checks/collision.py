@@ -20,7 +20,9 @@ from .world import CollisionWorld
 log = logging.getLogger(__name__)
 SUPPORT = GROUP_ID["held_support"]
 APPROACH = GROUP_ID["grasp_approach"]
-START = GROUP_ID["start_contact"]
+# the groups whose contact a trajectory may start in (not the robot's own: self, inter-arm)
+START_ID = GROUP_ID["start_contact"]
+START_GROUPS = {GROUP_ID[g] for g in ("table", "object", "held", "held_support", "grasp_approach")}
 
 
 class CollisionCheck:
@@ -30,8 +32,9 @@ class CollisionCheck:
     configurations (:mod:`.sweep`). Reports the worst pair, step and sub-step, the per-group
     worst (self_left, self_right, inter_arm, table, object, held, held_support, grasp_approach;
     the last two are allowed touches down to ``contact_tol`` / ``grasp_approach_depth``; start_contact:
-    the pairs the trajectory starts in collision with, down to ``start_contact_depth``, which may
-    stay in contact no deeper than at the start plus ``contact_tol``), the penetration depth
+    each pair of the environment groups the trajectory starts in collision with, down to
+    ``start_contact_depth``, may stay in contact no deeper than its own start depth plus
+    ``contact_tol`` until it first separates, then counts as its group again), the penetration depth
     when colliding and a certified lower bound of the distance between checked configurations.
     """
 
@@ -66,21 +69,34 @@ class CollisionCheck:
         Q, step, sub = subdivide(q, counts)
         cfg_layout = lid[step]
         dmin, arg = self._minima(Q, cfg_layout, layouts)
-        start_contacts, start_allowed = [], 0.0
+        ng = len(GROUPS)
         allowed = {SUPPORT: self.cfg.contact_tol, APPROACH: self.cfg.grasp_approach_depth}
+        start_contacts, start_until = [], np.zeros(0, np.int64)
         if self.cfg.start_contact_depth > 0 and np.any(self._effective(dmin[:1], allowed) < 0):
-            relabeled = self._start_contact_layouts(q[0], layouts, lid[0], allowed)
-            if relabeled is not None:
-                layouts, start_contacts = relabeled
-                start_allowed = max(c["depth"] for c in start_contacts) + self.cfg.contact_tol
-                allowed[START] = start_allowed
-                dmin, arg = self._minima(Q, cfg_layout, layouts)
+            found = self._start_contact_layouts(q[0], layouts, lid[0], allowed)
+            if found is not None:
+                layouts, start_contacts, orig = found
+                dmin, arg = self._minima(Q, cfg_layout, layouts, ng + len(start_contacts))
         N = len(Q)
         # resting contact of a held object is not a collision: that group counts only below
         # -contact_tol; nor is the touch of a hand on the object it is about to grasp, down to
-        # -grasp_approach_depth, nor a contact the trajectory starts in, down to its start depth
-        # plus contact_tol
-        eff = self._effective(dmin, allowed)
+        # -grasp_approach_depth
+        eff = self._effective(dmin[:, :ng], allowed)
+        if start_contacts:
+            # a pair the trajectory starts in (own column ng + i): down to its start depth plus
+            # contact_tol until it first separates, then as its own group again
+            cols, start_until = [], np.zeros(len(start_contacts), np.int64)
+            for i, c in enumerate(start_contacts):
+                d = dmin[:, ng + i]
+                sep = np.flatnonzero(d >= 0.0)
+                start_until[i] = sep[0] if len(sep) else N
+                active = np.arange(N) < start_until[i]
+                later = np.array([allowed.get(int(g), 0.0) for g in orig[cfg_layout, i]])
+                depth = np.where(active, c["depth"] + self.cfg.contact_tol, later)
+                cols.append(np.where(d < -depth, d, np.inf))
+                c["allowed"] = c["depth"] + self.cfg.contact_tol
+                c["until_step"] = int(step[start_until[i]]) if start_until[i] < N else int(T - 1)
+            eff = np.concatenate([eff, np.stack(cols, 1)], 1)
         dcfg = eff.min(axis=1)  # [N]
         gcfg = eff.argmin(axis=1)
         if not np.isfinite(dcfg).any():  # only resting contacts were checked
@@ -92,14 +108,18 @@ class CollisionCheck:
         worst = float(dcfg[i])
         groups = {}
         for g, gname in enumerate(GROUPS):
-            col = dmin[:, g]
-            if not np.isfinite(col).any():
+            cs = [g] if gname != "start_contact" else list(range(ng, dmin.shape[1]))
+            if not cs or not np.isfinite(dmin[:, cs]).any():
                 continue
-            j = int(np.argmin(col))
-            groups[gname] = {"worst": float(col[j]), "step": int(step[j]), "substep": int(sub[j]),
-                             "pair": self._pair_names(layouts[cfg_layout[j]], arg[j, g])}
+            j, c = np.unravel_index(int(np.argmin(dmin[:, cs])), (N, len(cs)))
+            col = cs[c]
+            groups[gname] = {"worst": float(dmin[j, col]), "step": int(step[j]), "substep": int(sub[j]),
+                             "pair": self._pair_names(layouts[cfg_layout[j]], arg[j, col])}
+        g = int(gcfg[i])
+        if g >= ng:  # a start contact: within its allowance window, or its own group again after
+            g = START_ID if i < start_until[g - ng] else int(orig[cfg_layout[i], g - ng])
         where = {"step": int(step[i]), "substep": int(sub[i]),
-                 "pair": self._pair_names(layouts[cfg_layout[i]], arg[i, gcfg[i]]), "group": GROUPS[gcfg[i]]}
+                 "pair": self._pair_names(layouts[cfg_layout[i]], arg[i, gcfg[i]]), "group": GROUPS[g]}
         # certified lower bound between consecutive checked configurations of a segment
         dq = np.diff(Q, axis=0)
         lev = levers[cfg_layout[:-1]]
@@ -108,8 +128,8 @@ class CollisionCheck:
         # (an allowed touch before a grasp counts from its depth: it may deepen between two checked
         # configurations; resting contact does not move into what it rests on)
         left = np.minimum(dcfg, dmin[:, APPROACH] + self.cfg.grasp_approach_depth)
-        if start_contacts:
-            left = np.minimum(left, dmin[:, START] + start_allowed)
+        for k, c in enumerate(start_contacts):
+            left = np.minimum(left, np.where(np.arange(N) < start_until[k], dmin[:, ng + k] + c["allowed"], np.inf))
         swept = 0.5 * (left[:-1] + left[1:] - delta)
         swept_lb = float(swept.min()) if len(swept) else worst
         details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
@@ -121,20 +141,21 @@ class CollisionCheck:
             details["approach_touch_depth"] = float(-touch.min())
         if start_contacts:
             details["start_contacts"] = start_contacts
-            details["start_contact_allowed"] = start_allowed
         if worst < 0:
             details["penetration_depth"] = -worst
         return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.margin, per_step, details,
                            time_ms=1e3 * (time.perf_counter() - t0))
 
-    def _minima(self, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list) -> tuple[np.ndarray, np.ndarray]:
-        """Per checked configuration and group: minimum signed distance and its pair."""
-        dmin = np.full((len(Q), len(GROUPS)), np.inf)
-        arg = np.full((len(Q), len(GROUPS)), -1, np.int64)
+    def _minima(self, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list,
+                n_groups: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per checked configuration and group (column): minimum signed distance and its pair."""
+        ng = n_groups or len(GROUPS)
+        dmin = np.full((len(Q), ng), np.inf)
+        arg = np.full((len(Q), ng), -1, np.int64)
         for k, lay in enumerate(layouts):
             sel = np.flatnonzero(cfg_layout == k)
             if len(sel):
-                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay)
+                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay, n_groups=ng)
         return dmin, arg
 
     @staticmethod
@@ -146,24 +167,33 @@ class CollisionCheck:
         return eff
 
     def _start_contact_layouts(self, q0: np.ndarray, layouts: list, first: int, allowed: dict):
-        """(layouts with the pairs colliding at q0 in group ``start_contact``, their
-        ``[{"pair", "depth"}]``), or None when a pair at q0 is deeper than
-        ``start_contact_depth`` (the start is in collision)."""
+        """The pairs of the environment groups (:data:`START_GROUPS`) colliding at q0 beyond
+        their group's allowance: (layouts where the i-th has group id ``len(GROUPS) + i``, their
+        ``[{"pair", "group", "depth"}]``, their original group per layout [L, n]), or None when
+        there is none or a colliding pair at q0 is deeper than ``start_contact_depth`` or of a
+        robot group (the start is in collision)."""
         lay0 = layouts[first]
         contacts = [(p, d) for p, d in self.world.colliding_pairs(q0, lay0)
                     if d < -allowed.get(int(lay0.group[p]), 0.0)]
-        if not contacts or min(d for _, d in contacts) < -self.cfg.start_contact_depth:
+        if (not contacts or min(d for _, d in contacts) < -self.cfg.start_contact_depth
+                or any(int(lay0.group[p]) not in START_GROUPS for p, _ in contacts)):
             return None
-        geoms = {tuple(sorted(map(int, lay0.pairs[p]))) for p, _ in contacts}
-        out = []
-        for lay in layouts:
-            key = np.sort(lay.pairs, axis=1)
-            hit = np.array([tuple(map(int, k)) in geoms for k in key], bool) if len(key) else np.zeros(0, bool)
-            out.append(dataclasses.replace(lay, group=np.where(hit, START, lay.group)))
-        names = [{"pair": self._pair_names(lay0, p), "depth": -d} for p, d in contacts]
+        ng = len(GROUPS)
+        geoms = [tuple(sorted(map(int, lay0.pairs[p]))) for p, _ in contacts]
+        out, orig = [], np.full((len(layouts), len(contacts)), -1, np.int64)
+        for k, lay in enumerate(layouts):
+            group = lay.group.copy()
+            key = [tuple(sorted(map(int, pr))) for pr in lay.pairs]
+            for i, gk in enumerate(geoms):
+                for p in (j for j, kk in enumerate(key) if kk == gk):
+                    orig[k, i] = group[p]
+                    group[p] = ng + i
+            out.append(dataclasses.replace(lay, group=group))
+        names = [{"pair": self._pair_names(lay0, p), "group": GROUPS[int(lay0.group[p])], "depth": -d}
+                 for p, d in contacts]
         log.info("trajectory starts in contact: %s", ", ".join(f"{'-'.join(c['pair'])} {1e3 * c['depth']:.1f} mm"
                                                              for c in names))
-        return out, names
+        return out, names, orig
 
     def _pair_names(self, layout, p: int) -> list[str]:
         if p < 0:

@@ -125,13 +125,15 @@ class CollisionWorld:
             n = n / nn
         return float(d), pa, pb, n
 
-    def group_minima(self, q: np.ndarray, layout: Layout, engine: str | None = None):
+    def group_minima(self, q: np.ndarray, layout: Layout, engine: str | None = None, n_groups: int | None = None):
         """Per configuration and pair group, the exact minimum signed distance.
 
         Args:
             q: [B, 12] configurations.
             layout: attachments and pairs (see :meth:`layout`).
             engine: ``"kernel"``, ``"coal"`` or None (kernel when available).
+            n_groups: columns of the result (default ``len(GROUPS)``; more when a caller gives
+                some pairs group ids of their own beyond GROUPS, as the start contacts).
         Returns:
             dmin [B, len(GROUPS)] (inf where a group has no pairs) and
             argmin [B, len(GROUPS)] (index into ``layout.pairs``, -1 where none).
@@ -139,14 +141,14 @@ class CollisionWorld:
         q = np.asarray(q, float)
         use_kernel = self._kernel is not None if engine is None else engine == "kernel"
         if not use_kernel:
-            return self._coal_group_minima(geometry_placements(self.fk.joints(q), layout), layout)
+            return self._coal_group_minima(geometry_placements(self.fk.joints(q), layout), layout, n_groups)
         if self._kernel is None:
             raise InvalidInput("engine", "the compiled kernel needs numba, which is not installed")
         g = self.geometry
         dmin, arg, fb = self._kernel.group_minima(q, self.fk.bases, self.fk.origins, layout.lever if layout.lever is not None else g.lever_arms(layout),
                                                   layout.joint, layout.local,
                                                   g.kind, g.params, g.radius, layout.pairs, layout.group,
-                                                  len(GROUPS))
+                                                  n_groups or len(GROUPS))
         if len(fb):  # pairs whose cores intersect: penetration depth from Coal (EPA)
             W = geometry_placements(self.fk.joints(q[np.unique(fb[:, 0])]), layout)
             row = {b: k for k, b in enumerate(np.unique(fb[:, 0]))}
@@ -158,9 +160,9 @@ class CollisionWorld:
                     dmin[b, grp], arg[b, grp] = d, p
         return dmin, arg
 
-    def _coal_group_minima(self, W: np.ndarray, layout: Layout):
+    def _coal_group_minima(self, W: np.ndarray, layout: Layout, n_groups: int | None = None):
         B = W.shape[0]
-        ng = len(GROUPS)
+        ng = n_groups or len(GROUPS)
         dmin = np.full((B, ng), np.inf)
         arg = np.full((B, ng), -1, dtype=np.int64)
         r = self.geometry.radius

@@ -100,6 +100,22 @@ def _bimanual(held) -> tuple[str, np.ndarray] | None:
     return nl, np.asarray(gl, float) @ np.linalg.inv(np.asarray(gr, float))
 
 
+def attached_to_held(scene, held) -> dict:
+    """``{name: (held part, T_part_obj)}`` for the parts attached to a held one (``Scene.attached``),
+    from the scene's poses."""
+    from rotri_exec.spatial import pose_to_matrix
+
+    out = {}
+    for h in (held or {}).values():
+        if h is None:
+            continue
+        P = pose_to_matrix(scene.object(h[0]).pose)
+        for m in sorted(scene.rigid_group(h[0])):
+            if all(x is None or x[0] != m for x in held.values()):
+                out.setdefault(m, (h[0], np.linalg.inv(P) @ pose_to_matrix(scene.object(m).pose)))
+    return out
+
+
 class FallbackPlanner:
     """RRTConnect between two configurations, re-checked at the swept resolution.
 
@@ -187,6 +203,8 @@ class FallbackPlanner:
             raise InvalidInput("time_budget_s", f"must be > 0. Got {time_budget_s}")
         cfg = self.cfg
         hold = _bimanual(held)
+        if carried is None and scene is not None and scene.attached:
+            carried = attached_to_held(scene, held)
         proximity = make_proximity(self.model, scene, self.check_config)
 
         def done(status, reason=None, **kw):
@@ -207,8 +225,9 @@ class FallbackPlanner:
             padding or in a shallow contact is where the robot is (must go): those pairs keep
             their distance there instead of the margin (:meth:`StateValidity.allow_contacts_at`)."""
             v = StateValidity(self.model, margin, scene, held, self.check_config, carried)
-            for q, status in ((q_from, PlanningStatus.START_INVALID), (q_to, PlanningStatus.GOAL_INVALID)):
-                if not v(q) and not (v.allow_contacts_at(q, floor) and v(q)):
+            # (a goal only within the padding: the re-check allows a contact at the start alone)
+            for q, status, deep in ((q_from, PlanningStatus.START_INVALID, floor), (q_to, PlanningStatus.GOAL_INVALID, 0.0)):
+                if not v(q) and not (v.allow_contacts_at(q, deep) and v(q)):
                     return status
             return v
 
@@ -233,7 +252,9 @@ class FallbackPlanner:
             if left <= 0:
                 break
             attempts += 1
-            validity = validity_for(margin)  # (the ends pass at any margin once they passed at one)
+            validity = validity_for(margin)
+            if isinstance(validity, PlanningStatus):  # (not expected: the ends passed at a smaller margin)
+                break
             ts = time.perf_counter()
             raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt)
             solve_ms += 1e3 * (time.perf_counter() - ts) - simp_ms
