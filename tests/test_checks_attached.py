@@ -134,3 +134,31 @@ def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_mode
         grasp_schedule(dual_model, traj(np.tile(dual_model.home, (T, 1)), grip), Scene(sc.objects, sc.held), tcp=tcp),
         Scene(sc.objects, sc.held))
     assert not alone.passed  # the handle alone, 7 cm up and pulled away from the drawer: a drop
+
+
+def test_two_hands_on_two_parts_of_one_body_are_one_bimanual_hold(dual_model, slide):
+    """The bar's ends split into two parts attached to each other: each hand grasps one, and the
+    schedule holds one body with both hands (phase BOTH), so the closure check sees them."""
+    from rotri_exec.checks import GraspPhase
+
+    gr, q = slide
+    half = lambda name, y: {"name": name, "shape": {"type": "box", "size": [0.06, 0.18, 0.04]},
+                            "pose": [0.45, y, 0.02, 0, 0, 0, 1]}
+    sc = Scene.from_dict({"objects": [half("bar_left", 0.09), half("bar_right", -0.09)],
+                          "attached": {"bar_right": "bar_left"}})
+    sched = grasp_schedule(dual_model, traj(q, gr), sc)
+    grasp = next(e["step"] for e in sched.events if e["event"] == "grasp")
+    assert np.all(sched.phase[grasp:] == GraspPhase.BOTH)
+    il, ir = sched.names.index("bar_left"), sched.names.index("bar_right")
+    assert np.all(sched.held[grasp:] == il)  # the left's part stands for the body
+    rel = np.linalg.inv(pose_to_matrix(np.array(half("bar_left", 0.09)["pose"]))) @ pose_to_matrix(
+        np.array(half("bar_right", -0.09)["pose"]))
+    np.testing.assert_allclose(sched.object_poses[grasp:, ir], sched.object_poses[grasp:, il] @ rel, atol=1e-9)
+    rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), sc)
+    assert rep.check("rotri_closure").passed  # the slide keeps both TCPs' relative pose (IK within 1 mm)
+    # the right shoulder turned 0.05 rad after the grasp: the hands pull the body apart, and the
+    # closure check sees it (as two separate holds it would not)
+    q2 = q.copy()
+    q2[grasp + 5:, 6] += 0.05
+    bad = FeasibilityChecker(dual_model).evaluate(traj(q2, gr, 0.1), sc).check("rotri_closure")
+    assert not bad.passed and bad.worst < 0

@@ -8,7 +8,9 @@ When both arms hold the same object the chain is closed (bimanual hold); the obj
 follows the left TCP and the right arm's drift is what the RoTri closure check measures.
 Free objects resting on the top face of a grasped object are carried by it (:mod:`.carry`), and
 so are the objects rigidly attached to it (``Scene.attached``: the other parts of its body),
-which never fall off; what rests on those rides along too.
+which never fall off; what rests on those rides along too. A grasp of a part of a body that
+the other gripper holds by another part is a hold of that body (its held part stands for it):
+a bimanual hold whose closure the RoTri check measures.
 In the steps just before an arm closes on an object (its TCP within ``approach_distance``
 of where it closes, the gripper open) the arm *approaches* that object, and likewise in the
 steps just after it lets go of one (the retreat) and, from the start, for an object between
@@ -212,10 +214,12 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
             raise InvalidInput(f"scene.held.{arm}", f"{arm} holds {h!r} at the start but its gripper is "
                                f"open ({g[0, a]:g} >= grasp threshold {threshold:g})")
         k = names.index(h)
-        held[a] = k
-        grasp[a] = np.linalg.inv(tcp[0, a]) @ pose[k]
         if object_between_fingers(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
             log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
+        if a == 1 and held[0] >= 0 and names[held[0]] in scene.rigid_group(h):
+            k = held[0]  # two parts of one body: one hold of it (a bimanual hold, its closure checked)
+        held[a] = k
+        grasp[a] = np.linalg.inv(tcp[0, a]) @ pose[k]
 
     carried: dict[int, tuple[int, np.ndarray, np.ndarray | None]] = {}  # rider -> (carrier, T_carrier_rider,
     #                                                                       n in carrier; None: attached)
@@ -273,6 +277,10 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
                             put_down(j, t0, "set_down")
                 elif now and not was:
                     k = object_between_fingers(tcp[t0, a], shapes, pose, slack)
+                    if k >= 0 and k in carried and carried[k][2] is None:
+                        # a part of a body held by its other part: a hold of the body (the other
+                        # hand's part represents it; a bimanual hold whose closure is checked)
+                        k = carried[k][0]
                     if k >= 0:
                         new = k not in held
                         if k in carried:  # picked off its carrier
