@@ -162,3 +162,21 @@ def test_two_hands_on_two_parts_of_one_body_are_one_bimanual_hold(dual_model, sl
     q2[grasp + 5:, 6] += 0.05
     bad = FeasibilityChecker(dual_model).evaluate(traj(q2, gr, 0.1), sc).check("rotri_closure")
     assert not bad.passed and bad.worst < 0
+
+
+def test_scene_at_a_step_has_what_moved_and_what_is_held(dual_model):
+    """``pipeline.scene_at`` (the planner's scene at a replan start): the bar and its leg where the
+    schedule carried them, held at a step before the release and let go after it."""
+    from rotri_exec.pipeline import scene_at
+
+    sched, _ = _moved_and_let_go(dual_model, attached=True)
+    sc = Scene.from_dict({"objects": [{**BAR, "pose": [0.45, 0.0, 0.12, 0, 0, 0, 1]},
+                                      {"name": "leg", "shape": {"type": "box", "size": [0.02, 0.02, 0.099]},
+                                       "pose": [0.45, 0.0, 0.0505, 0, 0, 0, 1]}],
+                          "held": {"left": "bar"}, "attached": {"leg": "bar"}})
+    rel = next(e["step"] for e in sched.events if e["event"] == "release")
+    before, after = scene_at(sched, sc, rel - 1), scene_at(sched, sc, len(sched) - 1)
+    assert before.held == {"left": "bar", "right": None} and after.held == {"left": None, "right": None}
+    for s in (before, after):
+        assert s.object("bar").pose[0] == pytest.approx(0.55, abs=1e-9)
+        assert s.object("leg").pose[0] == pytest.approx(0.55, abs=1e-9) and s.attached == {"leg": "bar"}
