@@ -108,11 +108,15 @@ class CollisionCheck:
         worst = float(dcfg[i])
         groups = {}
         for g, gname in enumerate(GROUPS):
-            cs = [g] if gname != "start_contact" else list(range(ng, dmin.shape[1]))
-            if not cs or not np.isfinite(dmin[:, cs]).any():
+            if g == START_ID:  # the start contacts' own columns
+                if not start_contacts:
+                    continue
+                j, c = np.unravel_index(int(np.argmin(dmin[:, ng:])), (N, dmin.shape[1] - ng))
+                col = ng + int(c)
+            else:
+                j, col = int(np.argmin(dmin[:, g])), g
+            if not np.isfinite(dmin[j, col]):
                 continue
-            j, c = np.unravel_index(int(np.argmin(dmin[:, cs])), (N, len(cs)))
-            col = cs[c]
             groups[gname] = {"worst": float(dmin[j, col]), "step": int(step[j]), "substep": int(sub[j]),
                              "pair": self._pair_names(layouts[cfg_layout[j]], arg[j, col])}
         g = int(gcfg[i])
