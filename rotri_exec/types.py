@@ -186,6 +186,8 @@ class Scene:
         """The other objects rigidly attached to ``name`` (directly or through others)."""
         if name not in self.names:
             raise ObjectNotFound(name, list(self.names))
+        if not self.attached:
+            return frozenset()
         links: dict[str, set[str]] = {}
         for a, b in self.attached.items():
             links.setdefault(a, set()).add(b)

@@ -86,12 +86,15 @@ class CollisionCheck:
             # a pair the trajectory starts in (own column ng + i): down to its start depth plus
             # contact_tol until it first separates, then as its own group again
             cols, start_until = [], np.zeros(len(start_contacts), np.int64)
+            by_group = np.zeros(ng)  # each group's allowed depth
+            for g, depth in allowed.items():
+                by_group[g] = depth
             for i, c in enumerate(start_contacts):
                 d = dmin[:, ng + i]
                 sep = np.flatnonzero(d >= 0.0)
                 start_until[i] = sep[0] if len(sep) else N
                 active = np.arange(N) < start_until[i]
-                later = np.array([allowed.get(int(g), 0.0) for g in orig[cfg_layout, i]])
+                later = by_group[orig[cfg_layout, i]]  # (orig -1 where the pair is absent: inf distances)
                 depth = np.where(active, c["depth"] + self.cfg.contact_tol, later)
                 cols.append(np.where(d < -depth, d, np.inf))
                 c["allowed"] = c["depth"] + self.cfg.contact_tol

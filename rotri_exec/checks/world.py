@@ -190,11 +190,9 @@ class CollisionWorld:
         """``[(pair index into layout.pairs, signed distance)]`` of the pairs with a negative
         signed distance at q [12] (Coal; bounding spheres prune the others)."""
         W = geometry_placements(self.fk.joints(np.asarray(q, float)[None]), layout)[0]
-        r = self.geometry.radius
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
-        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
         out = []
-        for p in np.flatnonzero(lb < 0.0):
+        for p in self._candidates(W, layout, 0.0):
             d = self.pair_distance(W, int(pa[p]), int(pb[p]))[0]
             if d < 0.0:
                 out.append((int(p), float(d)))
@@ -243,15 +241,20 @@ class CollisionWorld:
                 out[n] = self._nearest(W[k], layout, threshold)
         return out
 
-    def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
+    def _candidates(self, W: np.ndarray, layout: Layout, threshold: float) -> np.ndarray:
+        """Pair indices whose bounding spheres at placements W are closer than ``threshold``."""
         r = self.geometry.radius
+        pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
+        return np.flatnonzero(lb < threshold)
+
+    def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
         # what the collision check allows (resting contact, a touch before a grasp)
         allowed = {"held_support": self.cfg.contact_tol, "grasp_approach": self.cfg.grasp_approach_depth}
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
-        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
         out = []
         names = self.geometry.names
-        for p in np.flatnonzero(lb < threshold):
+        for p in self._candidates(W, layout, threshold):
             a, b = int(pa[p]), int(pb[p])
             d, xa, xb, n = self.pair_distance(W, a, b)
             if d < threshold:

@@ -233,10 +233,9 @@ class FallbackPlanner:
 
         margin = cfg.margin
         validity = validity_for(margin)
-        if validity is PlanningStatus.START_INVALID:
-            return done(validity, "the start is in collision or outside the limits")
-        if validity is PlanningStatus.GOAL_INVALID:
-            return done(validity, "the goal is in collision or outside the limits")
+        if isinstance(validity, PlanningStatus):
+            end = "start" if validity is PlanningStatus.START_INVALID else "goal"
+            return done(validity, f"the {end} is in collision or outside the limits")
 
         # the straight segment may already be free
         if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
