@@ -120,3 +120,38 @@ def test_the_robot_may_not_start_inside_itself(dual_model):
     from rotri_exec.checks.geometry import GROUP_ID
 
     assert not {GROUP_ID[g] for g in ("self_left", "self_right", "inter_arm")} & START_GROUPS
+
+
+def test_an_audit_flags_a_recorded_start_contact(dual_model, tmp_path):
+    """The allowance is the executor's, for its measured start: an offline audit judges a recorded
+    episode's first step like every other (``start_contact_depth=0`` by default) and reports the
+    2 mm contact there; ``--start-contact-depth 0.005`` excuses it as the executor would."""
+    from rotri_exec.audit import AuditConfig, EpisodeAuditor
+    from rotri_exec.audit.episode import audit_check_config
+    from rotri_exec.cli import main
+    from rotri_exec.episodes import Episode, list_refs, write_episode
+
+    prop, scene, q = start_in(dual_model, 0.002, 0.05)
+    box, pillar = scene.object("box"), scene.object("pillar")
+    box_path = np.repeat(box.pose[None], T, 0)
+    box_path[:, 2] += np.linspace(0.0, 0.05, T)
+    g = np.tile([[0.0, 1.0]], (T, 1))
+    ep = Episode.create(q=q, gripper=g, rate_hz=20.0, held=np.tile([[0, -1]], (T, 1)), object="box",
+                        objects={"box": (box.shape.to_dict(), box_path),
+                                 "pillar": (pillar.shape.to_dict(), np.repeat(pillar.pose[None], T, 0))})
+    (tmp_path / "data").mkdir()
+    path = write_episode(tmp_path / "data" / "start.h5", ep)
+
+    def collision(config):
+        out = EpisodeAuditor(config).audit(next(list_refs([path])))
+        (f,) = [f for f in out.findings if f.check == "collision"]
+        return out, f
+
+    out, f = collision(AuditConfig())
+    assert out.status.value == "failed" and not f.passed and f.step == 0
+    assert f.worst == pytest.approx(-0.002, abs=1e-5)
+    out, f = collision(AuditConfig(checks=audit_check_config(start_contact_depth=0.005)))
+    assert f.passed and out.status.value == "passed"
+    args = [str(path.parent), "--workers", "1", "--no-progress", "--no-meshcat"]
+    assert main(["audit", *args, "--out", str(tmp_path / "r0")]) == 1
+    assert main(["audit", *args, "--out", str(tmp_path / "r5"), "--start-contact-depth", "0.005"]) == 0

@@ -41,7 +41,9 @@ class AuditConfig:
     Attributes:
         checks: the checker's ``CheckConfig`` (None: its defaults: 5 mm swept
             resolution, 1 cm near-miss margin, hardware velocity limits, 2 mm / 1 deg
-            closure tolerance).
+            closure tolerance, except ``start_contact_depth=0``: a recorded episode's first
+            step is judged like every other step, not excused as the executor's measured
+            start; see :func:`audit_check_config`).
         accel_planned: planned joint acceleration limit [rad/s^2] (the vendor's motion
             planning default); above it is a warning.
         accel_limit: hard joint acceleration limit [rad/s^2] (the SDK's clamp); above it
@@ -76,11 +78,24 @@ class AuditConfig:
                 "plan": self.plan, "plan_timeout_s": self.plan_timeout_s}
 
 
+def audit_check_config(**overrides):
+    """The checker's configuration for an audit: its defaults with ``start_contact_depth=0``.
+
+    The executor lets a trajectory leave a shallow contact it starts in (the measured state of
+    a real robot, ``CheckConfig.start_contact_depth``); an audit's first step is recorded
+    data like the others, so a contact there is a finding. ``overrides`` (e.g.
+    ``start_contact_depth=0.005``) replace any field.
+    """
+    from rotri_exec.checks import CheckConfig
+
+    return CheckConfig(**{"start_contact_depth": 0.0, **overrides})
+
+
 def default_checker_factory(model, check_config):
     """The project's checker (rotri_exec.checks); raises ImportError where it is missing."""
-    from rotri_exec.checks import CheckConfig, FeasibilityChecker
+    from rotri_exec.checks import FeasibilityChecker
 
-    return FeasibilityChecker(model, check_config or CheckConfig())
+    return FeasibilityChecker(model, check_config or audit_check_config())
 
 
 def finding_from_check(c) -> Finding:

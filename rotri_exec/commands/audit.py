@@ -30,6 +30,9 @@ def add_parser(sub):
     p.add_argument("--restart", action="store_true", help="discard earlier results in REPORT_DIR")
     p.add_argument("--resolution", type=float, default=None, help="swept collision resolution [m] (default 0.005)")
     p.add_argument("--margin", type=float, default=None, help="near-miss distance [m] (default 0.01)")
+    p.add_argument("--start-contact-depth", type=float, default=0.0,
+                   help="excuse a contact at an episode's first step down to this depth [m], as the executor "
+                        "does for its measured start (default 0: every step is judged alike)")
     p.add_argument("--accel-planned", type=float, default=10.0, help="planned joint acceleration [rad/s^2]")
     p.add_argument("--accel-limit", type=float, default=20.0, help="hard joint acceleration [rad/s^2] (SDK)")
     p.add_argument("--worst", type=int, default=5, help="episodes that get a plot over time")
@@ -43,12 +46,10 @@ def run(args) -> int:
     from rotri_exec.audit.report import build_report
     from rotri_exec.exceptions import ConfigError
 
-    check_kw = {k: v for k, v in (("resolution", args.resolution), ("margin", args.margin)) if v is not None}
-    checks = None
-    if check_kw:
-        from rotri_exec.checks import CheckConfig
+    from rotri_exec.audit.episode import audit_check_config
 
-        checks = CheckConfig(**check_kw)
+    check_kw = {k: v for k, v in (("resolution", args.resolution), ("margin", args.margin)) if v is not None}
+    checks = audit_check_config(start_contact_depth=args.start_contact_depth, **check_kw)
     config = AuditConfig(checks=checks, accel_planned=args.accel_planned, accel_limit=args.accel_limit,
                          plan=args.plan, plan_timeout_s=args.plan_timeout)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
