@@ -33,6 +33,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="train on every step (default) or only where the closed loop decides (step 0, keyposes)")
     p.add_argument("--decision-window", type=int, default=None,
                    help="with --sample-steps decisions: also the steps this close to a decision")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
+                   help="override a PolicyConfig field after the config and ablation (repeatable; the value "
+                        "is JSON, else a string), e.g. --set w_time=1.0")
     p.add_argument("--no-resume", action="store_true", help="start over even if RUN/last exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -46,6 +49,8 @@ def run(args) -> int:
 
     torch.set_num_threads(args.threads)
     cfg = get_config(args.config, args.ablation)
+    if args.overrides:
+        cfg = cfg.replace(**parse_overrides(cfg, args.overrides))
     over = {k: v for k, v in (("max_steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr),
                               ("val_every", args.val_every), ("seed", args.seed), ("num_workers", args.workers),
                               ("sample_steps", args.sample_steps), ("decision_window", args.decision_window))
@@ -55,3 +60,36 @@ def run(args) -> int:
     print(json.dumps({"status": res.status.value, "steps": res.steps, "best_val": res.best_val,
                       "out": str(res.out), "samples_per_s": round(res.samples_per_s, 2)}))
     return 0 if res.status is not TrainStatus.DIVERGED else 1
+
+
+def parse_overrides(cfg, items: list[str]) -> dict:
+    """``["w_time=1.0", "scheduler=ddim"]`` -> {field: value} for the fields of ``cfg`` (a dataclass).
+
+    Values are JSON (numbers, booleans, lists -> tuples where the field holds a tuple), else the
+    string itself. Raises ConfigError naming the unknown field or the malformed item."""
+    import dataclasses
+
+    from rotri_exec.exceptions import ConfigError
+
+    fields = {f.name: f for f in dataclasses.fields(cfg)}
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"`--set` takes FIELD=VALUE. Got {item!r}")
+        if key not in fields:
+            raise ConfigError(f"`--set {key}`: no such config field; valid: {', '.join(sorted(fields))}")
+        try:
+            value = json.loads(raw)
+        except ValueError:
+            value = raw
+        if isinstance(value, list):
+            value = tuple(value)
+        current = getattr(cfg, key)
+        if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if current is not None and value is not None and type(value) is not type(current):
+            raise ConfigError(f"`--set {key}` must be a {type(current).__name__} like {current!r}. Got {raw!r}")
+        out[key] = value
+    return out

@@ -34,3 +34,21 @@ def test_train_command_writes_checkpoints_and_resumes(tmp_path, capsys):
 def test_train_command_rejects_bad_input(tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "run")]) == 2
     assert "no *.h5" in capsys.readouterr().err
+
+
+def test_train_command_overrides_config_fields(tmp_path, capsys):
+    data = tmp_path / "data"
+    write_synthetic(data, n=2, T=12, n_points=1024)
+    run = tmp_path / "run"
+    args = ["train", "--data", str(data), "--config", "tiny", "--out", str(run), "--batch-size", "2",
+            "--val-every", "2", "--steps", "2", "--no-progress"]
+    assert main(args + ["--set", "w_time=1", "--set", "num_inference_steps=8"]) == 0
+    cfg = RoTriDiffPolicy.from_checkpoint(run / "best").cfg
+    assert cfg.w_time == 1.0 and isinstance(cfg.w_time, float) and cfg.num_inference_steps == 8
+    assert cfg.w_c == 0.05  # the others keep the config's values
+    capsys.readouterr()
+    for bad, says in ((["--set", "w_tim=1"], "no such config field"), (["--set", "w_time"], "FIELD=VALUE"),
+                      (["--set", "num_inference_steps=many"], "must be a int"),
+                      (["--set", "w_time=-1"], "w_time")):
+        assert main(args + ["--out", str(tmp_path / "bad")] + bad) == 2
+        assert says in capsys.readouterr().err
