@@ -181,3 +181,36 @@ def test_single_arm_hold_drift_from_measured_object_poses(dual_model, rigid):
     bad = checker.evaluate(traj(q, gr), sc, object_poses=measured).check("rotri_closure")
     assert not bad.passed and bad.where == {"step": len(q) - 1, "arm": "left"}
     assert bad.details["max_drift_mm"] == pytest.approx(4.0, abs=1e-6)
+
+
+def test_the_motion_into_a_release_step_is_part_of_the_hold(dual_model, rigid):
+    """A gripper acts at rest at the step whose command changes (TOPP-RA's segments end there, and
+    the world steps the same way), so the hands move into the release step still holding: the
+    right TCP 3 cm off the hold there, then opening, is a 30 mm drift. (Before, the hold's run
+    ended one step early and this passed: the policy's one-step gripper blips reached the final
+    check of the timed trajectory, 47-69 mm there, instead of the projection.)"""
+    tg, gr, _ = rigid
+    tg, gr = tg.copy(), gr.copy()
+    T = len(tg)
+    tg[-1, 1, 1] += 0.03  # the right TCP's last target: 3 cm along y, off the bar
+    gr[-1, 1] = 1.0  # where the right gripper opens
+    q = solve(dual_model, tg)
+    sched = grasp_schedule(dual_model, traj(q, gr), scene())
+    assert sched.events[-1] == {"step": T - 1, "arm": "right", "event": "release", "object": "bar"}
+    assert sched.phase[-1] == GraspPhase.LEFT  # the hold's run ends at T - 2
+    c = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), scene()).check("rotri_closure")
+    assert not c.passed and c.where == {"step": T - 1, "arm": "right"}
+    assert c.details["max_drift_mm"] == pytest.approx(30.0, abs=0.5)
+    # the same release without the motion keeps the hold's pose there: it passes
+    tg2, gr2 = bar_lift()
+    gr2[-1, 1] = 1.0
+    c2 = FeasibilityChecker(dual_model).evaluate(traj(solve(dual_model, tg2), gr2, 0.1), scene()).check("rotri_closure")
+    assert c2.passed and c2.details["max_drift_mm"] < 0.5
+    # a one-step blip: closed at one step, open at the next, 3 cm away: the motion between is held
+    tg3, gr3 = bar_lift()
+    gr3[:, 1] = 1.0
+    gr3[GRASP + 1, 1] = 0.0  # the right closes on the bar at GRASP + 1 (the left holds it since GRASP)
+    tg3[GRASP + 2, 1, 1] += 0.03
+    c3 = FeasibilityChecker(dual_model).evaluate(traj(solve(dual_model, tg3), gr3, 0.1), scene()).check("rotri_closure")
+    assert not c3.passed and c3.where["step"] == GRASP + 2
+    assert c3.details["max_drift_mm"] == pytest.approx(30.0, abs=1.0)

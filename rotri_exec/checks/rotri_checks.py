@@ -51,11 +51,16 @@ class RotriClosureCheck:
         dpos = np.full(T, np.nan)
         drot = np.full(T, np.nan)
         arm_of = np.full(T, -1)
+        score_at = np.full(T, -np.inf)  # normalised drift of the run that sets each step's values
         runs = []
         for first, last, phase, (il, ir) in ([] if schedule is None else schedule.intervals()):
             if phase == GraspPhase.NONE:
                 continue
-            sl = slice(first, last + 1)
+            # the hands arrive at the step after a run still holding: a gripper acts at rest at the
+            # step whose command changes (the timing's and the world's rule), so a release there comes
+            # after the motion into it, which must keep the hold's relative pose too
+            end = min(last + 1, T - 1)
+            sl = slice(first, end + 1)
             cand = []
             if phase == GraspPhase.BOTH:
                 rel = np.linalg.inv(tcp[sl, 0]) @ tcp[sl, 1]  # right TCP in the left TCP frame
@@ -66,13 +71,17 @@ class RotriClosureCheck:
                         rel = np.linalg.inv(tcp[sl, a]) @ object_poses[sl, k]
                         cand.append((a, *_drift(rel, rel[0])))
             if not cand:
-                cand.append((0 if il >= 0 else 1, np.zeros(last - first + 1), np.zeros(last - first + 1)))
+                cand.append((0 if il >= 0 else 1, np.zeros(end - first + 1), np.zeros(end - first + 1)))
             dp = np.max([c[1] for c in cand], axis=0)
             dr = np.max([c[2] for c in cand], axis=0)
             # the arm responsible at each step: the candidate with the largest normalised drift
             score = np.stack([np.maximum(c[1] / self.cfg.closure_pos_tol, c[2] / self.cfg.closure_rot_tol) for c in cand])
-            arm_of[sl] = np.array([c[0] for c in cand])[np.argmax(score, axis=0)]
-            dpos[sl], drot[sl] = dp, dr
+            arm = np.array([c[0] for c in cand])[np.argmax(score, axis=0)]
+            run_score = score.max(axis=0)
+            steps = np.arange(first, end + 1)
+            take = run_score > score_at[steps]  # a step covered by two runs (the one after a run) keeps the worse
+            idx = steps[take]
+            dpos[idx], drot[idx], arm_of[idx], score_at[idx] = dp[take], dr[take], arm[take], run_score[take]
             runs.append({"first": first, "last": last, "phase": phase.name.lower(),
                          "max_drift_mm": float(1e3 * dp.max()), "max_drift_deg": float(np.degrees(dr.max()))})
         held = np.isfinite(dpos)
