@@ -131,7 +131,7 @@ def test_an_audit_flags_a_recorded_start_contact(dual_model, tmp_path):
     from rotri_exec.cli import main
     from rotri_exec.episodes import Episode, list_refs, write_episode
 
-    prop, scene, q = start_in(dual_model, 0.002, 0.05)
+    _, scene, q = start_in(dual_model, 0.002, 0.05)
     box, pillar = scene.object("box"), scene.object("pillar")
     box_path = np.repeat(box.pose[None], T, 0)
     box_path[:, 2] += np.linspace(0.0, 0.05, T)

@@ -43,10 +43,9 @@ def add_parser(sub):
 
 def run(args) -> int:
     from rotri_exec.audit import AuditConfig, AuditRunner
+    from rotri_exec.audit.episode import audit_check_config
     from rotri_exec.audit.report import build_report
     from rotri_exec.exceptions import ConfigError
-
-    from rotri_exec.audit.episode import audit_check_config
 
     check_kw = {k: v for k, v in (("resolution", args.resolution), ("margin", args.margin)) if v is not None}
     checks = audit_check_config(start_contact_depth=args.start_contact_depth, **check_kw)
