@@ -181,6 +181,13 @@ def test_single_arm_hold_drift_from_measured_object_poses(dual_model, rigid):
     bad = checker.evaluate(traj(q, gr), sc, object_poses=measured).check("rotri_closure")
     assert not bad.passed and bad.where == {"step": len(q) - 1, "arm": "left"}
     assert bad.details["max_drift_mm"] == pytest.approx(4.0, abs=1e-6)
+    # let go at the last step, where the recording already has the bar settled 1 cm lower: not a
+    # drift (the measured object after a release is where it came to rest, not where the hand is)
+    gr2, measured = gr.copy(), sched.object_poses.copy()
+    gr2[-1, 0] = 1.0
+    measured[-1, 0, 2, 3] -= 0.01
+    let_go = checker.evaluate(traj(q, gr2), sc, object_poses=measured).check("rotri_closure")
+    assert let_go.passed and let_go.details["max_drift_mm"] < 1e-6
 
 
 def test_the_motion_into_a_release_step_is_part_of_the_hold(dual_model, rigid):

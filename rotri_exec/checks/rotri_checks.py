@@ -58,20 +58,22 @@ class RotriClosureCheck:
                 continue
             # the hands arrive at the step after a run still holding: a gripper acts at rest at the
             # step whose command changes (the timing's and the world's rule), so a release there comes
-            # after the motion into it, which must keep the hold's relative pose too
+            # after the motion into it, which must keep the two TCPs' relative pose too. (Not the
+            # measured object's: at that step it may already have settled where it was let go.)
             end = min(last + 1, T - 1)
-            sl = slice(first, end + 1)
+            sl, n, pad = slice(first, end + 1), end - first + 1, end - last
             cand = []
             if phase == GraspPhase.BOTH:
                 rel = np.linalg.inv(tcp[sl, 0]) @ tcp[sl, 1]  # right TCP in the left TCP frame
                 cand.append((1, *_drift(rel, rel[0])))
             if object_poses is not None:
+                own = slice(first, last + 1)
                 for a, k in enumerate((il, ir)):
                     if k >= 0:
-                        rel = np.linalg.inv(tcp[sl, a]) @ object_poses[sl, k]
-                        cand.append((a, *_drift(rel, rel[0])))
+                        rel = np.linalg.inv(tcp[own, a]) @ object_poses[own, k]
+                        cand.append((a, *(np.pad(x, (0, pad)) for x in _drift(rel, rel[0]))))
             if not cand:
-                cand.append((0 if il >= 0 else 1, np.zeros(end - first + 1), np.zeros(end - first + 1)))
+                cand.append((0 if il >= 0 else 1, np.zeros(n), np.zeros(n)))
             dp = np.max([c[1] for c in cand], axis=0)
             dr = np.max([c[2] for c in cand], axis=0)
             # the arm responsible at each step: the candidate with the largest normalised drift
