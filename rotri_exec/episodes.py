@@ -86,11 +86,13 @@ class Episode:
     obs: dict | None = None  # nested dict of arrays (only when read with obs=True)
     name: str = ""  # where it came from (file stem, or "file.jsonl:LINE")
     recorded_objects: bool = True  # object poses were measured (False: a proposal's static scene)
+    attached: dict[str, str] = field(default_factory=dict)  # {part: part it is fixed to} (Scene.attached)
 
     @classmethod
     def create(cls, *, gripper, rate_hz, q=None, tcp=None, q_start=None, objects=None, held=None,
                keyposes=None, rotri=None, robot="dual_xarm6", task="", instruction="", seed=None,
-               success=None, object=None, scene=None, obs=None, name="", recorded_objects=True) -> Episode:
+               success=None, object=None, scene=None, obs=None, name="", recorded_objects=True,
+               attached=None) -> Episode:
         """Validate and build an episode. Raises InvalidInput (ShapeError, NonFiniteError...)."""
         if q is None and tcp is None:
             raise EpisodeFormatError("q", "an episode needs joint positions `q` or TCP poses `tcp`")
@@ -135,10 +137,16 @@ class Episode:
         r = None if rotri is None else as_array(rotri, "rotri", (T, 21))
         if object is not None and object not in objs:
             raise InvalidInput("object", f"unknown object {object!r}; valid: {', '.join(objs) or '(none)'}")
+        att = dict(attached or {})
+        for part, to in att.items():
+            if part not in objs or to not in objs or part == to:
+                raise InvalidInput(f"attached/{part}", f"must name two different objects of the episode "
+                                   f"(objects: {', '.join(objs) or '(none)'}). Got {part!r} -> {to!r}")
         return cls(gripper=g, rate_hz=rate, q=qa, tcp=ta, q_start=qs, objects=objs, held=h, keyposes=kp,
                    rotri=r, robot=str(robot), task=str(task), instruction=str(instruction),
                    seed=None if seed is None else int(seed), success=None if success is None else bool(success),
-                   object=object, scene=scene, obs=obs, name=name, recorded_objects=bool(recorded_objects))
+                   object=object, scene=scene, obs=obs, name=name, recorded_objects=bool(recorded_objects),
+                   attached=att)
 
     # ---- derived views ----------------------------------------------------------
     @property
@@ -160,9 +168,9 @@ class Episode:
         return {arm: (names[int(i)] if i >= 0 else None) for arm, i in zip(("left", "right"), self.held[step])}
 
     def scene_at(self, step: int = 0) -> Scene:
-        """The scene (objects at their poses, held objects) at a step."""
+        """The scene (objects at their poses, held objects, attached parts) at a step."""
         objs = tuple(SceneObject(n, o.shape, o.pose[step]) for n, o in self.objects.items())
-        return Scene(objs, self.held_names(step))
+        return Scene(objs, self.held_names(step), dict(self.attached))
 
 
 # ---- HDF5 writer / reader ---------------------------------------------------------
@@ -201,6 +209,8 @@ def write_episode(path: str | Path, episode: Episode, compression: str | None = 
             v = getattr(episode, key)
             if v is not None:
                 f.attrs[key] = _attr(v)
+        if episode.attached:  # optional: older readers ignore it
+            f.attrs["attached"] = json.dumps(episode.attached, sort_keys=True)
         if episode.q is not None:
             f.create_dataset("q", data=episode.q, compression=compression)
         if episode.tcp is not None:
@@ -300,6 +310,14 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
             except ValueError as exc:
                 raise EpisodeFormatError("scene", f"not JSON: {exc}") from None
         success = attrs.get("success")
+        attached = attrs.get("attached")
+        if attached is not None:
+            try:
+                attached = json.loads(attached)
+            except ValueError as exc:
+                raise EpisodeFormatError("attached", f"not JSON: {exc}") from None
+            if not (isinstance(attached, dict) and all(isinstance(v, str) for v in attached.values())):
+                raise EpisodeFormatError("attached", f"expected {{part: part}}, got {attached!r}")
         return Episode.create(
             gripper=_read_dataset(f, "gripper", True, names), rate_hz=attrs["rate_hz"],
             q=_read_dataset(f, "q", names=names), tcp=_read_dataset(f, "tcp", names=names),
@@ -308,7 +326,7 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
             rotri=_read_dataset(f, "rotri", names=names), robot=attrs.get("robot", "dual_xarm6"),
             task=attrs.get("task", ""), instruction=attrs.get("instruction", ""), seed=attrs.get("seed"),
             success=None if success is None else bool(success), object=attrs.get("object"), scene=scene,
-            obs=_read_tree(f["obs"]) if obs and "obs" in names else None, name=path.stem)
+            obs=_read_tree(f["obs"]) if obs and "obs" in names else None, name=path.stem, attached=attached)
 
 
 # ---- proposals as episodes --------------------------------------------------------
@@ -329,7 +347,7 @@ def episode_from_proposal(proposal, name: str = "", default_scene: Scene | None 
                           q_start=proposal.state.q, objects=objects, held=held,
                           keyposes=None if proposal.keyposes is None else proposal.keyposes.index,
                           rotri=proposal.rotri, robot=proposal.robot, object=proposal.object, name=name,
-                          recorded_objects=False)
+                          recorded_objects=False, attached=scene.attached)
 
 
 DEFAULT_PROPOSAL_DT = 0.05  # [s] when a proposal gives no dt

@@ -6,6 +6,8 @@ The bar of tests/test_checks_carried.py is grasped by both arms and slid 12 cm a
 to it; a post stands where the fin passes and the bar does not (beyond the bar's ends in y).
 """
 
+import json
+
 import numpy as np
 import pytest
 from hard_cases.helpers import drawer_held_by_right, traj
@@ -180,3 +182,42 @@ def test_scene_at_a_step_has_what_moved_and_what_is_held(dual_model):
     for s in (before, after):
         assert s.object("bar").pose[0] == pytest.approx(0.55, abs=1e-9)
         assert s.object("leg").pose[0] == pytest.approx(0.55, abs=1e-9) and s.attached == {"leg": "bar"}
+
+
+def test_episode_attachments_round_trip_and_reach_the_audit(tmp_path, dual_model):
+    """An episode's ``attached`` parts are written, read back, validated and in ``scene_at``, so an
+    audit of a recorded drawer demonstration knows the handle is part of the drawer."""
+    from rotri_exec.episodes import Episode, read_episode, write_episode
+
+    box = {"type": "box", "size": [0.04, 0.04, 0.04]}
+    objs = {"a": (box, np.tile([0.4, 0.2, 0.1, 0, 0, 0, 1.0], (3, 1))),
+            "b": (box, np.tile([0.4, 0.25, 0.1, 0, 0, 0, 1.0], (3, 1)))}
+    ep = Episode.create(q=np.tile(dual_model.home, (3, 1)), gripper=np.ones((3, 2)), rate_hz=20.0, objects=objs,
+                        attached={"b": "a"})
+    back = read_episode(write_episode(tmp_path / "e.h5", ep))
+    assert back.attached == {"b": "a"} and back.scene_at(1).attached == {"b": "a"}
+    assert read_episode(write_episode(tmp_path / "f.h5", Episode.create(
+        q=np.tile(dual_model.home, (3, 1)), gripper=np.ones((3, 2)), rate_hz=20.0, objects=objs))).attached == {}
+    with pytest.raises(InvalidInput, match="attached/b"):
+        Episode.create(q=np.tile(dual_model.home, (3, 1)), gripper=np.ones((3, 2)), rate_hz=20.0, objects=objs,
+                       attached={"b": "c"})
+
+
+def test_a_recorded_drawer_demonstration_passes_its_audit(tmp_path):
+    """The recorder writes the drawer's attachments: the expert's release of the handle after the
+    pull (the drawer on its rail) is not a drop, and the audit passes every check (before, with
+    the handle alone in the audit's scene, release_support failed on every drawer demonstration)."""
+    from rotri_exec.cli import main
+    from rotri_exec.episodes import read_episode
+
+    data = tmp_path / "demos"
+    assert main(["demos", "--task", "put_item_in_drawer", "--episodes", "1", "--seed", "0", "--workers", "1",
+                 "--no-progress", "--out", str(data)]) == 0
+    (path,) = sorted(data.glob("*.hdf5"))
+    ep = read_episode(path)
+    drawer = {n for n in ep.objects if n.startswith("drawer")}
+    assert drawer and set(ep.attached) | set(ep.attached.values()) == drawer
+    rc = main(["audit", str(path), "--out", str(tmp_path / "rep"), "--workers", "1", "--no-progress", "--no-meshcat"])
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    failed = [f["check"] for e in rep["episodes"] for f in e["findings"] if not f["passed"]]
+    assert rc == 0 and failed == []

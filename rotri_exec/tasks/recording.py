@@ -117,11 +117,13 @@ def build_episode(rollout: Rollout, renderer: SceneRenderer, task, config: Recor
         gt["pointflow"][body] = pointflow(f0, P[0], P[keys])
         gt["rotri"][body] = rotri_ground_truth(rollout.tcp, P)
         gt["body_pose"][body] = P
-    objects, names = {}, []
+    objects, names, attached = {}, [], {}
     for name, b in inst.bodies.items():
         for k, p in enumerate(b.parts):
             objects[p.name] = (p.shape, pose_mul(rollout.body_poses[name], p.offset))
             names.append(p.name)
+            if k and b.movable:  # the parts of a movable body move as one (as the executor's world_scene)
+                attached[p.name] = b.parts[0].name
     names = sorted(names)
     held = np.array([[names.index(rollout.held[arm][t]) if rollout.held[arm][t] else -1
                       for arm in ("left", "right")] for t in range(T)], dtype=np.int64)
@@ -129,7 +131,7 @@ def build_episode(rollout: Rollout, renderer: SceneRenderer, task, config: Recor
     ep = episodes.Episode.create(
         gripper=rollout.gripper, rate_hz=rollout.record_hz, q=rollout.q, tcp=rollout.tcp, objects=objects,
         held=held, keyposes=keys, rotri=gt["rotri"][main], task=task.name, instruction=inst.instruction,
-        seed=inst.seed, success=rollout.success, object=main, obs=obs)
+        seed=inst.seed, success=rollout.success, object=main, obs=obs, attached=attached)
     return ep, gt
 
 
