@@ -48,6 +48,10 @@ class ExecutorConfig:
         bridge_step, bridge_rot: with ``anchor_start``, a first target farther than this from
             the state [m] (or turned more [rad]) gets interpolated samples on the way so that no
             TCP moves more per step (:func:`rotri_exec.anchor.anchor_at_state`); 0 turns it off.
+        retime_tolerance: when the timed trajectory fails the final check, it is timed once more
+            with this ``path_tolerance`` [rad] (the spline then follows the checked
+            piecewise-linear path closer: densified where it leaves it by more) and checked
+            again; 0 turns it off. Used only where it is below ``timing.path_tolerance``.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -62,12 +66,13 @@ class ExecutorConfig:
     anchor_start: bool = True
     bridge_step: float = 0.02
     bridge_rot: float = 0.2
+    retime_tolerance: float = 0.0025
 
     def __post_init__(self):
-        for name in ("bridge_step", "bridge_rot"):
+        for name in ("bridge_step", "bridge_rot", "retime_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"`{name}` must be >= 0 (0: no bridge). Got {v}")
+                raise ConfigError(f"`{name}` must be >= 0 (0: off). Got {v}")
         if not self.budget_s > 0:
             raise ConfigError(f"`budget_s` must be > 0. Got {self.budget_s}")
         if not self.max_steps >= 1:

@@ -17,6 +17,7 @@ without passing the final check.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from contextlib import contextmanager
@@ -88,6 +89,9 @@ class Executor:
         self.projector = Projector(self.model, c.projection, checker=self.checker, check_config=c.checks)
         self.planner = FallbackPlanner(self.model, c.planning, check_config=c.checks, checker=self.checker)
         self.timer = TimeParameterizer(self.model, c.timing)
+        tight = c.retime_tolerance
+        self.retimer = (TimeParameterizer(self.model, dataclasses.replace(c.timing, path_tolerance=tight))
+                        if 0 < tight < c.timing.path_tolerance else None)
         self._shoulders = {arm: self.model.base_placements[arm][:3, 3] + np.array([0, 0, 0.267])
                            for arm in ("left", "right")}
 
@@ -245,6 +249,22 @@ class Executor:
         timed = timing.timed
         with clock.stage("final_check"):
             after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
+        if not after.feasible and self.retimer is not None and timing.path_deviation > self.retimer.config.path_tolerance:
+            # the spline left the checked path by up to path_tolerance: follow it closer, once
+            with clock.stage("retime"):
+                again = self.retimer.parameterize(path)
+                if again.status.name == "OK":
+                    after_again = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None)
+                    failed = ", ".join(c.name for c in after.checks if not c.passed)
+                    log.info("final check failed (%s) at path deviation %.4f rad; retimed at %.4f: %s", failed,
+                             timing.path_deviation, again.path_deviation,
+                             "passes" if after_again.feasible else "still fails")
+                    if after_again.feasible:
+                        plan_kw.setdefault("details", {})["retimed"] = {
+                            "failed": failed, "path_deviation": float(timing.path_deviation),
+                            "retimed_deviation": float(again.path_deviation),
+                            "path_tolerance": self.retimer.config.path_tolerance}
+                        timing, timed, after = again, again.timed, after_again
         if not after.feasible:
             failed = ", ".join(c.name for c in after.checks if not c.passed)
             return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed})",

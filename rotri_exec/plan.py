@@ -97,6 +97,7 @@ class Plan:
             "deviation_step": self.deviation_step,
             "planner": self.planner,
             "start_anchored": self.details.get("start_anchored"),
+            "retimed": self.details.get("retimed"),
         }
 
     def summary(self) -> str:

@@ -166,3 +166,30 @@ def test_the_plan_budget_bounds_the_projection(dual_model, demo_plan):
     tight = Executor(dual_model, ExecutorConfig(budget_s=1e-6)).plan(p)
     assert tight.status is PlanStatus.INFEASIBLE and tight.reason_code.value == "budget_exceeded"
     assert "time budget" in tight.reason
+
+
+def test_a_timed_path_that_leaves_the_checked_one_is_retimed_closer(dual_model):
+    """A closed-loop proposal of put_item_in_drawer (tiny policy, validation seed 503, captured as
+    it came): the right arm pushes the pulled drawer back, its walls sliding 0-1 mm from the
+    cabinet's sides (held_support). The IK path passes every check; its TOPP-RA spline, 7.3 mrad
+    off that path (within the 10 mrad path_tolerance), presses a wall > 1 mm into a side, and the
+    final check refuses it. Timed again at 2.5 mrad, the plan passes: the one retry recovered 4 of
+    the 6 final-check refusals of two validation episodes."""
+    p = proposal_from_dict(load_file(ROOT / "tests" / "hard_cases" / "drawer_pull_timed_off_path.json"))
+    off = Executor(dual_model, ExecutorConfig(retime_tolerance=0.0)).plan(p)
+    assert off.report_before.feasible
+    assert off.status is PlanStatus.INFEASIBLE and "final check (collision)" in off.reason
+    col = off.report_after.check("collision")
+    assert col.where["group"] == "held_support" and col.worst < -1e-3  # beyond contact_tol
+    assert any(n.startswith("drawer") for n in col.where["pair"])
+    plan = Executor(dual_model).plan(p)
+    assert plan.status is PlanStatus.UNCHANGED and plan.report_after.feasible
+    r = plan.details["retimed"]
+    assert r["failed"] == "collision" and r["path_tolerance"] == 0.0025
+    assert r["path_deviation"] > 0.0025 >= r["retimed_deviation"]
+    assert plan.report_after.check("collision").worst >= -1e-3
+    # the retimed trajectory keeps the limits at every sample, and ends where the path ends
+    assert np.abs(plan.timed.qd).max() <= 2.14 * 1.005 and np.abs(plan.timed.qdd).max() <= 10.0 * 1.005
+    np.testing.assert_allclose(plan.timed.q[-1], plan.path[-1], atol=1e-9)
+    with pytest.raises(ConfigError, match="retime_tolerance"):
+        ExecutorConfig(retime_tolerance=-1.0)

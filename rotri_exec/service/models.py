@@ -145,6 +145,10 @@ class Plan(_Model):
     start_anchored: dict | None = Field(
         None, description="set when the proposal's first sample was not the measured state: the state was "
                           "prepended as sample 0 (pos_mm, rot_deg per arm; gripper_changes)")
+    retimed: dict | None = Field(
+        None, description="set when the first timed trajectory failed the final check and a second timing "
+                          "closer to the checked path passed (failed, path_deviation, retimed_deviation, "
+                          "path_tolerance; rad)")
 
 
 class Health(_Model):
