@@ -41,7 +41,7 @@ from policy.data import (
 )
 from policy.model import RoTriDiffNet
 from policy.normalizer import Normalizer
-from rotri_exec.exceptions import InvalidInput
+from rotri_exec.exceptions import ConfigError, InvalidInput
 
 log = logging.getLogger(__name__)
 
@@ -145,7 +145,12 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     trainer_file = out / "last" / "trainer.pt"
     resumed = resume and trainer_file.is_file()
     if resumed:  # the normaliser comes with the weights
-        net = load_checkpoint(out / "last").train()
+        stored = load_checkpoint(out / "last").train()
+        diff = sorted(k for k, v in cfg.to_dict().items() if stored.cfg.to_dict().get(k) != v)
+        if diff:  # e.g. another --ablation or --set on an existing run: it would be silently ignored
+            raise ConfigError(f"{out} was trained with another network config ({', '.join(diff)} differ); "
+                              f"use a new --out, or --no-resume to start over")
+        net = stored
     net.to(dev).train()
     model = net
     if world > 1:

@@ -221,3 +221,22 @@ def test_the_motion_into_a_release_step_is_part_of_the_hold(dual_model, rigid):
     c3 = FeasibilityChecker(dual_model).evaluate(traj(solve(dual_model, tg3), gr3, 0.1), scene()).check("rotri_closure")
     assert not c3.passed and c3.where["step"] == GRASP + 2
     assert c3.details["max_drift_mm"] == pytest.approx(30.0, abs=1.0)
+
+
+def test_the_projection_keeps_the_hold_up_to_the_release_step(dual_model, rigid):
+    """The projection's closure equalities cover the release step too (the check measures it):
+    the right TCP 3 cm off at the step where it opens is pulled back onto the hold."""
+    from rotri_exec.projection import Projector
+
+    tg, gr, _ = rigid
+    tg, gr = tg.copy(), gr.copy()
+    tg[-1, 1, 1] += 0.03
+    gr[-1, 1] = 1.0
+    checker = FeasibilityChecker(dual_model)
+    res = Projector(dual_model, checker=checker).project(traj(solve(dual_model, tg), gr, 0.1), scene=scene(),
+                                                          budget_s=20.0, proposal=make_proposal(tg, gr, scene=scene()))
+    assert res.status.name == "PROJECTED", res.reason
+    c = checker.evaluate(res.traj, scene()).check("rotri_closure")
+    assert c.passed and c.details["max_drift_mm"] < 2.0
+    (run,) = [r for r in c.details["runs"] if r["phase"] == "both"]
+    assert run["checked_last"] == run["last"] + 1 == len(tg) - 1

@@ -147,6 +147,7 @@ def test_an_audit_flags_a_recorded_start_contact(dual_model, tmp_path):
         (f,) = [f for f in out.findings if f.check == "collision"]
         return out, f
 
+    assert AuditConfig().checks.start_contact_depth == 0.0  # one meaning of "the defaults" (manifests, resumes)
     out, f = collision(AuditConfig())
     assert out.status.value == "failed" and not f.passed and f.step == 0
     assert f.worst == pytest.approx(-0.002, abs=1e-5)

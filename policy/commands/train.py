@@ -6,6 +6,8 @@ import argparse
 import json
 import logging
 
+from rotri_exec.exceptions import ConfigError
+
 log = logging.getLogger(__name__)
 
 
@@ -50,7 +52,10 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     cfg = get_config(args.config, args.ablation)
     if args.overrides:
-        cfg = cfg.replace(**parse_overrides(cfg, args.overrides))
+        try:
+            cfg = cfg.replace(**parse_overrides(cfg, args.overrides))
+        except (TypeError, ValueError) as exc:  # a value the config's own validation cannot judge
+            raise ConfigError(f"`--set`: {exc}") from None
     over = {k: v for k, v in (("max_steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr),
                               ("val_every", args.val_every), ("seed", args.seed), ("num_workers", args.workers),
                               ("sample_steps", args.sample_steps), ("decision_window", args.decision_window))
@@ -68,8 +73,7 @@ def parse_overrides(cfg, items: list[str]) -> dict:
     Values are JSON (numbers, booleans, lists -> tuples where the field holds a tuple), else the
     string itself. Raises ConfigError naming the unknown field or the malformed item."""
     import dataclasses
-
-    from rotri_exec.exceptions import ConfigError
+    import math
 
     fields = {f.name: f for f in dataclasses.fields(cfg)}
     out = {}
@@ -89,7 +93,18 @@ def parse_overrides(cfg, items: list[str]) -> dict:
         current = getattr(cfg, key)
         if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
-        if current is not None and value is not None and type(value) is not type(current):
+        optional = "None" in str(fields[key].type)
+        if value is None and not optional:
+            raise ConfigError(f"`--set {key}` cannot be null (it is a {type(current).__name__})")
+        if value is not None and current is not None and type(value) is not type(current):
             raise ConfigError(f"`--set {key}` must be a {type(current).__name__} like {current!r}. Got {raw!r}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"`--set {key}` must be finite. Got {raw!r}")
+        if isinstance(value, tuple) and isinstance(current, tuple):
+            value = tuple(float(v) if isinstance(c, float) and isinstance(v, int) and not isinstance(v, bool) else v
+                          for v, c in zip(value, current)) + value[len(current):]
+        if isinstance(value, tuple) and isinstance(current, tuple) and (
+                len(value) != len(current) or any(type(v) is not type(c) for v, c in zip(value, current))):
+            raise ConfigError(f"`--set {key}` must be like {list(current)!r}. Got {raw!r}")
         out[key] = value
     return out

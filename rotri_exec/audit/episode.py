@@ -59,6 +59,11 @@ class AuditConfig:
     plan_timeout_s: float = 60.0
 
     def __post_init__(self):
+        if self.checks is None:  # one meaning for "defaults" (manifests, resumes, custom factories)
+            try:
+                object.__setattr__(self, "checks", audit_check_config())
+            except ImportError:  # no checker package: a custom checker_factory gets None
+                pass
         if not (np.isfinite(self.accel_planned) and self.accel_planned > 0):
             raise ConfigError(f"`accel_planned` must be > 0. Got {self.accel_planned}")
         if not (np.isfinite(self.accel_limit) and self.accel_limit >= self.accel_planned):

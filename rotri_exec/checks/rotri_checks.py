@@ -84,7 +84,7 @@ class RotriClosureCheck:
             take = run_score > score_at[steps]  # a step covered by two runs (the one after a run) keeps the worse
             idx = steps[take]
             dpos[idx], drot[idx], arm_of[idx], score_at[idx] = dp[take], dr[take], arm[take], run_score[take]
-            runs.append({"first": first, "last": last, "phase": phase.name.lower(),
+            runs.append({"first": first, "last": last, "checked_last": end, "phase": phase.name.lower(),
                          "max_drift_mm": float(1e3 * dp.max()), "max_drift_deg": float(np.degrees(dr.max()))})
         held = np.isfinite(dpos)
         if not held.any():

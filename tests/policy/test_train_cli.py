@@ -52,3 +52,23 @@ def test_train_command_overrides_config_fields(tmp_path, capsys):
                       (["--set", "w_time=-1"], "w_time")):
         assert main(args + ["--out", str(tmp_path / "bad")] + bad) == 2
         assert says in capsys.readouterr().err
+
+
+def test_set_values_are_checked_and_a_resume_keeps_its_config(tmp_path, capsys):
+    data = tmp_path / "data"
+    write_synthetic(data, n=2, T=12, n_points=1024)
+    base = ["train", "--data", str(data), "--config", "tiny", "--batch-size", "2", "--val-every", "2", "--steps", "2",
+            "--no-progress"]
+    for bad, says in ((["--set", "w_time=null"], "cannot be null"), (["--set", "w_time=Infinity"], "finite"),
+                      (["--set", "sa_channels=[32.5]"], "must be like"), (["--set", "rope_freq_range=[1, \"a\"]"], "like")):
+        assert main(base + ["--out", str(tmp_path / "bad")] + bad) == 2, bad
+        assert says in capsys.readouterr().err
+    run = tmp_path / "run"
+    assert main(base + ["--out", str(run), "--set", "rope_freq_range=[2, 50]"]) == 0  # ints for a float pair
+    assert RoTriDiffPolicy.from_checkpoint(run / "last").cfg.rope_freq_range == (2.0, 50.0)
+    capsys.readouterr()
+    # resuming the run with another config would silently keep the old one: refused
+    assert main(base[:-3] + ["--steps", "4", "--no-progress", "--out", str(run), "--set", "w_time=1.0",
+                             "--set", "rope_freq_range=[2, 50]"]) == 2
+    assert "w_time" in capsys.readouterr().err
+    assert main(base[:-3] + ["--steps", "4", "--no-progress", "--out", str(run), "--set", "rope_freq_range=[2, 50]"]) == 0
