@@ -250,6 +250,17 @@ def _decode(value: Any) -> Any:
     return value
 
 
+def _json_attr(attrs: dict, key: str):
+    """A JSON root attribute, parsed (None when absent)."""
+    raw = attrs.get(key)
+    if raw is None:
+        return None
+    try:
+        return json.loads(raw)
+    except ValueError as exc:
+        raise EpisodeFormatError(key, f"not JSON: {exc}") from None
+
+
 def _read_dataset(f, key: str, required: bool = False, names=None):
     """A dataset as numpy (``names``: the group's member names, listed once by the caller)."""
     if key not in (f if names is None else names):
@@ -303,21 +314,12 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
                     raise EpisodeFormatError(f"objects/{name}.shape", f"not JSON: {exc}") from None
                 pose = _read_dataset(g, "pose", required=True)
                 objects[name] = (shape, pose)
-        scene = attrs.get("scene")
-        if scene is not None:
-            try:
-                scene = json.loads(scene)
-            except ValueError as exc:
-                raise EpisodeFormatError("scene", f"not JSON: {exc}") from None
+        scene = _json_attr(attrs, "scene")
         success = attrs.get("success")
-        attached = attrs.get("attached")
-        if attached is not None:
-            try:
-                attached = json.loads(attached)
-            except ValueError as exc:
-                raise EpisodeFormatError("attached", f"not JSON: {exc}") from None
-            if not (isinstance(attached, dict) and all(isinstance(v, str) for v in attached.values())):
-                raise EpisodeFormatError("attached", f"expected {{part: part}}, got {attached!r}")
+        attached = _json_attr(attrs, "attached")
+        if attached is not None and not (isinstance(attached, dict)
+                                         and all(isinstance(v, str) for v in attached.values())):
+            raise EpisodeFormatError("attached", f"expected {{part: part}}, got {attached!r}")
         return Episode.create(
             gripper=_read_dataset(f, "gripper", True, names), rate_hz=attrs["rate_hz"],
             q=_read_dataset(f, "q", names=names), tcp=_read_dataset(f, "tcp", names=names),
