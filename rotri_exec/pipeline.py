@@ -259,17 +259,19 @@ class Executor:
                     log.info("final check failed (%s) at path deviation %.4f rad; retimed at %.4f: %s", failed,
                              timing.path_deviation, again.path_deviation,
                              "passes" if after_again.feasible else "still fails")
+                    plan_kw.setdefault("details", {})["retimed"] = {
+                        "failed": failed, "passed": bool(after_again.feasible),
+                        "path_deviation": float(timing.path_deviation),
+                        "retimed_deviation": float(again.path_deviation),
+                        "path_tolerance": self.retimer.config.path_tolerance}
                     if after_again.feasible:
-                        plan_kw.setdefault("details", {})["retimed"] = {
-                            "failed": failed, "path_deviation": float(timing.path_deviation),
-                            "retimed_deviation": float(again.path_deviation),
-                            "path_tolerance": self.retimer.config.path_tolerance}
                         timing, timed, after = again, again.timed, after_again
         if not after.feasible:
             failed = ", ".join(c.name for c in after.checks if not c.passed)
-            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed})",
+            again = " (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {}) else ""
+            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed}){again}",
                         InfeasibleReason.FINAL_CHECK_FAILED, path=path.q, report_before=before,
-                        report_after=after, timings_ms=clock.ms)
+                        report_after=after, timings_ms=clock.ms, details=plan_kw.get("details", {}))
         if status == PlanStatus.REPLANNED or "max_ee_deviation" not in plan_kw:
             dev = self._deviation(path.q, proposal)
             if status != PlanStatus.UNCHANGED:

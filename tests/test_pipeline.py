@@ -185,7 +185,8 @@ def test_a_timed_path_that_leaves_the_checked_one_is_retimed_closer(dual_model):
     plan = Executor(dual_model).plan(p)
     assert plan.status is PlanStatus.UNCHANGED and plan.report_after.feasible
     r = plan.details["retimed"]
-    assert r["failed"] == "collision" and r["path_tolerance"] == 0.0025
+    assert r["failed"] == "collision" and r["path_tolerance"] == 0.0025 and r["passed"]
+    assert plan.to_dict()["retimed"] == r
     assert r["path_deviation"] > 0.0025 >= r["retimed_deviation"]
     assert plan.report_after.check("collision").worst >= -1e-3
     # the retimed trajectory keeps the limits at every sample, and ends where the path ends
@@ -193,3 +194,16 @@ def test_a_timed_path_that_leaves_the_checked_one_is_retimed_closer(dual_model):
     np.testing.assert_allclose(plan.timed.q[-1], plan.path[-1], atol=1e-9)
     with pytest.raises(ConfigError, match="retime_tolerance"):
         ExecutorConfig(retime_tolerance=-1.0)
+
+
+def test_a_retime_that_does_not_help_is_reported_with_the_refusal(dual_model):
+    """Another captured drawer proposal (validation seed 500; its raw path has a wall 7 mm in the
+    cabinet's side, the projection moves it out): its timed path presses the wall in by 1 mm, and
+    timed again at 2.5 mrad still does; the plan stays infeasible and says it was timed twice."""
+    p = proposal_from_dict(load_file(ROOT / "tests" / "hard_cases" / "drawer_retime_still_fails.json"))
+    plan = Executor(dual_model).plan(p)
+    assert plan.status is PlanStatus.INFEASIBLE and "also when timed again" in plan.reason
+    r = plan.details["retimed"]
+    assert r == plan.to_dict()["retimed"] and r["failed"] == "collision" and not r["passed"]
+    assert r["path_deviation"] > 0.0025 >= r["retimed_deviation"]
+    assert not plan.report_after.check("collision").passed

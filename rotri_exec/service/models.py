@@ -146,9 +146,9 @@ class Plan(_Model):
         None, description="set when the proposal's first sample was not the measured state: the state was "
                           "prepended as sample 0 (pos_mm, rot_deg per arm; gripper_changes)")
     retimed: dict | None = Field(
-        None, description="set when the first timed trajectory failed the final check and a second timing "
-                          "closer to the checked path passed (failed, path_deviation, retimed_deviation, "
-                          "path_tolerance; rad)")
+        None, description="set when the first timed trajectory failed the final check and the path was timed "
+                          "again closer to the checked path (failed, passed: whether that second timing passed "
+                          "and is the plan's, path_deviation, retimed_deviation, path_tolerance; rad)")
 
 
 class Health(_Model):
