@@ -146,6 +146,10 @@ class Decision:
     executed_drop: bool = False
     # deepest contact the executed path started in and was allowed to leave (collision group start_contact)
     executed_start_contact_mm: float = 0.0
+    # the trace of the decision: the world when the policy was asked (:func:`world_snapshot`) and the
+    # raw proposal's keyposes before the cut (:func:`keypose_list`), for reading a failure afterwards
+    state: dict = field(default_factory=dict)
+    keyposes: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -177,6 +181,25 @@ class EpisodeResult:
 def event_text(e) -> str:
     """One world event as ``kind body [arm] [(detail)]``, e.g. ``grasp item left (top)``."""
     return " ".join(x for x in (e.kind, e.body, e.arm or "", f"({e.detail})" if e.detail else "") if x)
+
+
+def world_snapshot(world, gripper) -> dict:
+    """The world at a decision, rounded to 0.1 mm: TCP positions [left, right], the measured
+    grippers, what each arm holds and every body's position."""
+    r = lambda v: np.round(np.asarray(v, float), 4).tolist()
+    return {"tcp": r(world.tcp[:, :3]), "gripper": r(gripper),
+            "held": {a: world.held_by(a) for a in ARMS},
+            "bodies": {n: r(b.pose[:3]) for n, b in world.bodies.items()}}
+
+
+def keypose_list(p: Proposal) -> list[dict]:
+    """The proposal's keyposes: dense index, TCP positions [left, right] and gripper openness."""
+    kp = p.keyposes
+    if kp is None:
+        return []
+    r = lambda v: np.round(np.asarray(v, float), 4).tolist()
+    return [{"index": int(i), "tcp": r([kp.left.pose[k, :3], kp.right.pose[k, :3]]),
+             "gripper": r([kp.left.gripper[k], kp.right.gripper[k]])} for k, i in enumerate(kp.index)]
 
 
 def _closed(openness) -> np.ndarray:
@@ -323,14 +346,17 @@ class ClosedLoop:
         res = EpisodeResult(self.task.name, seed, EpisodeStatus.BUDGET, "")
         for k in range(c.max_decisions):
             scene = world_scene(world)
+            state = world_snapshot(world, grip)
             tp = time.perf_counter()
             prop = policy.propose(world, q, grip, scene, k)
             policy_ms = 1e3 * (time.perf_counter() - tp)
+            raw_keyposes = keypose_list(prop)
             if c.gripper_from_keyposes:
                 prop = grippers_from_keyposes(prop)
             prop = debounce_grippers(prop, c.gripper_debounce)
             prop = cut_at_keypose(prop, c.min_keypose_step, c.gripper_window, c.gripper_events)
             d, timed, plan = self._plan(prop, scene, policy_ms)
+            d.state, d.keyposes = state, raw_keyposes
             d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))
             if plan is not None and (plan.timed is not None or plan.path is not None):  # the last drawable plan
                 res.last_plan, res.last_proposal, res.last_scene = plan, prop, scene

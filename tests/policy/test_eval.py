@@ -200,6 +200,18 @@ def test_expert_replay_reaches_expert_success(dual_model, task, seed):
     seen = [e for d in res.decisions for e in d.events if e.split()[0] in ("grasp", "release")]
     expert = [event_text(e) for e in pol.rollout.events if e.kind in ("grasp", "release")]
     assert seen == expert[:len(seen)] and bool(seen) == bool(expert)
+    # each decision's trace: the world when the policy was asked, and the proposal's keyposes
+    d0 = res.decisions[0].state
+    np.testing.assert_allclose(d0["tcp"], tcp_poses(dual_model, dual_model.home[None])[0, :, :3], atol=1e-4)
+    assert d0["gripper"] == [1.0, 1.0] and d0["held"] == {"left": None, "right": None}
+    for k, d in enumerate(res.decisions):
+        a, b = pol.pieces[k]
+        assert [kp["index"] for kp in d.keyposes] == [b - a - 1]  # the expert's piece ends at its keypose
+        np.testing.assert_allclose(d.keyposes[0]["tcp"], pol.rollout.tcp[b, :, :3], atol=1e-4)
+        for e in d.events:  # a grasp in decision k shows as held in decision k + 1's state
+            kind, body, arm = (e.split() + [None, None])[:3]
+            if kind == "grasp" and k + 1 < len(res.decisions):
+                assert res.decisions[k + 1].state["held"][arm] == body
 
 
 class _DownIntoTable:
