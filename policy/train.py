@@ -146,7 +146,8 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     resumed = resume and trainer_file.is_file()
     if resumed:  # the normaliser comes with the weights
         stored = load_checkpoint(out / "last").train()
-        diff = sorted(k for k, v in cfg.to_dict().items() if stored.cfg.to_dict().get(k) != v)
+        was = stored.cfg.to_dict()
+        diff = sorted(k for k, v in cfg.to_dict().items() if was.get(k) != v)
         if diff:  # e.g. another --ablation or --set on an existing run: it would be silently ignored
             raise ConfigError(f"{out} was trained with another network config ({', '.join(diff)} differ); "
                               f"use a new --out, or --no-resume to start over")

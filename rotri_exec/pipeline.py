@@ -250,26 +250,16 @@ class Executor:
         with clock.stage("final_check"):
             after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
         if not after.feasible and self.retimer is not None and timing.path_deviation > self.retimer.config.path_tolerance:
-            # the spline left the checked path by up to path_tolerance: follow it closer, once
             with clock.stage("retime"):
-                again = self.retimer.parameterize(path)
-                if again.status.name == "OK":
-                    after_again = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None)
-                    failed = ", ".join(c.name for c in after.checks if not c.passed)
-                    log.info("final check failed (%s) at path deviation %.4f rad; retimed at %.4f: %s", failed,
-                             timing.path_deviation, again.path_deviation,
-                             "passes" if after_again.feasible else "still fails")
-                    plan_kw.setdefault("details", {})["retimed"] = {
-                        "failed": failed, "passed": bool(after_again.feasible),
-                        "path_deviation": float(timing.path_deviation),
-                        "retimed_deviation": float(again.path_deviation),
-                        "path_tolerance": self.retimer.config.path_tolerance}
-                    if after_again.feasible:
-                        timing, timed, after = again, again.timed, after_again
+                retimed = self._retime(path, timing, after, scene)
+            if retimed is not None:
+                info, timing, after = retimed
+                plan_kw.setdefault("details", {})["retimed"] = info
+                timed = timing.timed
         if not after.feasible:
             failed = ", ".join(c.name for c in after.checks if not c.passed)
-            again = " (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {}) else ""
-            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed}){again}",
+            twice = " (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {}) else ""
+            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed}){twice}",
                         InfeasibleReason.FINAL_CHECK_FAILED, path=path.q, report_before=before,
                         report_after=after, timings_ms=clock.ms, details=plan_kw.get("details", {}))
         if status == PlanStatus.REPLANNED or "max_ee_deviation" not in plan_kw:
@@ -283,6 +273,22 @@ class Executor:
             reason = "a colliding segment was replanned around the obstacle"
         return Plan(status, reason, None, timed=timed, path=path.q, gripper_path=path.gripper,
                     report_before=before, report_after=after, timings_ms=clock.ms, **plan_kw)
+
+    def _retime(self, path: JointTrajectory, timing, after, scene: Scene):
+        """The spline of ``timing`` left the checked path by more than the retimer's tolerance and
+        its samples failed the final check ``after``: time the path once more, closer to it.
+        -> (details, timing, report): the new timing and report where they pass, else the old
+        ones; None when the second timing itself fails."""
+        again = self.retimer.parameterize(path)
+        if again.status.name != "OK":
+            return None
+        report = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None)
+        failed = ", ".join(c.name for c in after.checks if not c.passed)
+        log.info("final check failed (%s) at path deviation %.4f rad; retimed at %.4f: %s", failed,
+                 timing.path_deviation, again.path_deviation, "passes" if report.feasible else "still fails")
+        info = {"failed": failed, "passed": bool(report.feasible), "path_deviation": float(timing.path_deviation),
+                "retimed_deviation": float(again.path_deviation), "path_tolerance": self.retimer.config.path_tolerance}
+        return (info, again, report) if report.feasible else (info, timing, after)
 
     @staticmethod
     def _collision_only(proj) -> bool:

@@ -183,13 +183,17 @@ def event_text(e) -> str:
     return " ".join(x for x in (e.kind, e.body, e.arm or "", f"({e.detail})" if e.detail else "") if x)
 
 
+def _rounded(v) -> list:
+    """Positions [m] / openness as a JSON list, to 0.1 mm."""
+    return np.round(np.asarray(v, float), 4).tolist()
+
+
 def world_snapshot(world, gripper) -> dict:
-    """The world at a decision, rounded to 0.1 mm: TCP positions [left, right], the measured
-    grippers, what each arm holds and every body's position."""
-    r = lambda v: np.round(np.asarray(v, float), 4).tolist()
-    return {"tcp": r(world.tcp[:, :3]), "gripper": r(gripper),
+    """The world at a decision: TCP positions [left, right], the measured grippers, what each arm
+    holds and every body's position."""
+    return {"tcp": _rounded(world.tcp[:, :3]), "gripper": _rounded(gripper),
             "held": {a: world.held_by(a) for a in ARMS},
-            "bodies": {n: r(b.pose[:3]) for n, b in world.bodies.items()}}
+            "bodies": {n: _rounded(b.pose[:3]) for n, b in world.bodies.items()}}
 
 
 def keypose_list(p: Proposal) -> list[dict]:
@@ -197,9 +201,8 @@ def keypose_list(p: Proposal) -> list[dict]:
     kp = p.keyposes
     if kp is None:
         return []
-    r = lambda v: np.round(np.asarray(v, float), 4).tolist()
-    return [{"index": int(i), "tcp": r([kp.left.pose[k, :3], kp.right.pose[k, :3]]),
-             "gripper": r([kp.left.gripper[k], kp.right.gripper[k]])} for k, i in enumerate(kp.index)]
+    return [{"index": int(i), "tcp": _rounded([kp.left.pose[k, :3], kp.right.pose[k, :3]]),
+             "gripper": _rounded([kp.left.gripper[k], kp.right.gripper[k]])} for k, i in enumerate(kp.index)]
 
 
 def _closed(openness) -> np.ndarray:
