@@ -112,6 +112,12 @@ class GraspSchedule:
         """``{arm: name}`` of the objects the arms are about to grasp at step t (may be empty)."""
         return {arm: self.names[int(k)] for arm, k in zip(ARMS, self.approaching[t]) if k >= 0}
 
+    def acting_end(self, last: int) -> int:
+        """The last step a holding run ending at ``last`` acts on: the step after it. A gripper acts
+        at rest at the step whose command changes (TOPP-RA ends its segments there; the world steps
+        the same way), so the hands move into a release still holding."""
+        return min(last + 1, len(self) - 1)
+
     def intervals(self, carried: bool = False) -> list[tuple[int, int, GraspPhase, tuple[int, int]]]:
         """Maximal runs of constant holding: (first step, last step, phase, held pair).
 

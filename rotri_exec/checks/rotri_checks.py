@@ -56,11 +56,9 @@ class RotriClosureCheck:
         for first, last, phase, (il, ir) in ([] if schedule is None else schedule.intervals()):
             if phase == GraspPhase.NONE:
                 continue
-            # the hands arrive at the step after a run still holding: a gripper acts at rest at the
-            # step whose command changes (the timing's and the world's rule), so a release there comes
-            # after the motion into it, which must keep the two TCPs' relative pose too. (Not the
-            # measured object's: at that step it may already have settled where it was let go.)
-            end = min(last + 1, T - 1)
+            # the two TCPs' relative pose through the step after the run (GraspSchedule.acting_end);
+            # not the measured object's: at that step it may already have settled where it was let go
+            end = schedule.acting_end(last)
             sl, n, pad = slice(first, end + 1), end - first + 1, end - last
             cand = []
             if phase == GraspPhase.BOTH:

@@ -60,15 +60,15 @@ def schedule_for(model, traj, scene, check_config=None, approach_shrink: float =
 def holds_from_schedule(schedule) -> list[Hold]:
     """Runs where both arms hold the same object; T_lr0 = (L^-1 O)(R^-1 O)^-1 at grasp time.
 
-    Each hold ends at the step after its run (where a gripper lets go, after the motion into
-    it: the closure check measures that step too, :class:`rotri_exec.checks.RotriClosureCheck`)."""
+    Each hold ends at the step after its run (``GraspSchedule.acting_end``: where a gripper lets
+    go, after the motion into it), as the closure check measures it."""
     if schedule is None:
         return []
     out = []
     for first, last, phase, (il, ir) in schedule.intervals():
         if il >= 0 and il == ir:
             gl, gr = schedule.grasp[first, 0], schedule.grasp[first, 1]
-            out.append(Hold(first, min(last + 1, len(schedule) - 1), gl @ np.linalg.inv(gr), schedule.names[il]))
+            out.append(Hold(first, schedule.acting_end(last), gl @ np.linalg.inv(gr), schedule.names[il]))
     return out
 
 

@@ -94,6 +94,11 @@ class Body:
     support: tuple[np.ndarray, float, float] | None = None
     bottom: float = 0.0  # [m] distance from the body origin down to its lowest point when upright
 
+    def attachments(self) -> dict[str, str]:
+        """{part: part it is fixed to} (``Scene.attached``): a movable body's parts move as one,
+        fixed to its first part; a static body's stand where they are."""
+        return {p.name: self.parts[0].name for p in self.parts[1:]} if self.movable else {}
+
     def part_poses(self) -> np.ndarray:
         """[P, 7] world poses of the parts."""
         return np.stack([pose_mul(self.pose, p.offset) for p in self.parts])

@@ -57,8 +57,7 @@ def world_scene(world) -> Scene:
                 held[arm] = b.parts[k].name
         for k, part in enumerate(b.parts):
             objs.append(SceneObject(part.name, part.shape, poses[k]))
-            if k and b.movable:
-                attached[part.name] = b.parts[0].name
+        attached.update(b.attachments())
     return Scene(tuple(objs), held, attached)
 
 

@@ -119,11 +119,10 @@ def build_episode(rollout: Rollout, renderer: SceneRenderer, task, config: Recor
         gt["body_pose"][body] = P
     objects, names, attached = {}, [], {}
     for name, b in inst.bodies.items():
-        for k, p in enumerate(b.parts):
+        for p in b.parts:
             objects[p.name] = (p.shape, pose_mul(rollout.body_poses[name], p.offset))
             names.append(p.name)
-            if k and b.movable:  # the parts of a movable body move as one (as the executor's world_scene)
-                attached[p.name] = b.parts[0].name
+        attached.update(b.attachments())
     names = sorted(names)
     held = np.array([[names.index(rollout.held[arm][t]) if rollout.held[arm][t] else -1
                       for arm in ("left", "right")] for t in range(T)], dtype=np.int64)
