@@ -52,6 +52,12 @@ class ExecutorConfig:
             with this ``path_tolerance`` [rad] (the spline then follows the checked
             piecewise-linear path closer: densified where it leaves it by more) and checked
             again; 0 turns it off. Used only where it is below ``timing.path_tolerance``.
+        confirm_handover: a gripper lets go of an object into the other gripper's hold only when
+            that hold is measured (``Scene.held`` at the start): a plan in which the receiving
+            gripper closes and the holding one opens later ends at the release step with the
+            holding gripper still closed (``Plan.details["deferred_release"]``); the next plan,
+            from the measured state, lets go. Without it a grasp the checker sees (the object
+            between the pads) but the world does not make (off its grasp site) drops the object.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -67,6 +73,7 @@ class ExecutorConfig:
     bridge_step: float = 0.02
     bridge_rot: float = 0.2
     retime_tolerance: float = 0.0025
+    confirm_handover: bool = True
 
     def __post_init__(self):
         for name in ("bridge_step", "bridge_rot", "retime_tolerance"):

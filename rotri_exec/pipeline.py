@@ -30,7 +30,7 @@ from rotri_exec.exceptions import InvalidInput
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.plan import InfeasibleReason, Plan, PlanStatus
-from rotri_exec.types import JointTrajectory, Proposal, RobotStateIn, Scene, SceneObject, Shape
+from rotri_exec.types import ARMS, JointTrajectory, Proposal, RobotStateIn, Scene, SceneObject, Shape
 
 log = logging.getLogger(__name__)
 
@@ -198,6 +198,12 @@ class Executor:
         plan_kw: dict = {}
         if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
+        deferred = self._deferred_release(before) if self.config.confirm_handover else None
+        if deferred is not None:
+            proposal, path = self._hold_until(proposal, path, deferred)
+            plan_kw.setdefault("details", {})["deferred_release"] = deferred
+            with clock.stage("checks"):
+                before = self.checker.evaluate(path, scene, proposal)
         drop = before.check("release_support")
         if not (drop.passed or drop.advisory):  # a gripper command: nothing the projection or planner moves
             w = drop.where
@@ -271,8 +277,31 @@ class Executor:
             reason = "projected onto the feasible set: " + ", ".join(c.name for c in before.checks if not c.passed)
         elif status == PlanStatus.REPLANNED:
             reason = "a colliding segment was replanned around the obstacle"
+        if deferred is not None:
+            d = deferred
+            note = (f"ends at step {d['step']}, where the {d['arm']} gripper would let go of {d['object']!r} into the "
+                    f"{d['receiver']} gripper's grasp of step {d['received_at']}: that grasp is measured first")
+            reason = f"{reason}; {note}" if reason else note
         return Plan(status, reason, None, timed=timed, path=path.q, gripper_path=path.gripper,
                     report_before=before, report_after=after, timings_ms=clock.ms, **plan_kw)
+
+    @staticmethod
+    def _deferred_release(report) -> dict | None:
+        """The first release (``release_support``'s handovers) into a hold that begins in this
+        trajectory, not a measured one: ``{step, arm, object, receiver, received_at}``, or None."""
+        for h in report.check("release_support").details.get("handovers", []):
+            if h["received_at"] is not None:
+                return {**h, "receiver": ARMS[1 - ARMS.index(h["arm"])]}
+        return None
+
+    @staticmethod
+    def _hold_until(proposal: Proposal, path: JointTrajectory, deferred: dict):
+        """(proposal, path) up to the deferred release step, the releasing gripper still closed there."""
+        r, a = int(deferred["step"]), ARMS.index(deferred["arm"])
+        g = np.array(path.gripper[: r + 1], float, copy=True)
+        g[r, a] = g[r - 1, a]
+        cut = proposal.head(r + 1)
+        return cut.with_grippers(g), JointTrajectory(path.q[: r + 1], g, path.dt)
 
     def _retime(self, path: JointTrajectory, timing, after, scene: Scene):
         """The spline of ``timing`` left the checked path by more than the retimer's tolerance and

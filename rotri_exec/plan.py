@@ -98,6 +98,7 @@ class Plan:
             "planner": self.planner,
             "start_anchored": self.details.get("start_anchored"),
             "retimed": self.details.get("retimed"),
+            "deferred_release": self.details.get("deferred_release"),
         }
 
     def summary(self) -> str:

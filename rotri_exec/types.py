@@ -9,6 +9,7 @@ Poses are ``[x, y, z, qx, qy, qz, qw]`` in the world frame [m]; gripper openness
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -291,6 +292,32 @@ class Proposal:
     def grippers(self) -> np.ndarray:
         """[T, 2] gripper openness (left, right)."""
         return np.stack([self.left.gripper, self.right.gripper], axis=1)
+
+    def head(self, n: int) -> Proposal:
+        """The first ``n`` dense steps: the keyposes among them (and their pointflow), the RoTri
+        rows of those steps."""
+        if not (isinstance(n, (int, np.integer)) and 1 <= n <= self.T):
+            raise InvalidInput("n", f"expected an integer in [1, {self.T}]. Got {n!r}")
+        sl = slice(0, int(n))
+        keys = flow = None
+        if self.keyposes is not None:
+            kp = self.keyposes
+            keep = np.flatnonzero(np.asarray(kp.index) < n)
+            if len(keep):
+                keys = Keyposes(ArmTrajectory(kp.left.pose[keep], kp.left.gripper[keep]),
+                                ArmTrajectory(kp.right.pose[keep], kp.right.gripper[keep]), np.asarray(kp.index)[keep])
+                flow = None if self.pointflow is None else self.pointflow[: len(keep)]
+        return dataclasses.replace(self, left=ArmTrajectory(self.left.pose[sl], self.left.gripper[sl]),
+                                   right=ArmTrajectory(self.right.pose[sl], self.right.gripper[sl]), keyposes=keys,
+                                   rotri=None if self.rotri is None else self.rotri[sl], pointflow=flow)
+
+    def with_grippers(self, openness: np.ndarray) -> Proposal:
+        """This proposal with the dense gripper commands ``openness`` [T, 2] (left, right)."""
+        g = np.asarray(openness, float)
+        if g.shape != (self.T, 2):
+            raise ShapeError("openness", f"[{self.T}, 2]", g.shape)
+        return dataclasses.replace(self, left=ArmTrajectory(self.left.pose, g[:, 0].copy()),
+                                   right=ArmTrajectory(self.right.pose, g[:, 1].copy()))
 
 
 @dataclass(frozen=True)

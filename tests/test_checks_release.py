@@ -126,7 +126,7 @@ def test_without_a_table_or_other_objects_a_release_is_not_checked():
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
     c = ReleaseSupportCheck(CheckConfig(), table_z=-np.inf).evaluate(
         _schedule(held, [{"step": 2, "arm": "left", "event": "release", "object": "item"}]), scene)
-    assert c.passed and c.worst is None and c.details == {"releases": 1, "unchecked": 1}
+    assert c.passed and c.worst is None and c.details == {"releases": 1, "unchecked": 1, "handovers": []}
 
 
 def test_what_rides_on_the_released_object_is_not_its_support(dual_model):

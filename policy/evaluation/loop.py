@@ -39,7 +39,6 @@ from rotri_exec.tasks.executor_backend import world_scene
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
 from rotri_exec.types import (
     ARMS,
-    ArmTrajectory,
     JointTrajectory,
     Keyposes,
     Proposal,
@@ -215,12 +214,6 @@ def _keypose_grippers(kp: Keyposes) -> np.ndarray:
     return np.stack([kp.left.gripper, kp.right.gripper], -1)
 
 
-def _with_grippers(p: Proposal, openness: np.ndarray) -> Proposal:
-    """``p`` with dense gripper commands ``openness`` [T, 2]."""
-    return dataclasses.replace(p, left=ArmTrajectory(p.left.pose, openness[:, 0]),
-                               right=ArmTrajectory(p.right.pose, openness[:, 1]))
-
-
 def _first_gripper_change(p: Proposal) -> int | None:
     """The first dense index whose gripper command (open / closed) differs from the measured
     start state on either arm, or None."""
@@ -244,7 +237,7 @@ def debounce_grippers(p: Proposal, n: int) -> Proposal:
             if c != s and (closed[i:i + n, a] == c).all():
                 s = c
             out[i, a] = s
-    return _with_grippers(p, np.where(out, 0.0, 1.0))
+    return p.with_grippers(np.where(out, 0.0, 1.0))
 
 
 def grippers_from_keyposes(p: Proposal) -> Proposal:
@@ -259,7 +252,7 @@ def grippers_from_keyposes(p: Proposal) -> Proposal:
     closed = np.repeat(_closed(p.state.gripper)[None], p.T, 0)
     for i, c in zip(idx[order], _closed(_keypose_grippers(kp))[order]):
         closed[max(i, 0):] = c
-    return _with_grippers(p, np.where(closed, 0.0, 1.0))
+    return p.with_grippers(np.where(closed, 0.0, 1.0))
 
 
 def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
@@ -288,17 +281,7 @@ def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_
             change = _first_gripper_change(p) if gripper_window > 0 and changes_here else None
             if change is not None and change >= first and abs(change - end) <= gripper_window:
                 end = change
-    sl = slice(0, end + 1)
-    keys = None
-    if kp is not None:
-        keep = np.flatnonzero(np.asarray(kp.index) <= end)
-        if len(keep):
-            keys = Keyposes(ArmTrajectory(kp.left.pose[keep], kp.left.gripper[keep]),
-                            ArmTrajectory(kp.right.pose[keep], kp.right.gripper[keep]), np.asarray(kp.index)[keep])
-    return Proposal(p.state, ArmTrajectory(p.left.pose[sl], p.left.gripper[sl]),
-                    ArmTrajectory(p.right.pose[sl], p.right.gripper[sl]), p.dt, keys, p.scene, p.object,
-                    None if p.rotri is None else p.rotri[sl], None if p.pointflow is None or keys is None
-                    else p.pointflow[: len(keys.index)])
+    return p.head(end + 1)
 
 
 def released(scene, gripper0, threshold: float) -> Scene:

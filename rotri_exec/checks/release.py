@@ -16,6 +16,10 @@ nothing to measure against and the release is not checked (counted in ``unchecke
 
 ``worst`` is ``release_drop - gap`` of the worst release [m] (positive: supported); values
 are NaN except at release steps. A trajectory without a release passes with ``worst`` None.
+``details["handovers"]`` lists the releases into the other gripper's hold, each with the step
+at which that hold began in this trajectory (``received_at``; None: held from the start, i.e.
+measured before the motion): the executor lets go only into a measured hold
+(``ExecutorConfig.confirm_handover``).
 """
 
 from __future__ import annotations
@@ -62,16 +66,21 @@ class ReleaseSupportCheck:
         t0 = time.perf_counter()
         T = 0 if schedule is None else len(schedule)
         values = np.full(T, np.nan)
-        worst, where, details = None, {}, {"releases": 0, "unchecked": 0}
+        worst, where, details = None, {}, {"releases": 0, "unchecked": 0, "handovers": []}
         if schedule is not None and scene is not None and schedule.names and np.isfinite(self.cfg.release_drop):
             shapes = [scene.object(n).shape for n in schedule.names]
+            grasped: dict = {}  # (arm, object) -> step of its latest grasp in this trajectory
             for e in schedule.events:
+                if e["event"] == "grasp" and e["arm"] is not None:
+                    grasped[e["arm"], e["object"]] = int(e["step"])
                 if e["event"] != "release" or e["arm"] is None:
                     continue
                 t, a = int(e["step"]), ARMS.index(e["arm"])
                 k = schedule.names.index(e["object"])
                 details["releases"] += 1
                 if schedule.held[t, 1 - a] == k:  # the other hand holds it: a handover
+                    details["handovers"].append({"step": t, "arm": e["arm"], "object": e["object"],
+                                                 "received_at": grasped.get((ARMS[1 - a], e["object"]))})
                     continue
                 riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
                 body = [k, *sorted(schedule.names.index(m) for m in scene.rigid_group(e["object"]))]

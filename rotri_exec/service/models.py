@@ -149,6 +149,10 @@ class Plan(_Model):
         None, description="set when the first timed trajectory failed the final check and the path was timed "
                           "again closer to the checked path (failed, passed: whether that second timing passed "
                           "and is the plan's, path_deviation, retimed_deviation, path_tolerance; rad)")
+    deferred_release: dict | None = Field(
+        None, description="set when the plan ends at a release into the other gripper's grasp made in this same "
+                          "plan (not yet measured): step, arm (letting go), object, receiver, received_at; the "
+                          "releasing gripper stays closed and the next plan, from the measured state, lets go")
 
 
 class Health(_Model):

@@ -1,0 +1,93 @@
+"""A handover lets go only into a measured hold (``ExecutorConfig.confirm_handover``).
+
+The policy often proposes the receiving gripper's grasp and the holding gripper's release in
+one chunk. The checker sees a grasp where the object lies between the receiving pads; the
+world (like a real gripper closing off-centre on a bar's edge) may not make it. Found on
+handover_item's validation episodes: every "held by nobody" failure was such a plan, projected,
+passed, and the item dropped from the handover height. The executor now ends such a plan at the
+release with the holding gripper still closed; the next plan, from the measured state, lets go.
+
+Real model, executor, world and the task's scripted expert: its recorded path with the right's
+grasp piece and the left's release piece merged into one proposal.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from policy.evaluation.loop import ClosedLoop, EvalConfig
+from policy.evaluation.policies import ExpertReplayPolicy
+from rotri_exec.config import ExecutorConfig
+from rotri_exec.pipeline import Executor
+from rotri_exec.tasks.registry import get_task
+from rotri_exec.tasks.world import CLOSED_BELOW
+from rotri_exec.timing import TimingConfig
+
+SEED = 1000
+LIFT = 0.02  # [m] the right TCP raised along the bar: off the side site (pos_tol 12 mm), the bar still between the pads
+
+
+class MergedHandover(ExpertReplayPolicy):
+    """The expert's replay, the right's grasp and the left's release proposed as one piece;
+    ``lift``: that piece's right TCP raised by this much [m] (world z, along the upright bar)."""
+
+    def __init__(self, lift: float = 0.0):
+        super().__init__()
+        self.lift = lift
+
+    def reset(self, loop, inst, world) -> None:
+        super().reset(loop, inst, world)
+        r, p = self.rollout, self.pieces
+        closes = lambda a, b, arm: r.gripper[a, arm] >= CLOSED_BELOW > r.gripper[b, arm]  # noqa: E731
+        self.merged = i = next(i for i, (a, b) in enumerate(p) if closes(a, b, 1))
+        (a, _), (b, c) = p[i], p[i + 1]
+        assert r.gripper[b, 0] < CLOSED_BELOW <= r.gripper[c, 0], "the next piece is the left's release"
+        self.pieces = p[:i] + [(a, c)] + p[i + 2:]
+        self.rollout = r = dataclasses.replace(r, tcp=r.tcp.copy())
+        r.tcp[a + 1:c + 1, 1, 2] += self.lift
+
+
+def _loop(model, task, confirm: bool, decisions: int) -> ClosedLoop:
+    c = EvalConfig(max_decisions=decisions)
+    ex = Executor(model, ExecutorConfig(budget_s=c.plan_budget_s, confirm_handover=confirm, timing=TimingConfig(
+        velocity=c.velocity, acceleration=c.acceleration, rate_hz=c.control_hz)))
+    return ClosedLoop(task, model, c, executor=ex)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return get_task("handover_item")
+
+
+def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model, task):
+    pol = MergedHandover()
+    res = _loop(dual_model, task, True, 12).run_episode(pol, SEED)
+    i = pol.merged
+    d = res.decisions[i]
+    assert d.events == ["grasp item right (side)"], d.events  # the release waited
+    assert "the left gripper would let go of 'item' into the right gripper's grasp" in d.reason
+    assert res.decisions[i + 1].state["held"] == {"left": "item", "right": "item"}
+    assert res.decisions[i + 1].events[0] == "release item left"
+    assert res.success, res.reason  # the expert's success, one decision later
+    assert not any("drop" in e for x in res.decisions for e in x.events)
+
+
+def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task):
+    """The right closes 2 cm above its site: the checker sees the bar between the pads, the world
+    holds nothing. Without the confirmation the left lets go and the bar falls; with it the left
+    still holds the bar, and the next proposal's release is refused (the right holds nothing)."""
+    pol = MergedHandover(LIFT)
+    res = _loop(dual_model, task, False, pol_decisions := 8).run_episode(pol, SEED)
+    i = pol.merged
+    assert i + 2 <= pol_decisions
+    assert res.decisions[i].events == ["release item left", "drop item (onto table)"]
+
+    pol = MergedHandover(LIFT)
+    res = _loop(dual_model, task, True, i + 2).run_episode(pol, SEED)
+    d, nxt = res.decisions[i], res.decisions[i + 1]
+    assert d.events == [] and "that grasp is measured first" in d.reason
+    assert nxt.state["held"] == {"left": "item", "right": None}
+    assert nxt.outcome.value == "infeasible" and "the left gripper lets go of 'item'" in nxt.reason
+    assert not any("drop" in e for x in res.decisions for e in x.events)
+    np.testing.assert_array_less(0.15, nxt.state["bodies"]["item"][2])  # still up at the handover height
