@@ -198,9 +198,11 @@ class Executor:
         plan_kw: dict = {}
         if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
+        q_ik = ik.q
         deferred = self._deferred_release(before) if self.config.confirm_handover else None
         if deferred is not None:
             proposal, path = self._hold_until(proposal, path, deferred)
+            q_ik = path.q
             plan_kw.setdefault("details", {})["deferred_release"] = deferred
             with clock.stage("checks"):
                 before = self.checker.evaluate(path, scene, proposal)
@@ -214,7 +216,7 @@ class Executor:
                         InfeasibleReason.UNSUPPORTED_RELEASE, path=path.q, report_before=before, timings_ms=clock.ms)
         if not before.feasible:
             with clock.stage("projection"):
-                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=ik.q,
+                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=q_ik,
                                               budget_s=self.config.budget_s - (time.perf_counter() - t_start))
             if proj.status.name == "PROJECTED":
                 path = proj.traj

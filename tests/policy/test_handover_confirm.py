@@ -30,11 +30,13 @@ LIFT = 0.02  # [m] the right TCP raised along the bar: off the side site (pos_to
 
 class MergedHandover(ExpertReplayPolicy):
     """The expert's replay, the right's grasp and the left's release proposed as one piece;
-    ``lift``: that piece's right TCP raised by this much [m] (world z, along the upright bar)."""
+    ``lift``: that piece's right TCP raised by this much [m] (world z, along the upright bar);
+    ``drift``: the right TCP moving this far [m] (world x) between its grasp and the release,
+    while both hold (a closure drift the projection must take out)."""
 
-    def __init__(self, lift: float = 0.0):
+    def __init__(self, lift: float = 0.0, drift: float = 0.0):
         super().__init__()
-        self.lift = lift
+        self.lift, self.drift = lift, drift
 
     def reset(self, loop, inst, world) -> None:
         super().reset(loop, inst, world)
@@ -46,6 +48,7 @@ class MergedHandover(ExpertReplayPolicy):
         self.pieces = p[:i] + [(a, c)] + p[i + 2:]
         self.rollout = r = dataclasses.replace(r, tcp=r.tcp.copy())
         r.tcp[a + 1:c + 1, 1, 2] += self.lift
+        r.tcp[b + 1:c + 1, 1, 0] += np.linspace(0.0, self.drift, c - b)
 
 
 def _loop(model, task, confirm: bool, decisions: int) -> ClosedLoop:
@@ -60,13 +63,19 @@ def task():
     return get_task("handover_item")
 
 
-def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model, task):
-    pol = MergedHandover()
+@pytest.mark.parametrize("drift", [0.0, 0.01])
+def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model, task, drift):
+    """The merged piece plans up to the release (projected where the right drifts 1 cm while both
+    hold), the right grasps, and the left lets go in the next decision."""
+    pol = MergedHandover(drift=drift)
     res = _loop(dual_model, task, True, 12).run_episode(pol, SEED)
     i = pol.merged
     d = res.decisions[i]
     assert d.events == ["grasp item right (side)"], d.events  # the release waited
     assert "the left gripper would let go of 'item' into the right gripper's grasp" in d.reason
+    assert d.outcome.value == ("projected" if drift else "unchanged"), d.reason
+    assert bool(d.raw_closure) == bool(drift)  # the drift was in the proposal, not executed
+    assert not d.executed_closure
     assert res.decisions[i + 1].state["held"] == {"left": "item", "right": "item"}
     assert res.decisions[i + 1].events[0] == "release item left"
     assert res.success, res.reason  # the expert's success, one decision later
