@@ -94,6 +94,17 @@ def test_closure_drift_breaks_the_bimanual_hold_and_the_tray_drops():
     assert not w.task.success(w).success
 
 
+
+def test_a_drop_reports_how_far_the_body_fell():
+    _, w, grasp = tray_world()
+    up = grasp.copy()
+    up[:, 2] += 0.1
+    w.step(up, CLOSED)  # lifted 10 cm, the closure kept
+    w.step(up, OPEN)  # both let go: it falls back onto the stand
+    drop = next(e for e in w.events if e.kind == "drop" and e.body == "tray")
+    assert drop.height == pytest.approx(0.1, abs=1e-9) and drop.detail == "onto stand"
+
+
 @pytest.mark.parametrize("deg, falls", [(8.0, False), (12.0, True)])
 def test_item_falls_off_beyond_ten_degrees_of_tilt(deg, falls):
     _, w, grasp = tray_world()

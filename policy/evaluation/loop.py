@@ -143,6 +143,7 @@ class Decision:
     events: list[str] = field(default_factory=list)  # the world's events while executing, see :func:`event_text`
     raw_drop: bool | None = None  # the raw IK path lets go of an object in mid-air (check release_support)
     executed_drop: bool = False
+    world_drop: bool = False  # the world let an object fall farther than CheckConfig.release_drop (the judge's view)
     # deepest contact the executed path started in and was allowed to leave (collision group start_contact)
     executed_start_contact_mm: float = 0.0
     # the trace of the decision: the world when the policy was asked (:func:`world_snapshot`) and the
@@ -425,5 +426,7 @@ class ClosedLoop:
         d.executed_start_contact_mm = 1e3 * max((c["depth"] for c in starts), default=0.0)
         d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
         d.events = [event_text(e) for e in world.events[n0:]]
+        fell = self.executor.checker.cfg.release_drop
+        d.world_drop = any(e.kind == "drop" and (e.height or 0.0) > fell for e in world.events[n0:])
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
         return q[-1].copy(), grip, d

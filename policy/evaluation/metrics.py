@@ -3,7 +3,8 @@
 Rates are over decisions that have the quantity: ``raw_*`` over decisions whose raw IK
 path was checked (an unreachable or rejected proposal has none; ``raw_drop``: the path lets
 go of an object in mid-air, check ``release_support``); ``executed_*`` over
-decisions that executed something. Outcome shares are over all decisions and add up to 1.
+decisions that executed something (the checker's view of the executed path); ``world_drops``:
+executed decisions in which the world let an object fall farther than ``release_drop``. Outcome shares are over all decisions and add up to 1.
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ def summarize(results: list[EpisodeResult]) -> dict:
         "executed_collisions": sum(d.executed_collision for d in ran),
         "executed_drop_rate": _rate([d.executed_drop for d in ran]),
         "executed_drops": sum(d.executed_drop for d in ran),
+        # what the world did: an object fell farther than release_drop (e.g. let go into a grasp the
+        # checker saw and the world did not make)
+        "world_drops": sum(getattr(d, "world_drop", False) for d in ran),
         # the checker's allowed touch before a grasp (CheckConfig.grasp_approach_depth): not a collision
         "executed_touch_mm_max": max((getattr(d, "executed_touch_mm", 0.0) for d in ran), default=0.0),
         # executed paths that started in a shallow contact and left it (collision group start_contact)

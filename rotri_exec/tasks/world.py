@@ -64,6 +64,7 @@ class Event:
     body: str
     arm: str | None = None
     detail: str = ""
+    height: float | None = None  # drop: how far the body fell [m]
 
 
 def tilt(q: np.ndarray) -> float:
@@ -120,8 +121,8 @@ class World:
     def poses(self) -> dict[str, np.ndarray]:
         return {k: b.pose.copy() for k, b in self.bodies.items()}
 
-    def emit(self, kind: str, body: str, arm: str | None = None, detail: str = "") -> None:
-        self.events.append(Event(self.step_index, kind, body, arm, detail))
+    def emit(self, kind: str, body: str, arm: str | None = None, detail: str = "", height: float | None = None) -> None:
+        self.events.append(Event(self.step_index, kind, body, arm, detail, height))
         log.debug("step %d: %s %s %s %s", self.step_index, kind, body, arm or "", detail)
 
     # ---- the step ------------------------------------------------------------------
@@ -239,7 +240,7 @@ class World:
         bottom = b.pose[2] - b.bottom
         sup, z = self.support_height(b.pose[:2], bottom + 0.005, exclude=(body,) + ((exclude,) if exclude else ()))
         b.pose = np.concatenate([[b.pose[0], b.pose[1], z + REST_GAP + b.bottom], yaw_quat(yaw_of(b.pose[3:]))])
-        self.emit("drop", body, detail=f"onto {sup}")
+        self.emit("drop", body, detail=f"onto {sup}", height=max(0.0, float(bottom - z - REST_GAP)))
         if sup != "table":
             self.riders[body] = (sup, pose_mul(pose_inv(self.bodies[sup].pose), b.pose))
 

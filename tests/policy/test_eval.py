@@ -308,10 +308,11 @@ def test_a_release_in_mid_air_is_refused_by_the_executor_and_dropped_by_ik_only(
     if mode == "executor":
         assert all(d.outcome is Outcome.INFEASIBLE and "lets go of 'item'" in d.reason for d in drops)
         assert "grasp item left (top)" in events and not any(e.startswith(("release", "drop")) for e in events)
-        assert m["executed_drops"] == 0
+        assert m["executed_drops"] == 0 == m["world_drops"]
     else:
         assert "drop item (onto table)" in events
         assert m["executed_drops"] >= 1 and all(d.executed_drop for d in drops)
+        assert m["world_drops"] >= 1  # from the handover height, about 30 cm: more than release_drop
 
 
 def test_ik_only_scene_lets_go_where_the_gripper_opens():

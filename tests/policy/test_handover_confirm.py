@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from policy.evaluation.loop import ClosedLoop, EvalConfig
+from policy.evaluation.metrics import summarize
 from policy.evaluation.policies import ExpertReplayPolicy
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.pipeline import Executor
@@ -90,7 +91,11 @@ def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task):
     res = _loop(dual_model, task, False, pol_decisions := 8).run_episode(pol, SEED)
     i = pol.merged
     assert i + 2 <= pol_decisions
-    assert res.decisions[i].events == ["release item left", "drop item (onto table)"]
+    d = res.decisions[i]
+    assert d.events == ["release item left", "drop item (onto table)"]
+    # the checker saw a handover into the right's grasp; the world dropped the bar from its height
+    assert not d.executed_drop and d.world_drop
+    assert summarize([res])["world_drops"] == 1
 
     pol = MergedHandover(LIFT)
     res = _loop(dual_model, task, True, i + 2).run_episode(pol, SEED)
@@ -99,4 +104,5 @@ def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task):
     assert nxt.state["held"] == {"left": "item", "right": None}
     assert nxt.outcome.value == "infeasible" and "the left gripper lets go of 'item'" in nxt.reason
     assert not any("drop" in e for x in res.decisions for e in x.events)
+    assert summarize([res])["world_drops"] == 0
     np.testing.assert_array_less(0.15, nxt.state["bodies"]["item"][2])  # still up at the handover height
