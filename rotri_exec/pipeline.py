@@ -30,7 +30,15 @@ from rotri_exec.exceptions import InvalidInput
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.plan import InfeasibleReason, Plan, PlanStatus
-from rotri_exec.types import ARMS, JointTrajectory, Proposal, RobotStateIn, Scene, SceneObject, Shape
+from rotri_exec.types import (
+    ARMS,
+    JointTrajectory,
+    Proposal,
+    RobotStateIn,
+    Scene,
+    SceneObject,
+    Shape,
+)
 
 log = logging.getLogger(__name__)
 

@@ -42,7 +42,7 @@ class MergedHandover(ExpertReplayPolicy):
     def reset(self, loop, inst, world) -> None:
         super().reset(loop, inst, world)
         r, p = self.rollout, self.pieces
-        closes = lambda a, b, arm: r.gripper[a, arm] >= CLOSED_BELOW > r.gripper[b, arm]  # noqa: E731
+        closes = lambda a, b, arm: r.gripper[a, arm] >= CLOSED_BELOW > r.gripper[b, arm]
         self.merged = i = next(i for i, (a, b) in enumerate(p) if closes(a, b, 1))
         (a, _), (b, c) = p[i], p[i + 1]
         assert r.gripper[b, 0] < CLOSED_BELOW <= r.gripper[c, 0], "the next piece is the left's release"
