@@ -69,9 +69,18 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     """The merged piece plans up to the release (projected where the right drifts 1 cm while both
     hold), the right grasps, and the left lets go in the next decision."""
     pol = MergedHandover(drift=drift)
-    res = _loop(dual_model, task, True, 12).run_episode(pol, SEED)
+    loop = _loop(dual_model, task, True, 12)
+    plans, plan = [], loop.executor.plan
+    loop.executor.plan = lambda *a, **k: plans.append(plan(*a, **k)) or plans[-1]
+    res = loop.run_episode(pol, SEED)
     i = pol.merged
     d = res.decisions[i]
+    (p,) = [p for p in plans if "deferred_release" in p.details]  # (the expert's own segments are planned too)
+    deferred = p.details["deferred_release"]
+    assert p.to_dict()["deferred_release"] == deferred
+    assert (deferred["arm"], deferred["receiver"], deferred["object"]) == ("left", "right", "item")
+    assert 0 < deferred["received_at"] <= deferred["step"] == len(p.path) - 1  # the plan ends at the release step
+    assert (p.timed.gripper[-1] < CLOSED_BELOW).all()  # both still closed at its end
     assert d.events == ["grasp item right (side)"], d.events  # the release waited
     assert "the left gripper would let go of 'item' into the right gripper's grasp" in d.reason
     assert d.outcome.value == ("projected" if drift else "unchanged"), d.reason
