@@ -51,7 +51,8 @@ class ExecutorConfig:
         retime_tolerance: when the timed trajectory fails the final check, it is timed once more
             with this ``path_tolerance`` [rad] (the spline then follows the checked
             piecewise-linear path closer: densified where it leaves it by more) and checked
-            again; 0 turns it off. Used only where it is below ``timing.path_tolerance``.
+            again; 0 turns it off. Used only where it is below ``timing.path_tolerance``, and
+            not once the plan's ``budget_s`` is spent.
         confirm_handover: a gripper lets go of an object into the other gripper's hold only when
             that hold is measured (``Scene.held`` at the start): a plan in which the receiving
             gripper closes and the holding one opens later ends at the release step with the

@@ -265,7 +265,11 @@ class Executor:
         timed = timing.timed
         with clock.stage("final_check"):
             after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
-        if not after.feasible and self.retimer is not None and timing.path_deviation > self.retimer.config.path_tolerance:
+        over = time.perf_counter() - t_start >= self.config.budget_s
+        if over and not after.feasible and self.retimer is not None:
+            log.info("final check failed with the plan's budget (%.1f s) spent: not timed again", self.config.budget_s)
+        if (not after.feasible and not over and self.retimer is not None
+                and timing.path_deviation > self.retimer.config.path_tolerance):
             with clock.stage("retime"):
                 retimed = self._retime(path, timing, after, scene)
             if retimed is not None:
