@@ -35,6 +35,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="dense gripper commands from the keypose head (each keypose's command from its index on)")
     p.add_argument("--binary-gripper", action="store_true",
                    help="feed back the world's binary gripper state (0 / 1) instead of the last command")
+    p.add_argument("--no-checkpoint-loop", action="store_true",
+                   help="ignore the checkpoint's loop.json (its loop settings chosen on validation, e.g. "
+                        "gripper_from_keyposes; applied by default where the flags above are left at their defaults)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--out", default=None, help="folder for eval_<task>_<mode>.json and the failure HTML")
     return p
@@ -59,7 +62,10 @@ def run(args) -> int:
         print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
               file=sys.stderr, flush=True)
 
-    res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress)
+    res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress,
+                   checkpoint_settings=not args.no_checkpoint_loop)
+    if res.get("checkpoint_loop"):
+        print(f"loop settings of the checkpoint (loop.json): {res['checkpoint_loop']}", file=sys.stderr)
     print(res["table"])
     if res.get("results_json"):
         print(f"results: {res['results_json']}")

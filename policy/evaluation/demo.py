@@ -13,7 +13,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from policy.evaluation.loop import ClosedLoop, EvalConfig
-from policy.evaluation.run import SHIPPED_NAME, checkpoint_for, failure_html, make_policy
+from policy.evaluation.run import (
+    SHIPPED_NAME,
+    checkpoint_for,
+    failure_html,
+    make_policy,
+    with_checkpoint_loop,
+)
 
 
 def report_lines(res) -> list[str]:
@@ -33,8 +39,10 @@ def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str |
     """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}."""
     from rotri_exec.tasks.registry import get_task
 
-    loop = ClosedLoop(get_task(task), config=EvalConfig(max_decisions=max_decisions))
-    res = loop.run_episode(make_policy(checkpoint_for(checkpoint or SHIPPED_NAME, task)), seed)
+    checkpoint = checkpoint_for(checkpoint or SHIPPED_NAME, task)
+    config, _ = with_checkpoint_loop(EvalConfig(max_decisions=max_decisions), checkpoint)
+    loop = ClosedLoop(get_task(task), config=config)
+    res = loop.run_episode(make_policy(checkpoint), seed)
     html = None
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)

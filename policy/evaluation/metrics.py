@@ -74,7 +74,7 @@ def fmt(v, pct: bool = False) -> str:
 def table(rows: dict[str, dict]) -> str:
     """A short fixed-width table: one row per (task / mode) key."""
     head = (f"{'run':<28} {'succ':>7} {'eps':>4} {'dec':>4} {'unch':>6} {'proj':>6} {'repl':>6} {'infs':>6} "
-            f"{'rawcol':>7} {'rawclo':>7} {'rawdrp':>7} {'execol':>7} {'execlo':>7} {'exedrp':>7} {'pol ms':>7} "
+            f"{'rawcol':>7} {'rawclo':>7} {'rawdrp':>7} {'execol':>7} {'execlo':>7} {'exedrp':>7} {'wdrops':>6} {'pol ms':>7} "
             f"{'plan ms':>8}")
     lines = [head, "-" * len(head)]
     for name, m in rows.items():
@@ -85,7 +85,7 @@ def table(rows: dict[str, dict]) -> str:
                      f"{fmt(inf, True):>6} {fmt(m['raw_collision_rate'], True):>7} "
                      f"{fmt(m['raw_closure_drift_rate'], True):>7} {fmt(m.get('raw_drop_rate'), True):>7} "
                      f"{fmt(m['executed_collision_rate'], True):>7} {fmt(m['executed_closure_drift_rate'], True):>7} "
-                     f"{fmt(m.get('executed_drop_rate'), True):>7} {fmt(m['policy_ms_mean']):>7} "
+                     f"{fmt(m.get('executed_drop_rate'), True):>7} {fmt(m.get('world_drops')):>6} {fmt(m['policy_ms_mean']):>7} "
                      f"{fmt(m['planning_ms_mean']):>8}")
     return "\n".join(lines)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -9,13 +10,14 @@ from pathlib import Path
 from policy.evaluation.compare import checkpoint_identity
 from policy.evaluation.loop import ClosedLoop, EpisodeResult, EvalConfig
 from policy.evaluation.metrics import summarize, table, write_results
-from rotri_exec.exceptions import NotFound, RotriError
+from rotri_exec.exceptions import ConfigError, NotFound, RotriError
 
 log = logging.getLogger(__name__)
 CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
 SHIPPED = CHECKPOINTS / "tiny"  # the default scene's task (lift_tray)
 EXPERT = "expert"  # the checkpoint name that replays the scripted expert
 SHIPPED_NAME = "shipped"  # the checkpoint name that picks the shipped checkpoint of the task
+LOOP_FILE = "loop.json"  # a checkpoint's closed-loop settings (EvalConfig fields), chosen on validation
 
 
 def shipped_checkpoints() -> dict[str, Path]:
@@ -55,6 +57,35 @@ def resolve_checkpoint(path: str | Path) -> Path:
     raise NotFound("checkpoint", str(path), ["a folder with config.json", "a training run with best/"])
 
 
+def checkpoint_loop(checkpoint) -> dict:
+    """The closed-loop settings a checkpoint folder asks for: ``loop.json`` beside its weights,
+    ``{"config": {EvalConfig field: value}, "chosen_on": "..."}`` (how its proposals are decoded,
+    chosen on validation seeds); {} when it has none (and for the expert)."""
+    if checkpoint is None or str(checkpoint) == EXPERT:
+        return {}
+    path = resolve_checkpoint(checkpoint) / LOOP_FILE
+    if not path.is_file():
+        return {}
+    try:
+        cfg = json.loads(path.read_text()).get("config")
+    except (json.JSONDecodeError, AttributeError) as e:
+        raise ConfigError(f"{path}: expected {{\"config\": {{field: value}}}}: {e}") from e
+    allowed = sorted(f.name for f in dataclasses.fields(EvalConfig) if f.name not in ("mode", "max_decisions"))
+    if not isinstance(cfg, dict) or set(cfg) - set(allowed):
+        raise ConfigError(f"{path}: `config` must map EvalConfig fields ({', '.join(allowed)}) to values. Got {cfg!r}")
+    return cfg
+
+
+def with_checkpoint_loop(config: EvalConfig | None, checkpoint) -> tuple[EvalConfig, dict]:
+    """(``config`` with the checkpoint's loop settings where ``config`` leaves a field at its default,
+    the settings applied)."""
+    c, base = config or EvalConfig(), EvalConfig()
+    applied = {k: v for k, v in checkpoint_loop(checkpoint).items() if getattr(c, k) == getattr(base, k)}
+    if applied:
+        log.info("%s: loop settings %s (%s)", checkpoint, applied, LOOP_FILE)
+    return (dataclasses.replace(c, **applied) if applied else c), applied
+
+
 def make_policy(checkpoint: str | Path | None):
     """``None`` / ``'expert'``: the scripted expert replayed; otherwise RoTri-Diff from the checkpoint."""
     from policy.evaluation.policies import ExpertReplayPolicy, RoTriDiffLoopPolicy
@@ -79,12 +110,16 @@ def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | Non
 
 
 def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalConfig | None = None,
-             out: str | Path | None = None, progress=None) -> dict:
-    """Run ``episodes`` episodes on seeds ``seed .. seed+episodes-1``; returns the results dict."""
+             out: str | Path | None = None, progress=None, checkpoint_settings: bool = True) -> dict:
+    """Run ``episodes`` episodes on seeds ``seed .. seed+episodes-1``; returns the results dict.
+    ``checkpoint_settings``: apply the checkpoint's ``loop.json`` (:func:`with_checkpoint_loop`)."""
     from rotri_exec.tasks.registry import get_task
 
-    loop = ClosedLoop(get_task(task_name), config=config)
     checkpoint = EXPERT if checkpoint is None else checkpoint_for(checkpoint, task_name)
+    applied: dict = {}
+    if checkpoint_settings:
+        config, applied = with_checkpoint_loop(config, checkpoint)
+    loop = ClosedLoop(get_task(task_name), config=config)
     identity = checkpoint_identity(str(checkpoint))  # before the episodes: a training may rewrite RUN/best
     policy = make_policy(checkpoint)
     results, html = [], None
@@ -97,7 +132,8 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
             html = failure_html(loop, r, Path(out) / f"first_failure_{task_name}_seed{s}.html")
     summary = summarize(results)
     meta = {"task": task_name, "checkpoint": str(checkpoint), "policy": identity,
-            "seeds": [seed, seed + episodes - 1], "config": loop.cfg.__dict__, "first_failure_html": None if html is None else str(html)}
+            "seeds": [seed, seed + episodes - 1], "config": loop.cfg.__dict__, "checkpoint_loop": applied,
+            "first_failure_html": None if html is None else str(html)}
     if out is not None:
         meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}.json", meta,
                                                  summary, results))
