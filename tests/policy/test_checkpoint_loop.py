@@ -8,7 +8,13 @@ import shutil
 import pytest
 
 from policy.evaluation.loop import EvalConfig
-from policy.evaluation.run import EXPERT, LOOP_FILE, checkpoint_loop, shipped_for, with_checkpoint_loop
+from policy.evaluation.run import (
+    EXPERT,
+    LOOP_FILE,
+    checkpoint_loop,
+    shipped_for,
+    with_checkpoint_loop,
+)
 from rotri_exec.exceptions import ConfigError
 
 
