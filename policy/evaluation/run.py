@@ -70,9 +70,19 @@ def checkpoint_loop(checkpoint) -> dict:
         cfg = json.loads(path.read_text()).get("config")
     except (json.JSONDecodeError, AttributeError) as e:
         raise ConfigError(f"{path}: expected {{\"config\": {{field: value}}}}: {e}") from e
+    return loop_settings(cfg, path)
+
+
+def loop_settings(cfg, where) -> dict:
+    """``cfg`` checked as a checkpoint's loop settings: EvalConfig fields (not ``mode`` or
+    ``max_decisions``, the evaluation's own) whose values make a valid EvalConfig."""
     allowed = sorted(f.name for f in dataclasses.fields(EvalConfig) if f.name not in ("mode", "max_decisions"))
     if not isinstance(cfg, dict) or set(cfg) - set(allowed):
-        raise ConfigError(f"{path}: `config` must map EvalConfig fields ({', '.join(allowed)}) to values. Got {cfg!r}")
+        raise ConfigError(f"{where}: `config` must map EvalConfig fields ({', '.join(allowed)}) to values. Got {cfg!r}")
+    try:
+        EvalConfig(**cfg)
+    except (ConfigError, TypeError) as e:
+        raise ConfigError(f"{where}: {e}") from e
     return cfg
 
 

@@ -4,7 +4,8 @@
 copies RUN/best (config.json, normalizer.json, model.safetensors, meta.json) to DEST and writes
 DEST/provenance.json: the exact commands, the data cards (dataset.json of each DATA_DIR: one
 per ``rotri-exec demos`` call whose episodes were trained on), the training seed, split and
-step, the validation loss and the file sizes. Refuses more than 20 MB.
+step, the validation loss and the file sizes. Refuses more than 20 MB. ``--loop FIELD=VALUE``
+writes DEST/loop.json, the closed-loop settings chosen on validation (``--loop-chosen-on``).
 """
 
 from __future__ import annotations
@@ -53,6 +54,17 @@ def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: d
     return rec
 
 
+def write_loop(dest: str | Path, config: dict, chosen_on: str = "") -> Path:
+    """DEST/loop.json: the closed-loop settings the checkpoint is evaluated and demonstrated with
+    (validated as ``rotri-exec eval`` reads them)."""
+    from policy.evaluation.run import LOOP_FILE, loop_settings
+
+    path = Path(dest) / LOOP_FILE
+    loop_settings(config, path)
+    path.write_text(json.dumps({"config": config, "chosen_on": chosen_on}, indent=1) + "\n")
+    return path
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run")
@@ -61,6 +73,10 @@ def main(argv=None) -> int:
     p.add_argument("--convert-cmd", required=True, action="append", help="the conversion / merging steps, in order")
     p.add_argument("--train-cmd", required=True)
     p.add_argument("--notes", default="")
+    p.add_argument("--loop", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a closed-loop setting for DEST/loop.json (an EvalConfig field; the value is JSON), "
+                        "e.g. gripper_from_keyposes=true; repeatable")
+    p.add_argument("--loop-chosen-on", default="", help="how the loop settings were chosen (validation seeds, figures)")
     a = p.parse_args(argv)
     if len(a.data) < 2:
         p.error("need at least one DATA_DIR and DEST")
@@ -69,7 +85,18 @@ def main(argv=None) -> int:
         p.error(f"{len(data)} data directories but {len(a.data_cmd)} --data-cmd")
     data_cmd = a.data_cmd[0] if len(data) == 1 else a.data_cmd
     convert_cmd = a.convert_cmd[0] if len(a.convert_cmd) == 1 else a.convert_cmd
+    loop = {}
+    for item in a.loop:
+        field, sep, value = item.partition("=")
+        if not sep or not field:
+            p.error(f"--loop expects FIELD=VALUE. Got {item!r}")
+        try:
+            loop[field] = json.loads(value)
+        except json.JSONDecodeError:
+            p.error(f"--loop {field}: the value must be JSON (true, 3, ...). Got {value!r}")
     rec = ship(a.run, data, dest, {"data": data_cmd, "convert": convert_cmd, "train": a.train_cmd}, a.notes)
+    if loop:
+        write_loop(dest, loop, a.loop_chosen_on)
     print(json.dumps({k: rec[k] for k in ("step", "best_val", "bytes", "train_seed")}))
     return 0
 

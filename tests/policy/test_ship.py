@@ -65,3 +65,23 @@ def test_ship_refuses_a_checkpoint_over_the_limit_and_a_mismatched_command_list(
     with pytest.raises(SystemExit):
         ship_mod.main([str(run), str(a), str(tmp_path / "d2"), "--data-cmd", "x", "--data-cmd", "y",
                        "--convert-cmd", "c", "--train-cmd", "t"])
+
+
+def test_ship_writes_the_loop_settings_eval_reads(tmp_path):
+    from policy.evaluation.run import LOOP_FILE, checkpoint_loop
+    from rotri_exec.exceptions import ConfigError
+
+    run, a = _run(tmp_path), _data(tmp_path, "a", 2, 0)
+    dest = tmp_path / "dest"
+    base = [str(run), str(a), str(dest), "--data-cmd", "d", "--convert-cmd", "c", "--train-cmd", "t"]
+    assert ship_mod.main(base + ["--loop", "gripper_from_keyposes=true", "--loop", "gripper_debounce=2",
+                                 "--loop-chosen-on", "val 500-539"]) == 0
+    assert checkpoint_loop(dest) == {"gripper_from_keyposes": True, "gripper_debounce": 2}
+    assert json.loads((dest / LOOP_FILE).read_text())["chosen_on"] == "val 500-539"
+    for bad in ({"gripper_from_keypose": True}, {"gripper_debounce": -1}):  # checked before anything is written
+        with pytest.raises(ConfigError, match=LOOP_FILE):
+            ship_mod.write_loop(dest, bad)
+    assert checkpoint_loop(dest) == {"gripper_from_keyposes": True, "gripper_debounce": 2}
+    for bad in ("gripper_debounce", "gripper_debounce=two"):
+        with pytest.raises(SystemExit):
+            ship_mod.main(base + ["--loop", bad])
