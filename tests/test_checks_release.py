@@ -121,6 +121,22 @@ def test_a_handover_release_is_not_a_drop_the_last_hand_letting_go_is():
     assert c.details["drop_height"] == pytest.approx(0.5 - 0.5 * SIZE[2])
 
 
+def test_a_handover_reports_when_the_receiving_hold_began():
+    """Held by both from the start: received_at None (a measured hold). The right closing at the
+    step the left opens (the schedule lists the left's release first): received_at that step."""
+    scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
+    check = ReleaseSupportCheck(CheckConfig(), table_z=0.0)
+    left = {"step": 2, "arm": "left", "event": "release", "object": "item"}
+    c = check.evaluate(_schedule(np.array([[0, 0], [0, 0], [-1, 0]]), [left]), scene)
+    assert c.details["handovers"] == [{"step": 2, "arm": "left", "object": "item", "received_at": None}]
+    right = {"step": 2, "arm": "right", "event": "grasp", "object": "item"}
+    c = check.evaluate(_schedule(np.array([[0, -1], [0, -1], [-1, 0]]), [left, right]), scene)
+    assert c.passed and c.details["handovers"] == [{"step": 2, "arm": "left", "object": "item", "received_at": 2}]
+    earlier = {"step": 1, "arm": "right", "event": "grasp", "object": "item"}
+    c = check.evaluate(_schedule(np.array([[0, -1], [0, 0], [-1, 0]]), [earlier, left]), scene)
+    assert c.details["handovers"][0]["received_at"] == 1
+
+
 def test_without_a_table_or_other_objects_a_release_is_not_checked():
     held = np.array([[0, -1], [0, -1], [-1, -1]])
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})

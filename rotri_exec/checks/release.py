@@ -69,18 +69,20 @@ class ReleaseSupportCheck:
         worst, where, details = None, {}, {"releases": 0, "unchecked": 0, "handovers": []}
         if schedule is not None and scene is not None and schedule.names and np.isfinite(self.cfg.release_drop):
             shapes = [scene.object(n).shape for n in schedule.names]
-            grasped: dict = {}  # (arm, object) -> step of its latest grasp in this trajectory
+            grasps = [(int(e["step"]), e["arm"], e["object"]) for e in schedule.events
+                      if e["event"] == "grasp" and e["arm"] is not None]
             for e in schedule.events:
-                if e["event"] == "grasp" and e["arm"] is not None:
-                    grasped[e["arm"], e["object"]] = int(e["step"])
                 if e["event"] != "release" or e["arm"] is None:
                     continue
                 t, a = int(e["step"]), ARMS.index(e["arm"])
                 k = schedule.names.index(e["object"])
                 details["releases"] += 1
                 if schedule.held[t, 1 - a] == k:  # the other hand holds it: a handover
+                    # the step the other hand's hold began: its latest grasp up to this step (at this
+                    # very step too: a grasp and a release at one step), None when held from the start
+                    began = [g for g, arm, obj in grasps if g <= t and arm == ARMS[1 - a] and obj == e["object"]]
                     details["handovers"].append({"step": t, "arm": e["arm"], "object": e["object"],
-                                                 "received_at": grasped.get((ARMS[1 - a], e["object"]))})
+                                                 "received_at": max(began, default=None)})
                     continue
                 riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
                 body = [k, *sorted(schedule.names.index(m) for m in scene.rigid_group(e["object"]))]

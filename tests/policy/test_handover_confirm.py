@@ -35,9 +35,9 @@ class MergedHandover(ExpertReplayPolicy):
     ``drift``: the right TCP moving this far [m] (world x) between its grasp and the release,
     while both hold (a closure drift the projection must take out)."""
 
-    def __init__(self, lift: float = 0.0, drift: float = 0.0):
+    def __init__(self, lift: float = 0.0, drift: float = 0.0, together: bool = False):
         super().__init__()
-        self.lift, self.drift = lift, drift
+        self.lift, self.drift, self.together = lift, drift, together
 
     def reset(self, loop, inst, world) -> None:
         super().reset(loop, inst, world)
@@ -47,8 +47,10 @@ class MergedHandover(ExpertReplayPolicy):
         (a, _), (b, c) = p[i], p[i + 1]
         assert r.gripper[b, 0] < CLOSED_BELOW <= r.gripper[c, 0], "the next piece is the left's release"
         self.pieces = p[:i] + [(a, c)] + p[i + 2:]
-        self.rollout = r = dataclasses.replace(r, tcp=r.tcp.copy())
+        self.rollout = r = dataclasses.replace(r, tcp=r.tcp.copy(), gripper=r.gripper.copy())
         r.tcp[a + 1:c + 1, 1, 2] += self.lift
+        if self.together:  # the left opens at the very sample the right closes
+            r.gripper[b:c + 1, 0] = 1.0
         r.tcp[b + 1:c + 1, 1, 0] += np.linspace(0.0, self.drift, c - b)
 
 
@@ -64,11 +66,12 @@ def task():
     return get_task("handover_item")
 
 
-@pytest.mark.parametrize("drift", [0.0, 0.01])
-def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model, task, drift):
+@pytest.mark.parametrize("drift, together", [(0.0, False), (0.01, False), (0.0, True)])
+def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model, task, drift, together):
     """The merged piece plans up to the release (projected where the right drifts 1 cm while both
-    hold), the right grasps, and the left lets go in the next decision."""
-    pol = MergedHandover(drift=drift)
+    hold; the left opening at the sample the right closes is a release into an unmeasured grasp
+    too), the right grasps, and the left lets go in the next decision."""
+    pol = MergedHandover(drift=drift, together=together)
     loop = _loop(dual_model, task, True, 12)
     plans, plan = [], loop.executor.plan
     loop.executor.plan = lambda *a, **k: plans.append(plan(*a, **k)) or plans[-1]
