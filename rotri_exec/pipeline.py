@@ -206,7 +206,7 @@ class Executor:
         plan_kw: dict = {}
         if anchored:
             plan_kw["details"] = {"start_anchored": gap.to_dict()}
-        q_ik = ik.q
+        q_ik, raw = ik.q, before  # raw: the proposal as given (report_before), before a deferral's cut
         deferred = self._deferred_release(before) if self.config.confirm_handover else None
         if deferred is not None:
             proposal, path = self._hold_until(proposal, path, deferred)
@@ -214,14 +214,20 @@ class Executor:
             plan_kw.setdefault("details", {})["deferred_release"] = deferred
             with clock.stage("checks"):
                 before = self.checker.evaluate(path, scene, proposal)
+
+        def refuse(reason: str, code: InfeasibleReason, **kw) -> Plan:
+            """An infeasible plan with what the pipeline did so far (anchoring, the deferral's cut)."""
+            return Plan(PlanStatus.INFEASIBLE, self._with_note(reason, deferred), code, path=path.q,
+                        report_before=raw, timings_ms=clock.ms, details=plan_kw.get("details", {}), **kw)
+
         drop = before.check("release_support")
         if not (drop.passed or drop.advisory):  # a gripper command: nothing the projection or planner moves
             w = drop.where
-            return Plan(PlanStatus.INFEASIBLE, f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
-                        f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "
-                        f"({drop.details['support'] or 'none'}) and the other gripper does not hold it: it would "
-                        f"fall (release_drop {100 * self.checker.cfg.release_drop:.1f} cm)",
-                        InfeasibleReason.UNSUPPORTED_RELEASE, path=path.q, report_before=before, timings_ms=clock.ms)
+            return refuse(f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
+                          f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "
+                          f"({drop.details['support'] or 'none'}) and the other gripper does not hold it: it would "
+                          f"fall (release_drop {100 * self.checker.cfg.release_drop:.1f} cm)",
+                          InfeasibleReason.UNSUPPORTED_RELEASE)
         if not before.feasible:
             with clock.stage("projection"):
                 proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=q_ik,
@@ -237,8 +243,7 @@ class Executor:
                 if rp is None or not rp[0]:
                     why = rp[1] if rp else "no collision-free path was found"
                     code = InfeasibleReason.PLANNER_TIMEOUT if "timeout" in why.lower() else InfeasibleReason.PROJECTION_FAILED
-                    return Plan(PlanStatus.INFEASIBLE, why, code, path=path.q, report_before=before,
-                                timings_ms=clock.ms)
+                    return refuse(why, code)
                 path, planner = rp[2], rp[3]
                 status = PlanStatus.REPLANNED
                 plan_kw.update(planner=planner)
@@ -246,8 +251,7 @@ class Executor:
                 code = (InfeasibleReason.BUDGET_EXCEEDED if proj.reason and "time budget" in proj.reason
                         else InfeasibleReason.CLOSURE_IMPOSSIBLE if proj.reason and "closure" in proj.reason
                         else InfeasibleReason.PROJECTION_FAILED)
-                return Plan(PlanStatus.INFEASIBLE, proj.reason or "projection failed", code, path=path.q,
-                            report_before=before, timings_ms=clock.ms)
+                return refuse(proj.reason or "projection failed", code)
 
         if anchored and not np.array_equal(path.q[0], state.q):
             # the projection may move step 0 by a trace (it is a QP variable): the plan starts at the
@@ -259,15 +263,12 @@ class Executor:
         with clock.stage("timing"):
             timing = self.timer.parameterize(path)
         if timing.status.name != "OK":
-            return Plan(PlanStatus.INFEASIBLE, f"time parameterization failed: {timing.status.name}"
-                        f" (TOPPRA code {getattr(timing, 'toppra_code', None)})", InfeasibleReason.TIMING_FAILED,
-                        path=path.q, report_before=before, timings_ms=clock.ms)
+            return refuse(f"time parameterization failed: {timing.status.name}"
+                          f" (TOPPRA code {getattr(timing, 'toppra_code', None)})", InfeasibleReason.TIMING_FAILED)
         timed = timing.timed
         with clock.stage("final_check"):
             after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
         over = time.perf_counter() - t_start >= self.config.budget_s
-        if over and not after.feasible and self.retimer is not None:
-            log.info("final check failed with the plan's budget (%.1f s) spent: not timed again", self.config.budget_s)
         if (not after.feasible and not over and self.retimer is not None
                 and timing.path_deviation > self.retimer.config.path_tolerance):
             with clock.stage("retime"):
@@ -278,10 +279,10 @@ class Executor:
                 timed = timing.timed
         if not after.feasible:
             failed = ", ".join(c.name for c in after.checks if not c.passed)
-            twice = " (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {}) else ""
-            return Plan(PlanStatus.INFEASIBLE, f"the timed trajectory fails the final check ({failed}){twice}",
-                        InfeasibleReason.FINAL_CHECK_FAILED, path=path.q, report_before=before,
-                        report_after=after, timings_ms=clock.ms, details=plan_kw.get("details", {}))
+            twice = (" (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {})
+                     else " (the plan's budget was spent: not timed again)" if over and self.retimer is not None else "")
+            return refuse(f"the timed trajectory fails the final check ({failed}){twice}",
+                          InfeasibleReason.FINAL_CHECK_FAILED, report_after=after)
         if status == PlanStatus.REPLANNED or "max_ee_deviation" not in plan_kw:
             dev = self._deviation(path.q, proposal)
             if status != PlanStatus.UNCHANGED:
@@ -291,13 +292,9 @@ class Executor:
             reason = "projected onto the feasible set: " + ", ".join(c.name for c in before.checks if not c.passed)
         elif status == PlanStatus.REPLANNED:
             reason = "a colliding segment was replanned around the obstacle"
-        if deferred is not None:
-            d = deferred
-            note = (f"ends at step {d['step']}, where the {d['arm']} gripper would let go of {d['object']!r} into the "
-                    f"{d['receiver']} gripper's grasp of step {d['received_at']}: that grasp is measured first")
-            reason = f"{reason}; {note}" if reason else note
+        reason = self._with_note(reason, deferred)
         return Plan(status, reason, None, timed=timed, path=path.q, gripper_path=path.gripper,
-                    report_before=before, report_after=after, timings_ms=clock.ms, **plan_kw)
+                    report_before=raw, report_after=after, timings_ms=clock.ms, **plan_kw)
 
     @staticmethod
     def _deferred_release(report) -> dict | None:
@@ -309,9 +306,21 @@ class Executor:
         return None
 
     @staticmethod
+    def _with_note(reason: str | None, deferred: dict | None) -> str | None:
+        """``reason`` with the deferral's note (the plan ends at a release into an unmeasured grasp)."""
+        if deferred is None:
+            return reason
+        d = deferred
+        note = (f"ends at step {d['step']}, where the {d['arm']} gripper would let go of {d['object']!r} into the "
+                f"{d['receiver']} gripper's grasp of step {d['received_at']}: that grasp is measured first")
+        return f"{reason}; {note}" if reason else note
+
+    @staticmethod
     def _hold_until(proposal: Proposal, path: JointTrajectory, deferred: dict):
         """(proposal, path) up to the deferred release step, the releasing gripper still closed there."""
         r, a = int(deferred["step"]), ARMS.index(deferred["arm"])
+        if r < 1:  # the grasp schedule acts from step 1 on: a release needs the gripper closed before it
+            raise ValueError(f"a release at step {r} cannot be deferred")
         g = np.array(path.gripper[: r + 1], float, copy=True)
         g[r, a] = g[r - 1, a]
         cut = proposal.head(r + 1)

@@ -47,10 +47,15 @@ class Plan:
         reason_code: :class:`InfeasibleReason` when infeasible.
         timed: the timed trajectory at the controller rate (None when infeasible).
         path: the joint path [T, 12] before timing (None when IK failed).
-        report_before, report_after: ``FeasibilityReport`` of the IK path and of the
-            sampled, timed trajectory.
+        report_before, report_after: ``FeasibilityReport`` of the IK path of the proposal as
+            given (before a deferred release's cut: what it would have done) and of the sampled,
+            timed trajectory.
         timings_ms: wall time per stage [ms].
         max_ee_deviation: largest TCP deviation from the proposal [m] and where.
+        details: ``start_anchored``, ``retimed``, ``deferred_release`` (the plan ends early, at a
+            release into the other gripper's unmeasured grasp; its status then still says what
+            happened to the poses: ``unchanged``, ``projected``, ``replanned``), on infeasible
+            plans too.
     """
 
     status: PlanStatus

@@ -306,7 +306,9 @@ class Proposal:
             if len(keep):
                 keys = Keyposes(ArmTrajectory(kp.left.pose[keep], kp.left.gripper[keep]),
                                 ArmTrajectory(kp.right.pose[keep], kp.right.gripper[keep]), np.asarray(kp.index)[keep])
-                flow = None if self.pointflow is None else self.pointflow[: len(keep)]
+                # pointflow rows are per keypose (in the keyposes' order); a shorter array keeps its prefix
+                flow = (None if self.pointflow is None else self.pointflow[keep]
+                        if len(self.pointflow) == len(kp.index) else self.pointflow[: len(keep)])
         return dataclasses.replace(self, left=ArmTrajectory(self.left.pose[sl], self.left.gripper[sl]),
                                    right=ArmTrajectory(self.right.pose[sl], self.right.gripper[sl]), keyposes=keys,
                                    rotri=None if self.rotri is None else self.rotri[sl], pointflow=flow)

@@ -24,23 +24,27 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-decisions", type=int, default=None,
                    help="decision budget per episode (default: the task's, about twice its expert's keyposes: "
                         "10, or 20 for handover_item and put_item_in_drawer)")
-    p.add_argument("--gripper-window", type=int, default=0,
+    # the loop settings below default to None: unset, the checkpoint's loop.json (or EvalConfig's default) decides
+    p.add_argument("--gripper-window", type=int, default=None,
                    help="end a motion at the dense actions' gripper change when it lies this close to the "
                         "keypose that changes the gripper (0: at the keypose head's index)")
-    p.add_argument("--gripper-events", action="store_true",
+    p.add_argument("--gripper-events", action=argparse.BooleanOptionalAction, default=None,
                    help="end a motion at the next keypose that opens or closes a gripper (pass through the others)")
-    p.add_argument("--gripper-debounce", type=int, default=0,
+    p.add_argument("--gripper-debounce", type=int, default=None,
                    help="binarise dense gripper commands; a change counts when it holds this many steps (0: off)")
-    p.add_argument("--gripper-from-keyposes", action="store_true",
+    p.add_argument("--gripper-from-keyposes", action=argparse.BooleanOptionalAction, default=None,
                    help="dense gripper commands from the keypose head (each keypose's command from its index on)")
-    p.add_argument("--binary-gripper", action="store_true",
+    p.add_argument("--binary-gripper", action=argparse.BooleanOptionalAction, default=None,
                    help="feed back the world's binary gripper state (0 / 1) instead of the last command")
     p.add_argument("--no-checkpoint-loop", action="store_true",
                    help="ignore the checkpoint's loop.json (its loop settings chosen on validation, e.g. "
-                        "gripper_from_keyposes; applied by default where the flags above are left at their defaults)")
+                        "gripper_from_keyposes; applied to the loop settings above that are not given)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--out", default=None, help="folder for eval_<task>_<mode>.json and the failure HTML")
     return p
+
+
+LOOP_FLAGS = ("gripper_window", "gripper_events", "gripper_debounce", "gripper_from_keyposes", "binary_gripper")
 
 
 def run(args) -> int:
@@ -53,17 +57,15 @@ def run(args) -> int:
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     torch.set_num_threads(args.threads)
-    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
-                     gripper_window=args.gripper_window, binary_gripper=args.binary_gripper,
-                     gripper_events=args.gripper_events, gripper_debounce=args.gripper_debounce,
-                     gripper_from_keyposes=args.gripper_from_keyposes)
+    given = {k: getattr(args, k) for k in LOOP_FLAGS if getattr(args, k) is not None}
+    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions, **given)
 
     def progress(r):
         print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
               file=sys.stderr, flush=True)
 
     res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress,
-                   checkpoint_settings=not args.no_checkpoint_loop)
+                   checkpoint_settings=not args.no_checkpoint_loop, explicit=set(given))
     if res.get("checkpoint_loop"):
         print(f"loop settings of the checkpoint (loop.json): {res['checkpoint_loop']}", file=sys.stderr)
     print(res["table"])

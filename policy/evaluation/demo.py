@@ -35,12 +35,15 @@ def report_lines(res) -> list[str]:
 
 
 def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str | Path | None = None,
-                    out: str | Path | None = "out/demo", max_decisions: int | None = None) -> dict:
+                    out: str | Path | None = "out/demo", max_decisions: int | None = None,
+                    checkpoint_settings: bool = True) -> dict:
     """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}."""
     from rotri_exec.tasks.registry import get_task
 
     checkpoint = checkpoint_for(checkpoint or SHIPPED_NAME, task)
-    config, _ = with_checkpoint_loop(EvalConfig(max_decisions=max_decisions), checkpoint)
+    config = EvalConfig(max_decisions=max_decisions)
+    if checkpoint_settings:  # the checkpoint's loop.json (its loop settings chosen on validation)
+        config, _ = with_checkpoint_loop(config, checkpoint)
     loop = ClosedLoop(get_task(task), config=config)
     res = loop.run_episode(make_policy(checkpoint), seed)
     html = None

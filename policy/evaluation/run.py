@@ -73,24 +73,34 @@ def checkpoint_loop(checkpoint) -> dict:
     return loop_settings(cfg, path)
 
 
+# the EvalConfig fields a checkpoint may set: how its proposals are decoded (not the world's timing,
+# the executor's budget or the evaluation's own mode and budget), with their types
+LOOP_FIELDS = {"min_keypose_step": int, "gripper_window": int, "gripper_events": bool, "gripper_debounce": int,
+               "gripper_from_keyposes": bool, "binary_gripper": bool}
+
+
 def loop_settings(cfg, where) -> dict:
-    """``cfg`` checked as a checkpoint's loop settings: EvalConfig fields (not ``mode`` or
-    ``max_decisions``, the evaluation's own) whose values make a valid EvalConfig."""
-    allowed = sorted(f.name for f in dataclasses.fields(EvalConfig) if f.name not in ("mode", "max_decisions"))
-    if not isinstance(cfg, dict) or set(cfg) - set(allowed):
-        raise ConfigError(f"{where}: `config` must map EvalConfig fields ({', '.join(allowed)}) to values. Got {cfg!r}")
+    """``cfg`` checked as a checkpoint's loop settings: :data:`LOOP_FIELDS` with values of their
+    type that make a valid EvalConfig."""
+    allowed = ", ".join(LOOP_FIELDS)
+    if not isinstance(cfg, dict) or set(cfg) - set(LOOP_FIELDS):
+        raise ConfigError(f"{where}: `config` must map EvalConfig fields ({allowed}) to values. Got {cfg!r}")
+    for k, v in cfg.items():
+        if type(v) is not LOOP_FIELDS[k]:  # exact: a bool is no int, "false" no bool
+            raise ConfigError(f"{where}: `{k}` must be a JSON {LOOP_FIELDS[k].__name__}. Got {v!r}")
     try:
         EvalConfig(**cfg)
-    except (ConfigError, TypeError) as e:
+    except ConfigError as e:
         raise ConfigError(f"{where}: {e}") from e
     return cfg
 
 
-def with_checkpoint_loop(config: EvalConfig | None, checkpoint) -> tuple[EvalConfig, dict]:
-    """(``config`` with the checkpoint's loop settings where ``config`` leaves a field at its default,
-    the settings applied)."""
+def with_checkpoint_loop(config: EvalConfig | None, checkpoint, explicit: set | None = None) -> tuple[EvalConfig, dict]:
+    """(``config`` with the checkpoint's loop settings, the settings applied): for the fields not in
+    ``explicit`` (the ones the user set), or, when None, the fields ``config`` leaves at their default."""
     c, base = config or EvalConfig(), EvalConfig()
-    applied = {k: v for k, v in checkpoint_loop(checkpoint).items() if getattr(c, k) == getattr(base, k)}
+    unset = (lambda k: k not in explicit) if explicit is not None else (lambda k: getattr(c, k) == getattr(base, k))
+    applied = {k: v for k, v in checkpoint_loop(checkpoint).items() if unset(k)}
     if applied:
         log.info("%s: loop settings %s (%s)", checkpoint, applied, LOOP_FILE)
     return (dataclasses.replace(c, **applied) if applied else c), applied
@@ -120,15 +130,17 @@ def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | Non
 
 
 def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalConfig | None = None,
-             out: str | Path | None = None, progress=None, checkpoint_settings: bool = True) -> dict:
+             out: str | Path | None = None, progress=None, checkpoint_settings: bool = True,
+             explicit: set | None = None) -> dict:
     """Run ``episodes`` episodes on seeds ``seed .. seed+episodes-1``; returns the results dict.
-    ``checkpoint_settings``: apply the checkpoint's ``loop.json`` (:func:`with_checkpoint_loop`)."""
+    ``checkpoint_settings``: apply the checkpoint's ``loop.json`` to the fields not in ``explicit``
+    (:func:`with_checkpoint_loop`)."""
     from rotri_exec.tasks.registry import get_task
 
     checkpoint = EXPERT if checkpoint is None else checkpoint_for(checkpoint, task_name)
     applied: dict = {}
     if checkpoint_settings:
-        config, applied = with_checkpoint_loop(config, checkpoint)
+        config, applied = with_checkpoint_loop(config, checkpoint, explicit)
     loop = ClosedLoop(get_task(task_name), config=config)
     identity = checkpoint_identity(str(checkpoint))  # before the episodes: a training may rewrite RUN/best
     policy = make_policy(checkpoint)

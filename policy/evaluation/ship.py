@@ -29,8 +29,15 @@ def _card(data: Path) -> dict | None:
     return {k: v for k, v in card.items() if k != "episodes"}  # the per-episode list is long
 
 
-def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: dict, notes: str = "") -> dict:
-    """Copy RUN/best to DEST with provenance; ``data`` is one demonstration directory or a list."""
+def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: dict, notes: str = "",
+         loop: dict | None = None, loop_chosen_on: str = "") -> dict:
+    """Copy RUN/best to DEST with provenance; ``data`` is one demonstration directory or a list.
+    ``loop``: the closed-loop settings for DEST/loop.json (checked first); without them a loop.json
+    left in DEST by an earlier checkpoint is removed (it was chosen for other weights)."""
+    from policy.evaluation.run import LOOP_FILE, loop_settings
+
+    if loop:
+        loop_settings(loop, Path(dest) / LOOP_FILE)
     src = Path(run) / "best"
     missing = [f for f in FILES if not (src / f).is_file()]
     if missing:
@@ -49,8 +56,12 @@ def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: d
     rec = {"format": "rotri-checkpoint-provenance/1", "commands": commands, "notes": notes,
            "train_seed": meta.get("train", {}).get("seed"), "step": meta.get("step"), "best_val": meta.get("best_val"),
            "train_episodes": meta.get("train_episodes"), "val_episodes": meta.get("val_episodes"),
-           "data_card": card, "bytes": size}
+           "data_card": card, "bytes": size, "loop": loop or None}
     (dest / "provenance.json").write_text(json.dumps(rec, indent=1))
+    if loop:
+        write_loop(dest, loop, loop_chosen_on)
+    elif (dest / LOOP_FILE).is_file():
+        (dest / LOOP_FILE).unlink()
     return rec
 
 
@@ -94,9 +105,8 @@ def main(argv=None) -> int:
             loop[field] = json.loads(value)
         except json.JSONDecodeError:
             p.error(f"--loop {field}: the value must be JSON (true, 3, ...). Got {value!r}")
-    rec = ship(a.run, data, dest, {"data": data_cmd, "convert": convert_cmd, "train": a.train_cmd}, a.notes)
-    if loop:
-        write_loop(dest, loop, a.loop_chosen_on)
+    rec = ship(a.run, data, dest, {"data": data_cmd, "convert": convert_cmd, "train": a.train_cmd}, a.notes,
+               loop, a.loop_chosen_on)
     print(json.dumps({k: rec[k] for k in ("step", "best_val", "bytes", "train_seed")}))
     return 0
 

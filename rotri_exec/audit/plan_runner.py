@@ -40,10 +40,13 @@ def plan_summary(plan, q: np.ndarray) -> dict:
 
 def _serve(conn, scene) -> None:
     """Child process: build the executor once, then plan what arrives until EOF."""
+    from rotri_exec.config import ExecutorConfig
     from rotri_exec.model import DualArmModel
     from rotri_exec.pipeline import Executor
 
-    executor = Executor(DualArmModel.load(scene=scene))
+    # a recorded episode is one trajectory whose grasps the recording made: a handover in it is not
+    # deferred (ExecutorConfig.confirm_handover is for executing proposals step by step)
+    executor = Executor(DualArmModel.load(scene=scene), ExecutorConfig(confirm_handover=False))
     while True:
         try:
             proposal, q = conn.recv()

@@ -67,7 +67,8 @@ class ReleaseSupportCheck:
         T = 0 if schedule is None else len(schedule)
         values = np.full(T, np.nan)
         worst, where, details = None, {}, {"releases": 0, "unchecked": 0, "handovers": []}
-        if schedule is not None and scene is not None and schedule.names and np.isfinite(self.cfg.release_drop):
+        measure = np.isfinite(self.cfg.release_drop)  # inf: releases are not measured (handovers still listed)
+        if schedule is not None and scene is not None and schedule.names:
             shapes = [scene.object(n).shape for n in schedule.names]
             grasps = [(int(e["step"]), e["arm"], e["object"]) for e in schedule.events
                       if e["event"] == "grasp" and e["arm"] is not None]
@@ -83,6 +84,8 @@ class ReleaseSupportCheck:
                     began = [g for g, arm, obj in grasps if g <= t and arm == ARMS[1 - a] and obj == e["object"]]
                     details["handovers"].append({"step": t, "arm": e["arm"], "object": e["object"],
                                                  "received_at": max(began, default=None)})
+                    continue
+                if not measure:
                     continue
                 riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
                 body = [k, *sorted(schedule.names.index(m) for m in scene.rigid_group(e["object"]))]

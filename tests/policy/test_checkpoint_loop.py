@@ -37,6 +37,9 @@ def test_the_checkpoint_settings_fill_the_fields_left_at_their_defaults(tmp_path
     cfg, applied = with_checkpoint_loop(EvalConfig(gripper_debounce=3, max_decisions=4), d)
     assert cfg.gripper_debounce == 3 and cfg.gripper_from_keyposes and cfg.max_decisions == 4
     assert applied == {"gripper_from_keyposes": True}
+    # the fields the user named keep the user's value even where it is the default (the CLI's case)
+    cfg, applied = with_checkpoint_loop(EvalConfig(gripper_from_keyposes=False), d, explicit={"gripper_from_keyposes"})
+    assert not cfg.gripper_from_keyposes and cfg.gripper_debounce == 2 and applied == {"gripper_debounce": 2}
 
 
 def test_no_settings_and_the_expert_change_nothing(tmp_path):
@@ -47,6 +50,8 @@ def test_no_settings_and_the_expert_change_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("loop", [{"config": {"gripper_from_keypose": True}}, {"config": {"mode": "ik_only"}},
+                                  {"config": {"plan_budget_s": 1.0}}, {"config": {"gripper_from_keyposes": "false"}},
+                                  {"config": {"gripper_debounce": True}}, {"config": {"gripper_debounce": -1}},
                                   {"config": [1]}, ["x"]])
 def test_bad_settings_are_refused_with_the_file_named(tmp_path, loop):
     d = _folder(tmp_path, loop)
@@ -61,11 +66,12 @@ def test_eval_applies_them_and_records_them(tmp_path, capsys):
     d = tmp_path / "ball"
     shutil.copytree(src, d)
     (d / LOOP_FILE).write_text(json.dumps({"config": {"gripper_from_keyposes": True}}))
-    for flags, expect in (([], True), (["--no-checkpoint-loop"], False)):
-        out = tmp_path / f"out{len(flags)}"
+    for flags, expect in (([], True), (["--no-checkpoint-loop"], False), (["--no-gripper-from-keyposes"], False)):
+        out = tmp_path / ("out" + "".join(flags))
         assert main(["eval", "--task", "lift_ball", "--checkpoint", str(d), "--episodes", "1", "--seed", "1000",
                      "--max-decisions", "1", "--out", str(out), *flags]) == 0
         res = json.loads((out / "eval_lift_ball_executor.json").read_text())
         assert res["config"]["gripper_from_keyposes"] is expect
         assert res["checkpoint_loop"] == ({"gripper_from_keyposes": True} if expect else {})
         assert ("loop settings of the checkpoint" in capsys.readouterr().err) is expect
+        assert res["config"]["gripper_debounce"] == 0  # EvalConfig's default where nobody sets it

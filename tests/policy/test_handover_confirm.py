@@ -73,13 +73,17 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     too), the right grasps, and the left lets go in the next decision."""
     pol = MergedHandover(drift=drift, together=together)
     loop = _loop(dual_model, task, True, 12)
-    plans, plan = [], loop.executor.plan
-    loop.executor.plan = lambda *a, **k: plans.append(plan(*a, **k)) or plans[-1]
+    plans, calls, plan = [], [], loop.executor.plan
+    loop.executor.plan = lambda *a, **k: calls.append((a, k)) or plans.append(plan(*a, **k)) or plans[-1]
     res = loop.run_episode(pol, SEED)
     i = pol.merged
     d = res.decisions[i]
-    (p,) = [p for p in plans if "deferred_release" in p.details]  # (the expert's own segments are planned too)
+    (k,) = [k for k, p in enumerate(plans) if "deferred_release" in p.details]  # (the expert's segments are planned too)
+    p = plans[k]
     deferred = p.details["deferred_release"]
+    # the raw report is the proposal's as given (with its release); the plan is the cut one
+    assert p.report_before.check("release_support").details["handovers"][0]["step"] == deferred["step"]
+    assert p.report_before.n_steps >= len(p.path)
     assert p.to_dict()["deferred_release"] == deferred
     assert (deferred["arm"], deferred["receiver"], deferred["object"]) == ("left", "right", "item")
     assert 0 < deferred["received_at"] <= deferred["step"] == len(p.path) - 1  # the plan ends at the release step
@@ -89,6 +93,12 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     assert d.outcome.value == ("projected" if drift else "unchanged"), d.reason
     assert bool(d.raw_closure) == bool(drift)  # the drift was in the proposal, not executed
     assert not d.executed_closure
+    if drift:  # the same proposal with no time for its projection: refused, the cut still reported
+        a, kw = calls[k]
+        tight = Executor(dual_model, ExecutorConfig(budget_s=1e-6)).plan(*a, **kw)
+        assert tight.status.value == "infeasible" and tight.reason_code.value == "budget_exceeded"
+        assert tight.details["deferred_release"] == deferred and "that grasp is measured first" in tight.reason
+        assert tight.to_dict()["deferred_release"] == deferred and len(tight.path) == len(p.path)
     assert res.decisions[i + 1].state["held"] == {"left": "item", "right": "item"}
     assert res.decisions[i + 1].events[0] == "release item left"
     assert res.success, res.reason  # the expert's success, one decision later

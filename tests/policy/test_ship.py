@@ -82,6 +82,13 @@ def test_ship_writes_the_loop_settings_eval_reads(tmp_path):
         with pytest.raises(ConfigError, match=LOOP_FILE):
             ship_mod.write_loop(dest, bad)
     assert checkpoint_loop(dest) == {"gripper_from_keyposes": True, "gripper_debounce": 2}
+    assert json.loads((dest / "provenance.json").read_text())["loop"] == checkpoint_loop(dest)
     for bad in ("gripper_debounce", "gripper_debounce=two"):
         with pytest.raises(SystemExit):
             ship_mod.main(base + ["--loop", bad])
+    # an invalid setting refuses before anything is copied; re-shipping without settings drops the old ones
+    with pytest.raises(ConfigError):
+        ship_mod.main([str(run), str(a), str(tmp_path / "d3"), "--data-cmd", "d", "--convert-cmd", "c",
+                       "--train-cmd", "t", "--loop", "plan_budget_s=1.0"])
+    assert not (tmp_path / "d3").exists()
+    assert ship_mod.main(base) == 0 and not (dest / LOOP_FILE).exists()
