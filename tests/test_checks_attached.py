@@ -103,10 +103,11 @@ def test_a_body_let_go_by_one_part_rests_on_another(dual_model):
     assert sched.object_poses[-1, ileg, 0, 3] == pytest.approx(0.45 + 0.10, abs=1e-9)  # it came along
     assert rep.passed and rep.details["support"] == "table"
     assert rep.details["drop_height"] == pytest.approx(0.001, abs=1e-6)  # the leg's 1 mm, not the bar's 10 cm
-    # the leg as a free object stays behind: the bar is let go 10 cm above the table, 6 cm beside the leg's top
+    # the leg as a free object stays behind: the bar is let go 10 cm above the table, 6 cm beside the
+    # leg's top; the leg is not below it, so the bar falls its 10 cm onto the table
     _, free = _moved_and_let_go(dual_model, attached=False)
-    assert not free.passed and free.details["support"] == "leg"
-    assert free.details["drop_height"] == pytest.approx(0.06, abs=1e-6)
+    assert not free.passed and free.details["support"] == "table"
+    assert free.details["drop_height"] == pytest.approx(0.10, abs=1e-3)
 
 
 def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_model):

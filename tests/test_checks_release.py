@@ -91,6 +91,18 @@ def test_the_nearest_support_may_be_another_object(dual_model):
     assert not release(dual_model, q, g, scene, release_drop=0.015).passed
 
 
+@pytest.mark.parametrize("gap", [0.0, 0.01, 0.025])
+def test_a_wall_beside_the_object_is_no_support(dual_model, gap):
+    """Released 15 cm above the table with a tall wall ``gap`` beside it (and touching it at 0):
+    nothing is below it, so it falls the 15 cm onto the table (the wall is not its support)."""
+    x_face = 0.40 + 0.5 * SIZE[0] + gap  # the box's +x face is at 0.41
+    wall = _box("wall", [x_face + 0.01, 0.20, dual_model.table_top_z + 0.15], (0.02, 0.20, 0.30))
+    q, g, scene, _ = held_box(dual_model, 0.15, [wall])
+    c = release(dual_model, q, g, scene)
+    assert not c.passed and c.details["support"] == "table"
+    assert c.details["drop_height"] == pytest.approx(0.15, abs=1e-6)
+
+
 def test_no_release_nothing_to_check(dual_model):
     q, g, scene, _ = held_box(dual_model, 0.10)
     g[:, 0] = 0.0  # keeps holding

@@ -6,9 +6,13 @@ its gap to the nearest support -- the table top (the height of its lowest point 
 or any other scene object (signed distance, Coal) -- is at most
 ``CheckConfig.release_drop``. Otherwise it would fall that far (or, over an edge, farther)
 the moment the fingers open: a dropped part on a real cell, and in a handover the item
-lost because the receiving hand missed it. The nearest support is any surface, not
-necessarily the one below the object: an object let go beside a wall counts as supported,
-so the check is permissive where the geometry alone cannot tell. A part of a multi-part body
+lost because the receiving hand missed it. A support is the table or an object *below* the
+released one: moved straight down by the gap (and a 5 mm probe), the released object presses
+into it. A wall or a cabinet side beside the object within 3 cm does not hold it up (until
+2026-12-20 (k) any surface within the gap counted, and put_item_in_drawer's policy let go of the
+item beside the cabinet 9 times in 30 test episodes: the world dropped it 13-16 cm onto the
+table). Geometry the check cannot tell (a ledge under an overhang) stays permissive, since the
+nearest object below is taken at its signed distance. A part of a multi-part body
 (``Scene.attached``) is let go with its whole body: the gap is the smallest of its parts'
 (a drawer let go by its handle rests on its floor). What rides on the released
 object (its carried riders) and the body's own parts are not supports; with no table and no other object there is
@@ -36,19 +40,31 @@ from .grasp import GraspSchedule
 from .report import CheckReport
 
 
+PROBE = 0.005  # [m] how much farther than the gap the released object is moved down to find what is below it
+
+
+def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE) -> bool:
+    """Object ``b`` lies below object ``a`` at the signed distance ``gap``: ``a`` moved straight
+    down by ``max(gap, 0) + probe`` presses into ``b`` by more than half the probe beyond where it
+    was (an object beside ``a`` keeps its distance)."""
+    moved = np.array(Pa, float, copy=True)
+    moved[2, 3] -= max(gap, 0.0) + probe
+    return signed_distance(a, moved, b, Pb) < min(gap, 0.0) - 0.5 * probe
+
+
 def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float,
                 exclude: frozenset = frozenset()) -> tuple[float, str | int]:
-    """(gap [m], support) of object ``k`` to the nearest support: ``"table"`` (its top at
-    ``table_z``; not finite: no table) or the index of another object not in ``exclude``.
-    ``shapes``: :class:`Shape` per object, ``poses`` [N, 4, 4]. ``(inf, "")`` when there is
-    nothing to rest on."""
+    """(gap [m], support) of object ``k`` to the nearest support below it: ``"table"`` (its top at
+    ``table_z``; not finite: no table) or the index of another object not in ``exclude`` that lies
+    below it (:func:`is_below`). ``shapes``: :class:`Shape` per object, ``poses`` [N, 4, 4].
+    ``(inf, "")`` when there is nothing to rest on."""
     best, name = np.inf, ""
     if np.isfinite(table_z):
         best, name = lowest_along(shapes[k], poses[k], UP) - table_z, "table"
     for j in range(len(shapes)):
         if j != k and j not in exclude:
             d = signed_distance(shapes[k], poses[k], shapes[j], poses[j])
-            if d < best:
+            if d < best and is_below(shapes[k], poses[k], shapes[j], poses[j], d):
                 best, name = d, j
     return float(best), name
 
