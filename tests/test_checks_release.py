@@ -103,6 +103,20 @@ def test_a_wall_beside_the_object_is_no_support(dual_model, gap):
     assert c.details["drop_height"] == pytest.approx(0.15, abs=1e-6)
 
 
+@pytest.mark.parametrize("edge, supported", [(0.19, False), (0.21, True)])
+def test_a_ledge_holds_it_only_under_its_centre(dual_model, edge, supported):
+    """A shelf 2 cm under the released box (15 cm above the table) ends at y = ``edge``; the box
+    spans y 0.175-0.225 around its centre at 0.20: over the edge by 1.5 cm with its centre beyond
+    it, it would tip off (the world drops it to the table); with its centre over the shelf it rests."""
+    top = dual_model.table_top_z + 0.13
+    y0 = 0.10
+    shelf = _box("shelf", [0.40, 0.5 * (y0 + edge), 0.5 * (dual_model.table_top_z + top)], (0.10, edge - y0, 0.13))
+    q, g, scene, _ = held_box(dual_model, 0.15, [shelf])
+    c = release(dual_model, q, g, scene)
+    assert c.passed is supported and c.details["support"] == ("shelf" if supported else "table")
+    assert c.details["drop_height"] == pytest.approx(0.02 if supported else 0.15, abs=1e-6)
+
+
 def test_no_release_nothing_to_check(dual_model):
     q, g, scene, _ = held_box(dual_model, 0.10)
     g[:, 0] = 0.0  # keeps holding

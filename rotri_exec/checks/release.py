@@ -7,8 +7,8 @@ or any other scene object (signed distance, Coal) -- is at most
 ``CheckConfig.release_drop``. Otherwise it would fall that far (or, over an edge, farther)
 the moment the fingers open: a dropped part on a real cell, and in a handover the item
 lost because the receiving hand missed it. A support is the table or an object *below* the
-released one: moved straight down by the gap (and a 5 mm probe), the released object presses
-into it. A wall or a cabinet side beside the object within 3 cm does not hold it up (until
+released one, under its centre (:func:`is_below`). A wall or a cabinet side beside the object
+within 3 cm does not hold it up, nor an edge it overhangs with its centre beyond it (until
 2026-12-20 (k) any surface within the gap counted, and put_item_in_drawer's policy let go of the
 item beside the cabinet 9 times in 30 test episodes: the world dropped it 13-16 cm onto the
 table). Geometry the check cannot tell (a ledge under an overhang) stays permissive, since the
@@ -32,24 +32,26 @@ import time
 
 import numpy as np
 
-from rotri_exec.types import ARMS, Scene
+from rotri_exec.types import ARMS, Scene, Shape
 
 from .carry import UP, lowest_along, signed_distance
 from .config import CheckConfig
 from .grasp import GraspSchedule
 from .report import CheckReport
 
-
-PROBE = 0.005  # [m] how much farther than the gap the released object is moved down to find what is below it
+PROBE = 0.002  # [m] height of the column that looks for what is under the released object's centre
 
 
 def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE) -> bool:
-    """Object ``b`` lies below object ``a`` at the signed distance ``gap``: ``a`` moved straight
-    down by ``max(gap, 0) + probe`` presses into ``b`` by more than half the probe beyond where it
-    was (an object beside ``a`` keeps its distance)."""
-    moved = np.array(Pa, float, copy=True)
-    moved[2, 3] -= max(gap, 0.0) + probe
-    return signed_distance(a, moved, b, Pb) < min(gap, 0.0) - 0.5 * probe
+    """Object ``b`` holds object ``a`` up at about the signed distance ``gap``: ``b`` is under
+    ``a``'s centre (a 2 mm column of height ``probe`` at the centre's x, y, just below where ``a``'s
+    lowest point comes down by ``max(gap, 0)``, presses into ``b`` by more than a quarter of it).
+    A wall beside ``a`` is not under it, and neither is an edge that ``a`` overhangs with its
+    centre beyond it (it would tip off: the world drops a body whose centre has nothing under it)."""
+    z = lowest_along(a, Pa, UP) - max(gap, 0.0) - 0.5 * probe
+    P = np.eye(4)
+    P[:3, 3] = [Pa[0, 3], Pa[1, 3], z]
+    return signed_distance(Shape("box", (0.002, 0.002, probe)), P, b, Pb) < -0.25 * probe
 
 
 def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float,
