@@ -34,6 +34,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="binarise dense gripper commands; a change counts when it holds this many steps (0: off)")
     p.add_argument("--gripper-from-keyposes", action=argparse.BooleanOptionalAction, default=None,
                    help="dense gripper commands from the keypose head (each keypose's command from its index on)")
+    p.add_argument("--snap-to-keypose", action=argparse.BooleanOptionalAction, default=None,
+                   help="a motion that ends at a keypose ends at the keypose head's TCP poses (the last dense "
+                        "targets blended onto them)")
     p.add_argument("--binary-gripper", action=argparse.BooleanOptionalAction, default=None,
                    help="feed back the world's binary gripper state (0 / 1) instead of the last command")
     p.add_argument("--no-checkpoint-loop", action="store_true",
@@ -44,7 +47,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-LOOP_FLAGS = ("gripper_window", "gripper_events", "gripper_debounce", "gripper_from_keyposes", "binary_gripper")
+LOOP_FLAGS = ("gripper_window", "gripper_events", "gripper_debounce", "gripper_from_keyposes", "snap_to_keypose",
+              "binary_gripper")
 
 
 def run(args) -> int:

@@ -39,6 +39,7 @@ from rotri_exec.tasks.executor_backend import world_scene
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
 from rotri_exec.types import (
     ARMS,
+    ArmTrajectory,
     JointTrajectory,
     Keyposes,
     Proposal,
@@ -83,6 +84,8 @@ class EvalConfig:
             holds this many steps (0: off); see :func:`debounce_grippers`.
         gripper_from_keyposes: the dense gripper commands come from the keypose head (each
             keypose's command from its dense index on); see :func:`grippers_from_keyposes`.
+        snap_to_keypose: a motion that ends at a keypose ends at the keypose head's TCP poses (its
+            last dense targets blended onto them); see :func:`snap_to_keypose`.
         binary_gripper: the measured gripper state after a motion is what the world's binary
             grippers read (0 closed / 1 open, as the demonstrations record it) instead of the
             last continuous command (e.g. 0.3, never seen in training).
@@ -101,6 +104,7 @@ class EvalConfig:
     gripper_events: bool = False
     gripper_debounce: int = 0
     gripper_from_keyposes: bool = False
+    snap_to_keypose: bool = False
     dwell: int = 1
     control_hz: float = 100.0
     record_hz: float = 20.0
@@ -256,6 +260,29 @@ def grippers_from_keyposes(p: Proposal) -> Proposal:
     return p.with_grippers(np.where(closed, 0.0, 1.0))
 
 
+def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
+    """``p`` (cut at a keypose) ending at that keypose's TCP poses: the last ``blend`` dense targets
+    move onto it linearly in position (rotations slerped), so the dense head's lag behind its own
+    keypose (a grasp closing a few centimetres short of where the keypose head puts it) is not
+    executed. Unchanged when the chunk does not end at a keypose."""
+    from rotri_exec.spatial import quat_conj, quat_exp, quat_log, quat_mul
+
+    kp = p.keyposes
+    if kp is None or not len(kp.index) or int(np.max(kp.index)) != p.T - 1:
+        return p
+    k = int(np.argmax(kp.index))
+    arms = []
+    for traj, target in ((p.left, kp.left.pose[k]), (p.right, kp.right.pose[k])):
+        pose = np.array(traj.pose, float, copy=True)
+        n = min(blend, p.T)
+        for j, t in enumerate(range(p.T - n, p.T)):
+            w = (j + 1) / n
+            pose[t, :3] = (1 - w) * pose[t, :3] + w * target[:3]
+            pose[t, 3:] = quat_mul(pose[t, 3:], quat_exp(w * quat_log(quat_mul(quat_conj(pose[t, 3:]), target[3:]))))
+        arms.append(ArmTrajectory(pose, traj.gripper))
+    return dataclasses.replace(p, left=arms[0], right=arms[1])
+
+
 def cut_at_keypose(p: Proposal, min_step: int, gripper_window: int = 0, gripper_events: bool = False) -> Proposal:
     """The proposal up to (and including) its first keypose at dense index >= ``min_step``
     (with ``gripper_events``: its first such keypose whose gripper differs from the start
@@ -342,6 +369,8 @@ class ClosedLoop:
                 prop = grippers_from_keyposes(prop)
             prop = debounce_grippers(prop, c.gripper_debounce)
             prop = cut_at_keypose(prop, c.min_keypose_step, c.gripper_window, c.gripper_events)
+            if c.snap_to_keypose:
+                prop = snap_to_keypose(prop)
             d, timed, plan = self._plan(prop, scene, policy_ms)
             d.state, d.keyposes = state, raw_keyposes
             d.observe_ms = float(getattr(policy, "last", {}).get("observe_ms", 0.0))

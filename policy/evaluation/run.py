@@ -76,7 +76,7 @@ def checkpoint_loop(checkpoint) -> dict:
 # the EvalConfig fields a checkpoint may set: how its proposals are decoded (not the world's timing,
 # the executor's budget or the evaluation's own mode and budget), with their types
 LOOP_FIELDS = {"min_keypose_step": int, "gripper_window": int, "gripper_events": bool, "gripper_debounce": int,
-               "gripper_from_keyposes": bool, "binary_gripper": bool}
+               "gripper_from_keyposes": bool, "snap_to_keypose": bool, "binary_gripper": bool}
 
 
 def loop_settings(cfg, where) -> dict:
