@@ -5,7 +5,8 @@ copies RUN/best (config.json, normalizer.json, model.safetensors, meta.json) to 
 DEST/provenance.json: the exact commands, the data cards (dataset.json of each DATA_DIR: one
 per ``rotri-exec demos`` call whose episodes were trained on), the training seed, split and
 step, the validation loss and the file sizes. Refuses more than 20 MB. ``--loop FIELD=VALUE``
-writes DEST/loop.json, the closed-loop settings chosen on validation (``--loop-chosen-on``).
+writes DEST/loop.json, the closed-loop settings chosen on validation (``--loop-chosen-on``);
+``--set-loop DEST --loop ... --loop-chosen-on ...`` alone gives a shipped checkpoint new ones.
 """
 
 from __future__ import annotations
@@ -76,6 +77,43 @@ def write_loop(dest: str | Path, config: dict, chosen_on: str = "") -> Path:
     return path
 
 
+def set_loop(dest: str | Path, config: dict, chosen_on: str) -> Path:
+    """Give a shipped checkpoint new loop settings (chosen on validation later than its shipping):
+    DEST/loop.json, and ``loop`` / ``loop_chosen_on`` in its provenance."""
+    path = write_loop(dest, config, chosen_on)
+    prov = Path(dest) / "provenance.json"
+    if prov.is_file():
+        rec = json.loads(prov.read_text())
+        rec.update(loop=config, loop_chosen_on=chosen_on)
+        prov.write_text(json.dumps(rec, indent=1))
+    return path
+
+
+def parse_loop(items: list[str], error) -> dict:
+    """``FIELD=VALUE`` items (VALUE JSON) -> {field: value}; ``error(msg)`` on a malformed one."""
+    loop = {}
+    for item in items:
+        field, sep, value = item.partition("=")
+        if not sep or not field:
+            error(f"--loop expects FIELD=VALUE. Got {item!r}")
+        try:
+            loop[field] = json.loads(value)
+        except json.JSONDecodeError:
+            error(f"--loop {field}: the value must be JSON (true, 3, ...). Got {value!r}")
+    return loop
+
+
+def main_set_loop(argv=None) -> int:
+    """``python -m policy.evaluation.ship --set-loop DEST --loop FIELD=VALUE ... --loop-chosen-on TEXT``."""
+    p = argparse.ArgumentParser(description="set a shipped checkpoint's loop settings (loop.json)")
+    p.add_argument("--set-loop", required=True, metavar="DEST")
+    p.add_argument("--loop", action="append", required=True, metavar="FIELD=VALUE")
+    p.add_argument("--loop-chosen-on", required=True)
+    a = p.parse_args(argv)
+    print(set_loop(a.set_loop, parse_loop(a.loop, p.error), a.loop_chosen_on))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run")
@@ -96,15 +134,7 @@ def main(argv=None) -> int:
         p.error(f"{len(data)} data directories but {len(a.data_cmd)} --data-cmd")
     data_cmd = a.data_cmd[0] if len(data) == 1 else a.data_cmd
     convert_cmd = a.convert_cmd[0] if len(a.convert_cmd) == 1 else a.convert_cmd
-    loop = {}
-    for item in a.loop:
-        field, sep, value = item.partition("=")
-        if not sep or not field:
-            p.error(f"--loop expects FIELD=VALUE. Got {item!r}")
-        try:
-            loop[field] = json.loads(value)
-        except json.JSONDecodeError:
-            p.error(f"--loop {field}: the value must be JSON (true, 3, ...). Got {value!r}")
+    loop = parse_loop(a.loop, p.error)
     rec = ship(a.run, data, dest, {"data": data_cmd, "convert": convert_cmd, "train": a.train_cmd}, a.notes,
                loop, a.loop_chosen_on)
     print(json.dumps({k: rec[k] for k in ("step", "best_val", "bytes", "train_seed")}))
@@ -112,4 +142,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    raise SystemExit(main_set_loop() if "--set-loop" in sys.argv[1:] else main())

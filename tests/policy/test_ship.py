@@ -92,3 +92,19 @@ def test_ship_writes_the_loop_settings_eval_reads(tmp_path):
                        "--train-cmd", "t", "--loop", "plan_budget_s=1.0"])
     assert not (tmp_path / "d3").exists()
     assert ship_mod.main(base) == 0 and not (dest / LOOP_FILE).exists()
+
+
+def test_set_loop_gives_a_shipped_checkpoint_new_settings_and_records_them(tmp_path):
+    from policy.evaluation.run import checkpoint_loop
+
+    run, a = _run(tmp_path), _data(tmp_path, "a", 2, 0)
+    dest = tmp_path / "dest"
+    assert ship_mod.main([str(run), str(a), str(dest), "--data-cmd", "d", "--convert-cmd", "c", "--train-cmd", "t"]) == 0
+    assert checkpoint_loop(dest) == {}
+    assert ship_mod.main_set_loop(["--set-loop", str(dest), "--loop", "snap_to_keypose=true",
+                                   "--loop-chosen-on", "val 500-509"]) == 0
+    assert checkpoint_loop(dest) == {"snap_to_keypose": True}
+    rec = json.loads((dest / "provenance.json").read_text())
+    assert rec["loop"] == {"snap_to_keypose": True} and rec["loop_chosen_on"] == "val 500-509"
+    with pytest.raises(SystemExit):
+        ship_mod.main_set_loop(["--set-loop", str(dest), "--loop", "snap_to_keypose", "--loop-chosen-on", "x"])
