@@ -85,7 +85,8 @@ class EvalConfig:
         gripper_from_keyposes: the dense gripper commands come from the keypose head (each
             keypose's command from its dense index on); see :func:`grippers_from_keyposes`.
         snap_to_keypose: a motion that ends at a keypose ends at the keypose head's TCP poses (its
-            last dense targets blended onto them); see :func:`snap_to_keypose`.
+            last dense targets blended onto them); see :func:`snap_to_keypose`. A motion that
+            ``gripper_window`` ends at the dense gripper change instead is not snapped.
         binary_gripper: the measured gripper state after a motion is what the world's binary
             grippers read (0 closed / 1 open, as the demonstrations record it) instead of the
             last continuous command (e.g. 0.3, never seen in training).
@@ -265,7 +266,7 @@ def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
     move onto it linearly in position (rotations slerped), so the dense head's lag behind its own
     keypose (a grasp closing a few centimetres short of where the keypose head puts it) is not
     executed. Unchanged when the chunk does not end at a keypose."""
-    from rotri_exec.spatial import quat_conj, quat_exp, quat_log, quat_mul
+    from rotri_exec.spatial import canonicalize_quat, quat_conj, quat_exp, quat_log, quat_mul
 
     kp = p.keyposes
     if kp is None or not len(kp.index) or int(np.max(kp.index)) != p.T - 1:
@@ -278,7 +279,8 @@ def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
         for j, t in enumerate(range(p.T - n, p.T)):
             w = (j + 1) / n
             pose[t, :3] = (1 - w) * pose[t, :3] + w * target[:3]
-            pose[t, 3:] = quat_mul(pose[t, 3:], quat_exp(w * quat_log(quat_mul(quat_conj(pose[t, 3:]), target[3:]))))
+            q = quat_mul(pose[t, 3:], quat_exp(w * quat_log(quat_mul(quat_conj(pose[t, 3:]), target[3:]))))
+            pose[t, 3:] = canonicalize_quat(q)
         arms.append(ArmTrajectory(pose, traj.gripper))
     return dataclasses.replace(p, left=arms[0], right=arms[1])
 

@@ -79,7 +79,10 @@ def write_loop(dest: str | Path, config: dict, chosen_on: str = "") -> Path:
 
 def set_loop(dest: str | Path, config: dict, chosen_on: str) -> Path:
     """Give a shipped checkpoint new loop settings (chosen on validation later than its shipping):
-    DEST/loop.json, and ``loop`` / ``loop_chosen_on`` in its provenance."""
+    DEST/loop.json, and ``loop`` / ``loop_chosen_on`` in its provenance. ``config`` replaces the
+    settings it had (give every field it keeps)."""
+    if not (Path(dest) / "config.json").is_file():
+        raise InvalidInput("dest", f"{dest} is not a checkpoint folder (no config.json)")
     path = write_loop(dest, config, chosen_on)
     prov = Path(dest) / "provenance.json"
     if prov.is_file():
@@ -144,4 +147,5 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     import sys
 
-    raise SystemExit(main_set_loop() if "--set-loop" in sys.argv[1:] else main())
+    set_only = any(a == "--set-loop" or a.startswith("--set-loop=") for a in sys.argv[1:])
+    raise SystemExit(main_set_loop() if set_only else main())

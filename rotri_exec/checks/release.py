@@ -42,16 +42,20 @@ from .report import CheckReport
 PROBE = 0.002  # [m] height of the column that looks for what is under the released object's centre
 
 
-def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE) -> bool:
+def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE,
+             reach: float = 0.01) -> bool:
     """Object ``b`` holds object ``a`` up at about the signed distance ``gap``: ``b`` is under
-    ``a``'s centre (a 2 mm column of height ``probe`` at the centre's x, y, just below where ``a``'s
-    lowest point comes down by ``max(gap, 0)``, presses into ``b`` by more than a quarter of it).
-    A wall beside ``a`` is not under it, and neither is an edge that ``a`` overhangs with its
-    centre beyond it (it would tip off: the world drops a body whose centre has nothing under it)."""
-    z = lowest_along(a, Pa, UP) - max(gap, 0.0) - 0.5 * probe
+    ``a``'s centre. A 2 mm column at the centre's x, y, from where ``a``'s lowest point comes down
+    by ``gap`` (above it for an object already sunk into ``b``) down ``probe + reach`` (the surface
+    under the centre of a support tilted up to ~10 deg lies lower than its closest point), presses
+    into ``b`` by more than a quarter of ``probe``. A wall beside ``a`` is not under it, and neither
+    is an edge that ``a`` overhangs with its centre beyond it (it would tip off: the world drops a
+    body whose centre has nothing under it)."""
+    h = probe + reach
+    z = lowest_along(a, Pa, UP) - gap - 0.5 * h
     P = np.eye(4)
     P[:3, 3] = [Pa[0, 3], Pa[1, 3], z]
-    return signed_distance(Shape("box", (0.002, 0.002, probe)), P, b, Pb) < -0.25 * probe
+    return signed_distance(Shape("box", (0.002, 0.002, h)), P, b, Pb) < -0.25 * probe
 
 
 def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float,
