@@ -117,18 +117,9 @@ def test_a_ledge_holds_it_only_under_its_centre(dual_model, edge, supported):
     assert c.details["drop_height"] == pytest.approx(0.02 if supported else 0.15, abs=1e-6)
 
 
-def test_a_tilted_support_and_a_thin_one_sunk_into_still_hold_it(dual_model):
-    """A pillar under the box tilted 0.08 rad (its surface under the box's centre lower than its
-    nearest point), and a 3 mm plate the box has sunk 2 mm into: both are supports."""
-    from rotri_exec.spatial import quat_exp
-
+def test_a_thin_support_sunk_into_still_holds_it(dual_model):
+    """A 3 mm plate the box has sunk 2 mm into is its support (the column starts at the plate's top)."""
     z_bottom = dual_model.table_top_z + 0.15
-    tilt = list(quat_exp(np.array([0.08, 0.0, 0.0])))
-    pillar = {"name": "pillar", "shape": {"type": "box", "size": [0.06, 0.06, 0.13]},
-              "pose": [0.40, 0.20, z_bottom - 0.01 - 0.065] + tilt}
-    q, g, scene, _ = held_box(dual_model, 0.15, [pillar])
-    c = release(dual_model, q, g, scene)
-    assert c.passed and c.details["support"] == "pillar" and c.details["drop_height"] < 0.01
     plate = _box("plate", [0.40, 0.20, z_bottom + 0.002 - 0.0015], (0.06, 0.06, 0.003))
     q, g, scene, _ = held_box(dual_model, 0.15, [plate])
     c = release(dual_model, q, g, scene)

@@ -43,14 +43,15 @@ PROBE = 0.002  # [m] height of the column that looks for what is under the relea
 
 
 def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE,
-             reach: float = 0.01) -> bool:
+             reach: float = 0.0) -> bool:
     """Object ``b`` holds object ``a`` up at about the signed distance ``gap``: ``b`` is under
     ``a``'s centre. A 2 mm column at the centre's x, y, from where ``a``'s lowest point comes down
-    by ``gap`` (above it for an object already sunk into ``b``) down ``probe + reach`` (the surface
-    under the centre of a support tilted up to ~10 deg lies lower than its closest point), presses
-    into ``b`` by more than a quarter of ``probe``. A wall beside ``a`` is not under it, and neither
-    is an edge that ``a`` overhangs with its centre beyond it (it would tip off: the world drops a
-    body whose centre has nothing under it)."""
+    by ``gap`` (above it for an object already sunk into ``b``) down ``probe + reach``, presses into
+    ``b`` by more than a quarter of ``probe``. A wall beside ``a`` is not under it, and neither is an
+    edge that ``a`` overhangs with its centre beyond it (it would tip off: the world drops a body
+    whose centre has nothing under it). Strict where the surface under the centre lies lower than
+    the nearest point (a tilted support): such a release is refused, not let through (a 1 cm
+    ``reach`` let one item fall 13.6 cm beside put_item_in_drawer's cabinet)."""
     h = probe + reach
     z = lowest_along(a, Pa, UP) - gap - 0.5 * h
     P = np.eye(4)
