@@ -103,11 +103,12 @@ def test_a_wall_beside_the_object_is_no_support(dual_model, gap):
     assert c.details["drop_height"] == pytest.approx(0.15, abs=1e-6)
 
 
-@pytest.mark.parametrize("edge, supported", [(0.19, False), (0.21, True)])
+@pytest.mark.parametrize("edge, supported", [(0.19, False), (0.205, False), (0.215, True)])
 def test_a_ledge_holds_it_only_under_its_centre(dual_model, edge, supported):
     """A shelf 2 cm under the released box (15 cm above the table) ends at y = ``edge``; the box
     spans y 0.175-0.225 around its centre at 0.20: over the edge by 1.5 cm with its centre beyond
-    it, it would tip off (the world drops it to the table); with its centre over the shelf it rests."""
+    it, it would tip off (the world drops it to the table); its centre just over the edge is not
+    enough either (the support must reach half-way to the box's sides: to 0.2125); beyond that it rests."""
     top = dual_model.table_top_z + 0.13
     y0 = 0.10
     shelf = _box("shelf", [0.40, 0.5 * (y0 + edge), 0.5 * (dual_model.table_top_z + top)], (0.10, edge - y0, 0.13))
@@ -115,6 +116,17 @@ def test_a_ledge_holds_it_only_under_its_centre(dual_model, edge, supported):
     c = release(dual_model, q, g, scene)
     assert c.passed is supported and c.details["support"] == ("shelf" if supported else "table")
     assert c.details["drop_height"] == pytest.approx(0.02 if supported else 0.15, abs=1e-6)
+
+
+def test_a_narrow_bar_under_the_centre_is_no_support(dual_model):
+    """A 1 cm bar (a drawer handle, say) 2 cm under the box's centre, across it: the box would tip
+    off it; the drop is measured to the table. A 4 cm block there holds it."""
+    z_bottom = dual_model.table_top_z + 0.15
+    for width, supported in ((0.01, False), (0.04, True)):
+        bar = _box("bar", [0.40, 0.20, z_bottom - 0.02 - 0.005], (0.10, width, 0.01))
+        q, g, scene, _ = held_box(dual_model, 0.15, [bar])
+        c = release(dual_model, q, g, scene)
+        assert c.passed is supported and c.details["support"] == ("bar" if supported else "table")
 
 
 def test_a_thin_support_sunk_into_still_holds_it(dual_model):

@@ -7,8 +7,9 @@ or any other scene object (signed distance, Coal) -- is at most
 ``CheckConfig.release_drop``. Otherwise it would fall that far (or, over an edge, farther)
 the moment the fingers open: a dropped part on a real cell, and in a handover the item
 lost because the receiving hand missed it. A support is the table or an object *below* the
-released one, under its centre (:func:`is_below`). A wall or a cabinet side beside the object
-within 3 cm does not hold it up, nor an edge it overhangs with its centre beyond it (until
+released one, under its centre and the middle of its footprint (:func:`is_below`). A wall or a
+cabinet side beside the object within 3 cm does not hold it up, nor an edge it overhangs with its
+centre beyond it, nor a narrow bar such as a drawer's handle (until
 2026-12-20 (k) any surface within the gap counted, and put_item_in_drawer's policy let go of the
 item beside the cabinet 9 times in 30 test episodes: the world dropped it 13-16 cm onto the
 table). Geometry the check cannot tell (a ledge under an overhang) stays permissive, since the
@@ -39,24 +40,34 @@ from .config import CheckConfig
 from .grasp import GraspSchedule
 from .report import CheckReport
 
-PROBE = 0.002  # [m] height of the column that looks for what is under the released object's centre
+PROBE = 0.002  # [m] height of the columns that look for what is under the released object
+EX, EY = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+
+
+FOOTPRINT = 0.5  # the support must lie under the centre and under these fractions of the half-extents
 
 
 def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE,
-             reach: float = 0.0) -> bool:
+             footprint: float = FOOTPRINT) -> bool:
     """Object ``b`` holds object ``a`` up at about the signed distance ``gap``: ``b`` is under
-    ``a``'s centre. A 2 mm column at the centre's x, y, from where ``a``'s lowest point comes down
-    by ``gap`` (above it for an object already sunk into ``b``) down ``probe + reach``, presses into
-    ``b`` by more than a quarter of ``probe``. A wall beside ``a`` is not under it, and neither is an
-    edge that ``a`` overhangs with its centre beyond it (it would tip off: the world drops a body
-    whose centre has nothing under it). Strict where the surface under the centre lies lower than
-    the nearest point (a tilted support): such a release is refused, not let through (a 1 cm
-    ``reach`` let one item fall 13.6 cm beside put_item_in_drawer's cabinet)."""
-    h = probe + reach
-    z = lowest_along(a, Pa, UP) - gap - 0.5 * h
+    ``a``'s centre and under the four points ``footprint`` of the way out to the corners of ``a``'s
+    horizontal extent. At each, a 2 mm column from where ``a``'s lowest point comes down by ``gap``
+    (above it for an object already sunk into ``b``) down ``probe`` presses into ``b`` by more than a
+    quarter of ``probe``. A wall beside ``a`` is not under it; an edge that ``a`` overhangs with its
+    centre beyond it does not hold it (it tips off), and neither does a narrow bar under it (a
+    drawer's handle 2 cm under an item: the world dropped the item 10 cm past it). Strict where
+    the surface under ``a`` lies lower than the nearest point (a tilted support): such a release is
+    refused, not let through."""
+    z = lowest_along(a, Pa, UP) - gap - 0.5 * probe
+    hx = 0.5 * (-lowest_along(a, Pa, -EX) - lowest_along(a, Pa, EX))
+    hy = 0.5 * (-lowest_along(a, Pa, -EY) - lowest_along(a, Pa, EY))
+    column = Shape("box", (0.002, 0.002, probe))
     P = np.eye(4)
-    P[:3, 3] = [Pa[0, 3], Pa[1, 3], z]
-    return signed_distance(Shape("box", (0.002, 0.002, h)), P, b, Pb) < -0.25 * probe
+    for dx, dy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        P[:3, 3] = [Pa[0, 3] + dx * footprint * hx, Pa[1, 3] + dy * footprint * hy, z]
+        if not signed_distance(column, P, b, Pb) < -0.25 * probe:
+            return False
+    return True
 
 
 def support_gap(k: int, shapes: list, poses: np.ndarray, table_z: float,
