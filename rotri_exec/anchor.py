@@ -30,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from rotri_exec.spatial import quat_conj, quat_exp, quat_log, quat_mul, rotation_angle
+from rotri_exec.spatial import interpolate_pose, rotation_angle
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 POS_TOL = 1e-4  # [m] a first sample this close to the current TCP (and ROT_TOL) is the state itself
@@ -73,10 +73,7 @@ def start_gap(proposal: Proposal, state: RobotStateIn, tcp_now: np.ndarray, gras
 def bridge_poses(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     """[n, 7] poses strictly between poses a and b [7] at equal spacing (linear positions,
     geodesic rotations)."""
-    s = (np.arange(1, n + 1) / (n + 1))[:, None]
-    w = quat_log(quat_mul(quat_conj(a[3:]), b[3:]))
-    rot = quat_mul(np.broadcast_to(a[3:], (n, 4)), quat_exp(s * w))
-    return np.concatenate([a[:3] + s * (b[:3] - a[:3]), rot], axis=1)
+    return interpolate_pose(a, b, np.arange(1, n + 1) / (n + 1))
 
 
 def bridge_count(gap: StartGap, bridge_step: float | None, bridge_rot: float | None) -> int:

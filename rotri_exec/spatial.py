@@ -158,6 +158,19 @@ def quat_exp(w: np.ndarray) -> np.ndarray:
     return canonicalize_quat(np.concatenate([w * k, np.cos(half)], axis=-1))
 
 
+def interpolate_pose(a: np.ndarray, b: np.ndarray, s) -> np.ndarray:
+    """Poses [..., 7] the fraction ``s`` [...] of the way from ``a`` to ``b`` (broadcast): linear
+    positions, rotations along the geodesic (``a``'s rotation times the exp of ``s`` times the log
+    of the relative rotation)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    s = np.asarray(s, float)[..., None]
+    w = quat_log(quat_mul(quat_conj(a[..., 3:]), b[..., 3:]))
+    rot = quat_mul(a[..., 3:], quat_exp(s * w))
+    pos = a[..., :3] + s * (b[..., :3] - a[..., :3])
+    lead = np.broadcast_shapes(pos.shape[:-1], rot.shape[:-1])
+    return np.concatenate([np.broadcast_to(pos, lead + (3,)), np.broadcast_to(rot, lead + (4,))], axis=-1)
+
+
 def pose_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     """World-frame 6-D error [dp, dw] that moves ``current`` onto ``target``."""
     dp = target[..., :3] - current[..., :3]

@@ -266,7 +266,7 @@ def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
     move onto it linearly in position (rotations slerped), so the dense head's lag behind its own
     keypose (a grasp closing a few centimetres short of where the keypose head puts it) is not
     executed. Unchanged when the chunk does not end at a keypose."""
-    from rotri_exec.spatial import canonicalize_quat, quat_conj, quat_exp, quat_log, quat_mul
+    from rotri_exec.spatial import canonicalize_quat, interpolate_pose
 
     kp = p.keyposes
     if kp is None or not len(kp.index) or int(np.max(kp.index)) != p.T - 1:
@@ -276,11 +276,8 @@ def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
     for traj, target in ((p.left, kp.left.pose[k]), (p.right, kp.right.pose[k])):
         pose = np.array(traj.pose, float, copy=True)
         n = min(blend, p.T)
-        for j, t in enumerate(range(p.T - n, p.T)):
-            w = (j + 1) / n
-            pose[t, :3] = (1 - w) * pose[t, :3] + w * target[:3]
-            q = quat_mul(pose[t, 3:], quat_exp(w * quat_log(quat_mul(quat_conj(pose[t, 3:]), target[3:]))))
-            pose[t, 3:] = canonicalize_quat(q)
+        tail = interpolate_pose(pose[p.T - n:], target, np.arange(1, n + 1) / n)
+        pose[p.T - n:] = np.concatenate([tail[:, :3], canonicalize_quat(tail[:, 3:])], axis=1)
         arms.append(ArmTrajectory(pose, traj.gripper))
     return dataclasses.replace(p, left=arms[0], right=arms[1])
 
