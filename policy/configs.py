@@ -209,6 +209,7 @@ class TrainConfig:
     log_every: int = 10
     sample_steps: str = "all"  # all: every step; decisions: step 0 and the keyposes (where the closed loop decides)
     decision_window: int = 0  # with sample_steps='decisions': also the steps this close to a decision
+    init_from: str | None = None  # a new run starts from this checkpoint's weights (see policy.train.init_weights)
 
     def __post_init__(self):
         for k in ("batch_size", "max_steps", "val_every", "val_batches", "log_every"):

@@ -84,6 +84,7 @@ class EpisodeArrays:
     # steps before this one are not trained on (``gt/imitate_from`` of a recovery demonstration:
     # its deliberate missed grasp; 0: every step)
     imitate_from: int = 0
+    object: str | None = None  # the manipulated object (F0, RoTri, pointflow); None: none recorded
 
     @property
     def T(self) -> int:
@@ -143,7 +144,7 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
     if imitate_from != 0 and not 0 < imitate_from < T - 1:
         raise EpisodeFormatError(f"{path.name}:gt/imitate_from", f"must be in [0, {T - 1}), got {imitate_from}")
     return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs,
-                         imitate_from)
+                         imitate_from, name)
 
 
 def episode_paths(data: str | Path) -> list[Path]:

@@ -126,6 +126,31 @@ def build(data: str | Path, cfg: PolicyConfig, tcfg: TrainConfig):
     return net, train_ds, val_ds, [p.name for p in train_paths], [p.name for p in val_paths]
 
 
+# PolicyConfig fields that only weigh the losses: a fine-tuned run may change them, not the network
+LOSS_WEIGHTS = ("w_c", "w_k", "w_pf", "w_rotri", "w_time")
+
+
+def init_weights(net: RoTriDiffNet, source: str | Path) -> Path:
+    """Load the weights and normaliser of checkpoint ``source`` (a checkpoint folder, or a run: its
+    best/) into ``net``, whose config may differ from the checkpoint's only in the loss weights.
+
+    Fine-tuning a trained network with other loss weights (the optimiser, schedule and EMA start
+    afresh); the normaliser is the checkpoint's, not the one fitted on this run's data, because
+    the weights were learned in its units. Raises ConfigError when the networks differ."""
+    from policy.evaluation.run import resolve_checkpoint
+
+    src = resolve_checkpoint(source)
+    stored = load_checkpoint(src)
+    was, now = stored.cfg.to_dict(), net.cfg.to_dict()
+    diff = sorted(k for k in set(was) | set(now) if k not in LOSS_WEIGHTS and was.get(k) != now.get(k))
+    if diff:
+        raise ConfigError(f"--init-from {source}: that checkpoint's network differs from this run's "
+                          f"({', '.join(diff)}); only the loss weights ({', '.join(LOSS_WEIGHTS)}) may change")
+    net.load_state_dict(stored.state_dict())
+    log.info("initialised from %s (loss weights %s)", src, {k: now[k] for k in LOSS_WEIGHTS if was[k] != now[k]})
+    return src
+
+
 def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfig, resume: bool = True,
           progress: bool = True, device: str | None = None) -> TrainResult:
     """Train (or resume) a run; see the module docstring for what is written."""
@@ -144,6 +169,8 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     cfg = net.cfg
     trainer_file = out / "last" / "trainer.pt"
     resumed = resume and trainer_file.is_file()
+    if not resumed and tcfg.init_from:
+        init_weights(net, tcfg.init_from)
     if resumed:  # the normaliser comes with the weights
         stored = load_checkpoint(out / "last").train()
         was = stored.cfg.to_dict()
@@ -182,7 +209,10 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     if val_ds is None:
         log.warning("no validation episodes (%d in total): selecting the checkpoint on training samples",
                     len(train_names))
-    meta = {"train_episodes": train_names, "val_episodes": val_names, "train": tcfg.to_dict(), "world_size": world}
+    objects = sorted({str(e.object) for e in train_ds.episodes})
+    # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
+    meta = {"train_episodes": train_names, "val_episodes": val_names, "train": tcfg.to_dict(), "world_size": world,
+            "object": objects[0] if len(objects) == 1 and objects[0] != "None" else None}
     history: list[dict] = []
     hist_file = out / "history.jsonl"
     if rank == 0:

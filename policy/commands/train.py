@@ -38,6 +38,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", dest="overrides",
                    help="override a PolicyConfig field after the config and ablation (repeatable; the value "
                         "is JSON, else a string), e.g. --set w_time=1.0")
+    p.add_argument("--init-from", default=None, metavar="CKPT",
+                   help="a new run starts from this checkpoint's weights and normaliser (a run: its best/); "
+                        "its network must equal this one but for the loss weights (--set w_k=...)")
     p.add_argument("--no-resume", action="store_true", help="start over even if RUN/last exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -58,7 +61,8 @@ def run(args) -> int:
             raise ConfigError(f"`--set`: {exc}") from None
     over = {k: v for k, v in (("max_steps", args.steps), ("batch_size", args.batch_size), ("lr", args.lr),
                               ("val_every", args.val_every), ("seed", args.seed), ("num_workers", args.workers),
-                              ("sample_steps", args.sample_steps), ("decision_window", args.decision_window))
+                              ("sample_steps", args.sample_steps), ("decision_window", args.decision_window),
+                              ("init_from", args.init_from))
             if v is not None}
     tcfg = TRAIN_BASES[args.config].replace(**over)
     res = train(args.data, args.out, cfg, tcfg, resume=not args.no_resume, progress=not args.no_progress)

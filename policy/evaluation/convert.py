@@ -8,8 +8,10 @@ the policy's dataset reads ``obs/points`` [T, N, 3], ``obs/colors`` [T, N, 3] an
 step t gets the cloud of the latest rendered frame <= t (zero-order hold: between two
 rendered frames the policy's input cloud is the last one it would have seen; at every
 keypose, which is where the closed loop decides, it is exact). ``obs/f0`` is the F0 of the
-episode's ``object`` attribute (the task's first primary body). The source file is not
-modified; the copy stays a valid ``rotri-episode/1`` file.
+episode's ``object`` attribute (the task's first primary body), or of ``object=`` (another
+recorded primary body: the copy's ``object`` attribute and ``rotri`` then are that body's, so
+the policy's anchor, pointflow and RoTri follow it). The source file is not modified; the copy
+stays a valid ``rotri-episode/1`` file.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ def hold_index(frames: np.ndarray, T: int) -> np.ndarray:
     return np.searchsorted(frames, np.arange(T), side="right") - 1
 
 
-def convert_episode(src: str | Path, dst: str | Path) -> Path:
-    """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added."""
+def convert_episode(src: str | Path, dst: str | Path, object: str | None = None) -> Path:
+    """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added
+    (``object``: the body whose F0 / RoTri the copy carries; default the episode's own)."""
     import h5py
 
     src, dst = Path(src), Path(dst)
@@ -48,12 +51,19 @@ def convert_episode(src: str | Path, dst: str | Path) -> Path:
         idx = hold_index(f["obs/frames"][()], T)
         xyz = f["obs/pcd/xyz"][()]
         rgb = f["obs/pcd/rgb"][()]
-        obj = f.attrs.get("object")
-        obj = obj.decode() if isinstance(obj, bytes) else obj
+        own = f.attrs.get("object")
+        own = own.decode() if isinstance(own, bytes) else own
+        obj = object or own
         f0 = f.get(f"obs/f0/{obj}") if obj else None
         if f0 is None:
-            raise EpisodeFormatError(f"{src.name}:obs/f0/{obj}", "no F0 of the episode's object")
+            have = sorted(f["obs/f0"].keys()) if "obs/f0" in f else []
+            raise EpisodeFormatError(f"{src.name}:obs/f0/{obj}", f"no F0 of that object (recorded: {have})")
         f0 = f0[()]
+        if obj != own:
+            if f"gt/rotri/{obj}" not in f:
+                raise EpisodeFormatError(f"{src.name}:gt/rotri/{obj}", "no RoTri ground truth of that object")
+            f["rotri"][...] = f[f"gt/rotri/{obj}"][()]
+            f.attrs["object"] = obj
         del f["obs/f0"]
         f.create_dataset("obs/f0", data=f0)
         f.create_dataset("obs/points", data=xyz[idx], compression="gzip", chunks=(1, *xyz.shape[1:]))
@@ -61,18 +71,19 @@ def convert_episode(src: str | Path, dst: str | Path) -> Path:
     return dst
 
 
-def convert_dir(src: str | Path, dst: str | Path) -> list[Path]:
+def convert_dir(src: str | Path, dst: str | Path, object: str | None = None) -> list[Path]:
     """Convert every ``*.hdf5`` / ``*.h5`` of a ``rotri-exec demos`` folder (and copy its card)."""
     src, dst = Path(src), Path(dst)
     paths = sorted(p for p in src.glob("*") if p.suffix in (".h5", ".hdf5"))
     if not paths:
         raise InvalidInput("data", f"no *.h5 / *.hdf5 episodes in {src}")
     dst.mkdir(parents=True, exist_ok=True)
-    out = [convert_episode(p, dst / p.name) for p in paths]
+    out = [convert_episode(p, dst / p.name, object) for p in paths]
     card = src / "dataset.json"
     if card.exists():
         d = json.loads(card.read_text())
-        d["converted_for_policy"] = {"from": str(src), "rule": "obs/points[t] = obs/pcd/xyz[latest frame <= t]"}
+        d["converted_for_policy"] = {"from": str(src), "rule": "obs/points[t] = obs/pcd/xyz[latest frame <= t]",
+                                     "object": object or "the episode's"}
         (dst / "dataset.json").write_text(json.dumps(d, indent=2))
     log.info("converted %d episodes %s -> %s", len(out), src, dst)
     return out
@@ -84,8 +95,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="convert rotri-exec demos output for rotri-exec train")
     p.add_argument("src")
     p.add_argument("dst")
+    p.add_argument("--object", default=None,
+                   help="the recorded primary body whose F0 and RoTri the policy gets (default: the episode's)")
     a = p.parse_args(argv)
-    print(f"{len(convert_dir(a.src, a.dst))} episodes -> {a.dst}")
+    print(f"{len(convert_dir(a.src, a.dst, a.object))} episodes -> {a.dst}")
     return 0
 
 

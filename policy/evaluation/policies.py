@@ -7,7 +7,9 @@ A loop policy has ``reset(loop, instance, world)`` (once per episode) and
   calls :meth:`policy.inference.RoTriDiffPolicy.propose` with noise drawn from a generator
   seeded by (episode seed, decision): deterministic, and a new draw after an infeasible plan.
   Predicted gripper openness is clipped to [0, 1] (the wire format's range) before the
-  Proposal is built; ``time_ms`` of the last call separates rendering from inference.
+  Proposal is built; ``time_ms`` of the last call separates rendering from inference. It
+  observes (F0, RoTri) the body its checkpoint was trained on (meta.json ``object``), else the
+  task's first primary body.
 * :class:`ExpertReplayPolicy`: runs the task's scripted expert on the same instance once
   (through the same executor), then proposes its recorded TCP path keypose by keypose.
   Through the loop it must succeed exactly where the expert does: the loop loses nothing.
@@ -16,14 +18,26 @@ A loop policy has ``reset(loop, instance, world)`` (once per episode) and
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
+from pathlib import Path
 
 import numpy as np
 
+from rotri_exec.exceptions import InvalidInput
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 log = logging.getLogger(__name__)
+
+
+def trained_object(checkpoint) -> str | None:
+    """The ``object`` a checkpoint's meta.json records (the body of its F0), or None."""
+    meta = Path(checkpoint) / "meta.json"
+    if not meta.is_file():
+        return None
+    obj = json.loads(meta.read_text()).get("object")
+    return str(obj) if obj else None
 
 
 class RoTriDiffLoopPolicy:
@@ -45,14 +59,19 @@ class RoTriDiffLoopPolicy:
 
     @classmethod
     def from_checkpoint(cls, path, body: str | None = None, steps: int | None = None) -> RoTriDiffLoopPolicy:
+        """``body`` None: the object the checkpoint was trained on (its meta.json ``object``, written by
+        training from the episodes' ``object``), else the task's first primary body."""
         from policy.inference import RoTriDiffPolicy
 
-        return cls(RoTriDiffPolicy.from_checkpoint(path), body, steps)
+        return cls(RoTriDiffPolicy.from_checkpoint(path), body or trained_object(path), steps)
 
     def reset(self, loop, inst, world) -> None:
         from policy.evaluation.observe import WorldObserver
 
         body = self.body or loop.task.primary[0]
+        if body not in inst.bodies:
+            raise InvalidInput("policy body", f"the policy observes {body!r}, which task {loop.task.name!r} does not "
+                               f"have (bodies: {sorted(inst.bodies)})")
         self.observer = WorldObserver(loop.model, inst, body)
         self.seed = inst.seed
 

@@ -72,3 +72,47 @@ def test_set_values_are_checked_and_a_resume_keeps_its_config(tmp_path, capsys):
                              "--set", "rope_freq_range=[2, 50]"]) == 2
     assert "w_time" in capsys.readouterr().err
     assert main(base[:-3] + ["--steps", "4", "--no-progress", "--out", str(run), "--set", "rope_freq_range=[2, 50]"]) == 0
+
+
+def test_init_from_starts_a_new_run_from_a_checkpoint_with_other_loss_weights(tmp_path, capsys):
+    """--init-from: the new run's first weights are the checkpoint's (its losses at step 0 equal
+    the source's, the normaliser is the source's), only loss weights may differ, and it is recorded."""
+    import torch
+
+    from policy.checkpoint import load_checkpoint
+    from policy.data import collate
+    from policy.train import build
+
+    data = tmp_path / "data"
+    write_synthetic(data, n=2, T=12, n_points=1024)
+    base = ["train", "--data", str(data), "--config", "tiny", "--batch-size", "2", "--val-every", "2",
+            "--no-progress"]
+    src = tmp_path / "src"
+    assert main(base + ["--out", str(src), "--steps", "4"]) == 0
+    capsys.readouterr()
+    ft = tmp_path / "ft"
+    assert main(base + ["--out", str(ft), "--steps", "2", "--init-from", str(src), "--set", "w_k=1.0",
+                        "--set", "w_c=1.0"]) == 0
+    first = json.loads((ft / "history.jsonl").read_text().splitlines()[0])
+    assert first["step"] == 2
+    a, b = load_checkpoint(src / "best"), load_checkpoint(ft / "best")
+    assert b.cfg.w_k == 1.0 and a.cfg.w_k == 0.05
+    assert torch.equal(a.normalizer.pos_min, b.normalizer.pos_min)
+    assert json.loads((ft / "best" / "meta.json").read_text())["train"]["init_from"] == str(src)
+    # the same batch through the source and through a fresh net initialised from it: identical outputs
+    from policy.configs import TRAIN_BASES, get_config
+    from policy.train import init_weights
+
+    cfg = get_config("tiny").replace(w_k=1.0)
+    net, train_ds, *_ = build(data, cfg, TRAIN_BASES["tiny"])
+    init_weights(net, src)
+    batch = collate([train_ds[0]])
+    gen = lambda: torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        la, lb = a.eval()(batch, generator=gen()), net.eval()(batch, generator=gen())
+    assert torch.allclose(la["L_k"], lb["L_k"]) and torch.allclose(la["L_rotri"], lb["L_rotri"])
+    assert not torch.allclose(la["loss"], lb["loss"])  # weighed differently
+    # another network is refused, naming the field
+    assert main(base + ["--out", str(tmp_path / "bad"), "--steps", "2", "--init-from", str(src),
+                        "--set", "d_model=48", "--set", "n_heads=3"]) == 2
+    assert "d_model" in capsys.readouterr().err
