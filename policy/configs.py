@@ -89,6 +89,14 @@ class PolicyConfig:
     # invariant already; this makes the absolute-coordinate inputs and the diffused targets so
     # too). False: the workspace frame.
     object_centric: bool = True
+    # per-arm anchors (with object_centric): each arm's diffused actions and proprioception are taken
+    # relative to the centre of its own object's F0 box (the sample's ``arm_f0`` [2, n_q, 3], left
+    # first: e.g. the item for the left arm, the drawer for the right) while the scene, F0 and
+    # pointflow stay in the shared frame; attention sees every action token at its shared-frame
+    # position. For asynchronous tasks whose arms work on different objects: with one anchor the
+    # other arm's target must be found in the scene relative to the first object (put_item_in_drawer,
+    # docs/results.md (l): the right's handle keypose then sat at its dataset mean, 16 mm rms off).
+    arm_anchors: bool = False
     # object summary: a PointNet global feature of F0 (shared MLP on each point's position in the
     # network's frame, max-pooled over the points) added to the proprioception that conditions
     # every FiLM layer and the timing head. Without it the keypose heads must find the object's
@@ -162,6 +170,8 @@ class PolicyConfig:
                f"<= num_train_timesteps={self.num_train_timesteps}", self.num_inference_steps)
         _check(self.keypose_module or self.rotri != "keypose_only", "rotri",
                "not 'keypose_only' without the keypose module", self.rotri)
+        _check(not self.arm_anchors or self.object_centric, "arm_anchors", "False unless object_centric",
+               self.arm_anchors)
 
     @property
     def n_rotri_tokens(self) -> int:

@@ -5,7 +5,7 @@ colours (``obs/points`` [T, N, 3], ``obs/colors`` [T, N, 3]), the instruction, t
 proprioception (TCP poses [2, 7] + gripper [2]), F0 (``obs/f0`` [n_q, 3], or points
 sampled on the object's primitive at step 0 when absent), R0 (the per-object RoTri
 vectors at step 0, [max_objects, 21] + mask) and R_cur (the manipulated object's RoTri
-at t). Targets: the next ``h_c`` dense TCP poses / grippers, the next ``h_k`` keyposes
+at t); with ``arm_anchors`` also each arm's object points (``obs/arm_f0`` [2, n_q, 3]). Targets: the next ``h_c`` dense TCP poses / grippers, the next ``h_k`` keyposes
 and their step offsets, pointflow (F0 moved rigidly with the object to each keypose,
 [h_k, n_q, 3]) and the RoTri timeline R at steps t+stride, t+2*stride, ..., t+h_c with
 its deltas (the first relative to R_cur). Past the episode end everything repeats the
@@ -19,6 +19,7 @@ validated fields, h5py for the per-step observations, read lazily per sample).
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,8 @@ class EpisodeArrays:
     # its deliberate missed grasp; 0: every step)
     imitate_from: int = 0
     object: str | None = None  # the manipulated object (F0, RoTri, pointflow); None: none recorded
+    arm_f0: np.ndarray | None = None  # [2, n_q, 3] each arm's object points (obs/arm_f0), left first
+    arm_objects: tuple[str, str] | None = None  # their bodies (attribute arm_objects)
 
     @property
     def T(self) -> int:
@@ -130,6 +133,8 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
             raise EpisodeFormatError(f"{path.name}:obs/points", f"expected [{T}, N, 3], got {pts.shape}")
         n_obs = int(pts.shape[1])
         f0 = f["obs/f0"][()] if "obs/f0" in f else None
+        arm_f0 = f["obs/arm_f0"][()] if "obs/arm_f0" in f else None
+        arm_objects = f.attrs.get("arm_objects")
         imitate_from = int(f["gt/imitate_from"][()]) if "gt/imitate_from" in f else 0
     rng = np.random.default_rng(seed)
     if f0 is None:
@@ -141,10 +146,17 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
         raise EpisodeFormatError(f"{path.name}:obs/f0", f"expected [N, 3], got {f0.shape}")
     if len(f0) != n_q:
         f0 = f0[rng.choice(len(f0), n_q, replace=len(f0) < n_q)]
+    if arm_f0 is not None:
+        arm_f0 = np.asarray(arm_f0, float)
+        if arm_f0.ndim != 3 or arm_f0.shape[0] != 2 or arm_f0.shape[2] != 3 or arm_f0.shape[1] == 0:
+            raise EpisodeFormatError(f"{path.name}:obs/arm_f0", f"expected [2, N, 3], got {arm_f0.shape}")
+        if arm_f0.shape[1] != n_q:
+            arm_f0 = np.stack([a[rng.choice(len(a), n_q, replace=len(a) < n_q)] for a in arm_f0])
+        arm_objects = tuple(json.loads(arm_objects)) if arm_objects is not None else None
     if imitate_from != 0 and not 0 < imitate_from < T - 1:
         raise EpisodeFormatError(f"{path.name}:gt/imitate_from", f"must be in [0, {T - 1}), got {imitate_from}")
     return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs,
-                         imitate_from, name)
+                         imitate_from, name, arm_f0, arm_objects)
 
 
 def episode_paths(data: str | Path) -> list[Path]:
@@ -279,7 +291,13 @@ def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray
     n_obj = min(len(ep.r0_all), M)
     r0[:n_obj] = ep.r0_all[:n_obj]
     f32 = np.float32
-    return {
+    extra = {}
+    if cfg.arm_anchors:
+        if ep.arm_f0 is None:
+            raise EpisodeFormatError(f"{ep.path.name}:obs/arm_f0", "the config has arm_anchors=True: convert the "
+                                     "demonstrations with --arm-objects LEFT RIGHT")
+        extra["arm_f0"] = ep.arm_f0.astype(f32)
+    return extra | {
         "points": points.astype(f32), "colors": colors.astype(f32), "instruction": ep.instruction,
         "tcp": ep.tcp[t].astype(f32), "gripper": ep.gripper[t].astype(f32),
         "f0": ep.f0.astype(f32), "r0": r0.astype(f32), "r0_mask": np.arange(M) < n_obj, "r_cur": r_cur.astype(f32),
@@ -296,6 +314,8 @@ def fit_arrays(episodes: list[EpisodeArrays], cfg: PolicyConfig) -> tuple[np.nda
     pos, rot, drot = [], [], []
     for ep in episodes:
         pos += [ep.tcp[:, :, :3].reshape(-1, 3), ep.f0, ep.obj_pose[:, :3]]
+        if ep.arm_f0 is not None:
+            pos.append(ep.arm_f0.reshape(-1, 3))
         rot.append(ep.rotri)
         s = cfg.rotri_stride
         for k in range(s):  # every phase of the stride

@@ -50,6 +50,8 @@ class Observation:
         rotri: [21] RoTri now (the previous chunk's last prediction); None: r0 of the first object.
         extra: camera inputs for ``feature='dino'``: rgb [V, H, W, 3], intrinsics [V, 3, 3],
             extrinsics [V, 4, 4] (camera to world), optional depth [V, H, W].
+        arm_f0: [2, n, 3] each arm's object points at the episode start (left first), for a
+            checkpoint with ``arm_anchors``; None otherwise.
     """
 
     points: np.ndarray
@@ -63,10 +65,11 @@ class Observation:
     object: str | None = None
     scene: Scene | None = None
     extra: dict = field(default_factory=dict)
+    arm_f0: np.ndarray | None = None
 
     @classmethod
     def create(cls, points, instruction: str, state: RobotStateIn, tcp, f0, r0, colors=None, rotri=None,
-               object=None, scene=None, extra=None) -> Observation:
+               object=None, scene=None, extra=None, arm_f0=None) -> Observation:
         pts = as_array(points, "observation.points", (None, 3))
         if len(pts) == 0:
             raise InvalidInput("observation.points", "empty point cloud")
@@ -74,8 +77,9 @@ class Observation:
         r0a = np.asarray(r0, float)
         r0a = as_array(r0a[None] if r0a.ndim == 1 else r0a, "observation.r0", (None, 21))
         cur = None if rotri is None else as_array(rotri, "observation.rotri", (21,))
+        arms = None if arm_f0 is None else as_array(arm_f0, "observation.arm_f0", (2, None, 3))
         return cls(pts, str(instruction), state, as_poses(tcp, "observation.tcp", 2),
-                   as_array(f0, "observation.f0", (None, 3)), r0a, col, cur, object, scene, dict(extra or {}))
+                   as_array(f0, "observation.f0", (None, 3)), r0a, col, cur, object, scene, dict(extra or {}), arms)
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,13 @@ class RoTriDiffPolicy:
              "tcp": t(obs.tcp), "gripper": t(obs.state.gripper), "f0": t(f0), "r0": t(r0),
              "r0_mask": t(np.arange(M) < m, torch.bool), "r_cur": t(cur)}
         b.update({k: t(v) for k, v in obs.extra.items()})
+        if c.arm_anchors:
+            if obs.arm_f0 is None:
+                raise InvalidInput("observation.arm_f0", "this checkpoint anchors each arm on its own object "
+                                   "(arm_anchors): give each arm's object points [2, n, 3]")
+            arms = np.stack([a if len(a) == c.n_q else a[rng.choice(len(a), c.n_q, replace=len(a) < c.n_q)]
+                             for a in obs.arm_f0])
+            b["arm_f0"] = t(arms)
         return b
 
     def predict(self, obs: Observation, noise: torch.Tensor | np.ndarray | None = None,

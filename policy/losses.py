@@ -16,7 +16,8 @@ from policy.model import RoTriDiffNet
 
 
 def targets(net: RoTriDiffNet, batch: dict, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Normalised clean tokens relative to ``anchor`` [B, 3]: keyposes [B, 2 h_k, 10], dense [B, 2 h_c, 10]."""
+    """Normalised clean tokens relative to ``anchor`` [B, 3] (or per arm [B, 2, 3]): keyposes [B, 2 h_k, 10],
+    dense [B, 2 h_c, 10]."""
     B = batch["dense_tcp"].shape[0]
     kp = net.actions(batch["kp_tcp"], batch["kp_gripper"], anchor).reshape(B, -1, 10)
     dense = net.actions(batch["dense_tcp"], batch["dense_gripper"], anchor).reshape(B, -1, 10)
@@ -40,7 +41,7 @@ def compute_losses(net: RoTriDiffNet, batch: dict, noise: dict | None = None,
     noise = noise or draw_noise(net, B, generator)
     t = noise["timesteps"]
     cache = net.encode(batch)
-    kp0, dense0 = targets(net, batch, cache.anchor)
+    kp0, dense0 = targets(net, batch, cache.arm_anchor)
     cond = net.condition(cache, t)
     g = net.guide(cache, cond if c.guidance_per_step else net.condition(cache, None), batch["kp_offset"],
                   nz.drotri(batch["drotri"]))

@@ -43,6 +43,7 @@ SA_KEYS = ("sa1_centroids", "sa1_groups", "sa2_centroids", "sa2_groups")
 from policy.geometry import pose7_to_pose9
 from policy.normalizer import Normalizer
 from policy.rotri_aggregator import RoTriAggregator
+from rotri_exec.exceptions import InvalidInput
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +64,9 @@ class ObsCache:
     r_cur: torch.Tensor  # [B, 21] metric RoTri at the current step
     kp_offset_pred: torch.Tensor  # [B, h_k] predicted keypose offsets in units of h_c
     anchor: torch.Tensor  # [B, 3] origin of the positions above (normalised units), see RoTriDiffNet.anchor
+    # [B, 2, 3] origin of each arm's action tokens (left first): the anchor itself for both arms,
+    # or each arm's own object with ``arm_anchors``
+    arm_anchor: torch.Tensor
     state: torch.Tensor  # [B, 2, d] one token per arm (its TCP pose and gripper), for the denoisers
     state_pos: torch.Tensor  # [B, 2, 3] at the current TCP positions
     pf_idx: torch.Tensor  # [B, P] F0 points whose pointflow the denoisers attend to
@@ -165,11 +169,31 @@ class RoTriDiffNet(nn.Module):
             return 0.5 * (p.amax(1) + p.amin(1))
         return f0.new_zeros(f0.shape[0], 3)
 
+    def arm_anchors(self, obs: dict, anchor: torch.Tensor) -> torch.Tensor:
+        """[B, 2, 3] normalised origin of each arm's actions: the box centre of obs['arm_f0'] [B, 2, Nq, 3]
+        per arm with ``arm_anchors``, else ``anchor`` [B, 3] for both."""
+        if not self.cfg.arm_anchors:
+            return anchor[:, None].expand(-1, 2, -1)
+        if "arm_f0" not in obs:
+            raise InvalidInput("arm_f0", "the config has arm_anchors=True: the batch needs each arm's object "
+                               "points [B, 2, Nq, 3] (episodes converted with --arm-objects LEFT RIGHT)")
+        f = obs["arm_f0"]
+        return self.anchor(f.reshape(-1, *f.shape[2:])).view(f.shape[0], 2, 3)
+
+    def arm_shift(self, cache: ObsCache, n_tokens: int) -> torch.Tensor:
+        """[B, n_tokens, 3] what turns an action token's position (relative to its arm's anchor) into
+        the shared frame the scene is in (tokens step-major, left then right)."""
+        d = cache.arm_anchor - cache.anchor[:, None]  # [B, 2, 3]
+        return d.repeat(1, n_tokens // 2, 1)
+
     def actions(self, tcp: torch.Tensor, grip: torch.Tensor, anchor: torch.Tensor) -> torch.Tensor:
-        """tcp [B, ..., 2, 7], grip [B, ..., 2] (metric), anchor [B, 3] -> [B, ..., 2, 10] action tokens
-        (normalised, positions relative to the anchor)."""
+        """tcp [B, ..., 2, 7], grip [B, ..., 2] (metric), anchor [B, 3] (or per arm [B, 2, 3]) ->
+        [B, ..., 2, 10] action tokens (normalised, positions relative to the anchor)."""
         p9 = pose7_to_pose9(tcp)
-        a = anchor.reshape(anchor.shape[0], *([1] * (tcp.dim() - 2)), 3)
+        if anchor.dim() == 3:  # per arm
+            a = anchor.reshape(anchor.shape[0], *([1] * (tcp.dim() - 3)), 2, 3)
+        else:
+            a = anchor.reshape(anchor.shape[0], *([1] * (tcp.dim() - 2)), 3)
         return torch.cat([self.normalizer.pos(p9[..., :3]) - a, p9[..., 3:], self.normalizer.unit(grip)[..., None]],
                          -1)
 
@@ -183,14 +207,16 @@ class RoTriDiffNet(nn.Module):
         idx = {k: obs[k] for k in SA_KEYS} if all(k in obs for k in SA_KEYS) else None
         spos_m, scene = self.scene_enc(obs["points"], feats, idx)
         anchor = self.anchor(obs["f0"])
+        arm_anchor = self.arm_anchors(obs, anchor)
         spos = nz.pos(spos_m) - anchor[:, None]
         lang, lmask = self.lang(obs["instruction"])
-        state = self.actions(obs["tcp"], obs["gripper"], anchor)  # [B, 2, 10]
-        proprio = self.proprio_mlp(state.reshape(B, -1))
+        state = self.actions(obs["tcp"], obs["gripper"], anchor)  # [B, 2, 10]: its positions place the state tokens
+        own = self.actions(obs["tcp"], obs["gripper"], arm_anchor) if c.arm_anchors else state  # each arm's frame
+        proprio = self.proprio_mlp(own.reshape(B, -1))
         f0_pos = nz.pos(obs["f0"]) - anchor[:, None]
         if c.object_summary:
             proprio = proprio + self.f0_summary(self.f0_point_mlp(f0_pos).amax(1))
-        state_tok = self.state_mlp(state) + self.arm_emb
+        state_tok = self.state_mlp(own) + self.arm_emb
         lplain_mask = lmask[:, None]
         for layer in self.obs_layers:
             scene = layer(scene, proprio, spos, plain=lang, plain_mask=lplain_mask)
@@ -201,7 +227,8 @@ class RoTriDiffNet(nn.Module):
         timing = torch.cumsum(F.softplus(self.timing_head(torch.cat([scene.mean(1), proprio, lmean], -1))), -1)
         plain = scene + self.scene_pos_mlp(spos) if c.rotri != "off" else scene
         return ObsCache(scene, spos, plain, lang, lmask, proprio, self.f0_mlp(f0_pos),
-                        f0_pos, r0, obs["r_cur"], timing, anchor, state_tok, state[..., :3], self._pf_idx(f0_pos))
+                        f0_pos, r0, obs["r_cur"], timing, anchor, arm_anchor, state_tok, state[..., :3],
+                        self._pf_idx(f0_pos))
 
     def _pf_idx(self, f0_pos: torch.Tensor) -> torch.Tensor:
         """[B, Nq, 3] -> [B, P]: farthest point sampling of F0 (its extremes -- the edges a grasp
@@ -351,13 +378,15 @@ class RoTriDiffNet(nn.Module):
         eps_kp, kp_ctx, kp_pos = None, None, None
         if c.keypose_module:
             h = self.kp_in(x_kp) + (self.kp_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
-            kp_pos = self.kp_layers[0].attn.rope(x_kp[..., :3])  # (cos, sin), shared by the layers
+            p = x_kp[..., :3] + self.arm_shift(cache, x_kp.shape[1]) if c.arm_anchors else x_kp[..., :3]
+            kp_pos = self.kp_layers[0].attn.rope(p)  # (cos, sin), shared by the layers
             for layer, st, m in zip(self.kp_layers, kv["kp"], mods[:n_kp]):
                 h = layer(h, cond, kp_pos, plain_mask=kv["kp_mask"], static=st, mods=m)
             eps_kp = self.kp_head(h)
             kp_ctx = h  # the new keypose tokens, at their noisy positions
         h = self.dense_in(x_dense) + (self.dense_step_emb[:, None] + self.arm_emb[None]).reshape(1, -1, c.d_model)
-        d_pos = self.dense_layers[0].attn.rope(x_dense[..., :3])
+        p = x_dense[..., :3] + self.arm_shift(cache, x_dense.shape[1]) if c.arm_anchors else x_dense[..., :3]
+        d_pos = self.dense_layers[0].attn.rope(p)
         for layer, st, m in zip(self.dense_layers, kv["dense"], mods[n_kp:]):
             h = layer(h, cond, d_pos, ctx=kp_ctx, ctx_pos=kp_pos, plain_mask=kv["dense_mask"], static=st, mods=m)
         return eps_kp, self.dense_head(h)

@@ -20,14 +20,15 @@ def noise_shape(net: RoTriDiffNet, batch: int = 1) -> tuple[int, int, int]:
 
 
 def decode_tokens(net: RoTriDiffNet, x: torch.Tensor, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """[B, N, 10] normalised tokens relative to ``anchor`` [B, 3] -> (poses [B, N/2, 2, 7] metric,
-    gripper [B, N/2, 2] in [0, 1])."""
+    """[B, N, 10] normalised tokens relative to ``anchor`` [B, 3] (or per arm [B, 2, 3]) -> (poses
+    [B, N/2, 2, 7] metric, gripper [B, N/2, 2] in [0, 1])."""
     nz = net.normalizer
     B = x.shape[0]
     x = x.reshape(B, -1, 2, 10)
+    anchor = anchor[:, None] if anchor.dim() == 3 else anchor[:, None, None]
     quat = matrix_to_quat(sixd_to_matrix(x[..., 3:9]))
     # the absolute position is kept inside the fitted workspace box (the x0 clip bounds the relative one)
-    pose = torch.cat([nz.unpos((x[..., :3] + anchor[:, None, None]).clamp(-1.0, 1.0)), quat], -1)
+    pose = torch.cat([nz.unpos((x[..., :3] + anchor).clamp(-1.0, 1.0)), quat], -1)
     return pose, nz.ununit(x[..., 9]).clamp(0.0, 1.0)
 
 
@@ -70,9 +71,9 @@ def sample(net: RoTriDiffNet, obs: dict, noise: torch.Tensor | None = None,
         x = sampler.step(eps, t, x, generator)  # both token kinds in one scheduler call per group
     x_kp, x_d = (x[:, :n_kp], x[:, n_kp:]) if n_kp else (None, x)
     out = {"kp_offset": kp_offset, "pointflow": nz.unpos(g.pointflow + cache.anchor[:, None, None])}
-    out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d, cache.anchor)
+    out["dense_pose"], out["dense_gripper"] = decode_tokens(net, x_d, cache.arm_anchor)
     if x_kp is not None:
-        out["kp_pose"], out["kp_gripper"] = decode_tokens(net, x_kp, cache.anchor)
+        out["kp_pose"], out["kp_gripper"] = decode_tokens(net, x_kp, cache.arm_anchor)
     if g.rotri is not None:
         out["rotri"] = g.rotri
     return out

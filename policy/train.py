@@ -128,26 +128,28 @@ def build(data: str | Path, cfg: PolicyConfig, tcfg: TrainConfig):
 
 # PolicyConfig fields that only weigh the losses: a fine-tuned run may change them, not the network
 LOSS_WEIGHTS = ("w_c", "w_k", "w_pf", "w_rotri", "w_time")
+# fields a fine-tuned run may change: the loss weights and the action frames (no parameter depends on them)
+INIT_FREE = LOSS_WEIGHTS + ("arm_anchors",)
 
 
 def init_weights(net: RoTriDiffNet, source: str | Path) -> Path:
     """Load the weights and normaliser of checkpoint ``source`` (a checkpoint folder, or a run: its
-    best/) into ``net``, whose config may differ from the checkpoint's only in the loss weights.
+    best/) into ``net``, whose config may differ from the checkpoint's only in ``INIT_FREE`` (the
+    loss weights, and ``arm_anchors``: the same parameters in other action frames).
 
-    Fine-tuning a trained network with other loss weights (the optimiser, schedule and EMA start
-    afresh); the normaliser is the checkpoint's, not the one fitted on this run's data, because
+    Fine-tuning a trained network (the optimiser, schedule and EMA start afresh); the normaliser is the checkpoint's, not the one fitted on this run's data, because
     the weights were learned in its units. Raises ConfigError when the networks differ."""
     from policy.evaluation.run import resolve_checkpoint
 
     src = resolve_checkpoint(source)
     stored = load_checkpoint(src)
     was, now = stored.cfg.to_dict(), net.cfg.to_dict()
-    diff = sorted(k for k in set(was) | set(now) if k not in LOSS_WEIGHTS and was.get(k) != now.get(k))
+    diff = sorted(k for k in set(was) | set(now) if k not in INIT_FREE and was.get(k) != now.get(k))
     if diff:
         raise ConfigError(f"--init-from {source}: that checkpoint's network differs from this run's "
-                          f"({', '.join(diff)}); only the loss weights ({', '.join(LOSS_WEIGHTS)}) may change")
+                          f"({', '.join(diff)}); only {', '.join(INIT_FREE)} may change")
     net.load_state_dict(stored.state_dict())
-    log.info("initialised from %s (loss weights %s)", src, {k: now[k] for k in LOSS_WEIGHTS if was[k] != now[k]})
+    log.info("initialised from %s (changed: %s)", src, {k: now[k] for k in INIT_FREE if was.get(k) != now[k]})
     return src
 
 
@@ -211,8 +213,13 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
                     len(train_names))
     objects = sorted({str(e.object) for e in train_ds.episodes})
     # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
+    arms = sorted({e.arm_objects for e in train_ds.episodes}, key=str)
+    if cfg.arm_anchors and (len(arms) != 1 or arms[0] is None):
+        raise InvalidInput("data", f"arm_anchors needs every training episode converted with the same "
+                           f"--arm-objects; found {arms}")
     meta = {"train_episodes": train_names, "val_episodes": val_names, "train": tcfg.to_dict(), "world_size": world,
-            "object": objects[0] if len(objects) == 1 and objects[0] != "None" else None}
+            "object": objects[0] if len(objects) == 1 and objects[0] != "None" else None,
+            "arm_objects": list(arms[0]) if cfg.arm_anchors else None}
     history: list[dict] = []
     hist_file = out / "history.jsonl"
     if rank == 0:

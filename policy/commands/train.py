@@ -40,7 +40,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "is JSON, else a string), e.g. --set w_time=1.0")
     p.add_argument("--init-from", default=None, metavar="CKPT",
                    help="a new run starts from this checkpoint's weights and normaliser (a run: its best/); "
-                        "its network must equal this one but for the loss weights (--set w_k=...)")
+                        "its network must equal this one but for the loss weights (--set w_k=...) and arm_anchors")
     p.add_argument("--no-resume", action="store_true", help="start over even if RUN/last exists")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p

@@ -10,8 +10,10 @@ rendered frames the policy's input cloud is the last one it would have seen; at 
 keypose, which is where the closed loop decides, it is exact). ``obs/f0`` is the F0 of the
 episode's ``object`` attribute (the task's first primary body), or of ``object=`` (another
 recorded primary body: the copy's ``object`` attribute and ``rotri`` then are that body's, so
-the policy's anchor, pointflow and RoTri follow it). The source file is not modified; the copy
-stays a valid ``rotri-episode/1`` file.
+the policy's anchor, pointflow and RoTri follow it). ``arm_objects=(LEFT, RIGHT)`` adds
+``obs/arm_f0`` [2, 200, 3], the F0 of each arm's object (for ``arm_anchors``), and the attribute
+``arm_objects`` (JSON). The source file is not modified; the copy stays a valid
+``rotri-episode/1`` file.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ def hold_index(frames: np.ndarray, T: int) -> np.ndarray:
     return np.searchsorted(frames, np.arange(T), side="right") - 1
 
 
-def convert_episode(src: str | Path, dst: str | Path, object: str | None = None) -> Path:
+def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
+                    arm_objects: tuple[str, str] | None = None) -> Path:
     """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added
     (``object``: the body whose F0 / RoTri the copy carries; default the episode's own)."""
     import h5py
@@ -64,26 +67,40 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None)
                 raise EpisodeFormatError(f"{src.name}:gt/rotri/{obj}", "no RoTri ground truth of that object")
             f["rotri"][...] = f[f"gt/rotri/{obj}"][()]
             f.attrs["object"] = obj
+        arm_f0 = None
+        if arm_objects is not None:
+            if len(arm_objects) != 2:
+                raise InvalidInput("arm_objects", f"two bodies, left first. Got {arm_objects!r}")
+            missing = [b for b in arm_objects if f"obs/f0/{b}" not in f]
+            if missing:
+                raise EpisodeFormatError(f"{src.name}:obs/f0/{missing[0]}",
+                                         f"no F0 of that object (recorded: {sorted(f['obs/f0'].keys())})")
+            arm_f0 = np.stack([f[f"obs/f0/{b}"][()] for b in arm_objects])
         del f["obs/f0"]
         f.create_dataset("obs/f0", data=f0)
+        if arm_f0 is not None:
+            f.create_dataset("obs/arm_f0", data=arm_f0)
+            f.attrs["arm_objects"] = json.dumps(list(arm_objects))
         f.create_dataset("obs/points", data=xyz[idx], compression="gzip", chunks=(1, *xyz.shape[1:]))
         f.create_dataset("obs/colors", data=rgb[idx], compression="gzip", chunks=(1, *rgb.shape[1:]))
     return dst
 
 
-def convert_dir(src: str | Path, dst: str | Path, object: str | None = None) -> list[Path]:
+def convert_dir(src: str | Path, dst: str | Path, object: str | None = None,
+                arm_objects: tuple[str, str] | None = None) -> list[Path]:
     """Convert every ``*.hdf5`` / ``*.h5`` of a ``rotri-exec demos`` folder (and copy its card)."""
     src, dst = Path(src), Path(dst)
     paths = sorted(p for p in src.glob("*") if p.suffix in (".h5", ".hdf5"))
     if not paths:
         raise InvalidInput("data", f"no *.h5 / *.hdf5 episodes in {src}")
     dst.mkdir(parents=True, exist_ok=True)
-    out = [convert_episode(p, dst / p.name, object) for p in paths]
+    out = [convert_episode(p, dst / p.name, object, arm_objects) for p in paths]
     card = src / "dataset.json"
     if card.exists():
         d = json.loads(card.read_text())
         d["converted_for_policy"] = {"from": str(src), "rule": "obs/points[t] = obs/pcd/xyz[latest frame <= t]",
-                                     "object": object or "the episode's"}
+                                     "object": object or "the episode's",
+                                     "arm_objects": list(arm_objects) if arm_objects else None}
         (dst / "dataset.json").write_text(json.dumps(d, indent=2))
     log.info("converted %d episodes %s -> %s", len(out), src, dst)
     return out
@@ -97,8 +114,11 @@ def main(argv=None) -> int:
     p.add_argument("dst")
     p.add_argument("--object", default=None,
                    help="the recorded primary body whose F0 and RoTri the policy gets (default: the episode's)")
+    p.add_argument("--arm-objects", nargs=2, default=None, metavar=("LEFT", "RIGHT"),
+                   help="each arm's recorded primary body: adds obs/arm_f0 for a policy with arm_anchors")
     a = p.parse_args(argv)
-    print(f"{len(convert_dir(a.src, a.dst, a.object))} episodes -> {a.dst}")
+    arms = tuple(a.arm_objects) if a.arm_objects else None
+    print(f"{len(convert_dir(a.src, a.dst, a.object, arms))} episodes -> {a.dst}")
     return 0
 
 

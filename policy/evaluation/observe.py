@@ -50,11 +50,14 @@ class WorldObserver:
         instance: the task instance (part names for the segmentation ids; its seed seeds the draws).
         body: the manipulated body (default: the task's first primary body, set by the caller).
         record: the recorder's configuration (cameras, cloud size, crop, F0 size).
+        arm_bodies: (left, right) bodies whose F0 the observation carries as ``arm_f0`` (drawn at
+            the first call like F0; the body's own F0 where it is ``body``), or None.
     """
 
     def __init__(self, model: DualArmModel, instance: TaskInstance, body: str,
-                 record: RecordConfig | None = None):
-        self.model, self.inst, self.body = model, instance, body
+                 record: RecordConfig | None = None, arm_bodies: tuple[str, str] | None = None):
+        self.model, self.inst, self.body, self.arm_bodies = model, instance, body, arm_bodies
+        self.arm_f0: np.ndarray | None = None  # [2, n_f0, 3]
         self.cfg = record or RecordConfig()
         self.part_names = tuple(sorted(p.name for b in instance.bodies.values() for p in b.parts))
         self.renderer = SceneRenderer(model, self.part_names)
@@ -72,12 +75,17 @@ class WorldObserver:
         if self.f0 is None:
             ids = [self.renderer.seg_ids[p.name] for p in world.bodies[self.body].parts]
             self.f0, _ = initial_object_points(c.cameras, frames, ids, c.n_f0, self.rng, c.workspace)
+            if self.arm_bodies is not None:
+                self.arm_f0 = np.stack([self.f0 if b == self.body else initial_object_points(
+                    c.cameras, frames, [self.renderer.seg_ids[p.name] for p in world.bodies[b].parts], c.n_f0,
+                    self.rng, c.workspace)[0] for b in self.arm_bodies])
             poses = {n: P for n, _, P, _ in world_parts(world)}
             self.r0 = np.stack([rotri_vector(tcp[0], tcp[1], poses[n]) for n in self.part_names])
         cur = continue_signs(rotri_vector(tcp[0], tcp[1], world.bodies[self.body].pose), self._prev)
         self._prev = cur
         return Observation.create(xyz, world_instruction(self.inst), RobotStateIn.create(q, gripper), tcp, self.f0,
-                                  self.r0, colors=rgb.astype(np.float64) / 255.0, rotri=cur, object=obj, scene=scene)
+                                  self.r0, colors=rgb.astype(np.float64) / 255.0, rotri=cur, object=obj, scene=scene,
+                                  arm_f0=self.arm_f0)
 
 
 def world_instruction(inst: TaskInstance) -> str:

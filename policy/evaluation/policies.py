@@ -31,17 +31,26 @@ from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 log = logging.getLogger(__name__)
 
 
+def _meta(checkpoint) -> dict:
+    meta = Path(checkpoint) / "meta.json"
+    return json.loads(meta.read_text()) if meta.is_file() else {}
+
+
 def trained_object(checkpoint) -> str | None:
     """The ``object`` a checkpoint's meta.json records (the body of its F0), or None."""
-    meta = Path(checkpoint) / "meta.json"
-    if not meta.is_file():
-        return None
-    obj = json.loads(meta.read_text()).get("object")
+    obj = _meta(checkpoint).get("object")
     return str(obj) if obj else None
 
 
+def trained_arm_objects(checkpoint) -> tuple[str, str] | None:
+    """The ``arm_objects`` (left, right) a checkpoint's meta.json records (its arms' anchors), or None."""
+    arms = _meta(checkpoint).get("arm_objects")
+    return (str(arms[0]), str(arms[1])) if arms else None
+
+
 class RoTriDiffLoopPolicy:
-    def __init__(self, policy, body: str | None = None, steps: int | None = None):
+    def __init__(self, policy, body: str | None = None, steps: int | None = None,
+                 arm_bodies: tuple[str, str] | None = None):
         from policy.inference import RoTriDiffPolicy
 
         class _Clipped(RoTriDiffPolicy):
@@ -52,6 +61,10 @@ class RoTriDiffLoopPolicy:
 
         self.policy = _Clipped(policy.net)
         self.body = body
+        self.arm_bodies = arm_bodies  # each arm's object (a checkpoint with arm_anchors)
+        if policy.cfg.arm_anchors and arm_bodies is None:
+            raise InvalidInput("arm_bodies", "the checkpoint anchors each arm on its own object (arm_anchors) but "
+                               "names no arm_objects in its meta.json: give arm_bodies=(left, right)")
         self.steps = steps  # denoising steps (None: the checkpoint's num_inference_steps)
         self.observer = None
         self.seed = 0
@@ -63,7 +76,8 @@ class RoTriDiffLoopPolicy:
         training from the episodes' ``object``), else the task's first primary body."""
         from policy.inference import RoTriDiffPolicy
 
-        return cls(RoTriDiffPolicy.from_checkpoint(path), body or trained_object(path), steps)
+        return cls(RoTriDiffPolicy.from_checkpoint(path), body or trained_object(path), steps,
+                   trained_arm_objects(path))
 
     def reset(self, loop, inst, world) -> None:
         from policy.evaluation.observe import WorldObserver
@@ -72,7 +86,11 @@ class RoTriDiffLoopPolicy:
         if body not in inst.bodies:
             raise InvalidInput("policy body", f"the policy observes {body!r}, which task {loop.task.name!r} does not "
                                f"have (bodies: {sorted(inst.bodies)})")
-        self.observer = WorldObserver(loop.model, inst, body)
+        for b in self.arm_bodies or ():
+            if b not in inst.bodies:
+                raise InvalidInput("policy arm bodies", f"the policy anchors an arm on {b!r}, which task "
+                                   f"{loop.task.name!r} does not have (bodies: {sorted(inst.bodies)})")
+        self.observer = WorldObserver(loop.model, inst, body, arm_bodies=self.arm_bodies)
         self.seed = inst.seed
 
     def propose(self, world, q, gripper, scene, k: int) -> Proposal:
