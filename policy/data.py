@@ -88,6 +88,11 @@ class EpisodeArrays:
     object: str | None = None  # the manipulated object (F0, RoTri, pointflow); None: none recorded
     arm_f0: np.ndarray | None = None  # [2, n_q, 3] each arm's object points (obs/arm_f0), left first
     arm_objects: tuple[str, str] | None = None  # their bodies (attribute arm_objects)
+    # [F, 2, n_q, 3] each arm's object as seen at each rendered frame (obs/arm_pts: an arm whose view
+    # is "current"), and [T] the frame each step sees (the latest <= t); None: arm_f0 at every step
+    arm_pts: np.ndarray | None = None
+    arm_frame: np.ndarray | None = None
+    arm_views: tuple[str, str] | None = None
 
     @property
     def T(self) -> int:
@@ -135,6 +140,9 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
         f0 = f["obs/f0"][()] if "obs/f0" in f else None
         arm_f0 = f["obs/arm_f0"][()] if "obs/arm_f0" in f else None
         arm_objects = f.attrs.get("arm_objects")
+        arm_views = f.attrs.get("arm_views")
+        arm_pts = f["obs/arm_pts"][()] if "obs/arm_pts" in f else None
+        frames = f["obs/frames"][()] if arm_pts is not None else None
         imitate_from = int(f["gt/imitate_from"][()]) if "gt/imitate_from" in f else 0
     rng = np.random.default_rng(seed)
     if f0 is None:
@@ -153,10 +161,24 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
         if arm_f0.shape[1] != n_q:
             arm_f0 = np.stack([a[rng.choice(len(a), n_q, replace=len(a) < n_q)] for a in arm_f0])
         arm_objects = tuple(json.loads(arm_objects)) if arm_objects is not None else None
+        arm_views = tuple(json.loads(arm_views)) if arm_views is not None else ("first", "first")
+    arm_frame = None
+    if arm_pts is not None:
+        from policy.evaluation.convert import hold_index
+
+        if arm_pts.ndim != 4 or arm_pts.shape[1] != 2 or arm_pts.shape[0] != len(frames) or arm_pts.shape[3] != 3:
+            raise EpisodeFormatError(f"{path.name}:obs/arm_pts",
+                                     f"expected [{len(frames)}, 2, N, 3], got {arm_pts.shape}")
+        if arm_pts.shape[2] != n_q:
+            pick = rng.choice(arm_pts.shape[2], n_q, replace=arm_pts.shape[2] < n_q)
+            arm_pts = arm_pts[:, :, pick]
+        arm_pts = np.asarray(arm_pts, float)
+        arm_frame = hold_index(frames, T)
     if imitate_from != 0 and not 0 < imitate_from < T - 1:
         raise EpisodeFormatError(f"{path.name}:gt/imitate_from", f"must be in [0, {T - 1}), got {imitate_from}")
     return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs,
-                         imitate_from, name, arm_f0, arm_objects)
+                         imitate_from, name, arm_f0, arm_objects if arm_f0 is not None else None, arm_pts,
+                         arm_frame, arm_views if arm_f0 is not None else None)
 
 
 def episode_paths(data: str | Path) -> list[Path]:
@@ -296,7 +318,8 @@ def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray
         if ep.arm_f0 is None:
             raise EpisodeFormatError(f"{ep.path.name}:obs/arm_f0", "the config has arm_anchors=True: convert the "
                                      "demonstrations with --arm-objects LEFT RIGHT")
-        extra["arm_f0"] = ep.arm_f0.astype(f32)
+        arm = ep.arm_f0 if ep.arm_pts is None else ep.arm_pts[ep.arm_frame[t]]
+        extra["arm_f0"] = arm.astype(f32)
     return extra | {
         "points": points.astype(f32), "colors": colors.astype(f32), "instruction": ep.instruction,
         "tcp": ep.tcp[t].astype(f32), "gripper": ep.gripper[t].astype(f32),

@@ -213,13 +213,14 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
                     len(train_names))
     objects = sorted({str(e.object) for e in train_ds.episodes})
     # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
-    arms = sorted({e.arm_objects for e in train_ds.episodes}, key=str)
-    if cfg.arm_anchors and (len(arms) != 1 or arms[0] is None):
+    arms = sorted({(e.arm_objects, e.arm_views) for e in train_ds.episodes}, key=str)
+    if cfg.arm_anchors and (len(arms) != 1 or arms[0][0] is None):
         raise InvalidInput("data", f"arm_anchors needs every training episode converted with the same "
-                           f"--arm-objects; found {arms}")
+                           f"--arm-objects / --arm-views; found {arms}")
     meta = {"train_episodes": train_names, "val_episodes": val_names, "train": tcfg.to_dict(), "world_size": world,
             "object": objects[0] if len(objects) == 1 and objects[0] != "None" else None,
-            "arm_objects": list(arms[0]) if cfg.arm_anchors else None}
+            "arm_objects": list(arms[0][0]) if cfg.arm_anchors else None,
+            "arm_views": list(arms[0][1]) if cfg.arm_anchors else None}
     history: list[dict] = []
     hist_file = out / "history.jsonl"
     if rank == 0:

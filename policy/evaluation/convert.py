@@ -11,8 +11,9 @@ keypose, which is where the closed loop decides, it is exact). ``obs/f0`` is the
 episode's ``object`` attribute (the task's first primary body), or of ``object=`` (another
 recorded primary body: the copy's ``object`` attribute and ``rotri`` then are that body's, so
 the policy's anchor, pointflow and RoTri follow it). ``arm_objects=(LEFT, RIGHT)`` adds
-``obs/arm_f0`` [2, 200, 3], the F0 of each arm's object (for ``arm_anchors``), and the attribute
-``arm_objects`` (JSON). The source file is not modified; the copy stays a valid
+``obs/arm_f0`` [2, 200, 3], the F0 of each arm's object (for ``arm_anchors``), and the attributes
+``arm_objects`` / ``arm_views`` (JSON); an arm whose view is ``"current"`` anchors on its object as
+seen at each rendered frame (``obs/arm_pts`` [F, 2, 200, 3], :mod:`.object_views`). The source file is not modified; the copy stays a valid
 ``rotri-episode/1`` file.
 """
 
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.evaluation.object_views import VIEWS, recorded_views
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
 
 log = logging.getLogger(__name__)
@@ -39,7 +41,7 @@ def hold_index(frames: np.ndarray, T: int) -> np.ndarray:
 
 
 def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
-                    arm_objects: tuple[str, str] | None = None) -> Path:
+                    arm_objects: tuple[str, str] | None = None, arm_views: tuple[str, str] = ("first", "first")) -> Path:
     """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added
     (``object``: the body whose F0 / RoTri the copy carries; default the episode's own)."""
     import h5py
@@ -76,31 +78,43 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
                 raise EpisodeFormatError(f"{src.name}:obs/f0/{missing[0]}",
                                          f"no F0 of that object (recorded: {sorted(f['obs/f0'].keys())})")
             arm_f0 = np.stack([f[f"obs/f0/{b}"][()] for b in arm_objects])
+            if len(arm_views) != 2 or any(v not in VIEWS for v in arm_views):
+                raise InvalidInput("arm_views", f"two of {VIEWS}, left first. Got {arm_views!r}")
+            arm_pts = None
+            if "current" in arm_views:  # each rendered frame's view of the arm's object
+                arm_pts = np.stack([recorded_views(f, b) if v == "current" else
+                                    np.repeat(arm_f0[a][None], len(f["obs/frames"]), 0)
+                                    for a, (b, v) in enumerate(zip(arm_objects, arm_views))], 1)
         del f["obs/f0"]
         f.create_dataset("obs/f0", data=f0)
         if arm_f0 is not None:
             f.create_dataset("obs/arm_f0", data=arm_f0)
             f.attrs["arm_objects"] = json.dumps(list(arm_objects))
+            f.attrs["arm_views"] = json.dumps(list(arm_views))
+            if arm_pts is not None:
+                f.create_dataset("obs/arm_pts", data=arm_pts.astype(np.float32))
         f.create_dataset("obs/points", data=xyz[idx], compression="gzip", chunks=(1, *xyz.shape[1:]))
         f.create_dataset("obs/colors", data=rgb[idx], compression="gzip", chunks=(1, *rgb.shape[1:]))
     return dst
 
 
 def convert_dir(src: str | Path, dst: str | Path, object: str | None = None,
-                arm_objects: tuple[str, str] | None = None) -> list[Path]:
+                arm_objects: tuple[str, str] | None = None, arm_views: tuple[str, str] = ("first", "first")
+                ) -> list[Path]:
     """Convert every ``*.hdf5`` / ``*.h5`` of a ``rotri-exec demos`` folder (and copy its card)."""
     src, dst = Path(src), Path(dst)
     paths = sorted(p for p in src.glob("*") if p.suffix in (".h5", ".hdf5"))
     if not paths:
         raise InvalidInput("data", f"no *.h5 / *.hdf5 episodes in {src}")
     dst.mkdir(parents=True, exist_ok=True)
-    out = [convert_episode(p, dst / p.name, object, arm_objects) for p in paths]
+    out = [convert_episode(p, dst / p.name, object, arm_objects, arm_views) for p in paths]
     card = src / "dataset.json"
     if card.exists():
         d = json.loads(card.read_text())
         d["converted_for_policy"] = {"from": str(src), "rule": "obs/points[t] = obs/pcd/xyz[latest frame <= t]",
                                      "object": object or "the episode's",
-                                     "arm_objects": list(arm_objects) if arm_objects else None}
+                                     "arm_objects": list(arm_objects) if arm_objects else None,
+                                     "arm_views": list(arm_views) if arm_objects else None}
         (dst / "dataset.json").write_text(json.dumps(d, indent=2))
     log.info("converted %d episodes %s -> %s", len(out), src, dst)
     return out
@@ -116,9 +130,12 @@ def main(argv=None) -> int:
                    help="the recorded primary body whose F0 and RoTri the policy gets (default: the episode's)")
     p.add_argument("--arm-objects", nargs=2, default=None, metavar=("LEFT", "RIGHT"),
                    help="each arm's recorded primary body: adds obs/arm_f0 for a policy with arm_anchors")
+    p.add_argument("--arm-views", nargs=2, default=("first", "first"), choices=VIEWS, metavar=("LEFT", "RIGHT"),
+                   help="each arm's anchor: its object's first view (F0, default) or its view at every rendered "
+                        "frame (obs/arm_pts; for an object another arm moves, e.g. a handover)")
     a = p.parse_args(argv)
     arms = tuple(a.arm_objects) if a.arm_objects else None
-    print(f"{len(convert_dir(a.src, a.dst, a.object, arms))} episodes -> {a.dst}")
+    print(f"{len(convert_dir(a.src, a.dst, a.object, arms, tuple(a.arm_views)))} episodes -> {a.dst}")
     return 0
 
 

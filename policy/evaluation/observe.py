@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from policy.evaluation.object_views import view_points
 from policy.inference import Observation
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
@@ -52,11 +53,16 @@ class WorldObserver:
         record: the recorder's configuration (cameras, cloud size, crop, F0 size).
         arm_bodies: (left, right) bodies whose F0 the observation carries as ``arm_f0`` (drawn at
             the first call like F0; the body's own F0 where it is ``body``), or None.
+        arm_views: per arm ``"first"`` (that F0 at every decision) or ``"current"`` (the body's
+            points drawn again from each observation's frames, :mod:`.object_views`).
     """
 
     def __init__(self, model: DualArmModel, instance: TaskInstance, body: str,
-                 record: RecordConfig | None = None, arm_bodies: tuple[str, str] | None = None):
+                 record: RecordConfig | None = None, arm_bodies: tuple[str, str] | None = None,
+                 arm_views: tuple[str, str] | None = None):
         self.model, self.inst, self.body, self.arm_bodies = model, instance, body, arm_bodies
+        self.arm_views = tuple(arm_views or ("first", "first"))
+        self.view_rng = np.random.default_rng([instance.seed, 13])
         self.arm_f0: np.ndarray | None = None  # [2, n_f0, 3]
         self.cfg = record or RecordConfig()
         self.part_names = tuple(sorted(p.name for b in instance.bodies.values() for p in b.parts))
@@ -81,6 +87,13 @@ class WorldObserver:
                     self.rng, c.workspace)[0] for b in self.arm_bodies])
             poses = {n: P for n, _, P, _ in world_parts(world)}
             self.r0 = np.stack([rotri_vector(tcp[0], tcp[1], poses[n]) for n in self.part_names])
+        elif self.arm_bodies is not None:
+            for a, (b, v) in enumerate(zip(self.arm_bodies, self.arm_views)):
+                if v == "current":
+                    ids = [self.renderer.seg_ids[p.name] for p in world.bodies[b].parts]
+                    self.arm_f0 = self.arm_f0.copy()
+                    self.arm_f0[a] = view_points(c.cameras, frames, ids, c.n_f0, self.view_rng, c.workspace,
+                                                 previous=self.arm_f0[a])
         cur = continue_signs(rotri_vector(tcp[0], tcp[1], world.bodies[self.body].pose), self._prev)
         self._prev = cur
         return Observation.create(xyz, world_instruction(self.inst), RobotStateIn.create(q, gripper), tcp, self.f0,

@@ -42,6 +42,12 @@ def trained_object(checkpoint) -> str | None:
     return str(obj) if obj else None
 
 
+def trained_arm_views(checkpoint) -> tuple[str, str] | None:
+    """The ``arm_views`` (left, right: "first" / "current") a checkpoint's meta.json records, or None."""
+    views = _meta(checkpoint).get("arm_views")
+    return (str(views[0]), str(views[1])) if views else None
+
+
 def trained_arm_objects(checkpoint) -> tuple[str, str] | None:
     """The ``arm_objects`` (left, right) a checkpoint's meta.json records (its arms' anchors), or None."""
     arms = _meta(checkpoint).get("arm_objects")
@@ -50,7 +56,7 @@ def trained_arm_objects(checkpoint) -> tuple[str, str] | None:
 
 class RoTriDiffLoopPolicy:
     def __init__(self, policy, body: str | None = None, steps: int | None = None,
-                 arm_bodies: tuple[str, str] | None = None):
+                 arm_bodies: tuple[str, str] | None = None, arm_views: tuple[str, str] | None = None):
         from policy.inference import RoTriDiffPolicy
 
         class _Clipped(RoTriDiffPolicy):
@@ -62,6 +68,7 @@ class RoTriDiffLoopPolicy:
         self.policy = _Clipped(policy.net)
         self.body = body
         self.arm_bodies = arm_bodies  # each arm's object (a checkpoint with arm_anchors)
+        self.arm_views = arm_views  # and whether it is its first view or the current one
         if policy.cfg.arm_anchors and arm_bodies is None:
             raise InvalidInput("arm_bodies", "the checkpoint anchors each arm on its own object (arm_anchors) but "
                                "names no arm_objects in its meta.json: give arm_bodies=(left, right)")
@@ -77,7 +84,7 @@ class RoTriDiffLoopPolicy:
         from policy.inference import RoTriDiffPolicy
 
         return cls(RoTriDiffPolicy.from_checkpoint(path), body or trained_object(path), steps,
-                   trained_arm_objects(path))
+                   trained_arm_objects(path), trained_arm_views(path))
 
     def reset(self, loop, inst, world) -> None:
         from policy.evaluation.observe import WorldObserver
@@ -90,7 +97,7 @@ class RoTriDiffLoopPolicy:
             if b not in inst.bodies:
                 raise InvalidInput("policy arm bodies", f"the policy anchors an arm on {b!r}, which task "
                                    f"{loop.task.name!r} does not have (bodies: {sorted(inst.bodies)})")
-        self.observer = WorldObserver(loop.model, inst, body, arm_bodies=self.arm_bodies)
+        self.observer = WorldObserver(loop.model, inst, body, arm_bodies=self.arm_bodies, arm_views=self.arm_views)
         self.seed = inst.seed
 
     def propose(self, world, q, gripper, scene, k: int) -> Proposal:
