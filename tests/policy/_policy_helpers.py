@@ -1,6 +1,7 @@
 """Helpers of the policy tests (imported by conftest and the test modules)."""
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
@@ -15,6 +16,17 @@ torch.set_num_threads(2)
 
 # a small variant of tiny for the fast tests (same code paths, fewer points and channels)
 SMALL = {"n_points": 256, "sa1_points": 64, "sa2_points": 32, "d_model": 48, "n_heads": 2, "pf_context_points": 16}
+
+
+def expert_demo(directory, task: str, seed: int):
+    """A real scripted-expert demonstration (cameras, F0 of every primary body) written to
+    ``directory``; returns its file (asserting the expert succeeded)."""
+    from rotri_exec.tasks.dataset import episode
+
+    directory.mkdir(parents=True, exist_ok=True)
+    s = episode(task, seed, str(directory))
+    assert s.success and s.path, (task, seed, s.status)
+    return Path(s.path)
 
 
 def small_config(ablation: str = "full", **kw):

@@ -27,6 +27,16 @@ def syn_episodes(syn_dir):
     return [read_episode_arrays(p, 200) for p in sorted(syn_dir.glob("*.h5"))]
 
 
+@pytest.fixture(scope="session")
+def drawer_demo(tmp_path_factory):
+    """The folder of one real put_item_in_drawer expert demonstration (seed 0)."""
+    from _policy_helpers import expert_demo
+
+    d = tmp_path_factory.mktemp("drawer_raw")
+    expert_demo(d, "put_item_in_drawer", 0)
+    return d
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

@@ -16,17 +16,12 @@ from policy.evaluation.convert import convert_episode
 from policy.model import RoTriDiffNet
 from policy.sampling import decode_tokens
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
-from rotri_exec.tasks.dataset import episode
 
 
 @pytest.fixture(scope="module")
-def converted(tmp_path_factory):
-    d = tmp_path_factory.mktemp("arm")
-    (d / "raw").mkdir()
-    s = episode("put_item_in_drawer", 1, str(d / "raw"))
-    assert s.success
-    raw = next((d / "raw").glob("*.hdf5"))
-    return raw, convert_episode(raw, d / "arm.hdf5", arm_objects=("item", "drawer"))
+def converted(drawer_demo, tmp_path_factory):
+    raw = next(drawer_demo.glob("*.hdf5"))
+    return raw, convert_episode(raw, tmp_path_factory.mktemp("arm") / "arm.hdf5", arm_objects=("item", "drawer"))
 
 
 def _batch(path, cfg, n=2):

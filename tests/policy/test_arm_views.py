@@ -5,23 +5,20 @@ camera images re-fused per frame, the training samples and the closed loop's obs
 import h5py
 import numpy as np
 import pytest
+from _policy_helpers import expert_demo
 
 from policy.configs import get_config
 from policy.data import EpisodeDataset, read_episode_arrays
 from policy.evaluation.convert import convert_episode, hold_index
 from policy.evaluation.object_views import recorded_views, view_points
 from rotri_exec.exceptions import InvalidInput
-from rotri_exec.tasks.dataset import episode
 from rotri_exec.tasks.recording import RecordConfig
 
 
 @pytest.fixture(scope="module")
 def handover(tmp_path_factory):
     d = tmp_path_factory.mktemp("ho")
-    (d / "raw").mkdir()
-    s = episode("handover_item", 3, str(d / "raw"))
-    assert s.success
-    raw = next((d / "raw").glob("*.hdf5"))
+    raw = expert_demo(d / "raw", "handover_item", 3)
     return raw, convert_episode(raw, d / "views.hdf5", arm_objects=("item", "item"), arm_views=("first", "current"))
 
 

@@ -12,15 +12,6 @@ from policy.evaluation.convert import convert_dir, convert_episode
 from policy.evaluation.policies import trained_object
 from rotri_exec.exceptions import EpisodeFormatError
 from rotri_exec.rotri import rotri_vector
-from rotri_exec.tasks.dataset import episode
-
-
-@pytest.fixture(scope="module")
-def drawer_demo(tmp_path_factory):
-    d = tmp_path_factory.mktemp("raw")
-    s = episode("put_item_in_drawer", 0, str(d))  # a real expert episode (cameras, F0 of item and drawer)
-    assert s.success and s.path
-    return d
 
 
 def test_convert_for_another_primary_body_carries_its_f0_and_rotri(drawer_demo, tmp_path):
