@@ -162,6 +162,8 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
             arm_f0 = np.stack([a[rng.choice(len(a), n_q, replace=len(a) < n_q)] for a in arm_f0])
         arm_objects = tuple(json.loads(arm_objects)) if arm_objects is not None else None
         arm_views = tuple(json.loads(arm_views)) if arm_views is not None else ("first", "first")
+        if len(arm_views) != 2 or any(v not in ("first", "current") for v in arm_views):
+            raise EpisodeFormatError(f"{path.name}:/arm_views", f"two of 'first' / 'current'. Got {arm_views}")
     arm_frame = None
     if arm_pts is not None:
         from policy.evaluation.convert import hold_index
@@ -337,8 +339,8 @@ def fit_arrays(episodes: list[EpisodeArrays], cfg: PolicyConfig) -> tuple[np.nda
     pos, rot, drot = [], [], []
     for ep in episodes:
         pos += [ep.tcp[:, :, :3].reshape(-1, 3), ep.f0, ep.obj_pose[:, :3]]
-        if ep.arm_f0 is not None:
-            pos.append(ep.arm_f0.reshape(-1, 3))
+        if cfg.arm_anchors and ep.arm_f0 is not None:  # the arms' anchors are positions the network sees
+            pos.append((ep.arm_f0 if ep.arm_pts is None else ep.arm_pts).reshape(-1, 3))
         rot.append(ep.rotri)
         s = cfg.rotri_stride
         for k in range(s):  # every phase of the stride

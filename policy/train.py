@@ -173,6 +173,9 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     resumed = resume and trainer_file.is_file()
     if not resumed and tcfg.init_from:
         init_weights(net, tcfg.init_from)
+    elif resumed and tcfg.init_from:
+        log.info("resuming %s: --init-from %s was used when the run started and is not applied again", out,
+                 tcfg.init_from)
     if resumed:  # the normaliser comes with the weights
         stored = load_checkpoint(out / "last").train()
         was = stored.cfg.to_dict()
@@ -211,9 +214,13 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     if val_ds is None:
         log.warning("no validation episodes (%d in total): selecting the checkpoint on training samples",
                     len(train_names))
-    objects = sorted({str(e.object) for e in train_ds.episodes})
+    episodes = train_ds.episodes + (val_ds.episodes if val_ds is not None else [])
+    objects = sorted({str(e.object) for e in episodes})
+    if len(objects) > 1:
+        log.warning("the episodes are of different objects %s: meta.json names none, and the closed loop "
+                    "observes the task's first primary body", objects)
     # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
-    arms = sorted({(e.arm_objects, e.arm_views) for e in train_ds.episodes}, key=str)
+    arms = sorted({(e.arm_objects, e.arm_views) for e in episodes}, key=str)
     if cfg.arm_anchors and (len(arms) != 1 or arms[0][0] is None):
         raise InvalidInput("data", f"arm_anchors needs every training episode converted with the same "
                            f"--arm-objects / --arm-views; found {arms}")

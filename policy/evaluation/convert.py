@@ -47,11 +47,36 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
     import h5py
 
     src, dst = Path(src), Path(dst)
-    shutil.copyfile(src, dst)
+    check_arm_args(arm_objects, arm_views)
+    tmp = dst.with_name(dst.name + ".tmp")  # a failed conversion leaves no half-written episode behind
+    shutil.copyfile(src, tmp)
+    try:
+        _convert_in_place(h5py, tmp, src.name, object, arm_objects, arm_views)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(dst)
+    return dst
+
+
+def check_arm_args(arm_objects, arm_views) -> None:
+    """Raise InvalidInput for arm objects / views that cannot be converted."""
+    views = tuple(arm_views)
+    if len(views) != 2 or any(v not in VIEWS for v in views):
+        raise InvalidInput("arm_views", f"two of {VIEWS}, left first. Got {arm_views!r}")
+    if arm_objects is None:
+        if views != ("first", "first"):
+            raise InvalidInput("arm_views", "needs --arm-objects LEFT RIGHT (the bodies whose views they are)")
+    elif len(arm_objects) != 2:
+        raise InvalidInput("arm_objects", f"two bodies, left first. Got {arm_objects!r}")
+
+
+def _convert_in_place(h5py, dst: Path, name: str, object, arm_objects, arm_views) -> None:
+    """Add the policy's datasets to ``dst`` (a copy of episode ``name``, which the errors name)."""
     with h5py.File(dst, "a") as f:
         for key in ("obs/frames", "obs/pcd/xyz", "obs/pcd/rgb", "q"):
             if key not in f:
-                raise EpisodeFormatError(f"{src.name}:{key}", "needed to convert a demonstration")
+                raise EpisodeFormatError(f"{name}:{key}", "needed to convert a demonstration")
         T = len(f["q"])
         idx = hold_index(f["obs/frames"][()], T)
         xyz = f["obs/pcd/xyz"][()]
@@ -62,24 +87,20 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
         f0 = f.get(f"obs/f0/{obj}") if obj else None
         if f0 is None:
             have = sorted(f["obs/f0"].keys()) if "obs/f0" in f else []
-            raise EpisodeFormatError(f"{src.name}:obs/f0/{obj}", f"no F0 of that object (recorded: {have})")
+            raise EpisodeFormatError(f"{name}:obs/f0/{obj}", f"no F0 of that object (recorded: {have})")
         f0 = f0[()]
         if obj != own:
             if f"gt/rotri/{obj}" not in f:
-                raise EpisodeFormatError(f"{src.name}:gt/rotri/{obj}", "no RoTri ground truth of that object")
+                raise EpisodeFormatError(f"{name}:gt/rotri/{obj}", "no RoTri ground truth of that object")
             f["rotri"][...] = f[f"gt/rotri/{obj}"][()]
             f.attrs["object"] = obj
         arm_f0 = None
         if arm_objects is not None:
-            if len(arm_objects) != 2:
-                raise InvalidInput("arm_objects", f"two bodies, left first. Got {arm_objects!r}")
             missing = [b for b in arm_objects if f"obs/f0/{b}" not in f]
             if missing:
-                raise EpisodeFormatError(f"{src.name}:obs/f0/{missing[0]}",
+                raise EpisodeFormatError(f"{name}:obs/f0/{missing[0]}",
                                          f"no F0 of that object (recorded: {sorted(f['obs/f0'].keys())})")
             arm_f0 = np.stack([f[f"obs/f0/{b}"][()] for b in arm_objects])
-            if len(arm_views) != 2 or any(v not in VIEWS for v in arm_views):
-                raise InvalidInput("arm_views", f"two of {VIEWS}, left first. Got {arm_views!r}")
             arm_pts = None
             if "current" in arm_views:  # each rendered frame's view of the arm's object
                 arm_pts = np.stack([recorded_views(f, b) if v == "current" else
@@ -95,7 +116,6 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
                 f.create_dataset("obs/arm_pts", data=arm_pts.astype(np.float32))
         f.create_dataset("obs/points", data=xyz[idx], compression="gzip", chunks=(1, *xyz.shape[1:]))
         f.create_dataset("obs/colors", data=rgb[idx], compression="gzip", chunks=(1, *rgb.shape[1:]))
-    return dst
 
 
 def convert_dir(src: str | Path, dst: str | Path, object: str | None = None,
@@ -106,6 +126,7 @@ def convert_dir(src: str | Path, dst: str | Path, object: str | None = None,
     paths = sorted(p for p in src.glob("*") if p.suffix in (".h5", ".hdf5"))
     if not paths:
         raise InvalidInput("data", f"no *.h5 / *.hdf5 episodes in {src}")
+    check_arm_args(arm_objects, arm_views)
     dst.mkdir(parents=True, exist_ok=True)
     out = [convert_episode(p, dst / p.name, object, arm_objects, arm_views) for p in paths]
     card = src / "dataset.json"

@@ -12,6 +12,7 @@ demonstration (from its stored camera images), holding the last view where the o
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -39,18 +40,29 @@ def recorded_views(f, body: str, record: RecordConfig | None = None) -> np.ndarr
     from rotri_exec.tasks.registry import get_task
 
     cfg = record or RecordConfig()
-    name = lambda k: f.attrs[k].decode() if isinstance(f.attrs[k], bytes) else str(f.attrs[k])
-    inst = get_task(name("task")).sample(int(f.attrs["seed"]))
+    where = Path(f.filename).name
+    for key in ("task", "seed"):
+        if key not in f.attrs:
+            raise EpisodeFormatError(f"{where}:/{key}", "needed to rebuild the scene's part names")
+    for key in ("obs/segmentation_labels", f"obs/f0/{body}", "obs/frames"):
+        if key not in f:
+            raise EpisodeFormatError(f"{where}:{key}", "needed to see the object in later frames")
+    task = f.attrs["task"]
+    inst = get_task(task.decode() if isinstance(task, bytes) else str(task)).sample(int(f.attrs["seed"]))
     if body not in inst.bodies:
         raise InvalidInput("arm object", f"{body!r} is not a body of this task ({sorted(inst.bodies)})")
     labels = {v: int(k) for k, v in json.loads(f["obs/segmentation_labels"][()]).items()}
+    missing = [p.name for p in inst.bodies[body].parts if p.name not in labels]
+    if missing:
+        raise EpisodeFormatError(f"{where}:obs/segmentation_labels", f"no segmentation id for {missing}")
     ids = [labels[p.name] for p in inst.bodies[body].parts]
     cams = tuple(c for c in cfg.cameras if f"obs/{c.name}/depth" in f)
     if not cams:
-        raise EpisodeFormatError("obs/<camera>/depth", "no camera images recorded: cannot see the object later")
+        raise EpisodeFormatError(f"{where}:obs/<camera>/depth", "no camera images recorded: cannot see the object "
+                                 "in later frames")
     for c in cams:
         if not np.allclose(f[f"obs/{c.name}/intrinsics"][()], c.K):
-            raise EpisodeFormatError(f"obs/{c.name}/intrinsics", "differs from the default rig's camera")
+            raise EpisodeFormatError(f"{where}:obs/{c.name}/intrinsics", "differs from the default rig's camera")
     f0 = f[f"obs/f0/{body}"][()]
     F, n = len(f["obs/frames"]), len(f0)
     out = np.empty((F, n, 3))

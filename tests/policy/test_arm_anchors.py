@@ -133,3 +133,35 @@ def test_trained_arm_anchored_checkpoint_drives_the_loop_observer(converted, tmp
     assert np.all(np.isfinite(out.kp_pose))
     with pytest.raises(InvalidInput, match="arm_f0"):
         pol.policy.batch(obs.__class__(**{**obs.__dict__, "arm_f0": None}))
+
+
+def test_arm_shift_puts_every_action_token_at_its_shared_frame_position(converted):
+    """With two different arm anchors: a token relative to its arm's anchor plus arm_shift is the same
+    token relative to the shared anchor (step-major, left then right: the order actions() reshapes to)."""
+    cfg = get_config("tiny").replace(arm_anchors=True)
+    _, batch = _batch(converted[1], cfg)
+    torch.manual_seed(0)
+    net = RoTriDiffNet(cfg).eval()
+    cache = net.encode(batch)
+    assert float((cache.arm_anchor[:, 0] - cache.arm_anchor[:, 1]).norm(dim=-1).min()) > 0.1
+    B = batch["kp_tcp"].shape[0]
+    own = net.actions(batch["kp_tcp"], batch["kp_gripper"], cache.arm_anchor).reshape(B, -1, 10)
+    shared = net.actions(batch["kp_tcp"], batch["kp_gripper"], cache.anchor).reshape(B, -1, 10)
+    shift = net.arm_shift(cache, own.shape[1])
+    torch.testing.assert_close(own[..., :3] + shift, shared[..., :3], atol=1e-6, rtol=0)
+    torch.testing.assert_close(own[..., 3:], shared[..., 3:])
+    # and decoding the per-arm tokens with the per-arm anchors gives the metric poses back
+    pose, _ = decode_tokens(net, own, cache.arm_anchor)
+    np.testing.assert_allclose(pose[..., :3].numpy(), batch["kp_tcp"][..., :3].numpy(), atol=1e-5)
+
+
+def test_bad_arm_arguments_are_refused_before_anything_is_written(converted, tmp_path):
+    raw = converted[0]
+    dst = tmp_path / "x.hdf5"
+    with pytest.raises(InvalidInput, match="needs --arm-objects"):
+        convert_episode(raw, dst, arm_views=("first", "current"))
+    with pytest.raises(InvalidInput, match="two of"):
+        convert_episode(raw, dst, arm_objects=("item", "drawer"), arm_views=("first", "latest"))
+    with pytest.raises(EpisodeFormatError):  # fails half-way (no such body): neither the copy nor a temporary stays
+        convert_episode(raw, dst, arm_objects=("item", "cupboard"))
+    assert list(tmp_path.iterdir()) == []

@@ -98,3 +98,15 @@ def test_the_observer_redraws_a_current_arm_view_each_decision(dual_model):
     np.testing.assert_array_equal(second.f0, first.f0)
     d = _centre(second.arm_f0[1]) - _centre(first.arm_f0[1])
     np.testing.assert_allclose(d[:2], (0.04, -0.06), atol=0.01)  # the current view moved with it
+
+
+def test_unknown_arm_views_are_refused():
+    from policy.evaluation.policies import RoTriDiffLoopPolicy
+    from policy.inference import RoTriDiffPolicy
+    from policy.model import RoTriDiffNet
+
+    net = RoTriDiffPolicy(RoTriDiffNet(get_config("tiny").replace(arm_anchors=True)))
+    with pytest.raises(InvalidInput, match="first"):
+        RoTriDiffLoopPolicy(net, arm_bodies=("item", "item"), arm_views=("first", "curent"))
+    with pytest.raises(InvalidInput, match="arm_objects"):
+        RoTriDiffLoopPolicy(net)  # an arm-anchored network needs its arms' bodies

@@ -39,8 +39,11 @@ def test_convert_for_another_primary_body_carries_its_f0_and_rotri(drawer_demo, 
 
 
 def test_convert_dir_records_the_object_in_the_card(drawer_demo, tmp_path):
-    (drawer_demo / "dataset.json").write_text(json.dumps({"task": "put_item_in_drawer"}))
-    out = convert_dir(drawer_demo, tmp_path / "conv", "drawer")
+    import shutil
+
+    raw = shutil.copytree(drawer_demo, tmp_path / "raw")  # the shared folder stays as it was
+    (raw / "dataset.json").write_text(json.dumps({"task": "put_item_in_drawer"}))
+    out = convert_dir(raw, tmp_path / "conv", "drawer")
     assert len(out) == 1
     card = json.loads((tmp_path / "conv" / "dataset.json").read_text())
     assert card["converted_for_policy"]["object"] == "drawer"
