@@ -72,6 +72,10 @@ class WorldObserver:
         self.r0: np.ndarray | None = None  # [M, 21]
         self._prev: np.ndarray | None = None
 
+    def _ids(self, world, body: str) -> list[int]:
+        """Segmentation ids of a body's parts."""
+        return [self.renderer.seg_ids[p.name] for p in world.bodies[body].parts]
+
     def observe(self, world, q: np.ndarray, gripper: np.ndarray, scene=None, obj: str | None = None) -> Observation:
         """Observation at joints q [12] and gripper openness [2] of the world now."""
         c = self.cfg
@@ -79,21 +83,20 @@ class WorldObserver:
         frames = self.renderer.render_all(c.cameras, q, tcp, world_parts(world))
         xyz, rgb, _, _ = point_cloud(c.cameras, frames, c.n_points, self.rng, c.workspace)
         if self.f0 is None:
-            ids = [self.renderer.seg_ids[p.name] for p in world.bodies[self.body].parts]
-            self.f0, _ = initial_object_points(c.cameras, frames, ids, c.n_f0, self.rng, c.workspace)
+            self.f0, _ = initial_object_points(c.cameras, frames, self._ids(world, self.body), c.n_f0, self.rng,
+                                               c.workspace)
             if self.arm_bodies is not None:
                 self.arm_f0 = np.stack([self.f0 if b == self.body else initial_object_points(
-                    c.cameras, frames, [self.renderer.seg_ids[p.name] for p in world.bodies[b].parts], c.n_f0,
-                    self.rng, c.workspace)[0] for b in self.arm_bodies])
+                    c.cameras, frames, self._ids(world, b), c.n_f0, self.rng, c.workspace)[0]
+                    for b in self.arm_bodies])
             poses = {n: P for n, _, P, _ in world_parts(world)}
             self.r0 = np.stack([rotri_vector(tcp[0], tcp[1], poses[n]) for n in self.part_names])
         elif self.arm_bodies is not None:
             for a, (b, v) in enumerate(zip(self.arm_bodies, self.arm_views)):
                 if v == "current":
-                    ids = [self.renderer.seg_ids[p.name] for p in world.bodies[b].parts]
                     self.arm_f0 = self.arm_f0.copy()
-                    self.arm_f0[a] = view_points(c.cameras, frames, ids, c.n_f0, self.view_rng, c.workspace,
-                                                 previous=self.arm_f0[a])
+                    self.arm_f0[a] = view_points(c.cameras, frames, self._ids(world, b), c.n_f0, self.view_rng,
+                                                 c.workspace, previous=self.arm_f0[a])
         cur = continue_signs(rotri_vector(tcp[0], tcp[1], world.bodies[self.body].pose), self._prev)
         self._prev = cur
         return Observation.create(xyz, world_instruction(self.inst), RobotStateIn.create(q, gripper), tcp, self.f0,
