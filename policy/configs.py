@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from rotri_exec.exceptions import ConfigError
 
 ROTRI_MODES = ("full", "off", "keypose_only")
+# an arm anchor (arm_anchors) is its object as first seen (F0) or as seen at each decision
+ARM_VIEWS = ("first", "current")
 FEATURES = ("rgb", "dino")
 LANGUAGES = ("learned", "clip")
 SCHEDULERS = ("ddim", "ddpm")

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from policy.configs import PolicyConfig
+from policy.configs import ARM_VIEWS, PolicyConfig
 from rotri_exec.episodes import read_episode
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
 from rotri_exec.rotri import rotri_vector
@@ -152,18 +152,17 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
     f0 = np.asarray(f0, float)
     if f0.ndim != 2 or f0.shape[1] != 3 or len(f0) == 0:
         raise EpisodeFormatError(f"{path.name}:obs/f0", f"expected [N, 3], got {f0.shape}")
-    if len(f0) != n_q:
-        f0 = f0[rng.choice(len(f0), n_q, replace=len(f0) < n_q)]
+    f0 = resample_points(f0, n_q, rng)
     if arm_f0 is not None:
         arm_f0 = np.asarray(arm_f0, float)
         if arm_f0.ndim != 3 or arm_f0.shape[0] != 2 or arm_f0.shape[2] != 3 or arm_f0.shape[1] == 0:
             raise EpisodeFormatError(f"{path.name}:obs/arm_f0", f"expected [2, N, 3], got {arm_f0.shape}")
         if arm_f0.shape[1] != n_q:
-            arm_f0 = np.stack([a[rng.choice(len(a), n_q, replace=len(a) < n_q)] for a in arm_f0])
+            arm_f0 = np.stack([resample_points(a, n_q, rng) for a in arm_f0])
         arm_objects = tuple(json.loads(arm_objects)) if arm_objects is not None else None
         arm_views = tuple(json.loads(arm_views)) if arm_views is not None else ("first", "first")
-        if len(arm_views) != 2 or any(v not in ("first", "current") for v in arm_views):
-            raise EpisodeFormatError(f"{path.name}:/arm_views", f"two of 'first' / 'current'. Got {arm_views}")
+        if len(arm_views) != 2 or any(v not in ARM_VIEWS for v in arm_views):
+            raise EpisodeFormatError(f"{path.name}:/arm_views", f"two of {ARM_VIEWS}. Got {arm_views}")
     arm_frame = None
     if arm_pts is not None:
         from policy.evaluation.convert import hold_index
@@ -181,6 +180,11 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
     return EpisodeArrays(path, ep.instruction, ep.rate_hz, tcp, ep.gripper, kp, obj, rot, r0_all, f0, n_obs,
                          imitate_from, name, arm_f0, arm_objects if arm_f0 is not None else None, arm_pts,
                          arm_frame, arm_views if arm_f0 is not None else None)
+
+
+def resample_points(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``points`` [M, 3] as n points: itself when M == n, else n drawn (with replacement when M < n)."""
+    return points if len(points) == n else points[rng.choice(len(points), n, replace=len(points) < n)]
 
 
 def episode_paths(data: str | Path) -> list[Path]:
@@ -315,14 +319,7 @@ def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray
     n_obj = min(len(ep.r0_all), M)
     r0[:n_obj] = ep.r0_all[:n_obj]
     f32 = np.float32
-    extra = {}
-    if cfg.arm_anchors:
-        if ep.arm_f0 is None:
-            raise EpisodeFormatError(f"{ep.path.name}:obs/arm_f0", "the config has arm_anchors=True: convert the "
-                                     "demonstrations with --arm-objects LEFT RIGHT")
-        arm = ep.arm_f0 if ep.arm_pts is None else ep.arm_pts[ep.arm_frame[t]]
-        extra["arm_f0"] = arm.astype(f32)
-    return extra | {
+    s = {
         "points": points.astype(f32), "colors": colors.astype(f32), "instruction": ep.instruction,
         "tcp": ep.tcp[t].astype(f32), "gripper": ep.gripper[t].astype(f32),
         "f0": ep.f0.astype(f32), "r0": r0.astype(f32), "r0_mask": np.arange(M) < n_obj, "r_cur": r_cur.astype(f32),
@@ -332,6 +329,13 @@ def make_sample(ep: EpisodeArrays, t: int, cfg: PolicyConfig, points: np.ndarray
         "kp_offset": kp_offset.astype(np.int64), "pointflow": pf.astype(f32),
         "rotri": r_seq.astype(f32), "drotri": dr.astype(f32),
     }
+    if cfg.arm_anchors:
+        if ep.arm_f0 is None:
+            raise EpisodeFormatError(f"{ep.path.name}:obs/arm_f0", "the config has arm_anchors=True: convert the "
+                                     "demonstrations with --arm-objects LEFT RIGHT")
+        arm = ep.arm_f0 if ep.arm_pts is None else ep.arm_pts[ep.arm_frame[t]]
+        s["arm_f0"] = arm.astype(f32)
+    return s
 
 
 def fit_arrays(episodes: list[EpisodeArrays], cfg: PolicyConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

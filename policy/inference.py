@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from policy.checkpoint import load_checkpoint
+from policy.data import resample_points
 from policy.model import RoTriDiffNet
 from policy.sampling import noise_shape, sample
 from rotri_exec.exceptions import InvalidInput, ShapeError
@@ -117,7 +118,7 @@ class RoTriDiffPolicy:
         n = len(obs.points)
         idx = np.sort(rng.choice(n, c.n_points, replace=n < c.n_points))
         cols = obs.colors[idx] if obs.colors is not None else np.full((c.n_points, 3), 0.5)
-        f0 = obs.f0 if len(obs.f0) == c.n_q else obs.f0[rng.choice(len(obs.f0), c.n_q, replace=len(obs.f0) < c.n_q)]
+        f0 = resample_points(obs.f0, c.n_q, rng)
         M = c.max_objects
         r0 = np.zeros((M, 21))
         r0[:, 6] = r0[:, 13] = r0[:, 20] = 1.0
@@ -134,9 +135,7 @@ class RoTriDiffPolicy:
             if obs.arm_f0 is None:
                 raise InvalidInput("observation.arm_f0", "this checkpoint anchors each arm on its own object "
                                    "(arm_anchors): give each arm's object points [2, n, 3]")
-            arms = np.stack([a if len(a) == c.n_q else a[rng.choice(len(a), c.n_q, replace=len(a) < c.n_q)]
-                             for a in obs.arm_f0])
-            b["arm_f0"] = t(arms)
+            b["arm_f0"] = t(np.stack([resample_points(a, c.n_q, rng) for a in obs.arm_f0]))
         return b
 
     def predict(self, obs: Observation, noise: torch.Tensor | np.ndarray | None = None,

@@ -137,8 +137,9 @@ def init_weights(net: RoTriDiffNet, source: str | Path) -> Path:
     best/) into ``net``, whose config may differ from the checkpoint's only in ``INIT_FREE`` (the
     loss weights, and ``arm_anchors``: the same parameters in other action frames).
 
-    Fine-tuning a trained network (the optimiser, schedule and EMA start afresh); the normaliser is the checkpoint's, not the one fitted on this run's data, because
-    the weights were learned in its units. Raises ConfigError when the networks differ."""
+    Fine-tuning a trained network (the optimiser, schedule and EMA start afresh); the normaliser
+    is the checkpoint's, not the one fitted on this run's data, because the weights were learned in
+    its units. Raises ConfigError when the networks differ."""
     from policy.evaluation.run import resolve_checkpoint
 
     src = resolve_checkpoint(source)
@@ -214,12 +215,12 @@ def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfi
     if val_ds is None:
         log.warning("no validation episodes (%d in total): selecting the checkpoint on training samples",
                     len(train_names))
+    # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
     episodes = train_ds.episodes + (val_ds.episodes if val_ds is not None else [])
     objects = sorted({str(e.object) for e in episodes})
     if len(objects) > 1:
         log.warning("the episodes are of different objects %s: meta.json names none, and the closed loop "
                     "observes the task's first primary body", objects)
-    # the body whose F0 the policy was trained on: the closed loop observes the same (policy.evaluation.policies)
     arms = sorted({(e.arm_objects, e.arm_views) for e in episodes}, key=str)
     if cfg.arm_anchors and (len(arms) != 1 or arms[0][0] is None):
         raise InvalidInput("data", f"arm_anchors needs every training episode converted with the same "

@@ -47,8 +47,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-LOOP_FLAGS = ("gripper_window", "gripper_events", "gripper_debounce", "gripper_from_keyposes", "snap_to_keypose",
-              "binary_gripper")
+def loop_flags() -> tuple[str, ...]:
+    """The loop settings this command has a flag for: the checkpoint loop fields but the cut's minimum step."""
+    from policy.evaluation.run import LOOP_FIELDS
+
+    return tuple(k for k in LOOP_FIELDS if k != "min_keypose_step")
 
 
 def run(args) -> int:
@@ -61,7 +64,7 @@ def run(args) -> int:
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     torch.set_num_threads(args.threads)
-    given = {k: getattr(args, k) for k in LOOP_FLAGS if getattr(args, k) is not None}
+    given = {k: getattr(args, k) for k in loop_flags() if getattr(args, k) is not None}
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions, **given)
 
     def progress(r):

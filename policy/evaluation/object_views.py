@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.configs import ARM_VIEWS
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
 from rotri_exec.tasks.observations import initial_object_points
 from rotri_exec.tasks.recording import RecordConfig
 from rotri_exec.tasks.render import Frame
 
-VIEWS = ("first", "current")  # an arm's anchor: the first view (F0) or the view at each decision
+VIEWS = ARM_VIEWS  # an arm's anchor: the first view (F0) or the view at each decision
 
 
 def view_points(cameras, frames, seg_ids: list[int], n: int, rng, workspace, previous=None) -> np.ndarray:

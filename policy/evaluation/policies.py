@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.configs import ARM_VIEWS
 from rotri_exec.exceptions import InvalidInput
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
@@ -69,10 +70,8 @@ class RoTriDiffLoopPolicy:
         self.body = body
         self.arm_bodies = arm_bodies  # each arm's object (a checkpoint with arm_anchors)
         self.arm_views = arm_views  # and whether it is its first view or the current one
-        from policy.evaluation.object_views import VIEWS
-
-        if arm_views is not None and (len(arm_views) != 2 or any(v not in VIEWS for v in arm_views)):
-            raise InvalidInput("arm_views", f"two of {VIEWS}, left first. Got {arm_views!r}")
+        if arm_views is not None and (len(arm_views) != 2 or any(v not in ARM_VIEWS for v in arm_views)):
+            raise InvalidInput("arm_views", f"two of {ARM_VIEWS}, left first. Got {arm_views!r}")
         if policy.cfg.arm_anchors and arm_bodies is None:
             raise InvalidInput("arm_bodies", "the checkpoint anchors each arm on its own object (arm_anchors) but "
                                "names no arm_objects in its meta.json: give arm_bodies=(left, right)")

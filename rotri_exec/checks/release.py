@@ -41,10 +41,8 @@ from .grasp import GraspSchedule
 from .report import CheckReport
 
 PROBE = 0.002  # [m] height of the columns that look for what is under the released object
-EX, EY = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-
-
 FOOTPRINT = 0.5  # the support must lie under the centre and under these fractions of the half-extents
+EX, EY = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
 
 
 def is_below(a, Pa: np.ndarray, b, Pb: np.ndarray, gap: float, probe: float = PROBE,
