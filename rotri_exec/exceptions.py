@@ -27,6 +27,25 @@ class InvalidInput(RotriError, ValueError):
         self.message = message
 
 
+class ValidationErrors(InvalidInput):
+    """Several fields fail their contract at once; ``field`` and ``message`` are the first's.
+
+    Attributes:
+        errors: ``[{"loc": [...], "field": "dense.left.pose.3", "msg": "..."}]``, every failure.
+    """
+
+    def __init__(self, errors: list[dict]):
+        first = errors[0] if errors else {"field": "body", "msg": "invalid"}
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        super().__init__(first["field"], first["msg"] + more)
+        self.message = first["msg"]
+        self.errors = list(errors)
+
+
+class BodyTooLarge(InvalidInput):
+    """A request body or input file is larger than its limit (HTTP 413)."""
+
+
 class ShapeError(InvalidInput):
     def __init__(self, field: str, expected: str, got: tuple):
         super().__init__(field, f"expected shape {expected}, got {tuple(got)}")
@@ -51,15 +70,21 @@ class FormatVersionError(InvalidInput):
 
 
 class NotFound(RotriError, KeyError):
-    """A named thing (frame, joint, object, arm) does not exist; lists the valid names."""
+    """A named thing (frame, joint, object, arm) does not exist; lists the valid names.
 
-    def __init__(self, kind: str, name: str, valid: Iterable[str]):
+    Attributes:
+        field: the input field that named it (e.g. ``"scene.held.left"``), where known.
+    """
+
+    def __init__(self, kind: str, name: str, valid: Iterable[str], field: str | None = None):
         valid = sorted(valid)
         msg = f"unknown {kind} {name!r}; valid: {', '.join(valid) if valid else '(none)'}"
-        super().__init__(msg)
+        super().__init__(f"{field}: {msg}" if field else msg)
         self.kind = kind
         self.name = name
         self.valid = valid
+        self.field = field
+        self.message = msg
 
     def __str__(self) -> str:  # KeyError quotes its message otherwise
         return self.args[0]
@@ -71,8 +96,8 @@ class FrameNotFound(NotFound):
 
 
 class ObjectNotFound(NotFound):
-    def __init__(self, name: str, valid: Iterable[str]):
-        super().__init__("object", name, valid)
+    def __init__(self, name: str, valid: Iterable[str], field: str | None = None):
+        super().__init__("object", name, valid, field)
 
 
 class ConfigError(RotriError, ValueError):
@@ -86,3 +111,21 @@ class EpisodeFormatError(InvalidInput):
 class ResultUnavailable(RotriError):
     """A failed stage's output was accessed (e.g. ``TimingResult.timed`` when the status is
     not OK); the message gives the status and its reason."""
+
+
+class BudgetExceeded(RotriError):
+    """The wall-clock budget of a plan (or a check) is spent: raised by
+    :meth:`rotri_exec.budget.Deadline.check` inside a stage's loop. :class:`Executor.plan`
+    turns it into an infeasible plan (``budget_exceeded``); :meth:`Executor.check` raises it.
+
+    Attributes:
+        stage: the stage that was running (``ik``, ``checks``, ``projection``, ...).
+        elapsed_s: seconds since the budget's clock started; budget_s: the budget [s].
+    """
+
+    def __init__(self, stage: str, elapsed_s: float, budget_s: float, message: str | None = None):
+        self.stage = stage
+        self.elapsed_s = float(elapsed_s)
+        self.budget_s = float(budget_s)
+        self.message = message or (f"the {budget_s:g} s budget was spent in {stage} after {elapsed_s:.2f} s")
+        super().__init__(self.message)

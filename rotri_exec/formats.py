@@ -32,33 +32,65 @@ def _require(d: dict, key: str, field: str):
     return d[key]
 
 
-def _reject_constants(name: str):
-    raise InvalidInput("json", f"{name} is not a valid number (NaN and infinities are rejected)")
-
-
 def loads(text: str | bytes) -> Any:
-    """Parse JSON strictly: NaN / Infinity literals are errors, not floats."""
-    try:
-        return json.loads(text, parse_constant=_reject_constants)
-    except json.JSONDecodeError as exc:
-        raise InvalidInput("json", f"malformed JSON: {exc}") from None
+    """Parse JSON strictly (:func:`rotri_exec.boundary.decode_json`): NaN / Infinity literals,
+    invalid UTF-8, over-deep nesting and out-of-range numbers are errors naming the field."""
+    from rotri_exec.boundary import decode_json
+
+    return decode_json(text, "json")
 
 
 def load_file(path: str | Path) -> Any:
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise InvalidInput("file", f"cannot read {path}: {exc}") from None
-    return loads(text)
+    """A JSON file through the input boundary (size, UTF-8, strict JSON)."""
+    from rotri_exec.boundary import load_json_file
+
+    return load_json_file(path)
 
 
-def proposal_from_dict(d: Any) -> Proposal:
-    """``rotri-proposal/1`` dict -> :class:`Proposal` (validated)."""
+def _check_names(d: dict) -> None:
+    """Object names the proposal refers to (``object``, ``scene.held.*``, ``scene.attached``)
+    exist in its scene: an unknown one names its field."""
+    from rotri_exec.exceptions import ObjectNotFound
+
+    scene = d.get("scene")
+    if not isinstance(scene, dict):
+        return
+    objs = scene.get("objects") or []
+    names = [o.get("name") for o in objs if isinstance(o, dict)] if isinstance(objs, list) else []
+    held = scene.get("held") or {}
+    if isinstance(held, dict):
+        for arm in ARMS:
+            h = held.get(arm)
+            if h is not None and h not in names:
+                raise ObjectNotFound(h, names, field=f"scene.held.{arm}")
+    attached = scene.get("attached") or {}
+    if isinstance(attached, dict):
+        for part, to in attached.items():
+            for n, where in ((part, f"scene.attached.{part}"), (to, f"scene.attached.{part}")):
+                if n not in names:
+                    raise ObjectNotFound(n, names, field=where)
+    obj = d.get("object")
+    if obj is not None and obj not in names:
+        raise ObjectNotFound(obj, names, field="object")
+
+
+def proposal_from_dict(d: Any, max_steps: int | None = None, what: str = "proposal") -> Proposal:
+    """``rotri-proposal/1`` dict (decoded JSON) -> :class:`Proposal`, validated.
+
+    First the strict model (:func:`rotri_exec.boundary.check_proposal_dict`: JSON numbers
+    only, sensible ranges, at most ``max_steps`` dense steps, default
+    ``ExecutorConfig.max_steps``), then the deep checks (unit quaternions, lengths against T,
+    object names). ``what`` names the whole input in messages.
+    """
+    from rotri_exec.boundary import check_proposal_dict
+
     if not isinstance(d, dict):
-        raise InvalidInput("proposal", f"expected a JSON object, got {type(d).__name__}")
+        raise InvalidInput(what, f"expected a JSON object (a rotri-proposal/1), got {type(d).__name__}")
     fmt = d.get("format")
     if fmt != PROPOSAL_FORMAT:
         raise FormatVersionError("format", PROPOSAL_FORMAT, fmt)
+    check_proposal_dict(d, max_steps, what)
+    _check_names(d)
     robot = d.get("robot", "dual_xarm6")
     if robot != "dual_xarm6":
         raise InvalidInput("robot", f"unknown robot {robot!r}; valid: dual_xarm6")

@@ -3,7 +3,9 @@
 ``python -m rotri_exec.service.models`` writes ``rotri_exec/schemas/*.schema.json`` from
 these models; a test checks that the committed files are current. The HTTP service
 uses the same models, so its OpenAPI schema and the JSON Schemas cannot drift apart.
-Deep validation (unit quaternions, shapes against T, object names) is done after by
+The input models are strict (:mod:`rotri_exec.boundary` validates with ``strict=True``):
+a number is a JSON number, never a string or a boolean, and within a physically sensible
+range. Deep validation (unit quaternions, shapes against T, object names) is done after by
 :func:`rotri_exec.formats.proposal_from_dict`, which names the failing field.
 """
 
@@ -15,8 +17,14 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Float = Annotated[float, Field(allow_inf_nan=False)]
-Pose = Annotated[list[Float], Field(min_length=7, max_length=7, description="[x, y, z, qx, qy, qz, qw], world frame [m]")]
+from rotri_exec.boundary import DT_MAX_S, DT_MIN_S, JOINT_BOUND_RAD
+from rotri_exec.boundary import WORKSPACE_BOUND_M as BOUND_M
+
+Coord = Annotated[float, Field(ge=-BOUND_M, le=BOUND_M, allow_inf_nan=False)]
+Pose = Annotated[list[Coord], Field(min_length=7, max_length=7,
+                                    description=f"[x, y, z, qx, qy, qz, qw], world frame [m]; every entry "
+                                                f"within +-{BOUND_M:g}")]
+Size = Annotated[float, Field(gt=0, le=BOUND_M, allow_inf_nan=False)]
 Openness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False, description="gripper openness: 1 open, 0 closed")]
 
 
@@ -30,7 +38,8 @@ class GripperState(_Model):
 
 
 class State(_Model):
-    q: Annotated[list[Float], Field(min_length=12, max_length=12,
+    q: Annotated[list[Annotated[float, Field(ge=-JOINT_BOUND_RAD, le=JOINT_BOUND_RAD, allow_inf_nan=False)]],
+                 Field(min_length=12, max_length=12,
                                     description="left joint1..6 then right joint1..6 [rad]")]
     gripper: GripperState = GripperState()
 
@@ -53,18 +62,18 @@ class KeyposeSet(_Model):
 
 class Box(_Model):
     type: Literal["box"]
-    size: Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
+    size: Annotated[list[Size], Field(min_length=3, max_length=3)]
 
 
 class Cylinder(_Model):
     type: Literal["cylinder"]
-    radius: Annotated[float, Field(gt=0, allow_inf_nan=False)]
-    length: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    radius: Size
+    length: Size
 
 
 class Sphere(_Model):
     type: Literal["sphere"]
-    radius: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    radius: Size
 
 
 class SceneObject(_Model):
@@ -93,12 +102,13 @@ class Proposal(_Model):
     robot: Literal["dual_xarm6"] = "dual_xarm6"
     state: State
     dense: Dense
-    dt: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    dt: Annotated[float, Field(ge=DT_MIN_S, le=DT_MAX_S, allow_inf_nan=False,
+                               description="nominal time between dense steps [s]")] | None = None
     keyposes: KeyposeSet | None = None
     scene: Scene | None = None
     object: str | None = None
-    rotri: list[Annotated[list[Float], Field(min_length=21, max_length=21)]] | None = None
-    pointflow: list[list[Annotated[list[Float], Field(min_length=3, max_length=3)]]] | None = None
+    rotri: list[Annotated[list[Coord], Field(min_length=21, max_length=21)]] | None = None
+    pointflow: list[list[Annotated[list[Coord], Field(min_length=3, max_length=3)]]] | None = None
 
 
 class Where(_Model):
