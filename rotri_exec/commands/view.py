@@ -1,9 +1,10 @@
 """``rotri-exec view FILE.json``: draw a plan or a proposal in meshcat.
 
-Without ``--html`` it starts meshcat's server on 127.0.0.1, prints the page's URL and
-keeps serving until Ctrl-C; with ``--html OUT.html`` it writes the self-contained static
-page instead (no server), and ``--png`` adds a headless-Chromium screenshot of it.
-Exit 0 when drawn (whatever the plan's status), 2 on bad input.
+Without ``--html`` or ``--png`` it starts meshcat's server on 127.0.0.1, prints the page's
+URL and keeps serving until Ctrl-C. ``--html OUT.html`` writes the self-contained static
+page instead (no server); ``--png OUT.png`` writes a headless-Chromium screenshot of that
+page (of a temporary copy when ``--html`` is not given). Either alone or both together.
+Exit 0 when drawn (whatever the plan's status), 2 on bad input or when the screenshot fails.
 """
 
 from __future__ import annotations
@@ -23,11 +24,13 @@ def add_parser(sub):
                     "colliding (red) and near-miss (orange) pairs with witness points, and playback.",
         epilog="examples:\n  rotri-exec view plan.json                      # serve, print the URL, Ctrl-C to stop\n"
                "  rotri-exec view plan.json --proposal prop.json --html plan.html\n"
-               "  rotri-exec view prop.json --report report.json --html prop.html --png prop.png",
+               "  rotri-exec view prop.json --report report.json --html prop.html --png prop.png\n"
+               "  rotri-exec view plan.json --png plan.png                # screenshot only",
         formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("file", help="rotri-plan/1 or rotri-proposal/1 JSON file")
     p.add_argument("--html", metavar="OUT.html", help="write the static page instead of serving")
-    p.add_argument("--png", metavar="OUT.png", help="with --html: also a headless-Chromium screenshot")
+    p.add_argument("--png", metavar="OUT.png", help="write a headless-Chromium screenshot of the static page "
+                   "(alone or with --html; needs Chromium: `make system-deps`)")
     p.add_argument("--proposal", metavar="PROPOSAL.json", help="the proposal a plan was made from "
                    "(proposed paths, keyposes, scene, object)")
     p.add_argument("--report", metavar="REPORT.json", help="a rotri-report/1 to highlight on a proposal "
@@ -50,41 +53,66 @@ def _report(path):
     return r
 
 
+def _pairs(hits) -> str:
+    return ", ".join(f"{h.a}/{h.b} ({h.kind}, step {h.step:g})" for h in hits) or "none"
+
+
+def summary(view, drawn: dict) -> str:
+    """What was drawn: the document, the step shown, the highlighted pairs (the final report's),
+    and, on a second line, the raw proposal's pairs where the page has them behind a toggle."""
+    head = f"{view.kind} with {view.N} steps" + (f", status {view.status}" if view.status else "")
+    line = f"{head}; showing step {drawn['step']}; highlighted pairs: {_pairs(drawn['pairs'])}"
+    if "pairs_before" in drawn:
+        where = (f"the page's {drawn['toggle']!r} control" if drawn.get("toggle")
+                 else "meshcat's Scene panel: highlights/before")
+        line += f"\nraw proposal's report (report_before, hidden; shown by {where}): {_pairs(drawn['pairs_before'])}"
+    return line
+
+
+def write_static(vis, html: str | None, png: str | None) -> None:
+    """Write the static page to ``html`` and/or its screenshot to ``png`` (the page then goes to a
+    temporary file when ``html`` is None)."""
+    import tempfile
+    from pathlib import Path
+
+    from rotri_exec.viz import export_html
+
+    if html:
+        export_html(vis, html)
+        print(f"wrote {html}")
+    if not png:
+        return
+    from rotri_exec.viz.browser import screenshot
+
+    with tempfile.TemporaryDirectory(prefix="rotri-view-") as tmp:
+        page = html or export_html(vis, Path(tmp) / "page.html")
+        screenshot(page, png)
+    print(f"wrote {png}")
+
+
 def run(args) -> int:
-    from rotri_exec.exceptions import InvalidInput
     from rotri_exec.model import DualArmModel
     from rotri_exec.viz import (
         close_viewer,
-        export_html,
         load_document,
         offline_viewer,
         server_viewer,
         show_plan,
     )
 
-    if args.png and not args.html:
-        raise InvalidInput("--png", "needs --html (the screenshot is taken of the static page)")
     model = DualArmModel.load()
     view = load_document(args.file, model, args.proposal)
     if args.report:
         view.reports["after" if view.kind == "plan" else "before"] = _report(args.report)
-    vis = offline_viewer() if args.html else server_viewer(args.zmq_url)
+    static = bool(args.html or args.png)  # a page to write or to photograph: no server
+    vis = offline_viewer() if static else server_viewer(args.zmq_url)
     try:
         drawn = show_plan(vis, model, view, step=args.step, collision=not args.no_collision,
                           playback=not args.no_playback, fps=args.fps)
-        pairs = ", ".join(f"{h.a}/{h.b} ({h.kind}, step {h.step:g})" for h in drawn["pairs"]) or "none"
-        head = f"{view.kind} with {view.N} steps" + (f", status {view.status}" if view.status else "")
-        if args.html:
-            export_html(vis, args.html)
-            print(f"{head}; showing step {drawn['step']}; highlighted pairs: {pairs}")
-            print(f"wrote {args.html}")
-            if args.png:
-                from rotri_exec.viz.browser import screenshot
-
-                screenshot(args.html, args.png)
-                print(f"wrote {args.png}")
+        print(summary(view, drawn))
+        if static:
+            write_static(vis, args.html, args.png)
             return 0
-        print(f"{head}; showing step {drawn['step']}; highlighted pairs: {pairs}")
         print(f"meshcat: {vis.url()}  (Ctrl-C to stop)", flush=True)
         try:
             while True:

@@ -11,10 +11,17 @@ trajectory; without one -- an infeasible plan, or a proposal -- ``report_before`
 ``/highlights/before/<a>--<b>/...`` (a plan's ``report_before`` beside its
 ``report_after``, at ``view.q_before``, the IK path its steps index, translucent; only
 its witness points when that is unknown).
+
+A page shows the final report: ``/highlights/before`` starts hidden, because the raw
+proposal's collisions are not those of the plan drawn. A static page has a checkbox
+(:data:`BEFORE_TOGGLE`) that shows the raw proposal's report in place of the final one;
+a live server, which does not forward GUI controls, leaves it to the Scene panel's
+``highlights/before`` visibility box.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 
 import meshcat
@@ -29,11 +36,13 @@ from rotri_exec.viz.overlays import show_keyposes, show_paths, show_rotri_triang
 from rotri_exec.viz.plan_view import PlanView
 from rotri_exec.viz.robot import show_robot
 from rotri_exec.viz.scene import show_scene
-from rotri_exec.viz.viewer import absolute
+from rotri_exec.viz.viewer import absolute, add_checkbox, at
 
 log = logging.getLogger(__name__)
 
 BEFORE_OPACITY = 0.4  # ghosts of report_before (another configuration than the one shown)
+BEFORE_TOGGLE = "raw proposal report"  # the static page's checkbox: report_before in place of report_after
+BEFORE = f"{HIGHLIGHTS}/before"
 
 
 def default_step(view: PlanView) -> int:
@@ -96,12 +105,33 @@ def hide_helpers(vis: meshcat.Visualizer, grid: bool = True, axes: bool = True) 
         absolute(vis, "/Axes").set_property("visible", False)
 
 
+def before_toggle_js(after_keys: list[str]) -> str:
+    """The checkbox's callback: checked shows ``/highlights/before`` and hides the final report's
+    pairs (``/highlights/<key>``), unchecked the reverse."""
+    root = ["meshcat", *HIGHLIGHTS.split("/")]
+    keys = json.dumps(list(after_keys))
+    return ("(raw) => { const root = " + json.dumps(root) + "; "
+            "this.set_property([...root, 'before'], 'visible', raw); "
+            "for (const k of " + keys + ") this.set_property([...root, k], 'visible', !raw); "
+            "this.set_dirty(); }")
+
+
+def before_toggle(vis: meshcat.Visualizer, after_keys: list[str]) -> str | None:
+    """Hide ``/highlights/before`` and, on a static page, add the :data:`BEFORE_TOGGLE` checkbox
+    (unchecked) that swaps it with the final report's pairs ``after_keys``; returns the
+    checkbox's name, or None where the viewer has no GUI controls (a live server)."""
+    at(vis, BEFORE).set_property("visible", False)
+    return BEFORE_TOGGLE if add_checkbox(vis, BEFORE_TOGGLE, before_toggle_js(after_keys), False) else None
+
+
 def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step: int | None = None,
               collision: bool = True, playback: bool = True, fps: float = 30.0) -> dict:
     """Draw a plan or a proposal at ``step`` (negative: from the end; None: :func:`default_step`).
 
-    Returns what was drawn: ``step``, ``paths``, ``keyposes``, ``pairs`` (PairHit list),
-    ``pairs_before``, ``keyframes``.
+    Returns what was drawn: ``step``, ``paths``, ``keyposes``, ``pairs`` (PairHit list, the
+    report shown: ``report_after`` where the view has it), ``pairs_before`` (a plan's
+    ``report_before``, drawn hidden) with ``toggle`` (the checkbox that shows it, or None),
+    ``keyframes``.
     """
     if step is not None and step < 0:  # -1: the last step
         step += view.N
@@ -133,7 +163,8 @@ def show_plan(vis: meshcat.Visualizer, model: DualArmModel, view: PlanView, step
         drawn["pairs"] = highlight_pairs(vis, model, after, view.q, view.scene, obj, prefix=HIGHLIGHTS)
         if before is not None:
             drawn["pairs_before"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj_before,
-                                                    prefix=f"{HIGHLIGHTS}/before", opacity=BEFORE_OPACITY)
+                                                    prefix=BEFORE, opacity=BEFORE_OPACITY)
+            drawn["toggle"] = before_toggle(vis, [h.key for h in drawn["pairs"]])
     elif before is not None:
         drawn["pairs"] = highlight_pairs(vis, model, before, view.q_before, view.scene, obj_before,
                                          prefix=HIGHLIGHTS)

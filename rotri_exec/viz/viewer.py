@@ -115,15 +115,29 @@ class OfflineWindow:
 
 
 class SetControl:
-    """meshcat's ``set_control`` command: a dat.gui slider whose JS callback is evaluated in
-    the viewer (the Python server of meshcat 0.3.2 does not forward it; static pages replay it)."""
+    """meshcat's ``set_control`` command: a dat.gui control whose JS callback is evaluated in
+    the viewer (the Python server of meshcat 0.3.2 does not forward it; static pages replay it).
+    A number ``value`` with ``vmin``/``vmax``/``step`` makes a slider, a bool a checkbox."""
 
-    def __init__(self, name: str, callback: str, value: float, vmin: float, vmax: float, step: float):
-        self.data = {"type": "set_control", "name": name, "callback": callback, "value": value,
-                     "min": vmin, "max": vmax, "step": step, "path": ""}
+    def __init__(self, name: str, callback: str, value: float | bool, vmin: float | None = None,
+                 vmax: float | None = None, step: float | None = None):
+        self.data = {"type": "set_control", "name": name, "callback": callback, "value": value, "path": ""}
+        # a checkbox has no range: its command carries no min, max or step
+        self.data.update({k: v for k, v in (("min", vmin), ("max", vmax), ("step", step)) if v is not None})
 
     def lower(self) -> dict:
         return self.data
+
+
+def add_checkbox(vis: meshcat.Visualizer, name: str, callback: str, value: bool = False) -> bool:
+    """A checkbox ``name`` on a static page; ``callback`` is a JS function ``(checked) => ...``
+    evaluated with ``this`` the meshcat viewer. Returns False (nothing added) on a live server,
+    which does not forward GUI controls."""
+    if not isinstance(vis.window, OfflineWindow):
+        log.info("the meshcat server does not forward GUI controls: %r not added", name)
+        return False
+    vis.window.send(SetControl(name, callback, bool(value)))
+    return True
 
 
 def add_step_slider(vis: meshcat.Visualizer, times: np.ndarray, value: int = 0, name: str = "step") -> bool:
