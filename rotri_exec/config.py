@@ -7,8 +7,10 @@ are dataclasses; YAML holds data). Example (every key optional)::
     timing:   {velocity: 2.14, acceleration: 10.0, rate_hz: 100}
     ik:       {pos_tol: 1.0e-4, rot_tol: 1.0e-3}
     projection: {max_iterations: 10}
-    planning: {time_budget_s: 1.0}
+    planning: {attempts: 3, margin: 0.01}
     budget_s: 5.0
+
+The OMPL fallback has no budget of its own: it gets what is left of ``budget_s``.
 """
 
 from __future__ import annotations
