@@ -12,7 +12,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e ".[dev,service,ray,hf]"
 	touch $(STAMP)
 
-venv: $(STAMP)
+# numba compiles the kernels into __pycache__ beside their sources: build that cache once
+# after the install (and again when a source changes), so no plan ever waits for a compile.
+# The stamp lives in the cache's folder, so a tree without the cache warms again.
+WARM := rotri_exec/__pycache__/.warmed
+$(WARM): $(STAMP) $(shell find rotri_exec policy -name '*.py' 2>/dev/null)
+	$(BIN)/rotri-exec warmup
+	@mkdir -p $(dir $(WARM)) && touch $(WARM)
+
+venv: $(WARM)
 
 # Debian's chromium for the browser tests (meshcat page, audit report). Installed where
 # missing and possible (root + apt-get); the tests skip with a reason where it cannot exist.
@@ -25,22 +33,24 @@ system-deps:
 	  else echo "warning: chromium missing and not installable here; browser tests will be skipped"; fi; }
 
 # The bundled proposal through the executor, then the shipped tiny RoTri-Diff checkpoint in the
-# closed loop (observation -> proposal -> executor -> task simulation) on one held-out lift_tray
-# seed of the default scene; see docs/results.md.
-demo: $(STAMP)
+# closed loop (observation -> proposal -> executor -> task simulation) on a held-out lift_tray
+# seed of the default scene that it solves; the last line says SUCCESS or FAILURE.
+# `make demo-policy SEED=1000` shows a test seed the shipped policy fails.
+demo: $(WARM)
 	$(BIN)/rotri-exec demo
-	$(MAKE) --no-print-directory demo-policy
+	$(BIN)/rotri-exec policy-demo
 
-demo-policy: $(STAMP)
-	$(BIN)/python -c "from policy.evaluation.demo import run_policy_demo; print(run_policy_demo(task='lift_tray', seed=1000, out='out/demo')['text'])"
+SEED ?= 1001
+demo-policy: $(WARM)
+	$(BIN)/rotri-exec policy-demo --seed $(SEED)
 
-test: $(STAMP) system-deps
+test: $(WARM) system-deps
 	$(BIN)/python -m pytest
 
-test-slow: $(STAMP) system-deps
+test-slow: $(WARM) system-deps
 	$(BIN)/python -m pytest -m slow
 
-bench: $(STAMP)
+bench: $(WARM)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:

@@ -39,6 +39,7 @@ from rotri_exec.types import (
     SceneObject,
     Shape,
 )
+from rotri_exec.warmup import warm_executor
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +103,8 @@ class Executor:
                         if 0 < tight < c.timing.path_tolerance else None)
         self._shoulders = {arm: self.model.base_placements[arm][:3, 3] + np.array([0, 0, 0.267])
                            for arm in ("left", "right")}
+        # compile (or load from numba's cache) every kernel now, so a plan's budget measures planning
+        warm_executor(self)
 
     # ---- input validation (broken contracts raise) ---------------------------------
     def _within_workspace(self, field: str, arm: str, poses: np.ndarray) -> None:

@@ -1,11 +1,15 @@
 """The shipped policy on one task episode: observation -> RoTri-Diff proposal -> executor ->
 simulation, decision by decision; a printable report and the meshcat HTML of the last plan.
 
-``run_policy_demo()`` is what ``make demo`` calls after the bundled-proposal demo::
+``rotri-exec policy-demo`` (the second half of ``make demo``) prints this report::
 
     from policy.evaluation.demo import run_policy_demo
-    report = run_policy_demo(task="lift_tray", seed=1000, out="out/demo")
-    print(report["text"])
+    report = run_policy_demo(task="lift_tray", seed=DEMO_SEED, out="out/demo")
+    print(report["text"])          # its last line: "... SUCCESS" or "... FAILURE"
+
+``DEMO_SEED`` is a held-out lift_tray seed the shipped checkpoint solves; ``FAILING_SEED`` is
+one of its test seeds it fails (the tray ends up held by the left gripper alone and the
+executor refuses the infeasible proposals that follow), kept as the instructive example.
 """
 
 from __future__ import annotations
@@ -21,6 +25,16 @@ from policy.evaluation.run import (
     with_checkpoint_loop,
 )
 
+DEMO_TASK = "lift_tray"
+DEMO_SEED = 1001
+FAILING_SEED = 1000
+
+
+def verdict(res) -> str:
+    """The report's last line: the episode's outcome in words."""
+    word = "SUCCESS" if res.success else "FAILURE"
+    return f"policy demo {res.task}, seed {res.seed}: {res.reason}: {word}"
+
 
 def report_lines(res) -> list[str]:
     lines = [(f"policy demo: {res.task}, seed {res.seed}: {res.status.value} after {len(res.decisions)} decisions "
@@ -34,10 +48,12 @@ def report_lines(res) -> list[str]:
     return lines
 
 
-def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str | Path | None = None,
+def run_policy_demo(task: str = DEMO_TASK, seed: int = DEMO_SEED, checkpoint: str | Path | None = None,
                     out: str | Path | None = "out/demo", max_decisions: int | None = None,
                     checkpoint_settings: bool = True) -> dict:
-    """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}."""
+    """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}.
+
+    ``text`` ends with :func:`verdict`'s line (SUCCESS or FAILURE)."""
     from rotri_exec.tasks.registry import get_task
 
     checkpoint = checkpoint_for(checkpoint or SHIPPED_NAME, task)
@@ -50,5 +66,5 @@ def run_policy_demo(task: str = "lift_tray", seed: int = 1000, checkpoint: str |
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
         html = failure_html(loop, res, Path(out) / "policy_demo.html")
-    lines = report_lines(res) + ([f"  last plan: {html}"] if html else [])
+    lines = report_lines(res) + ([f"  last plan: {html}"] if html else []) + [verdict(res)]
     return {"result": res, "text": "\n".join(lines), "html": html}

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "proposal_tray_lift.json"
+LIFT_SUCCESS = 0.15  # [m] the tray counts as lifted 15 cm above where it stood
 
 
 def add_parser(sub):
@@ -82,6 +83,7 @@ def run(args) -> int:
     print(f"  plan: {out / 'plan.json'}")
     if not plan.feasible:
         print(plan.summary())
+        print("  the executor refused the proposal: FAILURE")
         return 1
     print(f"  duration {plan.duration:.2f} s at {plan.timed.rate_hz:g} Hz; stage timings: "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in plan.timings_ms.items()))
@@ -93,7 +95,6 @@ def run(args) -> int:
     events = ", ".join(f"{e.kind}" + (f" {e.object}" if e.object else "") + (f" ({e.arm})" if e.arm else "")
                        + f" at {e.t:.2f} s" for e in rep.events if e.kind != "gripper") or "none"
     print(f"  simulation: events: {events}")
-    print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if lifted > 0.15 else 'FAILED'}")
     if not args.no_html:
         try:
             from rotri_exec.viz import export_plan_html
@@ -102,4 +103,6 @@ def run(args) -> int:
         if export_plan_html is not None:
             path = export_plan_html(executor.model, plan, proposal, scene, out / "plan.html")
             print(f"  meshcat page: {path}")
-    return 0 if lifted > 0.15 else 1
+    ok = lifted > LIFT_SUCCESS
+    print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if ok else 'FAILURE'}")
+    return 0 if ok else 1
