@@ -1,4 +1,9 @@
-"""``rotri-exec eval``: closed-loop evaluation of a policy through the executor in the task simulation."""
+"""``rotri-exec eval``: closed-loop evaluation of a policy through the executor in the task simulation.
+
+Progress goes to stderr (a tqdm bar with the success count, off with ``--no-progress`` or when
+stderr is not a terminal; each episode's outcome line either way); stdout gets the table and
+its legend (:func:`policy.evaluation.metrics.legend`), then the files written.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "eval", help="closed-loop evaluation of a policy (policy -> executor -> simulation)",
         description="Each decision: the policy proposes (keyposes + dense actions), the executor plans (or IK "
                     "only with --no-executor), the task world executes until the next keypose; until success "
-                    "or --max-decisions. Prints a table; --out writes the results JSON and the first failure's HTML.",
+                    "or --max-decisions. Prints a table and a legend of its columns; --out writes the results JSON "
+                    "and the first failure's HTML.",
         epilog="examples:\n  rotri-exec eval --task lift_tray --checkpoint policy/checkpoints/tiny --episodes 10 --seed 1000\n  rotri-exec eval --task lift_tray --checkpoint expert --episodes 5 --seed 1000 --no-executor",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help="task name")
@@ -44,6 +50,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "gripper_from_keyposes; applied to the loop settings above that are not given)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--out", default=None, help="folder for eval_<task>_<mode>.json and the failure HTML")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (none either when stderr is not a terminal)")
     return p
 
 
@@ -58,6 +65,7 @@ def run(args) -> int:
     import torch
 
     from policy.evaluation.loop import EvalConfig
+    from policy.evaluation.metrics import legend
     from policy.evaluation.run import evaluate
     from rotri_exec.exceptions import ConfigError
 
@@ -67,15 +75,30 @@ def run(args) -> int:
     given = {k: getattr(args, k) for k in loop_flags() if getattr(args, k) is not None}
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions, **given)
 
-    def progress(r):
-        print(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
-              file=sys.stderr, flush=True)
+    from tqdm import tqdm
 
-    res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress,
-                   checkpoint_settings=not args.no_checkpoint_loop, explicit=set(given))
+    # disable=None: tqdm draws only on a terminal
+    bar = tqdm(total=args.episodes, desc=args.task, unit="ep", file=sys.stderr,
+               disable=True if args.no_progress else None)
+    done = {"episodes": 0, "successes": 0}
+
+    def progress(r):
+        done["episodes"] += 1
+        done["successes"] += int(r.success)
+        bar.write(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
+                  file=sys.stderr)
+        bar.set_postfix(success=f"{done['successes']}/{done['episodes']}", refresh=False)
+        bar.update(1)
+
+    try:
+        res = evaluate(args.task, args.checkpoint, args.episodes, args.seed, cfg, args.out, progress,
+                       checkpoint_settings=not args.no_checkpoint_loop, explicit=set(given))
+    finally:
+        bar.close()
     if res.get("checkpoint_loop"):
         print(f"loop settings of the checkpoint (loop.json): {res['checkpoint_loop']}", file=sys.stderr)
     print(res["table"])
+    print(f"columns:\n{legend()}")
     if res.get("results_json"):
         print(f"results: {res['results_json']}")
     if res.get("first_failure_html"):

@@ -2,14 +2,19 @@
 
 Rates are over decisions that have the quantity: ``raw_*`` over decisions whose raw IK
 path was checked (an unreachable or rejected proposal has none; ``raw_drop``: the path lets
-go of an object in mid-air, check ``release_support``); ``executed_*`` over
-decisions that executed something (the checker's view of the executed path); ``world_drops``:
-executed decisions in which the world let an object fall farther than ``release_drop``. Outcome shares are over all decisions and add up to 1.
+go of an object in mid-air, check ``release_support``); ``executed_*`` over decisions that
+executed something: the checker's view of the executed path for collisions and drops, the
+world's for closure (a bimanual hold broke); ``world_drops``: executed decisions in which the
+world let an object fall farther than ``release_drop``. Outcome shares are over all decisions
+and add up to 1. :func:`table` prints them; :func:`legend` says what each column is.
 """
 
 from __future__ import annotations
 
 import json
+import textwrap
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -71,23 +76,108 @@ def fmt(v, pct: bool = False) -> str:
     return f"{100 * v:.1f}%" if pct else f"{v:.0f}"
 
 
+def _infeasible_share(m: dict) -> float | None:
+    sh = m["outcome_shares"]
+    return None if sh["infeasible"] is None else sh["infeasible"] + sh["rejected"]
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of :func:`table`: header, width, what it is (the legend), its cell."""
+
+    header: str
+    width: int
+    meaning: str
+    cell: Callable[[str, dict], str]
+
+
+def _pct(key: str) -> Callable[[str, dict], str]:
+    return lambda _name, m: fmt(m.get(key), True)
+
+
+def _share(outcome: str) -> Callable[[str, dict], str]:
+    return lambda _name, m: fmt(m["outcome_shares"][outcome], True)
+
+
+COLUMNS = (
+    Column("run", -28, "task/mode (mode: executor, or ik_only with --no-executor)", lambda name, _m: name),
+    Column("succ", 7, "% of episodes that reached the task's success", _pct("success_rate")),
+    Column("eps", 4, "episodes run", lambda _n, m: str(m["episodes"])),
+    Column("dec", 4, "decisions: proposals asked of the policy, over all episodes", lambda _n, m: str(m["decisions"])),
+    Column("unch", 6, "% of decisions planned `unchanged` (the proposal passed the checks as it was)",
+           _share("unchanged")),
+    Column("proj", 6, "% of decisions planned `projected` (the QP moved it onto a feasible path)", _share("projected")),
+    Column("repl", 6, "% of decisions planned `replanned` (the OMPL fallback)", _share("replanned")),
+    Column("infs", 6, "% of decisions that executed nothing: plan `infeasible`, or rejected as bad input "
+           "(unch + proj + repl + infs = 100%; all four 0% with --no-executor)",
+           lambda _n, m: fmt(_infeasible_share(m), True)),
+    Column("rawcol", 7, "% of raw proposals (the proposal's own IK path, checked) that collide: what would run "
+           "without the executor", _pct("raw_collision_rate")),
+    Column("rawclo", 7, "% of raw proposals whose RoTri closure drifts (a rigid grasp does not stay rigid)",
+           _pct("raw_closure_drift_rate")),
+    Column("rawdrp", 7, "% of raw proposals that let go of an object in mid-air (check release_support)",
+           _pct("raw_drop_rate")),
+    Column("execol", 7, "% of executed decisions whose path collides (the checker on what ran)",
+           _pct("executed_collision_rate")),
+    Column("execlo", 7, "% of executed decisions in which a bimanual hold broke in the world",
+           _pct("executed_closure_drift_rate")),
+    Column("exedrp", 7, "% of executed decisions whose path lets go of an object in mid-air (the checker's view)",
+           _pct("executed_drop_rate")),
+    Column("wdrops", 6, "executed decisions in which the world let an object fall farther than release_drop "
+           "(CheckConfig, 3 cm by default)", lambda _n, m: fmt(m.get("world_drops"))),
+    Column("pol ms", 7, "mean policy time per decision [ms]", lambda _n, m: fmt(m["policy_ms_mean"])),
+    Column("plan ms", 8, "mean planning time per decision [ms] (the executor, or IK and timing)",
+           lambda _n, m: fmt(m["planning_ms_mean"])),
+)
+
+
+def _cell(text: str, width: int) -> str:
+    return f"{text:<{-width}}" if width < 0 else f"{text:>{width}}"
+
+
 def table(rows: dict[str, dict]) -> str:
-    """A short fixed-width table: one row per (task / mode) key."""
-    head = (f"{'run':<28} {'succ':>7} {'eps':>4} {'dec':>4} {'unch':>6} {'proj':>6} {'repl':>6} {'infs':>6} "
-            f"{'rawcol':>7} {'rawclo':>7} {'rawdrp':>7} {'execol':>7} {'execlo':>7} {'exedrp':>7} {'wdrops':>6} {'pol ms':>7} "
-            f"{'plan ms':>8}")
+    """A fixed-width table, one row per (task / mode) key of ``rows`` (:func:`summarize` dicts).
+
+    Columns (:data:`COLUMNS`; :func:`legend` prints the same under the table):
+
+    - ``run``: task/mode (mode: ``executor``, or ``ik_only`` with ``--no-executor``).
+    - ``succ``: % of episodes that reached the task's success.
+    - ``eps``: episodes run.
+    - ``dec``: decisions, the proposals asked of the policy, over all episodes.
+    - ``unch``, ``proj``, ``repl``: % of decisions planned ``unchanged`` (the proposal passed
+      the checks as it was), ``projected`` (the QP moved it onto a feasible path),
+      ``replanned`` (the OMPL fallback).
+    - ``infs``: % of decisions that executed nothing: plan ``infeasible``, or rejected as bad
+      input. The four outcome columns add up to 100 %; with ``--no-executor`` all four are 0 %.
+    - ``rawcol``, ``rawclo``, ``rawdrp``: % of raw proposals (the proposal's own IK path,
+      checked; over the decisions that have one) that collide, whose RoTri closure drifts (a
+      rigid grasp does not stay rigid), that let go of an object in mid-air (check
+      ``release_support``): what would run without the executor.
+    - ``execol``, ``exedrp``: % of executed decisions (those that ran something) whose path
+      collides, lets go of an object in mid-air: the checker on what ran.
+    - ``execlo``: % of executed decisions in which a bimanual hold broke in the world.
+    - ``wdrops``: executed decisions in which the world let an object fall farther than
+      ``release_drop`` (CheckConfig, 3 cm by default): the world's view of drops.
+    - ``pol ms``, ``plan ms``: mean policy and planning (the executor, or IK and timing) time
+      per decision [ms].
+
+    "-" marks a rate with no decision to count.
+    """
+    head = " ".join(_cell(c.header, c.width) for c in COLUMNS)
     lines = [head, "-" * len(head)]
     for name, m in rows.items():
-        sh = m["outcome_shares"]
-        inf = None if sh["infeasible"] is None else sh["infeasible"] + sh["rejected"]
-        lines.append(f"{name:<28} {fmt(m['success_rate'], True):>7} {m['episodes']:>4} {m['decisions']:>4} "
-                     f"{fmt(sh['unchanged'], True):>6} {fmt(sh['projected'], True):>6} {fmt(sh['replanned'], True):>6} "
-                     f"{fmt(inf, True):>6} {fmt(m['raw_collision_rate'], True):>7} "
-                     f"{fmt(m['raw_closure_drift_rate'], True):>7} {fmt(m.get('raw_drop_rate'), True):>7} "
-                     f"{fmt(m['executed_collision_rate'], True):>7} {fmt(m['executed_closure_drift_rate'], True):>7} "
-                     f"{fmt(m.get('executed_drop_rate'), True):>7} {fmt(m.get('world_drops')):>6} {fmt(m['policy_ms_mean']):>7} "
-                     f"{fmt(m['planning_ms_mean']):>8}")
+        lines.append(" ".join(_cell(c.cell(name, m), c.width) for c in COLUMNS))
     return "\n".join(lines)
+
+
+def legend(width: int = 100) -> str:
+    """What each column of :func:`table` is: one entry per column, wrapped to ``width``."""
+    w = max(len(c.header) for c in COLUMNS)
+    lines = []
+    for c in COLUMNS:
+        lines += textwrap.wrap(c.meaning, width, initial_indent=f"  {c.header:<{w}}  ",
+                               subsequent_indent=" " * (w + 4))
+    return "\n".join([*lines, f"  {'-':<{w}}  no decision to count"])
 
 
 def write_results(path: str | Path, meta: dict, summary: dict, results: list[EpisodeResult]) -> Path:
