@@ -1,4 +1,4 @@
-"""Write the URDF / SRDF files of ``robots/`` from the tables in ``xarm6_description``.
+"""Write the URDF / SRDF / MJCF files of ``robots/`` from the tables in ``xarm6_description``.
 
 Run ``python -m robots.generate`` after changing a table; a test checks that the
 committed files equal what this module writes.
@@ -211,6 +211,7 @@ def srdf(prefixes: tuple[str, ...]) -> str:
 
 
 def default_files() -> dict[str, str]:
+    from robots.mjcf import dual_mjcf
     from robots.scene import load_scene_yaml, pose_to_matrix
 
     scene = load_scene_yaml(HERE / "scenes" / "dual_default.yaml")
@@ -220,6 +221,8 @@ def default_files() -> dict[str, str]:
         "dual_xarm6.urdf": dual_urdf(pose_to_matrix(scene["bases"]["left"]),
                                      pose_to_matrix(scene["bases"]["right"])),
         "dual_xarm6.srdf": srdf(("left_", "right_")),
+        "dual_xarm6.xml": dual_mjcf(pose_to_matrix(scene["bases"]["left"]),
+                                    pose_to_matrix(scene["bases"]["right"])),
     }
 
 
