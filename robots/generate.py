@@ -6,7 +6,6 @@ committed files equal what this module writes.
 
 from __future__ import annotations
 
-import itertools
 import math
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -14,17 +13,10 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from robots import xarm6_description as D
+from robots.geometry import capsules_in_link_frames, disabled_pairs_single
+from robots.mjcf import dual_mjcf
 
 HERE = Path(__file__).resolve().parent
-
-
-def _rot_rpy(rpy) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
 
 
 def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
@@ -38,18 +30,6 @@ def _rpy_of(R: np.ndarray) -> tuple[float, float, float]:
         r = 0.0
         y = math.atan2(-R[0, 1], R[1, 1])
     return r, p, y
-
-
-def link_frames_at_zero() -> dict[str, np.ndarray]:
-    """4x4 placement of every arm link in the base frame at q = 0."""
-    frames = {"link_base": np.eye(4)}
-    for j in D.JOINTS:
-        T = np.eye(4)
-        T[:3, :3] = _rot_rpy(j.rpy)
-        T[:3, 3] = j.xyz
-        frames[j.child] = frames[j.parent] @ T
-    frames["link_eef"] = frames["link6"]
-    return frames
 
 
 def _fmt(v) -> str:
@@ -67,21 +47,6 @@ def _capsule_origin(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, tuple[flo
     y = np.cross(z, x)
     R = np.column_stack([x, y, z])
     return (a + b) / 2, _rpy_of(R), length
-
-
-def capsules_in_link_frames() -> list[tuple[str, str, np.ndarray, np.ndarray, float]]:
-    """(link, collision name, a, b, radius) with a, b in the link's own frame."""
-    frames = link_frames_at_zero()
-    out = []
-    counters: dict[str, int] = {}
-    for link, a, b, r in D.CAPSULES_AT_ZERO:
-        Tinv = np.linalg.inv(frames[link])
-        pa = (Tinv @ np.array([*a, 1.0]))[:3]
-        pb = (Tinv @ np.array([*b, 1.0]))[:3]
-        k = counters.get(link, 0)
-        counters[link] = k + 1
-        out.append((link, f"{link}_capsule{k}", pa, pb, r))
-    return out
 
 
 def arm_urdf_body(prefix: str = "") -> list[str]:
@@ -167,37 +132,6 @@ def dual_urdf(base_left: np.ndarray, base_right: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def disabled_pairs_single() -> list[tuple[str, str, str]]:
-    """Link pairs of one arm that are never checked, with the reason.
-
-    Adjacent links touch at their joints by construction. The gripper parts and
-    link6 move rigidly together. Pairs two joints apart whose capsules overlap around
-    the shared joint for every joint value (link_base-link2 around the shoulder,
-    link2-link4 and link3-link5 at the forearm ends, link4-link6 around the wrist) are
-    disabled too; the remaining pairs are the ones that can really collide.
-    """
-    rigid_tool = ["link6", "gripper_body", "finger1", "finger2"]
-    pairs = [
-        ("link_base", "link1", "adjacent"),
-        ("link1", "link2", "adjacent"),
-        ("link2", "link3", "adjacent"),
-        ("link3", "link4", "adjacent"),
-        ("link4", "link5", "adjacent"),
-        ("link5", "link6", "adjacent"),
-        ("link_base", "link2", "overlap at the shoulder for every joint2"),
-        ("link1", "link3", "overlap at the shoulder-elbow column"),
-        ("link2", "link4", "joined through link3"),
-        ("link3", "link5", "overlap at the forearm end for every joint4"),
-        ("link4", "link6", "overlap at the wrist for every joint5"),
-    ]
-    for a, b in itertools.combinations(rigid_tool, 2):
-        pairs.append((a, b, "rigid tool"))
-    for t in ["gripper_body", "finger1", "finger2"]:
-        pairs.append(("link5", t, "adjacent through the flange"))
-    pairs.append(("link4", "gripper_body", "adjacent through the wrist"))
-    return pairs
-
-
 def srdf(prefixes: tuple[str, ...]) -> str:
     name = "dual_xarm6" if len(prefixes) > 1 else "xarm6"
     lines = ['<?xml version="1.0"?>',
@@ -211,7 +145,6 @@ def srdf(prefixes: tuple[str, ...]) -> str:
 
 
 def default_files() -> dict[str, str]:
-    from robots.mjcf import dual_mjcf
     from robots.scene import load_scene_yaml, pose_to_matrix
 
     scene = load_scene_yaml(HERE / "scenes" / "dual_default.yaml")

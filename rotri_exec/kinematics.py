@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from robots import xarm6_description as xd
-from robots.generate import _rot_rpy
+from robots.geometry import rot_rpy as _rot_rpy
 
 
 def _origin(j: xd.JointSpec) -> np.ndarray:

@@ -8,9 +8,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-import robots  # noqa: E402
-from robots import mjcf  # noqa: E402
-from robots import xarm6_description as D  # noqa: E402
+import robots
+from robots import mjcf
+from robots import xarm6_description as D
 
 XML = robots.HERE / "dual_xarm6.xml"
 LINKS = [f"{s}_{link}" for s in ("left", "right") for link in D.LINKS[1:]]

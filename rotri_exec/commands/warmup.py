@@ -40,6 +40,6 @@ def run(args) -> int:
         log.info("policy kernels not warmed: %s", exc)
     else:
         parts.update(policy.warm())
-    print("rotri-exec warmup: kernels ready in %.1f s (%s)"
-          % (time.perf_counter() - t0, ", ".join(f"{k} {v:.1f} s" for k, v in parts.items())))
+    each = ", ".join(f"{k} {v:.1f} s" for k, v in parts.items())
+    print(f"rotri-exec warmup: kernels ready in {time.perf_counter() - t0:.1f} s ({each})")
     return 0
