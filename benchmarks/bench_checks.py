@@ -10,7 +10,7 @@ Figures:
   (boolean, stops at nothing) and ``pinocchio.computeDistances`` (exact distances, what the
   kernel computes), each a Python loop over configurations.
 
-Goal (issue 3): >= 200,000 exact configurations/s on one core, <= 1 ms for the swept trajectory.
+Goal: >= 200,000 exact configurations/s on one core, <= 1 ms for the swept trajectory.
 This machine is shared: wall times are noisy; CPU times (process_time) are printed beside them.
 """
 

@@ -10,8 +10,8 @@ right one (the straight joint segment overlaps the grippers by 7 cm).
   OMPL's ``simplifySolution`` (default settings);
 * baseline B: the same with OMPL's default check spacing (1 % of the space extent).
 
-Every path of every variant is then checked by the issue-3 checker at its 5 mm swept
-resolution. Goal (issue 4): <= 50 ms median for ours, every path re-checked.
+Every path of every variant is then checked by the feasibility checker at its 5 mm swept
+resolution. Goal: <= 50 ms median for ours, every path re-checked.
 Timings on a shared 2-core machine are noisy: compare rows of one run only.
 """
 

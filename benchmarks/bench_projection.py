@@ -4,13 +4,13 @@ Cases: :func:`rotri_exec.projection.cases.graze_case` with T = 50 and penetratio
 2..8 mm (the gripper bodies overlap around the middle step). For each case:
 
 * ours: ``Projector(model).project(traj, proposal)`` (windowed SQP, the default) and
-  the same with every step a variable (``window=None``), then the issue-3 checker;
-* baseline (the issue's naive chain): per-waypoint placo IK with both TCP frame tasks
+  the same with every step a variable (``window=None``), then the feasibility checker;
+* baseline (the naive chain): per-waypoint placo IK with both TCP frame tasks
   and placo's self-collision constraint (hard, margin 2 mm, trigger 3 cm), warm-started
   from the previous waypoint and iterated to convergence, then a full check.
 
 Printed: median time, iterations, max EE deviation and the share of outputs that pass
-the checker, side by side. Goals (issue 4): projection <= 10 ms median when only a
+the checker, side by side. Goals: projection <= 10 ms median when only a
 graze must be fixed; 100 % of projected outputs pass the checker.
 Timings on a shared 2-core machine are noisy: compare the rows of one run only.
 """
@@ -107,7 +107,7 @@ def main(n_cases: int = 12, baseline_cases: int = 4):
             f"{1e3 * max(devs):.2f} mm (median {1e3 * statistics.median(devs):.2f}), pass {ok}/{n_cases}")
     # the checker alone (part of every projection: input and output)
     med_chk = statistics.median([_time(lambda: checker.evaluate(cases[0].traj)) for _ in range(10)])
-    row("  of which: one checker call (issue 3)", f"{med_chk:.1f} ms", "")
+    row("  of which: one checker call", f"{med_chk:.1f} ms", "")
 
     base = PlacoBaseline(model)
     ts, its, devs, ok = [], [], [], 0

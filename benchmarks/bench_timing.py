@@ -11,7 +11,7 @@ Rows:
 * trapezoidal per-segment timing: rest-to-rest in every waypoint interval, the slowest
   joint's trapezoid sets each interval's time.
 
-Goals (issue 5): <= 4 ms per 50-waypoint path with the sampled limits verified within
+Goals: <= 4 ms per 50-waypoint path with the sampled limits verified within
 0.5%; duration within 1% of the fine-grid reference and >= 20% shorter than the
 trapezoidal baseline. The machine is shared (2 cores, several engineers): timings are
 noisy; compare rows of the same run only.

@@ -96,14 +96,14 @@ class PolicyConfig:
     # first: e.g. the item for the left arm, the drawer for the right) while the scene, F0 and
     # pointflow stay in the shared frame; attention sees every action token at its shared-frame
     # position. For asynchronous tasks whose arms work on different objects: with one anchor the
-    # other arm's target must be found in the scene relative to the first object (put_item_in_drawer,
-    # docs/results.md (l): the right's handle keypose then sat at its dataset mean, 16 mm rms off).
+    # other arm's target must be found in the scene relative to the first object (on put_item_in_drawer
+    # the right's handle keypose then sits at its dataset mean, 16 mm rms off; docs/results.md).
     arm_anchors: bool = False
     # object summary: a PointNet global feature of F0 (shared MLP on each point's position in the
     # network's frame, max-pooled over the points) added to the proprioception that conditions
     # every FiLM layer and the timing head. Without it the keypose heads must find the object's
-    # extent through attention alone; measured on lift_tray (docs/results.md, 2026-12-18 b), a tiny
-    # model then predicts the same grasp separation for every tray length (slope 0.14).
+    # extent through attention alone; on lift_tray a tiny model then predicts the same grasp
+    # separation for every tray length (slope 0.14; docs/results.md).
     object_summary: bool = False
     # RoTri and ablations
     rotri: str = "full"  # full | off | keypose_only

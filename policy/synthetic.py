@@ -3,7 +3,7 @@
 A box on a table is grasped by both TCPs from its sides, lifted and turned, then held;
 the scene point cloud (box surface + table patch) is rendered per step from the box
 pose, F0 is 200 points of the box surface at step 0. Real demonstrations come from the
-demonstrations issue; these only exercise the data path and the network.
+task experts (``rotri-exec demos``); these only exercise the data path and the network.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ T = 60
 
 def checker_factory_or_skip():
     """None = the auditor's default factory: the real rotri_exec.checks.FeasibilityChecker."""
-    pytest.importorskip("rotri_exec.checks", reason="the audit needs the checker of issue 3")
+    pytest.importorskip("rotri_exec.checks", reason="the audit needs the checker (rotri_exec.checks)")
 
 
 @pytest.fixture(scope="module")

@@ -232,7 +232,7 @@ def test_stop_request_and_interrupt_stop_both_arms(dual_model, timed):
                                 right={"on_servo": lambda i: i == 3 and _thread.interrupt_main()})
     pair.clock = MonotonicClock()  # real time, so that the main thread is waiting when it comes
     # interrupt_main() does nothing unless SIGINT has Python's default handler, which a library
-    # loaded by an earlier test may have replaced (one fresh-clone run came back COMPLETED): set it
+    # loaded by an earlier test may have replaced (the run then ends COMPLETED): set it
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pair:

@@ -113,7 +113,7 @@ def test_a_body_let_go_by_one_part_rests_on_another(dual_model):
 def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_model):
     """put_item_in_drawer's world as the executor sees it: the right pulls the handle 10 cm along the
     rail (a fake TCP) and opens; every drawer part moves by the same 10 cm, the cabinet stays, and the
-    release is supported (before the parts were attached it was measured from the handle alone)."""
+    release is supported (measured from the whole drawer, not from the handle alone)."""
     w, sc, handle = drawer_held_by_right(dual_model)
     T = 12
     R = pose_to_matrix(handle)
@@ -206,8 +206,8 @@ def test_episode_attachments_round_trip_and_reach_the_audit(tmp_path, dual_model
 
 def test_a_recorded_drawer_demonstration_passes_its_audit(tmp_path):
     """The recorder writes the drawer's attachments: the expert's release of the handle after the
-    pull (the drawer on its rail) is not a drop, and the audit passes every check (before, with
-    the handle alone in the audit's scene, release_support failed on every drawer demonstration)."""
+    pull (the drawer on its rail) is not a drop, and the audit passes every check (with the handle
+    alone in the audit's scene, release_support would fail on every drawer demonstration)."""
     from rotri_exec.cli import main
     from rotri_exec.episodes import read_episode
 

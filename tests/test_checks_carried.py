@@ -104,7 +104,7 @@ def test_box_resting_on_the_lifted_bar_rides_and_is_no_collision(dual_model, lif
     rep = FeasibilityChecker(dual_model).evaluate(traj(q, gr, 0.1), sc)
     c = rep.check("collision")
     assert c.passed, rep.summary()
-    # bar vs box is not checked any more; the box against the arms is (the fingers at y = +-0.15 m)
+    # bar vs box is not checked (the box rides on the bar); the box against the arms is (the fingers at y = +-0.15 m)
     assert c.details["groups"]["held"]["worst"] > 0.05
     assert rep.feasible
 

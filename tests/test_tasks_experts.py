@@ -1,6 +1,6 @@
 """Scripted experts: success on seeded episodes, motions within the limits, keyposes recovered.
 
-The fast tests run 2 seeds per task; ``-m slow`` runs the 50 seeds of the issue (>= 95%).
+The fast tests run 2 seeds per task; ``-m slow`` runs 50 seeds per task (goal: >= 95% success).
 """
 
 import numpy as np

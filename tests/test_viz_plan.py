@@ -318,7 +318,7 @@ def test_cli_view_html(tmp_path, dual_model, plan, proposal):
 
 
 def test_highlighted_pairs_match_the_checkers_report(dual_model):
-    """The real checker (issue 3) on the demo trajectory: every colliding group's pair is
+    """The real checker on the demo trajectory: every colliding group's pair is
     highlighted in red at the checker's step, with the checker's distance."""
     checks = pytest.importorskip("rotri_exec.checks")
     from rotri_exec.types import JointTrajectory

@@ -4,7 +4,7 @@ Each results file is one evaluation of one checkpoint on one task. The checkpoin
 ``config.json`` and ``meta.json`` say which variant it is (full RoTri-Diff or one of the
 paper's ablations, :func:`variant_of`) and which training seed made it; ``rotri-exec eval``
 copies both into the results file (key ``policy``), so nothing about the table is typed by
-hand and the table does not need the checkpoint any more. Files of the same checkpoint, task and mode are merged (an
+hand and the table does not need the checkpoint. Files of the same checkpoint, task and mode are merged (an
 evaluation split over several processes, e.g. seeds 1000-1004 and 1005-1009); a merged
 evaluation gives one success rate per training seed, and a table cell is the mean and
 standard deviation over training seeds (population std; 0 with one seed, shown with n).

@@ -1,4 +1,4 @@
-"""Feasibility checks of a dual-arm joint trajectory (issue 3).
+"""Feasibility checks of a dual-arm joint trajectory.
 
 Joint limits, joint velocity, reachability against a proposal's targets, swept
 collisions (self, inter-arm, table, scene and held objects) and RoTri consistency

@@ -9,10 +9,9 @@ the moment the fingers open: a dropped part on a real cell, and in a handover th
 lost because the receiving hand missed it. A support is the table or an object *below* the
 released one, under its centre and the middle of its footprint (:func:`is_below`). A wall or a
 cabinet side beside the object within 3 cm does not hold it up, nor an edge it overhangs with its
-centre beyond it, nor a narrow bar such as a drawer's handle (until
-2026-12-20 (k) any surface within the gap counted, and put_item_in_drawer's policy let go of the
-item beside the cabinet 9 times in 30 test episodes: the world dropped it 13-16 cm onto the
-table). Geometry the check cannot tell (a ledge under an overhang) stays permissive, since the
+centre beyond it, nor a narrow bar such as a drawer's handle: counting any surface within the gap
+would pass an item let go beside a cabinet, which the world drops 13-16 cm onto the table.
+Geometry the check cannot tell (a ledge under an overhang) stays permissive, since the
 nearest object below is taken at its signed distance. A part of a multi-part body
 (``Scene.attached``) is let go with its whole body: the gap is the smallest of its parts'
 (a drawer let go by its handle rests on its floor). What rides on the released

@@ -3,8 +3,8 @@
 Both TCPs start at the home pose and move towards each other above the tray until the
 two grippers meet; the ``rotri-plan/1`` dict carries ``report_after`` with that one
 colliding pair, found by Pinocchio/Coal distances on the executed trajectory (the pair
-with the smallest signed distance at the worst step), and one near miss. It stands in
-for the pipeline's demo plan until that exists: the plan is real kinematics (TrajectoryIK),
+with the smallest signed distance at the worst step), and one near miss. It is a plan with a
+known collision without running the pipeline: the plan is real kinematics (TrajectoryIK),
 the report is assembled here in the ``rotri-report/1`` layout.
 """
 

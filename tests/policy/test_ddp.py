@@ -10,8 +10,8 @@ from policy.distributed import free_port, gradient_worker
 from policy.losses import draw_noise
 
 
-# slow: two spawned processes; once in six full runs here the gloo rendezvous stalled, so it
-# stays out of the default run (the rendezvous now has a 120 s timeout). Run with -m slow.
+# slow: two spawned processes, and the gloo rendezvous can stall on a loaded machine (it has a
+# 120 s timeout), so it stays out of the default run. Run with -m slow.
 @pytest.mark.slow
 def test_two_gloo_processes_match_single_process_gradients(tmp_path, syn_episodes):
     cfg = small_config()

@@ -2,10 +2,10 @@
 
 The policy often proposes the receiving gripper's grasp and the holding gripper's release in
 one chunk. The checker sees a grasp where the object lies between the receiving pads; the
-world (like a real gripper closing off-centre on a bar's edge) may not make it. Found on
-handover_item's validation episodes: every "held by nobody" failure was such a plan, projected,
-passed, and the item dropped from the handover height. The executor now ends such a plan at the
-release with the holding gripper still closed; the next plan, from the measured state, lets go.
+world (like a real gripper closing off-centre on a bar's edge) may not make it; a plan that lets
+go in the same chunk then drops the item from the handover height ("held by nobody"). The
+executor ends such a plan at the release with the holding gripper still closed; the next plan,
+from the measured state, lets go.
 
 Real model, executor, world and the task's scripted expert: its recorded path with the right's
 grasp piece and the left's release piece merged into one proposal.

@@ -142,8 +142,8 @@ def test_autoregressive_training_path_backpropagates_through_the_chain(syn_episo
 
 def test_sampled_actions_stay_inside_the_workspace_box(syn_episodes):
     """The x0 estimate is clipped to the normalised range in every step, so even an untrained
-    network cannot propose TCP targets outside the fitted workspace box (this caught samples
-    metres away when clip_sample was off: 1 / sqrt(alpha_bar_T) amplifies epsilon errors)."""
+    network cannot propose TCP targets outside the fitted workspace box (without clipping,
+    samples land metres away: 1 / sqrt(alpha_bar_T) amplifies epsilon errors)."""
     cfg = small_config()
     net = fitted_net(cfg, syn_episodes).eval()
     b = make_batch(cfg, syn_episodes)
@@ -290,7 +290,7 @@ def test_object_summary_reads_f0_order_free_and_old_configs_load_without_it(syn_
         off = cfg.replace(object_summary=False)
         net_off = fitted_net(off, syn_episodes).eval()
         assert torch.allclose(net_off.encode(longer).proprio, net_off.encode(b).proprio, atol=1e-6)  # attention only
-    # a checkpoint config written before the field existed loads with it off (the old network)
+    # a checkpoint config without the field loads with it off (a network without the summary)
     d = cfg.to_dict()
     del d["object_summary"]
     assert not type(cfg).from_dict(d).object_summary

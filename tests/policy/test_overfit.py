@@ -57,7 +57,7 @@ def test_small_config_fits_one_episode(tmp_path):
 
 @pytest.mark.slow
 def test_tiny_config_overfits_eight_episodes(tmp_path):
-    """The acceptance test of the issue: every loss falls >= 10x, keyposes within 1 cm."""
+    """Acceptance: every loss falls >= 10x, keyposes within 1 cm."""
     tcfg = TrainConfig(batch_size=16, max_steps=1500, lr=1e-3, warmup_steps=20, val_fraction=0.0, val_every=250,
                        val_batches=4, log_every=50)
     before, after, pol, eps, _ = _overfit(tmp_path, tiny(), 8, 30, tcfg)
