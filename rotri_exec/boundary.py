@@ -53,6 +53,17 @@ def field_name(loc) -> str:
     return out
 
 
+def loc_of(field: str) -> list:
+    """The inverse of :func:`field_name`: ``dense.left.pose[3][2]`` -> ``["dense", "left", "pose", 3, 2]``."""
+    out: list = []
+    for part in field.split("."):
+        name, *idx = part.split("[")
+        if name:
+            out.append(name)
+        out.extend(int(i.rstrip("]")) if i.rstrip("]").isdigit() else i.rstrip("]") for i in idx)
+    return out
+
+
 class _Refused:
     """A literal the decoder refused (too many digits, out of the float range, NaN):
     kept in place so that the walk can name the field it stands in."""

@@ -121,13 +121,13 @@ def _mutations():
         "missing_state": (m(lambda d: d.pop("state")), "state"),
         "missing_q": (m(lambda d: d["state"].pop("q")), "state.q"),
         "short_q": (m(lambda d: d["state"].update(q=[0.0] * 11)), "state.q"),
-        "pose_shape": (m(lambda d: d["dense"]["left"]["pose"].__setitem__(0, pose[0][:6])), "dense.left.pose.0"),
+        "pose_shape": (m(lambda d: d["dense"]["left"]["pose"].__setitem__(0, pose[0][:6])), "dense.left.pose[0]"),
         "length_mismatch": (m(lambda d: d["dense"]["right"].update(pose=d["dense"]["right"]["pose"][:-1])), "dense"),
         "zero_quat": (m(lambda d: d["dense"]["left"]["pose"].__setitem__(3, pose[3][:3] + [0, 0, 0, 0])),
                       "dense.left.pose"),
         "non_unit_quat": (m(lambda d: d["dense"]["left"]["pose"].__setitem__(3, pose[3][:3] + [0, 0, 0, 2.0])),
                           "dense.left.pose"),
-        "gripper_range": (m(lambda d: d["dense"]["left"]["gripper"].__setitem__(0, 1.5)), "dense.left.gripper.0"),
+        "gripper_range": (m(lambda d: d["dense"]["left"]["gripper"].__setitem__(0, 1.5)), "dense.left.gripper[0]"),
         "unknown_object": (m(lambda d: d.update(object="cup")), "object"),
         "start_outside_limits": (m(lambda d: d["state"]["q"].__setitem__(1, 3.0)), "state.q"),
         "empty": (m(lambda d: [d["dense"][a].update(pose=[], gripper=[]) for a in ("left", "right")]), "dense"),
@@ -236,7 +236,10 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def test_a_dead_worker_gives_503_then_the_pool_is_restarted(server):
+def test_dead_workers_are_replaced(server):
+    """Every planning process killed (as the kernel's OOM killer would): requests meanwhile get
+    200 or 503 with Retry-After (never another 5xx), the pool starts new processes, and checks
+    answer 200 again."""
     if not Path("/proc").exists():
         pytest.skip("needs /proc to find the worker processes")
     workers = [p for p in _children(SERVER["pid"])
@@ -245,8 +248,19 @@ def test_a_dead_worker_gives_503_then_the_pool_is_restarted(server):
     for p in workers:
         os.kill(p, signal.SIGKILL)
     time.sleep(0.5)
-    r = post(server, "/v1/check", EXAMPLE)
-    assert r.status_code == 503 and "restarted" in r.text
-    assert httpx.get(server + "/v1/health").status_code == 200
-    r = post(server, "/v1/check", EXAMPLE)
-    assert r.status_code == 200 and r.json()["format"] == "rotri-report/1"
+    deadline = time.time() + 180
+    codes = []
+    while time.time() < deadline:
+        r = post(server, "/v1/check", EXAMPLE)
+        codes.append(r.status_code)
+        assert r.status_code in (200, 503), r.text[:300]
+        if r.status_code == 503:
+            assert r.headers.get("retry-after") and "restarted" in r.text
+        else:
+            assert r.json()["format"] == "rotri-report/1"
+            break
+        time.sleep(0.5)
+    assert codes[-1] == 200, codes
+    h = httpx.get(server + "/v1/health").json()
+    assert h["restarts"] >= len(workers)
+    assert not set(workers) & set(_children(SERVER["pid"])), "a killed worker is still listed as a child"

@@ -18,30 +18,49 @@ def add_parser(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("proposal", help="rotri-proposal/1 JSON file ('-' for stdin)")
     p.add_argument("-o", "--out", help="write the rotri-report/1 JSON here")
-    p.add_argument("--resolution", type=float, default=0.005, help="swept-check resolution [m] (default 0.005)")
-    p.add_argument("--margin", type=float, default=0.01, help="near-miss margin [m] (default 0.01)")
+    p.add_argument("--config", help="executor config YAML (limits, margins, resolution; its max_steps and "
+                                    "workspace_radius bound the input as for `plan`)")
+    p.add_argument("--resolution", type=float, default=None,
+                   help="swept-check resolution [m] (default: the config's, 0.005)")
+    p.add_argument("--margin", type=float, default=None, help="near-miss margin [m] (default: the config's, 0.01)")
     p.add_argument("--no-values", action="store_true", help="leave the per-step values out of the JSON")
     return p
 
 
+def _config(args):
+    """The executor config of ``--config`` with ``--resolution`` / ``--margin`` applied."""
+    import dataclasses
+
+    from rotri_exec.commands.plan import load_config
+
+    cfg = load_config(args.config)
+    # CheckConfig validates the values (ConfigError naming the field: exit 2)
+    over = {name: getattr(args, name) for name in ("resolution", "margin") if getattr(args, name) is not None}
+    return dataclasses.replace(cfg, checks=dataclasses.replace(cfg.checks, **over)) if over else cfg
+
+
 def run(args) -> int:
-    from rotri_exec.checks import CheckConfig, FeasibilityChecker
-    from rotri_exec.commands.plan import read_proposal
+    from rotri_exec.boundary import check_object_names, output_path
+    from rotri_exec.commands.plan import make_executor, read_proposal
     from rotri_exec.formats import dumps
-    from rotri_exec.ik import TrajectoryIK
-    from rotri_exec.model import DualArmModel
     from rotri_exec.pipeline import default_scene
     from rotri_exec.types import JointTrajectory
 
-    proposal = read_proposal(args.proposal)
-    cfg = CheckConfig(resolution=args.resolution, margin=args.margin)
-    model = DualArmModel.load()
-    # design.md: a missing scene means the robot's default scene
-    scene = proposal.scene if proposal.scene is not None else default_scene(model)
-    ik = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q)
+    # the same input contract as `plan`: the boundary, the step limit, then the executor's own
+    # validation of the start (joint limits, start collision) and of the workspace
+    output_path(args.out, "--out")
+    cfg = _config(args)
+    proposal = read_proposal(args.proposal, cfg.max_steps)
+    executor = make_executor(None, cfg)
+    state = proposal.state
+    scene = proposal.scene if proposal.scene is not None else default_scene(executor.model)
+    check_object_names(proposal, scene)
+    executor._validate(proposal, state, scene)
+    # as Executor.check (and /v1/check): anchored at the measured state, every check
+    anchored, _, ik = executor.solve_ik(proposal, state)
     print(ik.summary())
-    traj = JointTrajectory.create(ik.q, proposal.grippers(), proposal.dt)
-    report = FeasibilityChecker(model, cfg).evaluate(traj, scene, proposal)
+    traj = JointTrajectory.create(ik.q, anchored.grippers(), anchored.dt)
+    report = executor.checker.evaluate(traj, scene, anchored)
     print(report.summary())
     if args.out:
         d = report.to_dict(with_values=not args.no_values)

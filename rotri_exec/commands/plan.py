@@ -20,26 +20,37 @@ def add_parser(sub):
     return p
 
 
-def read_proposal(arg: str):
-    from rotri_exec.formats import load_file, loads, proposal_from_dict
+def read_proposal(arg: str, max_steps: int | None = None):
+    """The proposal file ``arg`` ('-': stdin) through the input boundary (:mod:`rotri_exec.boundary`)."""
+    from rotri_exec.boundary import read_proposal as read
 
-    data = loads(sys.stdin.read()) if arg == "-" else load_file(arg)
-    return proposal_from_dict(data)
+    return read(arg, max_steps)
 
 
-def make_executor(config_path: str | None):
+def load_config(config_path: str | None):
     from rotri_exec.config import ExecutorConfig
+
+    return ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
+
+
+def make_executor(config_path: str | None, config=None):
     from rotri_exec.pipeline import Executor
 
-    cfg = ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
-    return Executor(config=cfg)
+    return Executor(config=config or load_config(config_path))
 
 
 def run(args) -> int:
+    from rotri_exec.boundary import check_object_names, output_path
     from rotri_exec.formats import dumps
+    from rotri_exec.pipeline import default_scene
 
-    proposal = read_proposal(args.proposal)
-    plan = make_executor(args.config).plan(proposal)
+    # everything that can be refused is refused before the model loads and the planner runs
+    output_path(args.out, "--out")
+    cfg = load_config(args.config)
+    proposal = read_proposal(args.proposal, cfg.max_steps)
+    executor = make_executor(None, cfg)
+    check_object_names(proposal, proposal.scene or default_scene(executor.model))
+    plan = executor.plan(proposal)
     text = dumps(plan.to_dict())
     if args.out:
         Path(args.out).write_text(text)

@@ -1,8 +1,23 @@
 """The HTTP service: ``POST /v1/plan``, ``POST /v1/check``, ``GET /v1/health``, ``GET /v1/robot``.
 
-Planning runs in a pool of worker processes (each holds its own Executor), so a slow
-plan never blocks health checks or other requests. Bad input is answered 422 with the
-failing field; an over-large body 413; a missing or wrong bearer token 401.
+Planning runs in a pool of worker processes (:mod:`rotri_exec.service.pool`, each with its
+own Executor), so a slow plan never blocks health checks or other requests.
+
+What a request gets:
+
+- 401 before anything is read when a token is set and the ``Authorization`` header is not
+  ``Bearer <token>`` (the scheme in any case); every path but ``/v1/health`` needs it,
+  ``/docs`` and ``/openapi.json`` included;
+- 413 when the body is larger than ``max_body_bytes``: a declared Content-Length is refused
+  at once, a streamed (chunked) body as soon as the bytes read pass the limit;
+- 422 naming the failing field for anything malformed (:mod:`rotri_exec.boundary`: content
+  type, UTF-8, JSON depth and numbers, strict types and ranges, step limit, then the deep
+  checks in the worker);
+- 503 with ``Retry-After`` when no worker became free within the request's budget, or the
+  worker died during the request (it is replaced);
+- 200 otherwise: the plan or report, or, when the budget is spent, an infeasible plan (or a
+  report) with ``reason_code: budget_exceeded``. A worker still running ``kill_grace_s``
+  past the budget is killed and replaced; its late answer is discarded.
 """
 
 from __future__ import annotations
@@ -10,22 +25,23 @@ from __future__ import annotations
 import asyncio
 import hmac
 import logging
-import multiprocessing
+import math
 import os
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+import time
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 
-from fastapi import Depends, FastAPI, HTTPException, Request
-from fastapi.exceptions import RequestValidationError
+from fastapi import FastAPI, Request
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, Response
 
+from rotri_exec.exceptions import BodyTooLarge, ConfigError, InvalidInput
 from rotri_exec.service import models as M
-from rotri_exec.service.worker import check_job, init_worker, plan_job
+from rotri_exec.service.pool import WorkerLost, WorkerPool
 
 log = logging.getLogger(__name__)
 VERSION = "0.1.0"
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 @dataclass(frozen=True)
@@ -35,107 +51,240 @@ class ServiceConfig:
     Attributes:
         token: bearer token required on every endpoint but health (None: no auth).
         max_body_bytes: largest accepted request body.
-        max_steps: longest accepted dense trajectory.
-        plan_budget_s: wall-clock budget per plan request [s]; past it the answer is an
-            infeasible plan with reason_code ``budget_exceeded``.
+        max_steps: longest accepted dense trajectory (the executor config's ``max_steps``
+            unless set).
+        plan_budget_s: wall-clock budget of one request [s], waiting for a worker included;
+            the worker plans with what is left of it. Past it the answer is infeasible with
+            reason_code ``budget_exceeded``.
         workers: planning processes.
         config_path: optional YAML of the executor config.
+        worker_memory_mb: a worker above this resident memory is killed and replaced (None: no limit).
+        kill_grace_s: a worker still running this long after the budget is killed and replaced.
+        answer_grace_s: how long after the budget a request still waits for its worker's answer.
     """
 
     token: str | None = None
     max_body_bytes: int = 8 * 1024 * 1024
     max_steps: int = 2000
-    plan_budget_s: float = 10.0
+    plan_budget_s: float = 5.0
     workers: int = 2
     config_path: str | None = None
+    worker_memory_mb: int | None = 4096
+    kill_grace_s: float = 2.0
+    answer_grace_s: float = 0.5
 
     def __post_init__(self):
-        if self.workers < 1:
-            raise ValueError(f"`workers` must be >= 1. Got {self.workers}")
-        if not self.plan_budget_s > 0:
-            raise ValueError(f"`plan_budget_s` must be > 0. Got {self.plan_budget_s}")
+        def bad(name, want):
+            raise ConfigError(f"`{name}` must be {want}. Got {getattr(self, name)!r}")
+
+        for name in ("workers", "max_body_bytes", "max_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                bad(name, "an integer >= 1")
+        for name in ("plan_budget_s", "kill_grace_s", "answer_grace_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                bad(name, "a finite number > 0")
+        if self.worker_memory_mb is not None and not (isinstance(self.worker_memory_mb, int)
+                                                      and self.worker_memory_mb >= 1):
+            bad("worker_memory_mb", "an integer >= 1 or None")
+        if self.token is not None and not self.token:
+            bad("token", "a non-empty string or None")
+
+    def check_host(self, host: str) -> None:
+        if host not in LOOPBACK and not self.token:
+            raise ValueError(f"binding to {host} needs a bearer token (--token or ROTRI_TOKEN)")
 
 
-def _error(status: int, field: str, msg: str) -> JSONResponse:
-    return JSONResponse(status_code=status, content={"detail": [{"loc": field.split("."), "msg": msg,
-                                                                 "field": field}]})
+def _error(status: int, field: str, msg: str, headers: dict | None = None, errors: list | None = None) -> JSONResponse:
+    from rotri_exec.boundary import loc_of
+
+    detail = errors or [{"loc": loc_of(field), "msg": msg, "field": field}]
+    return JSONResponse(status_code=status, content={"detail": detail}, headers=headers)
+
+
+def _invalid(exc: InvalidInput) -> JSONResponse:
+    if isinstance(exc, BodyTooLarge):
+        return _error(413, exc.field, exc.message)
+    return _error(422, exc.field, exc.message, errors=getattr(exc, "errors", None))
+
+
+def _authorized(header: bytes | None, token: str) -> bool:
+    """RFC 7235: the scheme is case-insensitive; the credentials are compared in constant time."""
+    if not header:
+        return False
+    parts = header.decode("latin-1").strip().split(None, 1)
+    if len(parts) != 2 or parts[0].lower() != "bearer":
+        return False
+    return hmac.compare_digest(parts[1].strip().encode("latin-1", "replace"), token.encode())
+
+
+class Guard:
+    """ASGI middleware: the token before anything is read, then the body limit on the bytes
+    received (``receive`` raises BodyTooLarge as soon as they pass it)."""
+
+    def __init__(self, app, cfg: ServiceConfig):
+        self.app = app
+        self.cfg = cfg
+
+    @staticmethod
+    async def _refuse(scope, receive, send, status: int, field: str, msg: str, headers: dict | None = None):
+        await _error(status, field, msg, headers)(scope, receive, send)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        headers = dict(scope.get("headers") or [])
+        cfg = self.cfg
+        if cfg.token is not None and scope.get("path") != "/v1/health":
+            if not _authorized(headers.get(b"authorization"), cfg.token):
+                return await self._refuse(scope, receive, send, 401, "authorization", "missing or wrong bearer token",
+                                          {"WWW-Authenticate": "Bearer"})
+        limit = cfg.max_body_bytes
+        declared = headers.get(b"content-length")
+        if declared is not None and declared.strip().isdigit() and int(declared) > limit:
+            return await self._refuse(scope, receive, send, 413, "body", f"request body of {int(declared)} bytes exceeds the "
+                                                         f"limit of {limit} bytes")
+        seen = 0
+
+        async def limited():
+            nonlocal seen
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > limit:
+                    raise BodyTooLarge("body", f"request body exceeds the limit of {limit} bytes "
+                                               f"(stopped reading at {seen})")
+            return msg
+
+        await self.app(scope, limited, send)
+
+
+def _budget_plan(reason: str) -> dict:
+    return {"format": "rotri-plan/1", "status": "infeasible", "reason_code": "budget_exceeded", "reason": reason,
+            "rate_hz": None, "t": [], "q": [], "qd": [], "qdd": [], "gripper": [],
+            "report_before": None, "report_after": None, "timings_ms": {}}
+
+
+def _budget_report(reason: str) -> dict:
+    return {"format": "rotri-report/1", "feasible": False, "checks": [], "near_misses": [],
+            "reason_code": "budget_exceeded", "reason": reason}
+
+
+ERRORS = {
+    401: {"model": M.ErrorBody, "description": "missing or wrong bearer token (`Authorization: Bearer <token>`)"},
+    413: {"model": M.ErrorBody, "description": "body larger than the service's limit (counted as read, "
+                                               "chunked or not)"},
+    422: {"model": M.ErrorBody, "description": "bad input: the body must be a JSON object (a rotri-proposal/1) "
+                                               "sent with `Content-Type: application/json`; each failing field is "
+                                               "named (`field`, `loc`)"},
+    503: {"model": M.ErrorBody, "description": "no planning worker became free within the budget, or the worker "
+                                               "died during the request (it is replaced): retry",
+          "headers": {"Retry-After": {"description": "seconds to wait before retrying",
+                                      "schema": {"type": "integer"}}}},
+}
+PROPOSAL_BODY = {"requestBody": {"required": True, "content": {
+    "application/json": {"schema": {"$ref": "#/components/schemas/Proposal"}}}}}
 
 
 def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
     cfg = cfg or ServiceConfig()
-    state: dict = {"busy": 0}
-
-    def new_pool() -> ProcessPoolExecutor:
-        ctx = multiprocessing.get_context("spawn")
-        return ProcessPoolExecutor(max_workers=cfg.workers, mp_context=ctx, initializer=init_worker,
-                                   initargs=(cfg.config_path, cfg.max_steps))
+    state: dict = {}
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        pool = new_pool()
+        pool = WorkerPool(cfg.workers, cfg.config_path, cfg.max_steps, cfg.worker_memory_mb)
         state["pool"] = pool
-        # warm the workers (model loading) before serving
-        loop = asyncio.get_running_loop()
-        await asyncio.gather(*[loop.run_in_executor(pool, check_job, None) for _ in range(cfg.workers)])
-        from rotri_exec.model import DualArmModel
+        try:
+            await pool.start()
+            from rotri_exec.model import DualArmModel
 
-        state["model"] = DualArmModel.load()
-        yield
-        # a worker may be in the middle of a long plan: end it with the server
-        pool = state["pool"]
-        procs = list(getattr(pool, "_processes", {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
+            state["model"] = DualArmModel.load()
+            yield
+        finally:
+            # a worker may be in the middle of a long plan: end every one with the server
+            pool.close()
 
     app = FastAPI(title="rotri-exec", version=VERSION, lifespan=lifespan,
                   description="Keypose-to-trajectory service for dual xArm6: checks, QP projection, "
-                              "OMPL fallback and TOPPRA timing of RoTri-Diff proposals.")
+                              "OMPL fallback and TOPPRA timing of RoTri-Diff proposals. Every endpoint but "
+                              "/v1/health needs `Authorization: Bearer <token>` when the service has a token.")
+    app.add_middleware(Guard, cfg=cfg)
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        n = request.headers.get("content-length")
-        if n is not None and n.isdigit() and int(n) > cfg.max_body_bytes:
-            return _error(413, "body", f"request body of {n} bytes exceeds {cfg.max_body_bytes}")
-        return await call_next(request)
+    @app.exception_handler(InvalidInput)
+    async def on_invalid(request: Request, exc: InvalidInput):  # BodyTooLarge raised while reading
+        return _invalid(exc)
 
-    @app.exception_handler(RequestValidationError)
-    async def on_validation(request: Request, exc: RequestValidationError):
-        details = []
-        for e in exc.errors():
-            loc = [str(x) for x in e.get("loc", ()) if x != "body"]
-            details.append({"loc": loc, "msg": e.get("msg", "invalid"), "field": ".".join(loc)})
-        return JSONResponse(status_code=422, content={"detail": details})
+    def openapi():
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+        comps = schema.setdefault("components", {})
+        defs = M.Proposal.model_json_schema(ref_template="#/components/schemas/{model}")
+        schemas = comps.setdefault("schemas", {})
+        schemas.update(defs.pop("$defs", {}))
+        schemas["Proposal"] = defs
+        if cfg.token is not None:
+            comps["securitySchemes"] = {"bearer": {"type": "http", "scheme": "bearer"}}
+            for path, ops in schema.get("paths", {}).items():
+                if path != "/v1/health":
+                    for op in ops.values():
+                        op["security"] = [{"bearer": []}]
+        app.openapi_schema = schema
+        return schema
 
-    def auth(request: Request) -> None:
-        if cfg.token is None:
-            return
-        got = request.headers.get("authorization", "")
-        if not hmac.compare_digest(got.encode(), f"Bearer {cfg.token}".encode()):
-            raise HTTPException(status_code=401, detail="missing or wrong bearer token",
-                                headers={"WWW-Authenticate": "Bearer"})
+    app.openapi = openapi
 
-    async def run_job(fn, payload: dict, budget: float | None):
-        loop = asyncio.get_running_loop()
-        state["busy"] += 1
+    async def read_proposal(request: Request):
+        """The body through the input boundary: a dict, or the refusal to send."""
+        from rotri_exec import boundary
+
+        ctype = request.headers.get("content-type", "")
+        media = ctype.split(";", 1)[0].strip().lower()
+        if media != "application/json" and not (media.startswith("application/") and media.endswith("+json")):
+            got = f"Content-Type: {ctype}" if ctype else "no Content-Type"
+            return _error(422, "body", f"the body must be a JSON object (a rotri-proposal/1) sent with "
+                                       f"Content-Type: application/json; got {got}")
         try:
-            fut = loop.run_in_executor(state["pool"], fn, payload)
-            return await (asyncio.wait_for(fut, budget) if budget else fut)
-        except BrokenProcessPool:
-            # a planning process died (e.g. killed for memory): start a fresh pool and say so
-            log.error("a planning worker died; restarting the pool")
-            broken = state["pool"]
-            state["pool"] = new_pool()
-            broken.shutdown(wait=False, cancel_futures=True)
-            raise HTTPException(status_code=503, detail="a planning worker died; the pool was restarted: retry",
-                                headers={"Retry-After": "1"}) from None
-        finally:
-            state["busy"] -= 1
+            raw = await request.body()
+            return await asyncio.to_thread(_decode, raw, cfg.max_steps, boundary)
+        except InvalidInput as exc:
+            return _invalid(exc)
 
-    def answer(result: dict):
+    async def run(kind: str, data: dict):
+        pool: WorkerPool = state["pool"]
+        budget = cfg.plan_budget_s
+        deadline = time.monotonic() + budget
+        try:
+            worker = await pool.acquire(deadline - time.monotonic())
+        except asyncio.TimeoutError:
+            return _error(503, "service", f"no planning worker became free within the budget of {budget:g} s: "
+                                          f"retry", headers={"Retry-After": str(max(1, math.ceil(budget / 2)))})
+        job = pool.submit(worker, kind, data, budget_s=deadline - time.monotonic(),
+                          kill_at=deadline + cfg.kill_grace_s)
+        spent = (f"the {'plan' if kind == 'plan' else 'check'} exceeded the budget of {budget:g} s")
+        budget_answer = _budget_plan if kind == "plan" else _budget_report
+        try:
+            result = await asyncio.wait_for(asyncio.shield(job.future),
+                                            deadline - time.monotonic() + cfg.answer_grace_s)
+        except asyncio.TimeoutError:
+            job.abandoned = True
+            return JSONResponse(budget_answer(spent))
+        except WorkerLost as exc:
+            if exc.why == "late":
+                return JSONResponse(budget_answer(spent))
+            if exc.why == "memory":
+                return JSONResponse(budget_answer(str(exc)))
+            return _error(503, "service", str(exc), headers={"Retry-After": "1"})
+        except asyncio.CancelledError:
+            job.abandoned = True
+            raise
         if result.get("error"):
-            return _error(422, result["field"], result["message"])
+            return _error(422, "body", "invalid", errors=result["errors"])
+        if result.get("memory"):
+            return JSONResponse(budget_answer("the worker ran out of memory"))
+        if "internal" in result:
+            return _error(500, "service", f"internal error: {result['internal']}")
         # the worker wrote the JSON text of the wire format: send it as it is (the
         # response_model still documents it in the OpenAPI schema) rather than validating
         # and encoding thousands of floats a second time in the server process
@@ -143,44 +292,41 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
 
     @app.get("/v1/health", response_model=M.Health)
     async def health():
-        return {"status": "ok", "version": VERSION, "busy": state["busy"]}
+        return {"status": "ok", "version": VERSION, **state["pool"].counts()}
 
-    @app.get("/v1/robot", response_model=M.RobotInfo, dependencies=[Depends(auth)])
+    @app.get("/v1/robot", response_model=M.RobotInfo, responses={401: ERRORS[401]})
     async def robot():
         m = state["model"]
         return {"name": m.description.name, "joint_names": list(m.description.joint_names),
                 "lower": m.lower.tolist(), "upper": m.upper.tolist(), "velocity": m.velocity.tolist(),
                 "frames": list(m.frame_names), "tcp_frames": ["left_tcp", "right_tcp"]}
 
-    @app.post("/v1/plan", response_model=M.Plan, dependencies=[Depends(auth)],
-              responses={422: {"description": "bad input (the failing field is named)"},
-                         413: {"description": "body too large"}, 401: {"description": "bad token"}})
-    async def plan(proposal: M.Proposal):
-        payload = proposal.model_dump(exclude_none=True)
-        try:
-            result = await run_job(plan_job, payload, cfg.plan_budget_s)
-        except asyncio.TimeoutError:
-            return {"format": "rotri-plan/1", "status": "infeasible", "reason_code": "budget_exceeded",
-                    "reason": f"planning exceeded the budget of {cfg.plan_budget_s} s",
-                    "rate_hz": None, "t": [], "q": [], "qd": [], "qdd": [], "gripper": [],
-                    "report_before": None, "report_after": None, "timings_ms": {}}
-        return answer(result)
+    @app.post("/v1/plan", response_model=M.Plan, responses=ERRORS, openapi_extra=PROPOSAL_BODY,
+              summary="Plan a rotri-proposal/1 into a rotri-plan/1")
+    async def plan(request: Request):
+        data = await read_proposal(request)
+        return data if isinstance(data, Response) else await run("plan", data)
 
-    @app.post("/v1/check", response_model=M.Report, dependencies=[Depends(auth)],
-              responses={422: {"description": "bad input (the failing field is named)"}})
-    async def check(proposal: M.Proposal):
-        payload = proposal.model_dump(exclude_none=True)
-        return answer(await run_job(check_job, payload, cfg.plan_budget_s))
+    @app.post("/v1/check", response_model=M.Report, responses=ERRORS, openapi_extra=PROPOSAL_BODY,
+              summary="Check a rotri-proposal/1: a rotri-report/1")
+    async def check(request: Request):
+        data = await read_proposal(request)
+        return data if isinstance(data, Response) else await run("check", data)
 
     return app
 
 
+def _decode(raw: bytes, max_steps: int, boundary) -> dict:
+    return boundary.check_proposal_dict(boundary.decode_json(raw, "body"), max_steps, "body")
+
+
 def serve(host: str = "127.0.0.1", port: int = 8000, cfg: ServiceConfig | None = None) -> None:
-    """Run the service with uvicorn (blocking)."""
+    """Run the service with uvicorn (blocking). SIGTERM and Ctrl-C end it and every worker."""
     import uvicorn
 
     cfg = cfg or ServiceConfig()
-    if host not in ("127.0.0.1", "localhost", "::1") and not cfg.token:
-        raise ValueError(f"binding to {host} needs a bearer token (--token or ROTRI_TOKEN)")
+    cfg.check_host(host)
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
-    uvicorn.run(create_app(cfg), host=host, port=port, log_level="warning")
+    # in-flight requests end within their budget (and the kill grace): wait that long for them
+    uvicorn.run(create_app(cfg), host=host, port=port, log_level="warning",
+                timeout_graceful_shutdown=int(math.ceil(cfg.plan_budget_s + cfg.kill_grace_s + 1)))

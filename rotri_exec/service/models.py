@@ -134,6 +134,9 @@ class Report(_Model):
     feasible: bool
     checks: list[Check]
     near_misses: list[dict[str, Any]] = []
+    reason_code: str | None = Field(None, description="set when no verdict could be reached: budget_exceeded "
+                                                      "(the checks did not finish within the budget)")
+    reason: str | None = Field(None, description="a sentence with reason_code")
 
 
 class Plan(_Model):
@@ -168,7 +171,24 @@ class Plan(_Model):
 class Health(_Model):
     status: Literal["ok"]
     version: str
-    busy: int
+    busy: int = Field(description="planning workers running a job (including one past its budget, until killed)")
+    workers: int | None = Field(None, description="planning workers configured")
+    starting: int | None = Field(None, description="workers starting or being replaced")
+    waiting: int | None = Field(None, description="requests waiting for a free worker")
+    restarts: int | None = Field(None, description="workers replaced since the start (died, killed late or "
+                                                   "above the memory limit)")
+
+
+class ErrorItem(_Model):
+    loc: list[Union[str, int]] = Field(description="path of the failing field")
+    field: str = Field(description="the same path, dotted: dense.left.pose[3][2]; body for the body as a whole")
+    msg: str
+
+
+class ErrorBody(_Model):
+    """What every refusal (401, 413, 422, 503) answers."""
+
+    detail: list[ErrorItem]
 
 
 class RobotInfo(_Model):
