@@ -13,6 +13,12 @@ Expected infeasibility is a status with a reason; broken contracts (bad shapes, 
 unknown names, a start outside the limits or in collision, targets far outside the
 workspace) raise :class:`~rotri_exec.exceptions.InvalidInput`. Nothing reaches a backend
 without passing the final check.
+
+``ExecutorConfig.budget_s`` bounds the work, not only the wait: one
+:class:`~rotri_exec.budget.Deadline`, started when ``plan`` is called, goes down to the
+checks, the projection (its SQP, its samples, proxsuite), the planner, the timing and the
+final check; a stage that meets it stops, and the plan is infeasible with reason code
+``budget_exceeded`` and a reason naming the stage and the seconds of each stage so far.
 """
 
 from __future__ import annotations
@@ -25,8 +31,9 @@ from contextlib import contextmanager
 import numpy as np
 
 from rotri_exec.anchor import anchor_at_state
+from rotri_exec.budget import Deadline
 from rotri_exec.config import ExecutorConfig
-from rotri_exec.exceptions import InvalidInput
+from rotri_exec.exceptions import BudgetExceeded, InvalidInput
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.plan import InfeasibleReason, Plan, PlanStatus
@@ -63,6 +70,9 @@ def scene_at(schedule, scene: Scene, t: int) -> Scene:
 
 
 class _Clock:
+    """Wall time per stage; a :class:`BudgetExceeded` leaving a stage is labelled with it
+    (``pipeline_stage``: the innermost stage, whichever loop inside it raised)."""
+
     def __init__(self):
         self.ms: dict[str, float] = {}
 
@@ -71,8 +81,19 @@ class _Clock:
         t0 = time.perf_counter()
         try:
             yield
+        except BudgetExceeded as exc:
+            if not hasattr(exc, "pipeline_stage"):
+                exc.pipeline_stage = name
+            raise
         finally:
             self.ms[name] = self.ms.get(name, 0.0) + 1e3 * (time.perf_counter() - t0)
+
+
+def budget_reason(deadline: Deadline, stage: str, ms: dict[str, float]) -> str:
+    """"the time budget (5 s) was spent in projection after 5.02 s (ik 0.20 s, ...)"."""
+    spent = ", ".join(f"{k} {v / 1e3:.2f} s" for k, v in ms.items())
+    return (f"the time budget ({deadline.budget_s:g} s) was spent in {stage} after {deadline.elapsed():.2f} s"
+            + (f" ({spent})" if spent else ""))
 
 
 class Executor:
@@ -161,20 +182,30 @@ class Executor:
             ik.q[0] = state.q
         return proposal, gap, ik
 
-    def check(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None):
+    def check(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None,
+              deadline: Deadline | None = None):
         """IK the proposal and run every check (no projection): a ``FeasibilityReport``.
 
         An unreachable target is reported by the reachability check, not raised.
+        ``deadline``: default ``ExecutorConfig.budget_s`` from now.
+
+        Raises:
+            InvalidInput: a broken contract (as :meth:`plan`).
+            BudgetExceeded: the budget was spent (its ``stage``, ``elapsed_s`` and message say
+                where and after how long).
         """
+        deadline = deadline or Deadline(self.config.budget_s)
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
         self._validate(proposal, state, scene)
         proposal, _, ik = self.solve_ik(proposal, state)
-        return self.checker.evaluate(JointTrajectory(ik.q, proposal.grippers(), proposal.dt), scene, proposal)
+        deadline.check("ik")
+        return self.checker.evaluate(JointTrajectory(ik.q, proposal.grippers(), proposal.dt), scene, proposal,
+                                     deadline=deadline)
 
     # ---- the stages ---------------------------------------------------------------
     def plan(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None,
-             q_init: np.ndarray | None = None) -> Plan:
+             q_init: np.ndarray | None = None, deadline: Deadline | None = None) -> Plan:
         """Plan a proposal.
 
         Args:
@@ -182,9 +213,27 @@ class Executor:
             state: measured start state (default: the proposal's).
             scene: objects and what is held (default: the proposal's, else the robot's scene).
             q_init: optional [T, 12] warm start for the IK (e.g. the previous plan).
+            deadline: the plan's :class:`~rotri_exec.budget.Deadline` (default
+                ``ExecutorConfig.budget_s`` from now). Once it has passed the stage running stops
+                and the plan is infeasible, ``budget_exceeded``.
         """
-        t_start = time.perf_counter()
+        deadline = deadline or Deadline(self.config.budget_s)
         clock = _Clock()
+        try:
+            return self._plan(proposal, state, scene, q_init, deadline, clock)
+        except BudgetExceeded as exc:
+            stage = getattr(exc, "pipeline_stage", exc.stage)
+            reason = budget_reason(deadline, stage, clock.ms)
+            log.info("plan stopped: %s", reason)
+            return Plan(PlanStatus.INFEASIBLE, reason, InfeasibleReason.BUDGET_EXCEEDED, timings_ms=clock.ms,
+                        details={"budget": {"stage": stage, "elapsed_s": round(deadline.elapsed(), 4),
+                                            "budget_s": deadline.budget_s}})
+
+    def _plan(self, proposal: Proposal, state, scene, q_init, deadline: Deadline, clock: _Clock) -> Plan:
+        def over_budget(stage: str) -> BudgetExceeded:
+            """A stage returned its own budget status: the plan's answer names the stage."""
+            return BudgetExceeded(stage, deadline.elapsed(), deadline.budget_s)
+
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
         if proposal.object is not None:
@@ -194,6 +243,7 @@ class Executor:
 
         with clock.stage("ik"):
             proposal, gap, ik = self.solve_ik(proposal, state, q_init)
+            deadline.check("ik")
         anchored = gap is not None and not gap.at_state
         grip = proposal.grippers()
         if np.any(ik.status == IKStatus.UNREACHABLE):
@@ -204,7 +254,7 @@ class Executor:
                         timings_ms=clock.ms)
         path = JointTrajectory(ik.q, grip, proposal.dt)
         with clock.stage("checks"):
-            before = self.checker.evaluate(path, scene, proposal)
+            before = self.checker.evaluate(path, scene, proposal, deadline=deadline)
         status = PlanStatus.UNCHANGED
         plan_kw: dict = {}
         if anchored:
@@ -216,7 +266,7 @@ class Executor:
             q_ik = path.q
             plan_kw.setdefault("details", {})["deferred_release"] = deferred
             with clock.stage("checks"):
-                before = self.checker.evaluate(path, scene, proposal)
+                before = self.checker.evaluate(path, scene, proposal, deadline=deadline)
 
         def refuse(reason: str, code: InfeasibleReason, **kw) -> Plan:
             """An infeasible plan with what the pipeline did so far (anchoring, the deferral's cut)."""
@@ -233,16 +283,18 @@ class Executor:
                           InfeasibleReason.UNSUPPORTED_RELEASE)
         if not before.feasible:
             with clock.stage("projection"):
-                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=q_ik,
-                                              budget_s=self.config.budget_s - (time.perf_counter() - t_start))
+                proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=q_ik, deadline=deadline)
+            if proj.failure is not None and proj.failure.name == "BUDGET_EXHAUSTED" and deadline.expired():
+                raise over_budget("projection")
             if proj.status.name == "PROJECTED":
                 path = proj.traj
                 status = PlanStatus.PROJECTED
                 plan_kw.update(max_ee_deviation=float(proj.max_ee_deviation), deviation_step=proj.where)
             elif self.config.replan and self._collision_only(proj):
-                left = self.config.budget_s - (time.perf_counter() - t_start)
                 with clock.stage("planning"):
-                    rp = self._replan(path, proj, scene, proposal, budget_s=max(0.05, left))
+                    rp = self._replan(path, proj, scene, proposal, deadline)
+                if (rp is None or not rp[0]) and deadline.expired():
+                    raise over_budget("planning")
                 if rp is None or not rp[0]:
                     why = rp[1] if rp else "no collision-free path was found"
                     code = InfeasibleReason.PLANNER_TIMEOUT if "timeout" in why.lower() else InfeasibleReason.PROJECTION_FAILED
@@ -264,18 +316,20 @@ class Executor:
             q[0] = state.q
             path = JointTrajectory(q, path.gripper, path.dt)
         with clock.stage("timing"):
-            timing = self.timer.parameterize(path)
+            timing = self.timer.parameterize(path, deadline=deadline)
+        if timing.status.name == "BUDGET_EXCEEDED":
+            raise over_budget("timing")
         if timing.status.name != "OK":
             return refuse(f"time parameterization failed: {timing.status.name}"
                           f" (TOPPRA code {getattr(timing, 'toppra_code', None)})", InfeasibleReason.TIMING_FAILED)
         timed = timing.timed
         with clock.stage("final_check"):
-            after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None)
-        over = time.perf_counter() - t_start >= self.config.budget_s
+            after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None, deadline=deadline)
+        over = deadline.expired()
         if (not after.feasible and not over and self.retimer is not None
                 and timing.path_deviation > self.retimer.config.path_tolerance):
             with clock.stage("retime"):
-                retimed = self._retime(path, timing, after, scene)
+                retimed = self._retime(path, timing, after, scene, deadline)
             if retimed is not None:
                 info, timing, after = retimed
                 plan_kw.setdefault("details", {})["retimed"] = info
@@ -329,15 +383,17 @@ class Executor:
         cut = proposal.head(r + 1)
         return cut.with_grippers(g), JointTrajectory(path.q[: r + 1], g, path.dt)
 
-    def _retime(self, path: JointTrajectory, timing, after, scene: Scene):
+    def _retime(self, path: JointTrajectory, timing, after, scene: Scene, deadline: Deadline | None = None):
         """The spline of ``timing`` left the checked path by more than the retimer's tolerance and
         its samples failed the final check ``after``: time the path once more, closer to it.
         -> (details, timing, report): the new timing and report where they pass, else the old
         ones; None when the second timing itself fails."""
-        again = self.retimer.parameterize(path)
+        again = self.retimer.parameterize(path, deadline=deadline)
+        if again.status.name == "BUDGET_EXCEEDED":
+            raise BudgetExceeded("retime", deadline.elapsed(), deadline.budget_s)
         if again.status.name != "OK":
             return None
-        report = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None)
+        report = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None, deadline=deadline)
         failed = ", ".join(c.name for c in after.checks if not c.passed)
         log.info("final check failed (%s) at path deviation %.4f rad; retimed at %.4f: %s", failed,
                  timing.path_deviation, again.path_deviation, "passes" if report.feasible else "still fails")
@@ -374,13 +430,13 @@ class Executor:
         i = int(np.argmax(d))
         return float(d[i]), i
 
-    def _replan(self, path: JointTrajectory, proj, scene: Scene, proposal: Proposal, budget_s: float):
+    def _replan(self, path: JointTrajectory, proj, scene: Scene, proposal: Proposal, deadline: Deadline):
         """Replace the colliding stretch of the path by an OMPL path between the last
         collision-free waypoint before it and the next keypose (or the first free waypoint after).
 
         Returns (ok, reason, new_path, planner) or None.
         """
-        rep = self.checker.evaluate(path, scene, proposal)
+        rep = self.checker.evaluate(path, scene, proposal, deadline=deadline)
         col = rep.check("collision")
         if col is None or col.passed:
             return None
@@ -405,7 +461,8 @@ class Executor:
             return False, "the start configuration is in collision", None, None
         held = sched.held_at(a)
         res = self.planner.plan(path.q[a], path.q[b], scene=scene_at(sched, scene, a), held=held,
-                                time_budget_s=budget_s, carried=sched.carried_at(a))
+                                time_budget_s=max(0.05, deadline.left()), carried=sched.carried_at(a),
+                                deadline=deadline)
         if res.status.name != "SOLVED":
             return False, f"fallback planner: {res.status.name.lower()}", None, None
         seg = np.asarray(res.path)
@@ -413,7 +470,7 @@ class Executor:
         g_seg = np.repeat(path.gripper[a][None], len(seg), 0)
         g_new = np.vstack([path.gripper[:a], g_seg, path.gripper[b + 1:]])
         new = JointTrajectory(q_new, g_new, path.dt)
-        check = self.checker.evaluate(new, scene, None)
+        check = self.checker.evaluate(new, scene, None, deadline=deadline)
         if not check.feasible:
             failed = ", ".join(c.name for c in check.checks if not c.passed)
             return False, f"the replanned path fails the checks ({failed})", None, None

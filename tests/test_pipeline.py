@@ -192,9 +192,9 @@ def test_a_timed_path_that_leaves_the_checked_one_is_retimed_closer(dual_model):
     # the retimed trajectory keeps the limits at every sample, and ends where the path ends
     assert np.abs(plan.timed.qd).max() <= 2.14 * 1.005 and np.abs(plan.timed.qdd).max() <= 10.0 * 1.005
     np.testing.assert_allclose(plan.timed.q[-1], plan.path[-1], atol=1e-9)
-    # the retry counts against the plan's budget: none once it is spent (the checks alone take longer)
+    # the retry counts against the plan's budget: none once it is spent (the plan stops where it is)
     spent = Executor(dual_model, ExecutorConfig(budget_s=1e-6)).plan(p)
-    assert spent.status is PlanStatus.INFEASIBLE and "final check (collision)" in spent.reason
+    assert spent.status is PlanStatus.INFEASIBLE and spent.reason_code.value == "budget_exceeded"
     assert "retimed" not in spent.details and "retime" not in spent.timings_ms
     with pytest.raises(ConfigError, match="retime_tolerance"):
         ExecutorConfig(retime_tolerance=-1.0)

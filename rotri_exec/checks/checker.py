@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from rotri_exec.budget import NEVER, Deadline
 from rotri_exec.exceptions import InvalidInput, ShapeError
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import JointTrajectory, Proposal, Scene, as_array
@@ -86,7 +87,7 @@ class FeasibilityChecker:
         return schedule_with(self.model, traj, scene, self.cfg, tcp)
 
     def evaluate(self, traj: JointTrajectory, scene: Scene | None = None, proposal: Proposal | None = None,
-                 object_poses: np.ndarray | None = None) -> FeasibilityReport:
+                 object_poses: np.ndarray | None = None, deadline: Deadline | None = None) -> FeasibilityReport:
         """Check a joint trajectory.
 
         Args:
@@ -95,9 +96,13 @@ class FeasibilityChecker:
             proposal: enables reachability (targets vs FK) and the predicted-RoTri comparison.
             object_poses: optional measured object poses [T, N, 4, 4] (sorted names), for the
                 single-arm closure drift of recorded episodes.
+            deadline: a :class:`~rotri_exec.budget.Deadline` checked between chunks of the swept
+                collision check (a report is complete or not made).
         Raises:
             InvalidInput (and subclasses): NaN, wrong shapes, unknown object names.
+            BudgetExceeded: the deadline passed (stage ``checks``).
         """
+        deadline = deadline or NEVER
         t0 = time.perf_counter()
         traj = validate_trajectory(traj)
         if proposal is not None and not isinstance(proposal, Proposal):
@@ -115,7 +120,7 @@ class FeasibilityChecker:
             self.limits.evaluate(traj),
             self.velocity.evaluate(traj),
             self.reach.evaluate(traj, proposal, tcp),
-            CollisionCheck(self.world(scene), self.cfg).evaluate(traj, sched),
+            CollisionCheck(self.world(scene), self.cfg, deadline).evaluate(traj, sched),
             self.closure.evaluate(sched, tcp, object_poses),
             self.prediction.evaluate(proposal, sched, tcp),
             self.release.evaluate(sched, scene),

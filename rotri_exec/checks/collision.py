@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from rotri_exec.budget import NEVER
 from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
@@ -23,6 +24,7 @@ APPROACH = GROUP_ID["grasp_approach"]
 # the groups whose contact a trajectory may start in (not the robot's own: self, inter-arm)
 START_ID = GROUP_ID["start_contact"]
 START_GROUPS = {GROUP_ID[g] for g in ("table", "object", "held", "held_support", "grasp_approach")}
+CHUNK = 8192  # checked configurations per kernel call (the deadline is checked between calls)
 
 
 class CollisionCheck:
@@ -40,9 +42,10 @@ class CollisionCheck:
 
     name = "collision"
 
-    def __init__(self, world: CollisionWorld, config: CheckConfig):
+    def __init__(self, world: CollisionWorld, config: CheckConfig, deadline=NEVER):
         self.world = world
         self.cfg = config
+        self.deadline = deadline
 
     def _layouts(self, schedule: GraspSchedule | None, T: int):
         """Per step: layout id, and the layouts (one per run of constant holding)."""
@@ -161,8 +164,10 @@ class CollisionCheck:
         arg = np.full((len(Q), ng), -1, np.int64)
         for k, lay in enumerate(layouts):
             sel = np.flatnonzero(cfg_layout == k)
-            if len(sel):
-                dmin[sel], arg[sel] = self.world.group_minima(Q[sel], lay, n_groups=ng)
+            for a in range(0, len(sel), CHUNK):
+                self.deadline.check("checks")
+                part = sel[a:a + CHUNK]
+                dmin[part], arg[part] = self.world.group_minima(Q[part], lay, n_groups=ng)
         return dmin, arg
 
     @staticmethod

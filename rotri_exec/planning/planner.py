@@ -20,7 +20,8 @@ import time
 
 import numpy as np
 
-from rotri_exec.exceptions import InvalidInput
+from rotri_exec.budget import NEVER, Deadline
+from rotri_exec.exceptions import BudgetExceeded, InvalidInput
 from rotri_exec.model import DualArmModel
 from rotri_exec.planning.config import PlannerConfig
 from rotri_exec.planning.recheck import interpolate, swept_min_distance
@@ -132,7 +133,7 @@ class FallbackPlanner:
         self.check_config = check_config
         self._checker = checker
 
-    def _recheck(self, proximity, path: np.ndarray, scene, held) -> tuple[float, int]:
+    def _recheck(self, proximity, path: np.ndarray, scene, held, deadline=None) -> tuple[float, int]:
         """Smallest distance along the path at the swept resolution and where.
 
         The issue-3 checker does it when installed (its swept collision check is the
@@ -146,7 +147,7 @@ class FallbackPlanner:
             d, seg, _ = swept_min_distance(proximity, path, self.cfg.swept_resolution, held)
             return d, seg
         check_scene, grip = self._check_scene(path[0], scene, held, len(path))
-        col = chk.evaluate(JointTrajectory(path, grip, None), check_scene).check("collision")
+        col = chk.evaluate(JointTrajectory(path, grip, None), check_scene, deadline=deadline).check("collision")
         return float(col.worst), int((col.where or {}).get("step", 0))
 
     def _check_scene(self, q0: np.ndarray, scene, held, n: int):
@@ -186,7 +187,8 @@ class FallbackPlanner:
                 self._checker = FeasibilityChecker(self.model, cc)
         return self._checker or None
 
-    def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0, carried=None) -> PlanningResult:
+    def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0, carried=None,
+             deadline: Deadline | None = None) -> PlanningResult:
         """Plan from ``q_from`` [12] to ``q_to`` [12].
 
         Args:
@@ -195,12 +197,25 @@ class FallbackPlanner:
             carried: ``{name: (carrier, T_carrier_obj)}``: objects moving with a held one (what
                 rides on it, the other parts of its body); without it they stay where the scene has them.
             time_budget_s: wall-clock budget for everything, re-check included [s].
+            deadline: the caller's :class:`~rotri_exec.budget.Deadline` (a plan's): OMPL gets
+                what is left of it when that is less than ``time_budget_s``, and the
+                simplification and the swept re-check stop at it (``TIMEOUT``).
         """
         t0 = time.perf_counter()
         q_from = as_array(q_from, "q_from", (NQ,))
         q_to = as_array(q_to, "q_to", (NQ,))
         if not time_budget_s > 0:
             raise InvalidInput("time_budget_s", f"must be > 0. Got {time_budget_s}")
+        if deadline is not None:
+            time_budget_s = max(1e-3, min(float(time_budget_s), deadline.t_end - t0))
+        try:
+            return self._plan(q_from, q_to, scene, held, time_budget_s, carried, deadline or NEVER, t0)
+        except BudgetExceeded as exc:
+            log.info("planner stopped by its deadline: %s", exc)
+            return PlanningResult(PlanningStatus.TIMEOUT, time_ms=1e3 * (time.perf_counter() - t0),
+                                  reason=f"the planner's time budget ({time_budget_s:.2f} s) is spent")
+
+    def _plan(self, q_from, q_to, scene, held, time_budget_s: float, carried, deadline: Deadline, t0: float):
         cfg = self.cfg
         hold = _bimanual(held)
         if carried is None and scene is not None and scene.attached:
@@ -240,7 +255,7 @@ class FallbackPlanner:
         # the straight segment may already be free
         if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
             straight = interpolate(np.stack([q_from, q_to]), cfg.output_step)
-            d, _ = self._recheck(proximity, straight, scene, held)
+            d, _ = self._recheck(proximity, straight, scene, held, deadline)
             if d > 0.0:
                 return done(PlanningStatus.SOLVED, path=straight, planner="straight", min_distance=d)
 
@@ -255,7 +270,7 @@ class FallbackPlanner:
             if isinstance(validity, PlanningStatus):  # (not expected: the ends passed at a smaller margin)
                 break
             ts = time.perf_counter()
-            raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt)
+            raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt, deadline)
             solve_ms += 1e3 * (time.perf_counter() - ts) - simp_ms
             simplify_ms += simp_ms
             if raw is None:
@@ -263,7 +278,7 @@ class FallbackPlanner:
             tr = time.perf_counter()
             path = self._densify(raw, closure)
             if path is not None:
-                d, seg = self._recheck(proximity, path, scene, held)
+                d, seg = self._recheck(proximity, path, scene, held, deadline)
                 recheck_ms += 1e3 * (time.perf_counter() - tr)
                 if d > 0.0:
                     return done(PlanningStatus.SOLVED, path=path, min_distance=d, solve_ms=solve_ms,
@@ -289,7 +304,7 @@ class FallbackPlanner:
         hi = np.minimum(np.maximum(q_from, q_to) + self.cfg.padding, self.model.upper)[dims]
         return lo, hi
 
-    def _rrt(self, q_from, q_to, validity, closure, budget_s: float, seed: int):
+    def _rrt(self, q_from, q_to, validity, closure, budget_s: float, seed: int, deadline: Deadline | None = None):
         """Raw (simplified) RRTConnect path [N, 12] or None, and the simplification time [ms]."""
         ob, og, _ = _ompl(seed)
         dims = slice(0, 6) if closure is not None else slice(0, NQ)
@@ -334,7 +349,12 @@ class FallbackPlanner:
         if self.cfg.simplify and len(raw) > 2:
             ts = time.perf_counter()
             res = self.cfg.segment_resolution
-            raw = shortcut(raw, lambda a, b: segment_valid(valid_array, a, b, res))
+
+            def valid_segment(a, b) -> bool:
+                if deadline is not None:
+                    deadline.check("planning")
+                return segment_valid(valid_array, a, b, res)
+            raw = shortcut(raw, valid_segment)
             simp_ms = 1e3 * (time.perf_counter() - ts)
         if closure is not None:
             raw = np.hstack([raw, np.zeros((len(raw), 6))])

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 import proxsuite
 
+from rotri_exec.types import NQ
+
 # proxsuite's inner-iteration cap per outer iteration (its default: 1500). A projection QP solves
 # in ~13 iterations in all; one that does not converge (a closed-loop lift; reached on some runs
 # only: proxsuite's solution of the same earlier QP differs in the last bits from run to run) ran
@@ -36,6 +38,12 @@ import proxsuite
 # plan budget. With 25 the same QP gives up (MAX_ITER, as with 1500) in 0.5-2 s; the projection
 # tests' results are unchanged.
 MAX_ITER_IN = 25
+
+# Under a deadline proxsuite runs in slices of outer iterations, continued from where the last
+# one stopped (warm start with its result), with the deadline checked between slices: the
+# first slice is longer than a projection QP needs to converge (so such a QP solves in one
+# call, as without a deadline); later ones fit in half of the time left, measured.
+FIRST_SLICE = 30
 
 log = logging.getLogger(__name__)
 
@@ -113,8 +121,13 @@ class QPAssembler:
 
     @staticmethod
     def build(state, costs=(), boxes=(), inequalities=(), equalities=(), active=None) -> QPProblem:
-        """Stack the terms; ``active`` (variable indices) keeps only those variables, the
-        others fixed at 0 (rows without an active variable are dropped)."""
+        """Stack the terms over the variable steps of ``state`` (``state.active``; every
+        term builds only their columns); ``active`` (variable indices, whole steps) sets
+        ``state.active`` first. Rows without a variable are dropped."""
+        if active is not None:
+            mask = np.zeros(state.T, bool)
+            mask[np.unique(np.asarray(active, int) // NQ)] = True
+            state.active = mask
         n = state.n
         H = np.zeros((n, n))
         g = np.zeros(n)
@@ -137,9 +150,6 @@ class QPAssembler:
         A = np.vstack([e.A for e in eqs]) if eqs else np.zeros((0, n))
         b = np.concatenate([e.b for e in eqs]) if eqs else np.zeros(0)
         if active is not None:
-            idx = np.asarray(active, int)
-            H, g, l_box, u_box = H[np.ix_(idx, idx)], g[idx], l_box[idx], u_box[idx]
-            C, A = C[:, idx], A[:, idx]
             keep = np.any(C != 0.0, axis=1)
             C, u, lo = C[keep], u[keep], lo[keep]
             keep = np.any(A != 0.0, axis=1)
@@ -165,7 +175,35 @@ class QPAssembler:
         reuses the solver's memory when the dimensions match."""
         self._cold = True
 
-    def _solve_sparse(self, p: QPProblem, t0: float) -> QPSolution:
+    def _run(self, qp, deadline) -> int:
+        """Solve ``qp`` (already initialised or updated, its initial guess set) within
+        ``self.max_iter`` outer iterations; under a bounded ``deadline`` in slices (see
+        :data:`FIRST_SLICE`). Returns the inner iterations of all slices. Raises
+        :class:`~rotri_exec.exceptions.BudgetExceeded` when the deadline passes between two."""
+        if deadline is None or not deadline.bounded:
+            qp.settings.max_iter = self.max_iter
+            qp.solve()
+            return int(qp.results.info.iter)
+        deadline.check("projection")
+        done, inner, per_it = 0, 0, None
+        S = proxsuite.proxqp.QPSolverOutput
+        while True:
+            left = self.max_iter - done
+            n_it = min(left, FIRST_SLICE if per_it is None else max(1, int(0.5 * deadline.left() / per_it)))
+            qp.settings.max_iter = n_it
+            t0 = time.perf_counter()
+            qp.solve()
+            info = qp.results.info
+            ran = max(1, int(info.iter_ext))
+            done += ran
+            inner += int(info.iter)
+            per_it = (time.perf_counter() - t0) / ran
+            if info.status != S.PROXQP_MAX_ITER_REACHED or done >= self.max_iter:
+                return inner
+            deadline.check("projection")
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+
+    def _solve_sparse(self, p: QPProblem, t0: float, deadline=None) -> QPSolution:
         import scipy.sparse as sp
 
         n = p.n
@@ -181,11 +219,11 @@ class QPAssembler:
         qp.settings.max_iter = self.max_iter
         qp.settings.max_iter_in = self.max_iter_in
         qp.init(sp.triu(sp.csc_matrix(p.H), format="csc"), p.g, sp.csc_matrix(p.A), p.b, C, l, u)
-        qp.solve()
         self._key = None  # the dense solver (if any) is stale now
-        return self._result(qp, t0, warm=False)
+        inner = self._run(qp, deadline)
+        return self._result(qp, t0, warm=False, iterations=inner)
 
-    def _result(self, qp, t0: float, warm: bool) -> QPSolution:
+    def _result(self, qp, t0: float, warm: bool, iterations: int | None = None) -> QPSolution:
         info = qp.results.info
         st = info.status
         S = proxsuite.proxqp.QPSolverOutput
@@ -198,12 +236,16 @@ class QPAssembler:
         else:
             status = QPStatus.OTHER
         x = np.array(qp.results.x)
-        return QPSolution(x, status, int(info.iter), 1e3 * (time.perf_counter() - t0), warm)
+        its = int(info.iter) if iterations is None else iterations
+        return QPSolution(x, status, its, 1e3 * (time.perf_counter() - t0), warm)
 
-    def solve(self, p: QPProblem) -> QPSolution:
+    def solve(self, p: QPProblem, deadline=None) -> QPSolution:
+        """Solve ``p`` (proxsuite, dense or sparse by size). ``deadline``: a
+        :class:`~rotri_exec.budget.Deadline` checked between slices of iterations (it raises
+        :class:`~rotri_exec.exceptions.BudgetExceeded`, stage ``projection``)."""
         t0 = time.perf_counter()
         if p.n > self.sparse_above:
-            return self._solve_sparse(p, t0)
+            return self._solve_sparse(p, t0, deadline)
         m = len(p.u)
         key = None if self._key is None else self._key
         warm = key is not None and key[0] == p.n and key[1] == len(p.b) and key[2] >= m
@@ -228,6 +270,6 @@ class QPAssembler:
             qp.init(p.H, p.g, p.A, p.b, C, l, u, p.l_box, p.u_box)
             self._qp, self._key = qp, (p.n, len(p.b), cap)
             self.builds += 1
-        self._qp.solve()
         self._cold = False
-        return self._result(self._qp, t0, warm)
+        inner = self._run(self._qp, deadline)
+        return self._result(self._qp, t0, warm, iterations=inner)

@@ -56,12 +56,15 @@ class ClosureEquality:
                          for t in self.steps]).reshape(-1, 6)
 
     def compute_qp_equalities(self, state) -> LinearEquality:
-        S = len(self.steps)
+        """Rows of the hold steps that are QP variables (a fixed step's row cannot change)."""
+        col = state.offsets()
+        steps = [int(t) for t in self.steps if col[t] >= 0]
+        S = len(steps)
         A = np.zeros((6 * S, state.n))
         b = np.zeros(6 * S)
-        for k, t in enumerate(self.steps):
+        for k, t in enumerate(steps):
             Tl, Tr = state.tcp[t]
             Jl, Jr = state.tcp_jacobian[t]
-            A[6 * k:6 * k + 6, t * NQ:(t + 1) * NQ] = closure_jacobian(Tl, Tr, Jl, Jr)
+            A[6 * k:6 * k + 6, col[t]:col[t] + NQ] = closure_jacobian(Tl, Tr, Jl, Jr)
             b[6 * k:6 * k + 6] = -closure_error(Tl, Tr, self.T_lr0)
         return LinearEquality(A, b)

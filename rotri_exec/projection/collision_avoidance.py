@@ -38,9 +38,10 @@ class CollisionAvoidance:
         """One row per (waypoint or segment, pair): on a segment sampled densely only the
         sample where the pair is closest gives a row (the others are nearly parallel)."""
         n = state.n
+        col = state.offsets()  # columns of the variable steps (-1: fixed)
         best: dict = {}  # (t0, t1, pair) -> (distance, sample, row index)
         for s in state.samples:
-            if not (state.is_active(s.t0) or state.is_active(s.t1)):
+            if col[s.t0] < 0 and col[s.t1] < 0:
                 continue  # only fixed steps: the row cannot change (and is satisfied)
             for k, (d, pair) in enumerate(zip(s.distance, s.pairs)):
                 key = (s.t0, s.t1, pair)
@@ -55,9 +56,10 @@ class CollisionAvoidance:
             if self.object_names and (pair[0] in self.object_names or pair[1] in self.object_names):
                 margin[r] = self.object_margin
             grad = s.gradient[k]
-            G[r, s.t0 * NQ:(s.t0 + 1) * NQ] -= (1.0 - s.alpha) * grad
-            if s.alpha > 0.0:
-                G[r, s.t1 * NQ:(s.t1 + 1) * NQ] -= s.alpha * grad
+            if col[s.t0] >= 0:
+                G[r, col[s.t0]:col[s.t0] + NQ] -= (1.0 - s.alpha) * grad
+            if s.alpha > 0.0 and col[s.t1] >= 0:
+                G[r, col[s.t1]:col[s.t1] + NQ] -= s.alpha * grad
             d[r] = dist
         gap = d - margin
         return LinearInequality(G, np.where(gap > 0.0, self.gain * gap, np.maximum(gap, -self.max_push)))

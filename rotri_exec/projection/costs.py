@@ -1,6 +1,8 @@
 """Quadratic objective terms of the projection, each ``compute_qp_objective(state) -> QuadraticCost``.
 
-Variables are the step ``delta`` [T * 12] from the linearisation point ``state.q``.
+Variables are the step ``delta`` from the linearisation point ``state.q`` of the variable
+steps only (``state.steps``, 12 columns each): every matrix is [n, n] with ``n = state.n``,
+never [12 T, 12 T].
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse as sp
 
 from rotri_exec.projection.linear import QuadraticCost
 from rotri_exec.spatial import pose_to_matrix
@@ -45,24 +48,24 @@ class EETracking:
         return np.concatenate([dp, quat_log(matrix_to_quat(dR))], axis=-1)
 
     def compute_qp_objective(self, state) -> QuadraticCost:
-        T, n = state.T, state.n
-        e = self.residuals(state)  # [T, 2, 6]
-        J = state.tcp_jacobian  # [T, 2, 6, 12]
+        steps, n = state.steps, state.n
+        e = self.residuals(state)[steps]  # [k, 2, 6]
+        J = state.tcp_jacobian[steps]  # [k, 2, 6, 12]
         WJ = self.W[None, None, :, None] * J
-        Hb = 2.0 * np.einsum("taki,takj->tij", J, WJ)  # [T, 12, 12]
-        gb = -2.0 * np.einsum("taki,tak->ti", WJ, e)  # [T, 12]
+        Hb = 2.0 * np.einsum("taki,takj->tij", J, WJ)  # [k, 12, 12]
+        gb = -2.0 * np.einsum("taki,tak->ti", WJ, e)  # [k, 12]
         H = np.zeros((n, n))
-        for t in range(T):
-            H[t * NQ:(t + 1) * NQ, t * NQ:(t + 1) * NQ] = Hb[t]
+        for k in range(len(steps)):
+            H[k * NQ:(k + 1) * NQ, k * NQ:(k + 1) * NQ] = Hb[k]
         return QuadraticCost(H, gb.ravel())
 
 
 @lru_cache(maxsize=8)
-def _dtd(T: int) -> np.ndarray:
-    D = second_difference(T)
-    out = np.kron(D.T @ D, np.eye(NQ))  # [T*12, T*12]
-    out.setflags(write=False)
-    return out
+def _dtd(T: int) -> sp.csr_matrix:
+    """[T, T] D^T D of the second-difference operator (pentadiagonal, sparse)."""
+    D = sp.csr_matrix(second_difference(T)) if T <= 2 else sp.diags(
+        [np.ones(T - 2), -2.0 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T), format="csr")
+    return (D.T @ D).tocsr()
 
 
 def second_difference(T: int) -> np.ndarray:
@@ -91,9 +94,14 @@ class CorrectionSmoothness:
         self._DtD = _dtd(len(self.q_ref))
 
     def compute_qp_objective(self, state) -> QuadraticCost:
-        c = (state.q - self.q_ref).ravel()
-        H = 2.0 * self.weight * self._DtD
-        return QuadraticCost(H, H @ c)
+        # the full Hessian is 2 w (D^T D kron I_12); its rows and columns of the variable steps
+        steps = state.steps
+        c = state.q - self.q_ref  # [T, 12]
+        w2 = 2.0 * self.weight
+        sub = self._DtD[steps][:, steps].toarray()
+        H = np.kron(w2 * sub, np.eye(NQ))
+        g = w2 * np.asarray(self._DtD @ c)[steps].ravel()
+        return QuadraticCost(H, g)
 
 
 class IKProximity:
@@ -108,6 +116,5 @@ class IKProximity:
         self.weight = weight
 
     def compute_qp_objective(self, state) -> QuadraticCost:
-        n = state.n
-        c = (state.q - self.q_ref).ravel()
-        return QuadraticCost(2.0 * self.weight * np.eye(n), 2.0 * self.weight * c)
+        c = (state.q - self.q_ref)[state.steps].ravel()
+        return QuadraticCost(2.0 * self.weight * np.eye(state.n), 2.0 * self.weight * c)

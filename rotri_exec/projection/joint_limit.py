@@ -22,10 +22,11 @@ class JointLimitBox:
         self.max_step = max_step
 
     def compute_qp_box(self, state) -> BoxBounds:
-        q = state.q  # [T, 12]
+        q = state.q  # [T, 12] (the bounds of the variable steps are returned)
         lo = np.maximum(self.lower[None] - q, -self.max_step)
         hi = np.minimum(self.upper[None] - q, self.max_step)
         # a start outside the tightened box: allow the step that brings it back
         lo = np.minimum(lo, 0.0)
         hi = np.maximum(hi, 0.0)
-        return BoxBounds(lo.ravel(), hi.ravel())
+        steps = state.steps
+        return BoxBounds(lo[steps].ravel(), hi[steps].ravel())

@@ -10,7 +10,13 @@ Each iteration linearises at the current trajectory (:class:`TrajectoryState`), 
 
 solves the QP (proxsuite, built once, then updated and warm-started) and steps. It
 stops when the samples are collision-free, the closure holds and the checker passes
-the output at its swept resolution, or when the iteration budget is spent.
+the output at its swept resolution, or when the iteration budget is spent, or when its
+deadline passes (checked between chunks of collision samples, SQP iterations, slices of
+proxsuite iterations and inside the checker): then it is infeasible, ``BUDGET_EXHAUSTED``.
+
+Only the steps near a violation are QP variables (``window``), and the QP is assembled
+over their columns alone, so memory follows the stretch being fixed; a stretch wider
+than ``max_variables`` allows is refused (``TOO_LARGE``) before anything is linearised.
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ import time
 
 import numpy as np
 
-from rotri_exec.exceptions import InvalidInput, ShapeError
+from rotri_exec.budget import NEVER, Deadline
+from rotri_exec.exceptions import BudgetExceeded, InvalidInput, ShapeError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.projection.assembler import QPAssembler, QPStatus
@@ -79,6 +86,7 @@ class Projector:
         self.checker = checker or None
         self.qp = QPAssembler(self.cfg.qp_eps_abs)
         self._robot_proximity = None
+        self._iterations = 0  # SQP iterations of the running projection (for a deadline's reason)
 
     # ---- helpers --------------------------------------------------------------------
     def _targets(self, traj: JointTrajectory, proposal) -> np.ndarray:
@@ -95,9 +103,11 @@ class Projector:
         t = int(np.argmax(dp.max(axis=1)))
         return float(dp.max()), float(dr.max()), t
 
-    def _check(self, traj, scene):
+    def _check(self, traj, scene, deadline=NEVER):
         if self.checker is None:
             return None
+        if deadline.bounded:
+            return self.checker.evaluate(traj, scene, None, deadline=deadline)
         return self.checker.evaluate(traj, scene, None)
 
     @staticmethod
@@ -131,7 +141,8 @@ class Projector:
         return make_proximity(self.model, scene, self.check_config, robot=self._robot_proximity)
 
     def project(self, traj: JointTrajectory, proposal=None, scene=None, q_ik=None,
-                holds: list[Hold] | None = None, report=None, budget_s: float | None = None) -> ProjectionResult:
+                holds: list[Hold] | None = None, report=None, budget_s: float | None = None,
+                deadline: Deadline | None = None) -> ProjectionResult:
         """Project a joint trajectory.
 
         Args:
@@ -143,11 +154,26 @@ class Projector:
             holds: explicit bimanual holds (default: from the checks' grasp schedule).
             report: the checker's report of ``traj`` when the caller has it (saves a check;
                 it must come from ``checker.evaluate(traj, scene, None)`` or with the proposal).
-            budget_s: wall-clock budget [s]; when it is spent between two SQP iterations the
-                projection stops, infeasible (``BUDGET_EXHAUSTED``). None: iterations only.
+            budget_s: wall-clock budget [s] from now (used when no ``deadline`` is given).
+            deadline: a :class:`~rotri_exec.budget.Deadline`; when it passes the projection
+                stops, infeasible (``BUDGET_EXHAUSTED``, its reason names the seconds). None and
+                no ``budget_s``: iterations only.
         """
         t_start = time.perf_counter()
-        deadline = None if budget_s is None else t_start + max(0.0, float(budget_s))
+        if deadline is None:
+            deadline = NEVER if budget_s is None else Deadline(max(0.0, float(budget_s)), t_start)
+        try:
+            return self._project(traj, proposal, scene, q_ik, holds, report, deadline, t_start)
+        except BudgetExceeded as exc:
+            it = self._iterations
+            log.info("projection stopped by its deadline: %s", exc)
+            return ProjectionResult(ProjectionStatus.INFEASIBLE, traj, 0.0, 0.0, None, it,
+                                    1e3 * (time.perf_counter() - t_start), reason=(
+                                        f"the time budget ({exc.budget_s:.2f} s) is spent after {it} SQP iterations "
+                                        f"({exc.elapsed_s:.2f} s)"), failure=ProjectionFailure.BUDGET_EXHAUSTED)
+
+    def _project(self, traj, proposal, scene, q_ik, holds, report, deadline: Deadline, t_start: float):
+        self._iterations = 0
         cfg = self.cfg
         if not isinstance(traj, JointTrajectory):
             raise InvalidInput("traj", f"expected a JointTrajectory. Got {type(traj).__name__}")
@@ -165,23 +191,29 @@ class Projector:
         closures = [ClosureEquality(h.steps, h.T_lr0) for h in holds]
 
         if report is None or self.checker is None:
-            report = self._check(traj, scene)
+            report = self._check(traj, scene, deadline)
         elif not self._projectable_failures(report):
-            report = self._check(traj, scene)  # a report with reachability etc.: check what we fix
+            report = self._check(traj, scene, deadline)  # a report with reachability etc.: check what we fix
         if report is not None and report.feasible:
             dev, rot, where = self._deviation(traj.q, targets)
             return ProjectionResult(ProjectionStatus.UNCHANGED, traj, dev, rot, where, 0,
                                     1e3 * (time.perf_counter() - t_start), report=report)
 
         dt = traj.dt or (proposal.dt if proposal is not None else None)
+        anchor = self._anchor(traj, proposal, dt)
+        if report is not None and cfg.window is not None:
+            # the steps that need fixing whatever the collisions (holds, limits, speed): too many
+            # for one QP is known before any linearisation
+            pre = self._widen(self._needed(np.asarray(traj.q, float), closures, dt, anchor))
+            if NQ * len(pre) > cfg.max_variables:
+                return self._too_large(traj, targets, pre, t_start, report)
         proximity = self._proximity(scene)
-        state = TrajectoryState(self.model, proximity, cfg.trigger, held_per_step(schedule, T))
+        state = TrajectoryState(self.model, proximity, cfg.trigger, held_per_step(schedule, T), deadline=deadline)
         costs = [EETracking(targets, cfg.w_position, cfg.w_rotation),
                  CorrectionSmoothness(q_ik, cfg.w_smooth), IKProximity(q_ik, cfg.w_ik)]
         boxes = [JointLimitBox(self.model.lower, self.model.upper, cfg.limit_margin, cfg.max_step)]
         names = frozenset(scene.names) if scene is not None else frozenset()
         inequalities = [CollisionAvoidance(cfg.margin, cfg.damper_gain, cfg.max_push, names, cfg.object_margin)]
-        anchor = self._anchor(traj, proposal, dt)
         if dt is not None:
             inequalities.append(VelocityLimit(cfg.velocity, dt, anchor))
 
@@ -193,6 +225,7 @@ class Projector:
         failure, reason = None, None
         it = 0
         while True:
+            deadline.check("projection")
             self._linearise(state, q, forced)
             dmin = state.min_distance()
             drift = max((float(np.abs(c.errors(state)[:, :3]).max()) if len(c.steps) else 0.0)
@@ -206,7 +239,7 @@ class Projector:
                                         closure_drift=drift, history=history)
             if own_ok and it > 0:
                 out = JointTrajectory(q, traj.gripper, traj.dt)
-                report = self._check(out, scene)
+                report = self._check(out, scene, deadline)
                 if report is None or report.feasible:
                     dev, rot, where = self._deviation(q, targets)
                     return ProjectionResult(ProjectionStatus.PROJECTED, out, dev, rot, where, it,
@@ -223,27 +256,32 @@ class Projector:
                 continue
             if it >= cfg.max_iterations:
                 break
-            if deadline is not None and time.perf_counter() > deadline:
+            if deadline.expired():
                 failure = ProjectionFailure.BUDGET_EXHAUSTED
-                reason = (f"the time budget ({budget_s:.2f} s) is spent after {it} SQP iterations "
-                          f"(distance {1e3 * dmin:.1f} mm, closure drift {1e3 * drift:.2f} mm)")
+                reason = (f"the time budget ({deadline.budget_s:.2f} s) is spent after {it} SQP iterations "
+                          f"({deadline.elapsed():.2f} s; distance {1e3 * dmin:.1f} mm, closure drift "
+                          f"{1e3 * drift:.2f} mm)")
                 break
             active_steps = self._active_steps(state, closures, dt, anchor, active_steps)
             active = (active_steps[:, None] * NQ + np.arange(NQ)[None]).ravel()
             if len(active) > cfg.max_variables:
-                failure = ProjectionFailure.TOO_LARGE
-                reason = (f"{len(active_steps)} steps need projecting at once ({len(active)} QP variables, more "
-                          f"than max_variables = {cfg.max_variables}): send shorter chunks")
+                failure, reason = ProjectionFailure.TOO_LARGE, self._too_large_reason(len(active_steps))
                 break
             state.active = np.zeros(T, bool)
             state.active[active_steps] = True
+            if dt is not None:
+                why = self._velocity_out_of_reach(q, dt, anchor, state.active)
+                if why is not None:  # the QP would be infeasible: said without solving it
+                    failure, reason = ProjectionFailure.QP_INFEASIBLE, why
+                    break
             problem = self.qp.build(state, costs, boxes, inequalities, closures, active)
-            sol = self.qp.solve(problem)
+            sol = self.qp.solve(problem, deadline)
             qp_ms += sol.solve_ms
             qp_its += sol.iterations
             it += 1
+            self._iterations = it
             if sol.status in (QPStatus.PRIMAL_INFEASIBLE, QPStatus.MAX_ITER):
-                failure, reason = self._why_infeasible(state, costs, boxes, inequalities, closures, active)
+                failure, reason = self._why_infeasible(state, costs, boxes, inequalities, closures, active, deadline)
                 break
             step = np.zeros(T * NQ)
             step[active] = sol.x
@@ -318,14 +356,20 @@ class Projector:
         T = state.T
         if self.cfg.window is None:
             return np.arange(T)
-        need = np.zeros(T, bool)
+        need = self._needed(state.q, closures, dt, anchor)
         need[list(previous)] = True
         for s in state.samples:  # pairs inside the margin (rows elsewhere are satisfied and stay)
             if len(s.distance) and s.distance.min() < self.cfg.margin:
                 need[s.t0] = need[s.t1] = True
+        return self._widen(need)
+
+    def _needed(self, q: np.ndarray, closures, dt, anchor) -> np.ndarray:
+        """[T] bool: steps with a row to satisfy whatever the collisions (a hold's closure, a
+        joint near its limit, a step near the speed limit)."""
+        T, m = len(q), self.model
+        need = np.zeros(T, bool)
         for c in closures:
             need[c.steps] = True
-        q, m = state.q, self.model
         need |= np.any((q < m.lower + self.cfg.limit_margin) | (q > m.upper - self.cfg.limit_margin), axis=1)
         if dt is not None and T > 1:
             fast = np.any(np.abs(np.diff(q, axis=0)) > 0.9 * self.cfg.velocity * dt, axis=1)
@@ -333,27 +377,84 @@ class Projector:
             need[1:] |= fast
             if anchor is not None:
                 need[0] |= bool(np.any(np.abs(q[0] - anchor) > 0.9 * self.cfg.velocity * dt))
-        w = self.cfg.window
-        idx = np.flatnonzero(need)
+        return need
+
+    def _widen(self, need: np.ndarray) -> np.ndarray:
+        """Indices of the steps within ``window`` steps of a needed one."""
+        w, T = self.cfg.window, len(need)
+        if w is None:
+            return np.arange(T)
         wide = np.zeros(T, bool)
-        for i in idx:
+        for i in np.flatnonzero(need):
             wide[max(0, i - w):i + w + 1] = True
         return np.flatnonzero(wide)
 
-    def _why_infeasible(self, state, costs, boxes, inequalities, closures, active=None):
+    def _velocity_out_of_reach(self, q: np.ndarray, dt: float, anchor, active: np.ndarray) -> str | None:
+        """Why the velocity rows cannot be met within one trust region, or None.
+
+        The rows ask ``|q[b] + d[b] - q[a] - d[a]| <= (b - a) v dt`` of every pair of steps
+        a < b (chaining the per-step rows), and each step moves by at most ``max_step`` (0:
+        a fixed step, the measured state): a pair farther apart than that makes the QP
+        infeasible. A necessary condition of the rows and the box alone, found in one pass
+        per joint (prefix minima).
+        """
+        from rotri_exec.projection.velocity_limit import INNER
+
+        lim = self.cfg.velocity * dt * (1.0 - INNER)
+        r = self.cfg.max_step * active.astype(float)
+        Q = q
+        if anchor is not None:
+            Q, r = np.vstack([anchor[None], q]), np.concatenate([[0.0], r])
+        ramp = (np.arange(len(Q)) * lim)[:, None]
+        row = (r[:-1] > 0) | (r[1:] > 0)  # the QP has the row Q[k] -> Q[k+1] (not between two fixed steps)
+        worst, where = 0.0, None
+        # chains of consecutive rows: the pairs within one chain
+        cuts = np.flatnonzero(~row)
+        for s, e in zip(np.concatenate([[0], cuts + 1]), np.concatenate([cuts, [len(row)]])):
+            if e <= s:
+                continue
+            for sign in (1.0, -1.0):
+                y = sign * Q[s:e + 1] - ramp[s:e + 1]
+                rr = r[s:e + 1, None]
+                pref = np.minimum.accumulate(y + rr, axis=0)
+                gap = (y - rr)[1:] - pref[:-1]  # > 0: out of reach
+                k = np.unravel_index(int(np.argmax(gap)), gap.shape)
+                if gap[k] > max(worst, 1e-9):
+                    worst, where = float(gap[k]), (int(s + k[0]), int(k[1]))
+        if where is None:
+            return None
+        t = where[0] + (0 if anchor is not None else 1)
+        joint = self.model.description.joint_names[where[1]]
+        return (f"the velocity limit ({self.cfg.velocity:.3g} rad/s at dt {dt:.3g} s) cannot be met within the "
+                f"trust region ({self.cfg.max_step} rad per SQP step): {joint} up to step {t} would have to "
+                f"move {worst:.3g} rad farther")
+
+    def _too_large_reason(self, steps: int) -> str:
+        return (f"{steps} steps need projecting at once ({NQ * steps} QP variables, more "
+                f"than max_variables = {self.cfg.max_variables}): send shorter chunks")
+
+    def _too_large(self, traj, targets, steps: np.ndarray, t_start: float, report) -> ProjectionResult:
+        dev, rot, _ = self._deviation(traj.q, targets)
+        reason = self._too_large_reason(len(steps))
+        log.info("projection infeasible: %s", reason)
+        return ProjectionResult(ProjectionStatus.INFEASIBLE, traj, dev, rot, int(steps[0]), 0,
+                                1e3 * (time.perf_counter() - t_start), reason=reason,
+                                failure=ProjectionFailure.TOO_LARGE, report=report)
+
+    def _why_infeasible(self, state, costs, boxes, inequalities, closures, active=None, deadline=NEVER):
         """Name the constraint family that makes the QP infeasible (probe QPs without it)."""
         probe = QPAssembler(self.cfg.qp_eps_abs)
         solvable = (QPStatus.SOLVED, QPStatus.OTHER)
         if closures:
             p = self.qp.build(state, costs, boxes, inequalities, [], active)
-            if probe.solve(p).status in solvable:
+            if probe.solve(p, deadline).status in solvable:
                 return (ProjectionFailure.CLOSURE_IMPOSSIBLE,
                         ("the closure of the bimanual hold cannot be kept within the joint limits, "
                          "velocity limits and collision constraints"))
         if state.min_distance() < self.cfg.margin:
             others = [c for c in inequalities if c is not inequalities[0]]  # [0]: the collision rows
             p = self.qp.build(state, costs, boxes, others, closures, active)
-            if probe.solve(p).status in solvable:
+            if probe.solve(p, deadline).status in solvable:
                 return (ProjectionFailure.COLLISION_REMAINS,
                         (f"the collision (distance {1e3 * state.min_distance():.1f} mm) cannot be removed by "
                          "a local correction within the trust region: the fallback planner's case"))

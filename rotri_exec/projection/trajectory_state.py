@@ -9,6 +9,12 @@ A collision sample is a configuration on the segment between steps ``t0`` and ``
 ``q_s = (1 - alpha) q[t0] + alpha q[t1]`` (waypoints are ``alpha = 0``, ``t0 = t1``), so a
 collision between two waypoints (found by the swept check) is linearised where it
 happens and its row acts on both neighbouring steps.
+
+Only the steps in ``active`` are QP variables: every term builds its matrices over those
+steps' columns alone (:meth:`TrajectoryState.offsets`), so a QP's size follows the
+stretch that needs fixing, not the trajectory's length. Extra (segment) samples are
+evaluated in chunks of :data:`CHUNK` configurations, with the deadline checked between
+chunks, and only those with a pair under the trigger are kept (the others give no row).
 """
 
 from __future__ import annotations
@@ -16,9 +22,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from rotri_exec.budget import NEVER
 from rotri_exec.model import DualArmModel
 from rotri_exec.projection.proximity import distance_gradient
 from rotri_exec.types import NQ
+
+CHUNK = 2048  # collision samples evaluated at once (bounds the broadphase's arrays)
 
 
 class SampleRows:
@@ -62,9 +71,12 @@ class TrajectoryState:
         proximity: object with ``nearest_pairs(q, held, threshold)`` (see proximity.py).
         trigger: pairs closer than this are reported [m].
         held: optional per-step held-object dicts (``held[t]`` -> {"left": ..., "right": ...}).
+        deadline: :class:`~rotri_exec.budget.Deadline` checked between chunks of samples
+            (stage ``projection``).
     """
 
-    def __init__(self, model: DualArmModel, proximity, trigger: float, held=None):
+    def __init__(self, model: DualArmModel, proximity, trigger: float, held=None, deadline=NEVER):
+        self.deadline = deadline
         self.model = model
         self.proximity = proximity
         self.trigger = trigger
@@ -87,14 +99,36 @@ class TrajectoryState:
         return len(self.q)
 
     @property
+    def steps(self) -> np.ndarray:
+        """Indices of the steps that are QP variables (all when ``active`` is None)."""
+        return np.arange(self.T) if self.active is None else np.flatnonzero(self.active)
+
+    @property
     def n(self) -> int:
-        return self.q.size
+        """Number of QP variables (12 per variable step)."""
+        return NQ * (self.T if self.active is None else int(np.count_nonzero(self.active)))
+
+    def offsets(self) -> np.ndarray:
+        """[T] column of each step's first joint in the QP variables (-1: a fixed step)."""
+        out = np.full(self.T, -1, np.int64)
+        st = self.steps
+        out[st] = NQ * np.arange(len(st))
+        return out
 
     def _kinematics(self, q: np.ndarray) -> None:
         pin.computeJointJacobians(self.model.model, self.data, q)
         pin.updateFramePlacements(self.model.model, self.data)
 
-    def _batch_rows(self, t0s, t1s, alphas, Q: np.ndarray) -> list[SampleRows]:
+    def _batch_rows(self, t0s, t1s, alphas, Q: np.ndarray, keep_empty: bool = True) -> list[SampleRows]:
+        out: list[SampleRows] = []
+        for a in range(0, len(Q), CHUNK):
+            self.deadline.check("projection")
+            sl = slice(a, a + CHUNK)
+            rows = self._chunk_rows(t0s[sl], t1s[sl], alphas[sl], Q[sl])
+            out.extend(rows if keep_empty else (r for r in rows if len(r.distance)))
+        return out
+
+    def _chunk_rows(self, t0s, t1s, alphas, Q: np.ndarray) -> list[SampleRows]:
         if hasattr(self.proximity, "nearest_pairs_batch"):
             held = None if self.held is None else [self.held[t] for t in t0s]
             all_pairs = self.proximity.nearest_pairs_batch(Q, held, self.trigger)
@@ -123,7 +157,8 @@ class TrajectoryState:
         return self.add_samples(extra_samples)
 
     def add_samples(self, extra_samples) -> TrajectoryState:
-        """Add collision samples (t, alpha) on the segments t -> t+1 of the current q."""
+        """Add collision samples (t, alpha) on the segments t -> t+1 of the current q (only
+        those with a pair under the trigger are kept)."""
         if len(extra_samples) == 0:
             return self
         T = self.T
@@ -131,7 +166,7 @@ class TrajectoryState:
         a = np.array([float(al) for _, al in extra_samples])
         t1 = np.minimum(t0 + 1, T - 1)
         Q = (1.0 - a)[:, None] * self.q[t0] + a[:, None] * self.q[t1]
-        self.samples.extend(self._batch_rows(t0, t1, a, Q))
+        self.samples.extend(self._batch_rows(t0, t1, a, Q, keep_empty=False))
         return self
 
     def waypoint_distances(self) -> np.ndarray:

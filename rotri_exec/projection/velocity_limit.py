@@ -28,19 +28,22 @@ class VelocityLimit:
     def compute_qp_inequalities(self, state) -> LinearInequality:
         q = state.q  # [T, 12]
         T = len(q)
-        n = T * NQ
+        n = state.n
+        col = state.offsets()  # columns of the variable steps (-1: fixed)
         first = 0 if self.q_before is not None else 1
         # rows whose two steps are both fixed cannot change: skipped
-        steps = [t for t in range(first, T) if state.is_active(t) or (t > 0 and state.is_active(t - 1))]
+        steps = [t for t in range(first, T) if col[t] >= 0 or (t > 0 and col[t - 1] >= 0)]
         m = len(steps) * NQ
         G = np.zeros((m, n))
         diff = np.empty((len(steps), NQ))
         r = np.arange(NQ)
         for k, t in enumerate(steps):
             rows = k * NQ + r
-            G[rows, t * NQ + r] = 1.0
+            if col[t] >= 0:
+                G[rows, col[t] + r] = 1.0
             if t > 0:
-                G[rows, (t - 1) * NQ + r] = -1.0
+                if col[t - 1] >= 0:
+                    G[rows, col[t - 1] + r] = -1.0
                 diff[k] = q[t] - q[t - 1]
             else:
                 diff[k] = q[0] - self.q_before

@@ -5,6 +5,8 @@ near-duplicate waypoints, fit a chord-length cubic spline per segment (densified
 leaves the input path by more than the tolerance), time each segment with TOPPRA (seidel,
 constant path acceleration per stage, measured overshoot corrected), add the gripper
 dwells, sample at the controller rate and re-check the samples against every limit.
+A deadline is checked before each segment and each densification round: past it the
+result is ``BUDGET_EXCEEDED``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import time
 import numpy as np
 from toppra.algorithm import ParameterizationReturnCode
 
-from rotri_exec.exceptions import InvalidInput
+from rotri_exec.budget import NEVER, Deadline
+from rotri_exec.exceptions import BudgetExceeded, InvalidInput
 from rotri_exec.model import DualArmModel
 from rotri_exec.timing.config import TimingConfig
 from rotri_exec.timing.path import SegmentPath, densify
@@ -52,13 +55,16 @@ class TimeParameterizer:
         self._tcp = TcpSpeed(model)
 
     # ---- public ------------------------------------------------------------------
-    def parameterize(self, path: JointTrajectory, start_velocity: np.ndarray | None = None) -> TimingResult:
+    def parameterize(self, path: JointTrajectory, start_velocity: np.ndarray | None = None,
+                     deadline: Deadline | None = None) -> TimingResult:
         """Time a joint path.
 
         Args:
             path: q [T, 12] and gripper [T, 2]; its ``dt`` is ignored.
             start_velocity: optional [12] joint velocity at the first waypoint [rad/s]
                 (continuing a motion); it must point along the path's start tangent.
+            deadline: a :class:`~rotri_exec.budget.Deadline` checked before each segment and
+                each densification round (``BUDGET_EXCEEDED`` once it has passed).
         Returns:
             A :class:`TimingResult`; expected failures are statuses.
         Raises:
@@ -80,9 +86,11 @@ class TimeParameterizer:
                 return self._fail(t0, TimingStatus.START_UNCONTROLLABLE,
                                   "the start velocity exceeds the joint velocity limits")
         try:
-            pieces, infos, deviation = self._time_segments(q, grip, v0)
+            pieces, infos, deviation = self._time_segments(q, grip, v0, deadline or NEVER)
         except _Failure as f:
             return self._fail(t0, f.status, f.reason, f.code)
+        except BudgetExceeded as exc:
+            return self._fail(t0, TimingStatus.BUDGET_EXCEEDED, str(exc))
         timed = sample(pieces, self.config.rate_hz)
         cfg = self.config
         chk = check_limits(timed, cfg.vel, cfg.acc, self.model, cfg.tcp_speed, self._tcp)
@@ -106,7 +114,7 @@ class TimeParameterizer:
         return res
 
     # ---- stages ------------------------------------------------------------------
-    def _time_segments(self, q, grip, v0):
+    def _time_segments(self, q, grip, v0, deadline: Deadline = NEVER):
         cfg = self.config
         segments = split_segments(q, grip, cfg)
         pieces: list[Piece] = []
@@ -115,9 +123,10 @@ class TimeParameterizer:
         deviation = 0.0
         min_dwell = 2.0 / cfg.rate_hz  # a gripper change needs two samples at rest
         for k, seg in enumerate(segments):
+            deadline.check("timing")
             motion, n_wp, n_grid, solves, slowdown, code, dev = 0.0, len(seg.q), 0, 0, 1.0, None, 0.0
             if seg.moves:
-                path, dev = self._fit(seg)
+                path, dev = self._fit(seg, deadline)
                 sd0 = self._start_speed(path, v0) if (k == 0 and v0 is not None) else 0.0
                 prof = self._solve(path, sd0)
                 pieces.append(Piece(t, prof.duration, seg.gripper, path=path, profile=prof))
@@ -138,10 +147,11 @@ class TimeParameterizer:
             pieces.append(Piece(0.0, 0.0, segments[0].gripper, q=segments[0].q[-1]))
         return pieces, infos, deviation
 
-    def _fit(self, seg: Segment) -> tuple[SegmentPath, float]:
+    def _fit(self, seg: Segment, deadline: Deadline = NEVER) -> tuple[SegmentPath, float]:
         cfg = self.config
         wp = seg.q
         for _ in range(DENSIFY_ROUNDS + 1):
+            deadline.check("timing")
             path = SegmentPath(wp, cfg.gridpoints_per_interval, cfg.min_gridpoints)
             dev = path.deviation()
             if dev.max() <= cfg.path_tolerance:

@@ -23,6 +23,7 @@ class TimingStatus(enum.Enum):
     JOINT_LIMITS = "joint_limits"  # a sample lies outside the joint limits
     LIMITS_EXCEEDED = "limits_exceeded"  # a sample exceeds a velocity/acceleration/TCP limit
     GRIPPER_IN_MOTION = "gripper_in_motion"  # a gripper command falls on a moving sample
+    BUDGET_EXCEEDED = "budget_exceeded"  # the deadline passed before every segment was timed
 
     @property
     def ok(self) -> bool:
