@@ -95,4 +95,4 @@ def load(name: str = "dual_xarm6", scene: str | Path | dict | None = None) -> Ro
                             arms=("left", "right"), scene=data)
 
 
-__all__ = ["load", "RobotDescription", "UnknownRobot", "SceneFileError", "DEFAULT_SCENE", "xarm6"]
+__all__ = ["DEFAULT_SCENE", "RobotDescription", "SceneFileError", "UnknownRobot", "load", "xarm6"]

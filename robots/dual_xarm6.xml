@@ -163,8 +163,8 @@
     <exclude body1="right_gripper_body" body2="right_link4"/>
   </contact>
   <equality>
-    <joint name="left_finger_mimic" joint1="left_finger2_joint" joint2="left_finger1_joint" polycoef="0 1 0 0 0"/>
-    <joint name="right_finger_mimic" joint1="right_finger2_joint" joint2="right_finger1_joint" polycoef="0 1 0 0 0"/>
+    <joint name="left_finger_mimic" joint1="left_finger2_joint" joint2="left_finger1_joint" polycoef="0 1 0 0 0" solref="0.004 1"/>
+    <joint name="right_finger_mimic" joint1="right_finger2_joint" joint2="right_finger1_joint" polycoef="0 1 0 0 0" solref="0.004 1"/>
   </equality>
   <actuator>
     <position name="left_joint1" joint="left_joint1" kp="3000" kv="120" ctrlrange="-6.2831853071795862 6.2831853071795862" forcerange="-50 50"/>
@@ -179,7 +179,7 @@
     <position name="right_joint4" joint="right_joint4" kp="800" kv="25" ctrlrange="-6.2831853071795862 6.2831853071795862" forcerange="-32 32"/>
     <position name="right_joint5" joint="right_joint5" kp="800" kv="25" ctrlrange="-1.6929700000000001 3.1415926535897931" forcerange="-32 32"/>
     <position name="right_joint6" joint="right_joint6" kp="400" kv="12" ctrlrange="-6.2831853071795862 6.2831853071795862" forcerange="-20 20"/>
-    <position name="left_gripper" joint="left_finger1_joint" kp="3000" kv="40" ctrlrange="0 0.042999999999999997" forcerange="-30 30"/>
-    <position name="right_gripper" joint="right_finger1_joint" kp="3000" kv="40" ctrlrange="0 0.042999999999999997" forcerange="-30 30"/>
+    <position name="left_gripper" joint="left_finger1_joint" kp="3000" kv="200" ctrlrange="0 0.042999999999999997" forcerange="-30 30"/>
+    <position name="right_gripper" joint="right_finger1_joint" kp="3000" kv="200" ctrlrange="0 0.042999999999999997" forcerange="-30 30"/>
   </actuator>
 </mujoco>

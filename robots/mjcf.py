@@ -43,16 +43,16 @@ FINGER_MASS = 0.05  # [kg] estimated
 FINGER_STROKE = D.GRIPPER_MAX_OPENING / 2  # [m] per finger, from open to closed
 GRIP_FORCE = 30.0  # [N] the actuator's force limit (estimated)
 GRIP_KP = 3000.0  # [N/m]
-GRIP_KV = 40.0  # [N s/m]
+GRIP_KV = 200.0  # [N s/m]: closes at most F / kv = 0.15 m/s, 43 mm in ~0.3 s
 PAD_FRICTION = (1.0, 0.01, 0.0002)  # sliding, torsional, rolling
 TIMESTEP = 0.002  # [s]
 
 
-def _fmt(v) -> str:
+def fmt(v) -> str:
     return " ".join(f"{float(x):.17g}" if abs(float(x)) > 1e-15 else "0" for x in np.ravel(v))
 
 
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+def quat_wxyz(R: np.ndarray) -> np.ndarray:
     """Rotation matrix -> unit quaternion (w, x, y, z), w >= 0."""
     w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
     x = math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
@@ -89,25 +89,25 @@ def _arm(prefix: str, base: np.ndarray, indent: str) -> list[str]:
     """The nested bodies of one arm, its base at the world placement ``base`` (4x4)."""
     p = prefix
     caps = capsules_in_link_frames()
-    lines = [f'{indent}<body name="{p}link_base" pos="{_fmt(base[:3, 3])}" quat="{_fmt(_quat_wxyz(base[:3, :3]))}">']
+    lines = [f'{indent}<body name="{p}link_base" pos="{fmt(base[:3, 3])}" quat="{fmt(quat_wxyz(base[:3, :3]))}">']
     depth = indent + "  "
 
     def geoms(link: str, ind: str) -> None:
         for lk, name, a, b, r in caps:
             if lk == link:
                 lines.append(f'{ind}<geom name="{p}{name}" class="link" type="capsule" size="{r:g}" '
-                             f'fromto="{_fmt(np.concatenate([a, b]))}"/>')
+                             f'fromto="{fmt(np.concatenate([a, b]))}"/>')
 
     geoms("link_base", depth)
     closers = []
     for k, j in enumerate(D.JOINTS):
         R = rot_rpy(j.rpy)
-        lines.append(f'{depth}<body name="{p}{j.child}" pos="{_fmt(j.xyz)}" quat="{_fmt(_quat_wxyz(R))}" '
+        lines.append(f'{depth}<body name="{p}{j.child}" pos="{fmt(j.xyz)}" quat="{fmt(quat_wxyz(R))}" '
                      'gravcomp="1">')
         inner = depth + "  "
         com, full = link_inertia(j.child)
-        lines.append(f'{inner}<inertial pos="{_fmt(com)}" mass="{D.LINK_MASSES[j.child]:g}" '
-                     f'fullinertia="{_fmt(full)}"/>')
+        lines.append(f'{inner}<inertial pos="{fmt(com)}" mass="{D.LINK_MASSES[j.child]:g}" '
+                     f'fullinertia="{fmt(full)}"/>')
         lines.append(f'{inner}<joint name="{p}{j.name}" axis="0 0 1" range="{j.lower:.17g} {j.upper:.17g}" '
                      f'armature="{ARMATURE[k]:g}" damping="{DAMPING[k]:g}" actuatorfrcrange="{-j.effort:g} '
                      f'{j.effort:g}" actuatorgravcomp="true"/>')
@@ -120,18 +120,18 @@ def _arm(prefix: str, base: np.ndarray, indent: str) -> list[str]:
     for name, c, s in D.GRIPPER_BOXES:
         half = np.asarray(s) / 2
         if name == "gripper_body":
-            lines.append(f'{depth}<body name="{p}{name}" pos="{_fmt(c)}" gravcomp="1">')
+            lines.append(f'{depth}<body name="{p}{name}" pos="{fmt(c)}" gravcomp="1">')
             lines.append(f'{depth}  <inertial pos="0 0 0" mass="0.8" diaginertia="0.0015 0.001 0.0015"/>')
-            lines.append(f'{depth}  <geom name="{p}{name}_box" class="link" type="box" size="{_fmt(half)}"/>')
+            lines.append(f'{depth}  <geom name="{p}{name}_box" class="link" type="box" size="{fmt(half)}"/>')
             lines.append(f'{depth}</body>')
             continue
         inward = -1.0 if c[1] > 0 else 1.0  # each finger closes towards the TCP's y = 0
-        lines.append(f'{depth}<body name="{p}{name}" pos="{_fmt(c)}" gravcomp="1">')
+        lines.append(f'{depth}<body name="{p}{name}" pos="{fmt(c)}" gravcomp="1">')
         lines.append(f'{depth}  <inertial pos="0 0 0" mass="{FINGER_MASS:g}" '
                      'diaginertia="2e-5 2e-5 5e-6"/>')
         lines.append(f'{depth}  <joint name="{p}{name}_joint" type="slide" axis="0 {inward:g} 0" '
                      f'range="0 {FINGER_STROKE:.17g}" damping="5" armature="0.01"/>')
-        lines.append(f'{depth}  <geom name="{p}{name}_box" class="pad" type="box" size="{_fmt(half)}"/>')
+        lines.append(f'{depth}  <geom name="{p}{name}_box" class="pad" type="box" size="{fmt(half)}"/>')
         lines.append(f'{depth}</body>')
     lines += reversed(closers)
     lines.append(f"{indent}</body>")
@@ -166,7 +166,7 @@ def dual_mjcf(base_left: np.ndarray, base_right: np.ndarray) -> str:
         '      <geom contype="1" conaffinity="1" condim="3" friction="0.6 0.005 0.0001" rgba="0.8 0.8 0.82 1"/>',
         "    </default>",
         '    <default class="pad">',
-        (f'      <geom contype="1" conaffinity="1" condim="4" friction="{_fmt(PAD_FRICTION)}" '
+        (f'      <geom contype="1" conaffinity="1" condim="4" friction="{fmt(PAD_FRICTION)}" '
         'solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.2 0.2 0.2 1"/>'),
         "    </default>",
         "  </default>",
@@ -181,7 +181,7 @@ def dual_mjcf(base_left: np.ndarray, base_right: np.ndarray) -> str:
     lines.append("  <equality>")
     for side, _ in sides:
         lines.append(f'    <joint name="{side}_finger_mimic" joint1="{side}_finger2_joint" '
-                     f'joint2="{side}_finger1_joint" polycoef="0 1 0 0 0"/>')
+                     f'joint2="{side}_finger1_joint" polycoef="0 1 0 0 0" solref="0.004 1"/>')
     lines.append("  </equality>")
     lines.append("  <actuator>")
     for side, _ in sides:

@@ -136,10 +136,10 @@ def test_a_closed_gripper_holds_a_block_by_friction_while_the_arm_lifts():
     tcp = d0.site_xpos[mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "left_tcp")].copy()
     R = d0.site_xmat[mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "left_tcp")].reshape(3, 3)
     half = np.array([0.015, 0.02, 0.015])  # 4 cm across the pads (the TCP's y axis)
-    quat = mjcf._quat_wxyz(R)
+    quat = mjcf.quat_wxyz(R)
     top = tcp[2] - half[2]
-    extra = (f'<body name="block" pos="{mjcf._fmt(tcp)}" quat="{mjcf._fmt(quat)}"><freejoint/>'
-             f'<geom type="box" size="{mjcf._fmt(half)}" mass="0.2" friction="1 0.01 0.0002"/></body>'
+    extra = (f'<body name="block" pos="{mjcf.fmt(tcp)}" quat="{mjcf.fmt(quat)}"><freejoint/>'
+             f'<geom type="box" size="{mjcf.fmt(half)}" mass="0.2" friction="1 0.01 0.0002"/></body>'
              f'<geom name="pedestal" type="box" size="0.03 0.03 {top / 2:.6f}" '
              f'pos="{tcp[0]:.6f} {tcp[1]:.6f} {top / 2:.6f}"/>')
     xml = XML.read_text().replace("  </worldbody>", f"    {extra}\n  </worldbody>")

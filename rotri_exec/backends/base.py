@@ -74,6 +74,8 @@ class ExecutionReport:
         events: what happened, in order.
         steps_planned: samples in the plan.
         wall_s: wall-clock time of the execution [s].
+        details: what a backend measures beyond these (the physics backend: tracking error,
+            contacts, executed collisions).
     """
 
     status: ExecutionStatus
@@ -89,6 +91,7 @@ class ExecutionReport:
     events: list = field(default_factory=list)
     steps_planned: int = 0
     wall_s: float = 0.0
+    details: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -189,6 +192,7 @@ def validate_timed(timed: TimedTrajectory) -> None:
 # ---- registry (the meshcat playback plugs in here) ---------------------------------
 _REGISTRY: dict[str, str | type] = {
     "sim": "rotri_exec.backends.sim:KinematicSim",
+    "mujoco": "rotri_exec.backends.mujoco_sim:MujocoSim",
     "xarm": "rotri_exec.backends.xarm:XArmPair",
     "meshcat": "rotri_exec.viz.playback:MeshcatPlayback",
 }

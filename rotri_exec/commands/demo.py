@@ -16,6 +16,7 @@ import numpy as np
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "proposal_tray_lift.json"
 LIFT_SUCCESS = 0.15  # [m] the tray counts as lifted 15 cm above where it stood
+WORLDS = ("kinematic", "mujoco")
 
 
 def add_parser(sub):
@@ -24,6 +25,9 @@ def add_parser(sub):
     p.add_argument("--out", default="out/demo", help="folder for plan.json and plan.html (default out/demo)")
     p.add_argument("--proposal", default=str(DATA), help="another rotri-proposal/1 file to run instead")
     p.add_argument("--no-html", action="store_true", help="do not write the meshcat HTML page")
+    p.add_argument("--world", choices=WORLDS, default="kinematic",
+                   help="where the plan is executed: the kinematic simulation (grasp rules) or MuJoCo "
+                        "contact physics (default kinematic)")
     return p
 
 
@@ -87,14 +91,26 @@ def run(args) -> int:
         return 1
     print(f"  duration {plan.duration:.2f} s at {plan.timed.rate_hz:g} Hz; stage timings: "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in plan.timings_ms.items()))
-    with KinematicSim(executor.model, scene) as sim:
+    if args.world == "mujoco":
+        from rotri_exec.backends.mujoco_sim import MujocoSim
+
+        backend = MujocoSim(executor.model, scene)
+    else:
+        backend = KinematicSim(executor.model, scene)
+    with backend as sim:
         rep = sim.execute(plan.timed)
     z0 = float(scene.object(proposal.object).pose[2]) if proposal.object else 0.0
     z1 = float(np.asarray(rep.final_object_poses[proposal.object])[2]) if proposal.object else 0.0
     lifted = z1 - z0
     events = ", ".join(f"{e.kind}" + (f" {e.object}" if e.object else "") + (f" ({e.arm})" if e.arm else "")
                        + f" at {e.t:.2f} s" for e in rep.events if e.kind != "gripper") or "none"
-    print(f"  simulation: events: {events}")
+    print(f"  {args.world} world: events: {events}")
+    physics = rep.details if args.world == "mujoco" else None
+    if physics:
+        tr = physics["tracking"]
+        print(f"    mujoco {physics['mujoco']}: tracking error max {1e3 * tr['tcp_max']:.1f} mm at the TCP, "
+              f"{1e3 * tr['joint_max']:.1f} mrad at the joints; executed collisions "
+              f"{len(physics['collisions'])}; drops {len(physics['drops'])}")
     if not args.no_html:
         try:
             from rotri_exec.viz import export_plan_html
@@ -103,6 +119,6 @@ def run(args) -> int:
         if export_plan_html is not None:
             path = export_plan_html(executor.model, plan, proposal, scene, out / "plan.html")
             print(f"  meshcat page: {path}")
-    ok = lifted > LIFT_SUCCESS
+    ok = lifted > LIFT_SUCCESS and not (physics and (physics["collisions"] or physics["drops"]))
     print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if ok else 'FAILURE'}")
     return 0 if ok else 1

@@ -1,0 +1,384 @@
+"""``MujocoSim``: a timed plan executed under MuJoCo's contact dynamics.
+
+The plan is streamed as the xArm SDK streams it in servo mode: at each sample (the plan's
+rate) the joint targets and the gripper commands are set, and physics runs at its own,
+finer step until the next sample. The arms' actuators are the force-limited servos of
+``robots/dual_xarm6.xml``; the streamed target carries the plan's velocity and
+acceleration as feedforward (a PD servo with feedforward tracks a timed path the way a
+position-controlled arm does), and gravity is compensated through the actuators.
+
+What happened is read from the physics state, not from rules:
+
+* tracking: the largest joint error and TCP position error against the plan's samples;
+* contacts: every touching pair, with its deepest penetration and largest normal force;
+* holds: an object is held by a gripper while both of its finger pads touch it (a
+  ``grasp`` event when that starts; ``release`` when it ends after the gripper opened,
+  ``slip`` when it ends with the gripper still closed);
+* drops: an object that falls more than ``drop_height`` below where it was let go;
+* executed collisions: contacts that no plan should make -- robot with robot, robot with
+  the table, an arm link (not the gripper) with an object.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots import mjcf
+from robots import xarm6_description as D
+from rotri_exec.backends.base import (
+    Backend,
+    Event,
+    ExecutionReport,
+    ExecutionStatus,
+    validate_timed,
+)
+from rotri_exec.backends.mujoco_scene import TABLE, ObjectPhysics, scene_mjcf
+from rotri_exec.exceptions import ConfigError
+from rotri_exec.model import DualArmModel
+from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory, as_array
+
+try:
+    import mujoco
+except ImportError:  # pragma: no cover - mujoco is a dependency
+    mujoco = None
+
+log = logging.getLogger(__name__)
+
+PAD_PARTS = ("finger1", "finger2")
+GRIPPER_PARTS = ("gripper_body", *PAD_PARTS)
+
+
+@dataclass(frozen=True)
+class MujocoConfig:
+    """How a plan is run in physics.
+
+    Attributes:
+        timestep: physics step [s] (the plan's period must be a whole number of them).
+        settle_s: physics time after the last sample with the last targets held [s], so
+            that what was let go comes to rest before the state is read.
+        start_tolerance: largest joint difference [rad] between the simulated state and a
+            plan's first sample (a farther start is refused, as on the real arms).
+        drop_height: an object that falls farther than this [m] below where it was let go
+            is a ``drop``.
+        feedforward: stream the plan's velocity and acceleration with the target.
+        objects: mass density and friction of the scene's objects.
+    """
+
+    timestep: float = mjcf.TIMESTEP
+    settle_s: float = 0.5
+    start_tolerance: float = 0.01
+    drop_height: float = 0.03
+    feedforward: bool = True
+    objects: ObjectPhysics = field(default_factory=ObjectPhysics)
+
+    def __post_init__(self):
+        for name in ("timestep", "start_tolerance", "drop_height"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        if not (np.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ConfigError(f"`settle_s` must be >= 0. Got {self.settle_s}")
+
+
+@dataclass
+class _Contact:
+    """The worst of one touching pair over an execution."""
+
+    pair: tuple[str, str]
+    kind: str  # "collision" (unexpected) or "contact"
+    first_t: float
+    depth: float = 0.0  # [m] deepest penetration (positive)
+    force: float = 0.0  # [N] largest normal force
+    samples: int = 0
+
+    def to_dict(self) -> dict:
+        return {"pair": list(self.pair), "kind": self.kind, "first_t": round(self.first_t, 4),
+                "depth": self.depth, "force": self.force, "samples": self.samples}
+
+
+class MujocoSim(Backend):
+    """The dual xArm6 and a scene's objects under MuJoCo physics.
+
+    Args:
+        model: the dual-arm model (its base placements and table place the physics model).
+        scene: the objects (free bodies); default: none.
+        config: :class:`MujocoConfig`.
+        q0: [12] initial joints; None: adopt the first plan's start.
+        gripper0: [2] initial openness (left, right).
+    """
+
+    name = "mujoco"
+
+    def __init__(self, model: DualArmModel, scene: Scene | None = None, config: MujocoConfig | None = None,
+                 q0=None, gripper0=(1.0, 1.0)):
+        if mujoco is None:  # pragma: no cover
+            raise ConfigError("MujocoSim needs the mujoco package")
+        super().__init__()
+        self.model = model
+        self.config = config or MujocoConfig()
+        self._scene = scene or Scene()
+        self._q0 = None if q0 is None else as_array(q0, "q0", (12,))
+        self._grip = as_array(gripper0, "gripper0", (2,)).copy()
+        self._build()
+
+    # ---- model ---------------------------------------------------------------------
+    def _build(self) -> None:
+        self.xml = scene_mjcf(self.model, self._scene, self.config.objects)
+        m = mujoco.MjModel.from_xml_string(self.xml)
+        m.opt.timestep = self.config.timestep
+        self.mj, self.data = m, mujoco.MjData(m)
+        self._ref = mujoco.MjData(m)  # planned configuration, for the planned TCP
+        jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
+        arm_joints = [jid(f"{a}_{j.name}") for a in ARMS for j in D.JOINTS]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in arm_joints])
+        self._vadr = np.array([m.jnt_dofadr[j] for j in arm_joints])
+        self._finger_adr = np.array([[m.jnt_qposadr[jid(f"{a}_{f}_joint")] for f in PAD_PARTS] for a in ARMS])
+        aid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
+        self._arm_act = np.array([aid(f"{a}_{j.name}") for a in ARMS for j in D.JOINTS])
+        self._grip_act = np.array([aid(f"{a}_gripper") for a in ARMS])
+        self._kp = m.actuator_gainprm[self._arm_act, 0].copy()
+        self._kv = -m.actuator_biasprm[self._arm_act, 2].copy()
+        self._tcp = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{a}_tcp") for a in ARMS])
+        self._bodies = {o.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in self._scene.objects}
+        # who owns each geom: ("robot", arm, part) | ("table",) | ("object", name)
+        owner = []
+        names = set(self._bodies)
+        for g in range(m.ngeom):
+            gname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) or ""
+            if gname == TABLE:
+                owner.append(("table", None, TABLE))
+            elif bname in names:
+                owner.append(("object", None, bname))
+            else:
+                arm, _, part = bname.partition("_")
+                owner.append(("robot", arm, part))
+        self._owner = owner
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        m, d = self.mj, self.data
+        mujoco.mj_resetData(m, d)
+        q0 = self.model.home if self._q0 is None else self._q0
+        d.qpos[self._qadr] = q0
+        d.ctrl[self._arm_act] = q0
+        for a in range(2):
+            travel = mjcf.gripper_ctrl(self._grip[a])
+            d.qpos[self._finger_adr[a]] = travel
+            d.ctrl[self._grip_act[a]] = travel
+        mujoco.mj_forward(m, d)
+        self._started = self._q0 is not None
+        self._free_since: dict[str, float] = {}  # object -> z where it was let go
+        self._held: list[str | None] = [None, None]
+        self._dropped: set[str] = set()
+
+    # ---- Backend -------------------------------------------------------------------
+    def _connect(self) -> None:
+        log.debug("mujoco %s: %d bodies, %d geoms", mujoco.__version__, self.mj.nbody, self.mj.ngeom)
+
+    def _disconnect(self) -> None:
+        pass
+
+    def current_state(self) -> RobotStateIn:
+        return RobotStateIn.create(self.data.qpos[self._qadr].copy(), self._openness())
+
+    @property
+    def object_poses(self) -> dict[str, np.ndarray]:
+        """Current world poses [7] (xyzw quaternion) of the scene's objects."""
+        out = {}
+        for n, b in self._bodies.items():
+            w, x, y, z = self.data.xquat[b]
+            q = np.array([x, y, z, w]) * (1 if w >= 0 else -1)
+            out[n] = np.concatenate([self.data.xpos[b], q])
+        return out
+
+    @property
+    def held(self) -> dict[str, str | None]:
+        return dict(zip(ARMS, self._held))
+
+    def execute(self, timed: TimedTrajectory, scene: Scene | None = None) -> ExecutionReport:
+        """Run a timed trajectory in physics. ``scene`` (if given) rebuilds the world with it."""
+        validate_timed(timed)
+        self._require_connected()
+        wall0 = time.perf_counter()
+        if scene is not None:
+            self._scene = scene
+            self._q0 = None
+            self._build()
+        m, d, cfg = self.mj, self.data, self.config
+        N = len(timed.t)
+        period = 1.0 / timed.rate_hz
+        sub = int(round(period / m.opt.timestep))
+        if sub < 1 or abs(sub * m.opt.timestep - period) > 1e-9:
+            return ExecutionReport(ExecutionStatus.REFUSED_PLAN, self.name,
+                                   f"the plan's period {period:g} s is not a whole number of physics steps "
+                                   f"({m.opt.timestep:g} s)", steps_planned=N)
+        if not self._started:
+            self._q0 = timed.q[0].copy()
+            self._grip = timed.gripper[0].copy()
+            self._reset_state()
+        gap = float(np.abs(timed.q[0] - d.qpos[self._qadr]).max())
+        if gap > cfg.start_tolerance:
+            return ExecutionReport(ExecutionStatus.REFUSED_START, self.name,
+                                   f"the plan starts {gap:.4f} rad from the simulated state "
+                                   f"(tolerance {cfg.start_tolerance})", steps_planned=N)
+        names = sorted(self._bodies)
+        q_out, g_out = np.empty((N, 12)), np.empty((N, 2))
+        poses = {n: np.empty((N, 7)) for n in names}
+        held = np.full((N, 2), -1, dtype=int)
+        events: list[Event] = []
+        contacts: dict[tuple[str, str], _Contact] = {}
+        joint_err = tcp_err = 0.0
+        prev_cmd = timed.gripper[0].copy()
+        for k in range(N):
+            t = float(timed.t[k] - timed.t[0])
+            start, target = d.ctrl[self._arm_act].copy(), self._target(timed, k)
+            d.ctrl[self._grip_act] = [mjcf.gripper_ctrl(g) for g in timed.gripper[k]]
+            for a, arm in enumerate(ARMS):
+                if timed.gripper[k, a] != prev_cmd[a]:
+                    events.append(Event(t, k, "gripper", arm, None,
+                                        f"{prev_cmd[a]:.3f} -> {timed.gripper[k, a]:.3f}"))
+            for s in range(sub):
+                # the controller moves to the latest target over one command period (servo mode:
+                # the speed is the step size times the send rate)
+                d.ctrl[self._arm_act] = start + (target - start) * ((s + 1) / sub)
+                mujoco.mj_step(m, d)
+                self._contacts(t, contacts)
+            joint_err = max(joint_err, float(np.abs(d.qpos[self._qadr] - timed.q[k]).max()))
+            tcp_err = max(tcp_err, self._tcp_error(timed.q[k]))
+            self._holds(k, t, timed.gripper[k], prev_cmd, events)
+            prev_cmd = timed.gripper[k].copy()
+            q_out[k] = d.qpos[self._qadr]
+            g_out[k] = self._openness()
+            obj = self.object_poses
+            for n in names:
+                poses[n][k] = obj[n]
+            for a, h in enumerate(self._held):
+                if h is not None:
+                    held[k, a] = names.index(h)
+        t_end = float(timed.t[-1] - timed.t[0])
+        for s in range(int(round(cfg.settle_s / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+            self._contacts(t_end, contacts)
+            if s % sub == sub - 1:
+                self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
+        self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
+        self._grip = self._openness()
+        for n in names:  # the rest pose after settling
+            poses[n][-1] = self.object_poses[n]
+        collisions = [c.to_dict() for c in contacts.values() if c.kind == "collision"]
+        for c in collisions:
+            events.append(Event(c["first_t"], int(round(c["first_t"] * timed.rate_hz)), "collision", None, None,
+                                f"{c['pair'][0]} - {c['pair'][1]}: {1e3 * c['depth']:.1f} mm, {c['force']:.1f} N"))
+        details = {"world": "mujoco", "mujoco": mujoco.__version__, "timestep": m.opt.timestep,
+                   "tracking": {"joint_max": joint_err, "tcp_max": tcp_err},
+                   "contacts": [c.to_dict() for c in contacts.values()], "collisions": collisions,
+                   "drops": sorted(self._dropped)}
+        return ExecutionReport(ExecutionStatus.COMPLETED, self.name, None, timed.t - timed.t[0], timed.q.copy(),
+                               timed.gripper.copy(), q_out, g_out, poses, held, events, N,
+                               time.perf_counter() - wall0, details)
+
+    # ---- one sample ----------------------------------------------------------------
+    def _target(self, timed: TimedTrajectory, k: int) -> np.ndarray:
+        """The joint target streamed for sample k, with the plan's velocity and acceleration as
+        feedforward: the servo's force is kp (ctrl - q) - kv qd, so a target shifted by
+        (kv qd_ref + M qdd_ref) / kp gives kp e + kv e_dot + M qdd_ref (gravity is compensated
+        apart)."""
+        target = timed.q[k].copy()
+        if self.config.feedforward:
+            m, d = self.mj, self.data
+            acc = np.zeros(m.nv)
+            acc[self._vadr] = timed.qdd[k]
+            tau = np.zeros(m.nv)
+            mujoco.mj_mulM(m, d, tau, acc)
+            target += (self._kv * timed.qd[k] + tau[self._vadr]) / self._kp
+        return target
+
+    def _openness(self) -> np.ndarray:
+        travel = self.data.qpos[self._finger_adr[:, 0]]
+        return np.clip(1.0 - travel / mjcf.FINGER_STROKE, 0.0, 1.0)
+
+    def _tcp_error(self, q_ref: np.ndarray) -> float:
+        r = self._ref
+        r.qpos[:] = self.data.qpos
+        r.qpos[self._qadr] = q_ref
+        mujoco.mj_kinematics(self.mj, r)
+        return float(np.linalg.norm(self.data.site_xpos[self._tcp] - r.site_xpos[self._tcp], axis=1).max())
+
+    def _contacts(self, t: float, out: dict) -> None:
+        m, d = self.mj, self.data
+        force = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            o1, o2 = self._owner[c.geom1], self._owner[c.geom2]
+            pair = tuple(sorted((self._label(o1), self._label(o2))))
+            rec = out.get(pair)
+            if rec is None:
+                rec = out[pair] = _Contact(pair, "collision" if self._unexpected(o1, o2) else "contact", t)
+            mujoco.mj_contactForce(m, d, i, force)
+            rec.depth = max(rec.depth, float(-c.dist))
+            rec.force = max(rec.force, float(abs(force[0])))
+            rec.samples += 1
+
+    @staticmethod
+    def _label(owner) -> str:
+        kind, arm, name = owner
+        return f"{arm}_{name}" if kind == "robot" else name
+
+    @staticmethod
+    def _unexpected(o1, o2) -> bool:
+        """Robot-robot, robot-table, an arm link (not the gripper) with an object."""
+        kinds = {o1[0], o2[0]}
+        if kinds == {"robot"}:
+            return True
+        if kinds == {"robot", "table"}:
+            return True
+        if kinds == {"robot", "object"}:
+            part = o1[2] if o1[0] == "robot" else o2[2]
+            return part not in GRIPPER_PARTS
+        return False
+
+    def _pads_touching(self) -> list[set[str]]:
+        """Per arm, the objects that both finger pads touch."""
+        d = self.data
+        touch = [[set(), set()], [set(), set()]]
+        for i in range(d.ncon):
+            c = d.contact[i]
+            for g, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                kind, arm, part = self._owner[g]
+                ok, _, name = self._owner[other]
+                if kind == "robot" and part in PAD_PARTS and ok == "object":
+                    touch[ARMS.index(arm)][PAD_PARTS.index(part)].add(name)
+        return [t[0] & t[1] for t in touch]
+
+    def _holds(self, k: int, t: float, cmd: np.ndarray, prev: np.ndarray, events: list) -> None:
+        """Update who holds what from the pads' contacts; grasp / release / slip / drop events."""
+        both = self._pads_touching()
+        before = {h for h in self._held if h is not None}
+        for a, arm in enumerate(ARMS):
+            was = self._held[a]
+            now = sorted(both[a])[0] if both[a] else None
+            if now == was:
+                continue
+            if was is not None:
+                opened = cmd[a] > prev[a] or cmd[a] >= 0.5
+                events.append(Event(t, k, "release" if opened else "slip", arm, was,
+                                    "" if opened else "the pads lost the object with the gripper closed"))
+            if now is not None:
+                events.append(Event(t, k, "grasp", arm, now, "both pads touch it"))
+            self._held[a] = now
+        holding = {h for h in self._held if h is not None}
+        poses = self.object_poses
+        for name in before - holding:  # let go by every gripper: falls from here
+            self._free_since[name] = float(poses[name][2])
+        for name in holding:
+            self._free_since.pop(name, None)
+        for name, z0 in self._free_since.items():
+            fell = z0 - float(poses[name][2])
+            if name not in self._dropped and fell > self.config.drop_height:
+                self._dropped.add(name)
+                events.append(Event(t, k, "drop", None, name, f"fell {1e3 * fell:.0f} mm after it was let go"))
