@@ -6,7 +6,8 @@ field valid, under the step limit) and yet makes the planner work hard:
 ==============  ==============================================================
 ``zigzag``      dense TCP targets of both arms alternating every step between
                 two reachable poses ``amplitude`` apart: every step violates the
-                velocity limit, the whole trajectory needs projecting
+                velocity limit, the whole trajectory needs projecting (``burst``:
+                only a stretch in the middle)
 ``tiny_dt``     the bundled tray-lift proposal with a nominal dt of ``dt`` (1e-9 s:
                 every step is infinitely fast for the projection's velocity rows)
 ``feasible``    a smooth, slow, collision-free sweep of both TCPs (the good case
@@ -39,15 +40,20 @@ def _base(T: int, dt: float) -> dict:
             "dt": float(dt), "dense": {arm: {"pose": [], "gripper": [1.0] * T} for arm in ARMS}}
 
 
-def zigzag(T: int = 1990, amplitude: float = 0.07, dt: float = 0.05) -> dict:
+def zigzag(T: int = 1990, amplitude: float = 0.07, dt: float = 0.05, burst: int | None = None) -> dict:
     """T dense steps alternating between the home TCP pose and the same pose moved by
-    ``amplitude`` [m] forward (world +x), both arms, grippers open."""
+    ``amplitude`` [m] forward (world +x), both arms, grippers open. ``burst``: only that
+    many steps in the middle alternate, the others stay at the home pose (a short stretch
+    to project in a long trajectory)."""
     d = _base(T, dt)
+    first = 0 if burst is None else max(0, (T - burst) // 2)
+    last = T if burst is None else first + burst
     for arm in ARMS:
         p0 = np.array(HOME_TCP[arm] + DOWN)
         p1 = p0.copy()
         p1[0] += amplitude
-        d["dense"][arm]["pose"] = [(p0 if t % 2 == 0 else p1).tolist() for t in range(T)]
+        d["dense"][arm]["pose"] = [(p1 if first <= t < last and (t - first) % 2 else p0).tolist()
+                                   for t in range(T)]
     return d
 
 
