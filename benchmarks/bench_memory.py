@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import row  # noqa: E402
+from _common import row
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_MB = 1536.0
@@ -52,8 +52,8 @@ print(json.dumps({"base": base, "peak": resource.getrusage(resource.RUSAGE_SELF)
 
 
 def measure(kind: str, T: int) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, kind, str(T)], cwd=ROOT, capture_output=True, text=True,
-                         timeout=600)
+    out = subprocess.run([sys.executable, "-c", CHILD, kind, str(T)], check=False, cwd=ROOT, capture_output=True,
+                         text=True, timeout=600)
     if out.returncode != 0:
         raise RuntimeError(f"{kind} T={T} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -75,8 +75,8 @@ def main() -> None:
                 f"baseline {r['base']:.0f} MB (+{r['peak'] - r['base']:.0f}); wall {r['wall']:.2f} s of "
                 f"{r['budget']:g} s; {r['status']}" + (f" ({r['code']})" if r["code"] else ""))
         g500, g2000 = (got[T]["peak"] - got[T]["base"] for T in (500, 2000))
-        ratio = g2000 / g500 if g500 > 1.0 else float("nan")
-        row(f"{kind} growth 500 -> 2000 steps", f"x{ratio:.2f}" if ratio == ratio else "n/a",
+        ratio = g2000 / g500 if g500 > 1.0 else None
+        row(f"{kind} growth 500 -> 2000 steps", f"x{ratio:.2f}" if ratio is not None else "n/a",
             f"(+{g500:.0f} MB -> +{g2000:.0f} MB; linear would be x4)")
     row("largest peak", f"{worst_mb:.0f} MB", f"goal < {GOAL_MB:.0f} MB: {'met' if worst_mb < GOAL_MB else 'MISSED'}")
     row("plans past budget + 1 s", str(len(late)), ", ".join(late) or "none")

@@ -22,7 +22,7 @@ class Deadline:
         start: the clock's start (default now).
     """
 
-    __slots__ = ("budget_s", "t_start", "t_end")
+    __slots__ = ("budget_s", "t_end", "t_start")
 
     def __init__(self, budget_s: float | None = None, start: float | None = None):
         if budget_s is not None and not (isinstance(budget_s, (int, float)) and budget_s >= 0

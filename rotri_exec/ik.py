@@ -189,8 +189,9 @@ class BatchIK:
         R, p, _ = self.kin.jacobian_fast(q)
         return np.linalg.norm(pt - p, axis=-1), np.linalg.norm(_rot_error(Rt, R), axis=-1)
 
-    def solve(self, q0: np.ndarray, Rt: np.ndarray, pt: np.ndarray, rng: np.random.Generator):
-        """Solve with restarts. Returns q [B, 6], success [B], pos_err, rot_err, iterations, restarts."""
+    def solve(self, q0: np.ndarray, Rt: np.ndarray, pt: np.ndarray, rng: np.random.Generator, deadline=None):
+        """Solve with restarts. Returns q [B, 6], success [B], pos_err, rot_err, iterations, restarts.
+        ``deadline`` (a :class:`~rotri_exec.budget.Deadline`) is checked before each restart."""
         cfg = self.cfg
         q, its, ep, er = self.iterate(q0, Rt, pt, cfg.max_iter)
         ok = (ep <= cfg.pos_tol) & (er <= cfg.rot_tol)
@@ -199,6 +200,8 @@ class BatchIK:
         lo = np.maximum(self.lower, -np.pi)
         hi = np.minimum(self.upper, np.pi)
         while not np.all(ok) and restarts < cfg.restarts:
+            if deadline is not None:
+                deadline.check("ik")
             restarts += 1
             bad = np.flatnonzero(~ok)
             qr = rng.uniform(lo, hi, size=(len(bad), 6))
@@ -233,13 +236,15 @@ class TrajectoryIK:
         loc = loc.reshape(-1, 4, 4)  # arm-major: [left T..., right T...]
         return loc[:, :3, :3].copy(), loc[:, :3, 3].copy()
 
-    def solve(self, targets, q_start, q_init=None) -> IKResult:
+    def solve(self, targets, q_start, q_init=None, deadline=None) -> IKResult:
         """Solve IK along a trajectory.
 
         Args:
             targets: [T, 2, 7] world TCP poses (left, right) per waypoint.
             q_start: [12] current joint state (warm start, and reference for continuity).
             q_init: optional [T, 12] initial guess (e.g. the previous plan).
+            deadline: optional :class:`~rotri_exec.budget.Deadline`, checked before each random
+                restart (raises :class:`~rotri_exec.exceptions.BudgetExceeded`, stage ``ik``).
 
         Returns:
             IKResult with q [T, 12] and per-waypoint statuses and residuals.
@@ -259,7 +264,7 @@ class TrajectoryIK:
             q0 = np.concatenate([qi[:, :6], qi[:, 6:]])
         q0 = np.clip(q0, self.batch.lower, self.batch.upper)
         rng = np.random.default_rng(self.cfg.seed)
-        q, ok, ep, er, its, restarts = self.batch.solve(q0, Rt, pt, rng)
+        q, ok, ep, er, its, restarts = self.batch.solve(q0, Rt, pt, rng, deadline)
         status = np.where(ok, int(IKStatus.SUCCESS), int(IKStatus.UNREACHABLE))
         q, status, ep, er, extra = self._make_continuous(q, status, ep, er, Rt, pt, q_start, T)
         res = IKResult(

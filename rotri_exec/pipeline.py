@@ -166,7 +166,8 @@ class Executor:
         return anchor_at_state(proposal, state, tcp, self.checker.cfg.grasp_threshold, c.bridge_step or None,
                                c.bridge_rot or None)
 
-    def solve_ik(self, proposal: Proposal, state: RobotStateIn, q_init: np.ndarray | None = None):
+    def solve_ik(self, proposal: Proposal, state: RobotStateIn, q_init: np.ndarray | None = None,
+                 deadline: Deadline | None = None):
         """``(anchored proposal, StartGap or None, IKResult)``: the proposal anchored at ``state``
         (:meth:`anchor`) and its IK from ``state.q``; an anchored sample 0 is the measured joints
         themselves, not an IK solution near them. ``q_init``: [T, 12] warm start for the proposal
@@ -177,7 +178,7 @@ class Executor:
         if q_init is not None and anchored and len(q_init) == T_given:
             # the state (and any bridge samples to the first target) start from the state's joints
             q_init = np.vstack([np.repeat(np.asarray(state.q, float)[None], proposal.T - T_given, 0), q_init])
-        ik = self.ik.solve(proposal.targets(), state.q, q_init)
+        ik = self.ik.solve(proposal.targets(), state.q, q_init, deadline=deadline)
         if anchored:
             ik.q[0] = state.q
         return proposal, gap, ik
@@ -198,7 +199,7 @@ class Executor:
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
         self._validate(proposal, state, scene)
-        proposal, _, ik = self.solve_ik(proposal, state)
+        proposal, _, ik = self.solve_ik(proposal, state, deadline=deadline)
         deadline.check("ik")
         return self.checker.evaluate(JointTrajectory(ik.q, proposal.grippers(), proposal.dt), scene, proposal,
                                      deadline=deadline)
@@ -242,7 +243,7 @@ class Executor:
             self._validate(proposal, state, scene)
 
         with clock.stage("ik"):
-            proposal, gap, ik = self.solve_ik(proposal, state, q_init)
+            proposal, gap, ik = self.solve_ik(proposal, state, q_init, deadline)
             deadline.check("ik")
         anchored = gap is not None and not gap.at_state
         grip = proposal.grippers()

@@ -184,3 +184,23 @@ def test_the_generators_are_well_formed():
     z = zigzag(10, amplitude=0.08)
     left = np.asarray(z["dense"]["left"]["pose"])
     assert np.allclose(np.abs(np.diff(left[:, 0])), 0.08)
+
+
+def test_ik_restarts_stop_at_the_deadline(dual_model):
+    """1990 targets out of reach (inside the workspace bound, beyond the arms): the IK's random
+    restarts would run all 40 rounds over every waypoint; a 0.5 s budget stops them in ik."""
+    from rotri_exec.config import ExecutorConfig
+
+    d = zigzag(1990, amplitude=0.0)
+    for arm in ("left", "right"):
+        pose = np.asarray(d["dense"][arm]["pose"])
+        pose[:, 0] += 0.55
+        pose[:, 2] += 0.2
+        d["dense"][arm]["pose"] = pose.tolist()
+    p = proposal_from_dict(d)
+    ex = Executor(dual_model, ExecutorConfig(budget_s=0.5))
+    plan = ex.plan(p)
+    assert plan.reason_code is InfeasibleReason.BUDGET_EXCEEDED and "spent in ik after" in plan.reason
+    with pytest.raises(BudgetExceeded) as exc:
+        ex.check(p)
+    assert exc.value.stage == "ik"

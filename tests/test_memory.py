@@ -29,7 +29,7 @@ print(json.dumps({"base": base, "peak": resource.getrusage(resource.RUSAGE_SELF)
 
 
 def peak(generator: str, **kw) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, generator, json.dumps(kw)], cwd=ROOT,
+    out = subprocess.run([sys.executable, "-c", CHILD, generator, json.dumps(kw)], check=False, cwd=ROOT,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
