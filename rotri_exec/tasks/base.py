@@ -197,6 +197,16 @@ class Task:
         """Pose a held body may take given the pose its holders propose; None: the hold breaks."""
         return proposed
 
+    # ---- the same mechanisms under contact physics (rotri_exec.tasks.physics) ----------
+    def physics(self, inst: TaskInstance) -> dict:
+        """{body name: BodyPhysics}: joints, masses, friction that differ from the defaults
+        (a free body when movable, fixed when static, mass from the volume)."""
+        return {}
+
+    def adhesions(self, inst: TaskInstance) -> tuple:
+        """Bodies that stick to what they touch (``Adhesion``), e.g. a tight lid."""
+        return ()
+
     def instruction(self, rng: np.random.Generator) -> str:
         if not self.phrasings:
             raise ConfigError(f"task {self.name!r} has no phrasings")

@@ -28,11 +28,13 @@ from rotri_exec.tasks.base import (
     pose,
     yaw_quat,
 )
+from rotri_exec.tasks.physics import Adhesion
 from rotri_exec.tasks.world import REST_GAP, tilt
 
 LID_H = 0.025  # [m]
 SLIP_HEIGHT = 0.03  # [m] a jar lifted by its lid falls beyond this
 OPEN_MIN = 0.10  # [m]
+LID_STICK = 15.0  # [N] adhesion of the tight lid to the jar (physics)
 # left TCP in the jar frame: approaching along -y, fingers closing along x, TCP x down
 SIDE_Q = matrix_to_quat(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]))
 
@@ -74,6 +76,10 @@ class LiftLid(Task):
         lifted = top.copy()
         lifted[2] += inst.params["lift"]
         yield Segment("right_lift_lid", np.stack([side, lifted]), (0.0, 0.0))
+
+    def adhesions(self, inst: TaskInstance) -> tuple:
+        # the tight lid: it sticks to the jar more strongly than the jar weighs, less than a grip holds
+        return (Adhesion("lid", LID_STICK),)
 
     def on_step(self, world, tcp, gripper) -> None:
         st = world.state

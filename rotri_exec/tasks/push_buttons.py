@@ -26,6 +26,7 @@ from rotri_exec.tasks.base import (
     pose,
     yaw_quat,
 )
+from rotri_exec.tasks.physics import BodyPhysics, Slide
 from rotri_exec.tasks.world import REST_GAP
 
 BASE = (0.07, 0.07, 0.025)  # [m]
@@ -35,6 +36,8 @@ PRESS_DEPTH = 0.004  # [m] cap travel that latches the button
 TRAVEL = 0.008  # [m] maximum cap travel
 PRESS_TARGET = 0.006  # [m] how deep the expert presses
 ARMS = ("left", "right")
+CAP_SPRING = 300.0  # [N/m] button spring
+CAP_PRELOAD = 0.006  # [m] the spring's rest above the cap's rest (1.8 N preload)
 
 
 class PushButtons(Task):
@@ -71,6 +74,12 @@ class PushButtons(Task):
         yield Segment("above_buttons", above, (0.0, 0.0))
         yield Segment("press", press, (0.0, 0.0), allow=caps)
         yield Segment("release", above, (0.0, 0.0), allow=caps)
+
+    def physics(self, inst: TaskInstance) -> dict:
+        # each cap on a spring along its axis, preloaded up against its rest position; pressing
+        # it PRESS_DEPTH down takes about 3 N
+        spring = Slide((0.0, 0.0, 1.0), (-TRAVEL, 0.0), stiffness=CAP_SPRING, spring_ref=CAP_PRELOAD, damping=0.5)
+        return {f"button_{a}_cap": BodyPhysics(spring, mass=0.01, exclude=(f"button_{a}",)) for a in ARMS}
 
     def on_step(self, world, tcp, gripper) -> None:
         pressed = world.state.setdefault("pressed", {a: False for a in ARMS})

@@ -28,6 +28,7 @@ from rotri_exec.tasks.base import (
     pose,
     yaw_quat,
 )
+from rotri_exec.tasks.physics import BodyPhysics, Slide
 from rotri_exec.tasks.world import REST_GAP
 
 DX, WY, H, WALL = 0.18, 0.18, 0.10, 0.01  # [m] drawer outer depth, width, height, wall thickness
@@ -135,6 +136,10 @@ class PutItemInDrawer(Task):
         away = pulled.copy()
         away[:3] -= 0.06 * rail
         yield Segment("right_retreat", np.stack([world.tcp[0], away]), (1.0, 1.0), allow=("drawer",))
+
+    def physics(self, inst: TaskInstance) -> dict:
+        # the drawer runs on its rail: out towards the robots (its -x) by at most TRAVEL
+        return {"drawer": BodyPhysics(Slide((1.0, 0.0, 0.0), (-TRAVEL, 0.0), damping=2.0))}
 
     def constrain(self, world, body, proposed):
         if body.name != "drawer":
