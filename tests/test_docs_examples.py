@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -80,7 +79,7 @@ def extract(text: str, path: Path) -> list[Block]:
         body = []
         k = i + 1
         while k < len(lines) and not re.match(rf"^[ \t]*{ticks}\s*$", lines[k]):
-            body.append(lines[k][len(indent):] if lines[k].startswith(indent) else lines[k])
+            body.append(lines[k].removeprefix(indent))
             k += 1
         if k == len(lines):
             raise AssertionError(f"{path}:{i + 1}: unclosed code fence")
