@@ -281,6 +281,8 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
             raise
         if result.get("error"):
             return _error(422, "body", "invalid", errors=result["errors"])
+        if "budget" in result:
+            return JSONResponse(budget_answer(result["budget"]))
         if result.get("memory"):
             return JSONResponse(budget_answer("the worker ran out of memory"))
         if "internal" in result:

@@ -86,6 +86,7 @@ class _Worker:
         self.proc = None
         self.conn = None
         self.job: Job | None = None
+        self._counted = False  # this process's replacement is already counted in pool.restarts
         self.thread = threading.Thread(target=self._run, name=f"rotri-worker-{index}", daemon=True)
 
     @property
@@ -170,7 +171,6 @@ class _Worker:
             why = self._await(job)
             if why != "ok":
                 return why
-            self._idle()
 
     def _await(self, job: Job) -> str:
         limit = self.pool.memory_mb
@@ -179,6 +179,7 @@ class _Worker:
             if left <= 0:
                 log.warning("planning worker %d still running %.1f s after its %s job began: killed and "
                             "replaced", self.index, time.monotonic() - job.started, job.kind)
+                self._kill()
                 job.settle(error=WorkerLost("late", "the worker outlasted the budget"))
                 return "late"
             ready = mp_wait([self.conn, self.proc.sentinel], timeout=min(left, POLL_S))
@@ -191,11 +192,13 @@ class _Worker:
                     if job.abandoned:
                         log.info("planning worker %d answered after its request was answered: discarded",
                                  self.index)
+                    self._idle()  # free before the answer is seen, so health never lags behind it
                     job.settle(result)
                     return "ok"
             if self.proc.sentinel in ready or not self.proc.is_alive():
                 log.error("planning worker %d died during a %s job (exit code %s); restarting it", self.index,
                           job.kind, self.proc.exitcode)
+                self._kill()
                 job.settle(error=WorkerLost("died", "a planning worker died; it was restarted: retry"))
                 return "died"
             if self.pool.closing:
@@ -204,8 +207,22 @@ class _Worker:
             if limit and rss_mb(self.proc.pid) > limit:
                 log.warning("planning worker %d above %d MiB during a %s job: killed and replaced", self.index,
                             limit, job.kind)
+                self._kill()
                 job.settle(error=WorkerLost("memory", f"the plan exceeded the worker memory limit of {limit} MiB"))
                 return "memory"
+
+    def _kill(self) -> None:
+        """End the process now (it is replaced): before its job is settled, so that whoever
+        waits for the job sees the pool as it is after the kill."""
+        proc = self.proc
+        with self.lock:
+            self.state = STARTING
+        if proc.is_alive():
+            proc.kill()
+            proc.join(2.0)
+        if not self._counted:
+            self._counted = True
+            self.pool.restarts += 1
 
     def _reap(self, why: str) -> None:
         proc, conn = self.proc, self.conn
@@ -229,8 +246,9 @@ class _Worker:
         if conn is not None:
             conn.close()
         self.proc = self.conn = None
-        if why != "shutdown":
+        if why != "shutdown" and not self._counted:
             self.pool.restarts += 1
+        self._counted = False
 
     # ---- called from the event loop ---------------------------------------------------
     def claim(self) -> bool:

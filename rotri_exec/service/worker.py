@@ -9,7 +9,6 @@ the Executor plans with what is left of the request's budget.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
 import signal
@@ -63,31 +62,35 @@ def _proposal(payload: dict):
     return p
 
 
-def _with_budget(budget_s: float | None) -> None:
-    """Plan this job within ``budget_s`` (what is left of the request's budget)."""
-    if budget_s is not None:
-        _EXECUTOR.config = dataclasses.replace(_CONFIG, budget_s=max(0.05, float(budget_s)))
+def _deadline(budget_s: float | None):
+    """This job's deadline: what is left of the request's budget (default the config's)."""
+    from rotri_exec.budget import Deadline
+
+    return Deadline(_CONFIG.budget_s if budget_s is None else max(0.0, float(budget_s)))
 
 
 def plan_job(payload: dict, budget_s: float | None = None) -> dict:
+    """A spent budget is in the plan itself (infeasible, budget_exceeded)."""
     from rotri_exec.formats import dumps
 
     try:
-        p = _proposal(payload)
-        _with_budget(budget_s)
-        plan = _EXECUTOR.plan(p)
+        deadline = _deadline(budget_s)
+        plan = _EXECUTOR.plan(_proposal(payload), deadline=deadline)
     except RotriError as exc:
         return _error(exc)
     return {"text": dumps(plan.to_dict())}
 
 
 def check_job(payload: dict, budget_s: float | None = None) -> dict:
+    """A spent budget is ``{"budget": reason}`` (the server answers a report with budget_exceeded)."""
+    from rotri_exec.exceptions import BudgetExceeded
     from rotri_exec.formats import dumps
 
     try:
-        p = _proposal(payload)
-        _with_budget(budget_s)
-        report = _EXECUTOR.check(p)
+        deadline = _deadline(budget_s)
+        report = _EXECUTOR.check(_proposal(payload), deadline=deadline)
+    except BudgetExceeded as exc:
+        return {"budget": str(exc)}
     except RotriError as exc:
         return _error(exc)
     return {"text": dumps(report.to_dict())}
