@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from rotri_exec.tasks.base import WORLDS
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -27,6 +29,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (keep test seeds apart from training)")
     p.add_argument("--no-executor", action="store_true", help="IK only: no checks, projection or planning")
+    p.add_argument("--world", choices=WORLDS, default="kinematic",
+                   help="where the plans run: the kinematic task world (grasp and support rules) or MuJoCo "
+                        "contact physics (default kinematic)")
     p.add_argument("--max-decisions", type=int, default=None,
                    help="decision budget per episode (default: the task's, about twice its expert's keyposes: "
                         "10, or 20 for handover_item and put_item_in_drawer)")
@@ -73,7 +78,8 @@ def run(args) -> int:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     torch.set_num_threads(args.threads)
     given = {k: getattr(args, k) for k in loop_flags() if getattr(args, k) is not None}
-    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions, **given)
+    cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
+                     world=args.world, **given)
 
     from tqdm import tqdm
 

@@ -35,7 +35,9 @@ import numpy as np
 from rotri_exec.exceptions import ConfigError, RotriError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
+from rotri_exec.tasks.base import WORLDS
 from rotri_exec.tasks.executor_backend import world_scene
+from rotri_exec.tasks.physics_world import PhysicsWorld
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
 from rotri_exec.types import (
     ARMS,
@@ -93,6 +95,8 @@ class EvalConfig:
         dwell: rest after each motion [recording periods], as the experts.
         control_hz / record_hz / velocity / acceleration: the experts' timing (MotionConfig).
         plan_budget_s: the executor's wall-clock budget per plan (``ExecutorConfig.budget_s``).
+        world: where the plans run: ``kinematic`` (the task's grasp and support rules) or
+            ``mujoco`` (contact physics, :class:`~rotri_exec.tasks.physics_world.PhysicsWorld`).
             Larger than the deployment default (5 s) so that success does not depend on the
             machine's load; planning times are reported per decision.
     """
@@ -112,10 +116,13 @@ class EvalConfig:
     velocity: float = 1.2
     acceleration: float = 5.0
     plan_budget_s: float = 30.0
+    world: str = "kinematic"
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ConfigError(f"`mode` must be one of {MODES}. Got {self.mode!r}")
+        if self.world not in WORLDS:
+            raise ConfigError(f"`world` must be one of {WORLDS}. Got {self.world!r}")
         for k in ("gripper_window", "gripper_debounce"):
             if not (isinstance(getattr(self, k), int) and getattr(self, k) >= 0):
                 raise ConfigError(f"`{k}` must be an integer >= 0. Got {getattr(self, k)!r}")
@@ -151,6 +158,7 @@ class Decision:
     world_drop: bool = False  # the world let an object fall farther than CheckConfig.release_drop (the judge's view)
     # deepest contact the executed path started in and was allowed to leave (collision group start_contact)
     executed_start_contact_mm: float = 0.0
+    tracking_mm: float | None = None  # physics: largest TCP tracking error of the executed motion
     # the trace of the decision: the world when the policy was asked (:func:`world_snapshot`) and the
     # raw proposal's keyposes before the cut (:func:`keypose_list`), for reading a failure afterwards
     state: dict = field(default_factory=dict)
@@ -350,11 +358,14 @@ class ClosedLoop:
         t0 = time.perf_counter()
         c, model = self.cfg, self.model
         inst = self.task.sample(seed)
-        world = World(self.task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
-                      config=WorldConfig())
         q, grip = model.home.copy(), np.ones(2)
-        world.tcp = tcp_poses(model, q[None])[0]
-        world.step(world.tcp, grip)
+        if c.world == "mujoco":
+            world = PhysicsWorld(self.task, inst, model, q0=q)
+        else:
+            world = World(self.task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
+                          config=WorldConfig())
+            world.tcp = tcp_poses(model, q[None])[0]
+            world.step(world.tcp, grip)
         policy.reset(self, inst, world)
         res = EpisodeResult(self.task.name, seed, EpisodeStatus.BUDGET, "")
         for k in range(c.max_decisions):
@@ -435,6 +446,8 @@ class ClosedLoop:
 
     def _execute(self, world, timed: TimedTrajectory, scene, d: Decision):
         """Step the world through the timed trajectory, then rest; check the executed path."""
+        if isinstance(world, PhysicsWorld):
+            return self._execute_physics(world, timed, scene, d)
         n0 = len(world.events)
         q, g = timed.q, timed.gripper
         tcp = tcp_poses(self.model, q)
@@ -458,3 +471,23 @@ class ClosedLoop:
         d.world_drop = any(e.kind == "drop" and (e.height or 0.0) > fell for e in world.events[n0:])
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
         return q[-1].copy(), grip, d
+
+    def _execute_physics(self, world: PhysicsWorld, timed: TimedTrajectory, scene, d: Decision):
+        """Stream the timed trajectory into physics; what happened is what physics did (contacts,
+        holds, falls); the measured joints are the next plan's start."""
+        n0 = len(world.events)
+        g = timed.gripper
+        rep = world.execute(timed)
+        executed = self.executor.checker.evaluate(timed.as_joint_trajectory(),
+                                                   released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
+        new = world.events[n0:]
+        d.executed_samples = rep.steps_sent
+        d.executed_collision = bool(rep.details.get("collisions"))
+        d.executed_drop = bool(_failed(executed, "release_support"))
+        d.executed_closure = any(e.kind == "hold_broken" for e in new)
+        d.events = [event_text(e) for e in new]
+        fell = self.executor.checker.cfg.release_drop
+        d.world_drop = any(e.kind == "drop" and (e.height or 0.0) > fell for e in new)
+        d.tracking_mm = 1e3 * float(rep.details["tracking"]["tcp_max"])
+        grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
+        return world.q.copy(), grip, d

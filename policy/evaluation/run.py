@@ -129,6 +129,15 @@ def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | Non
         return None
 
 
+def world_identity(world: str) -> dict:
+    """The world the results come from: its name, and the physics engine's version."""
+    if world == "mujoco":
+        import mujoco
+
+        return {"name": world, "mujoco": mujoco.__version__}
+    return {"name": world}
+
+
 def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalConfig | None = None,
              out: str | Path | None = None, progress=None, checkpoint_settings: bool = True,
              explicit: set | None = None) -> dict:
@@ -155,8 +164,10 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
     summary = summarize(results)
     meta = {"task": task_name, "checkpoint": str(checkpoint), "policy": identity,
             "seeds": [seed, seed + episodes - 1], "config": loop.cfg.__dict__, "checkpoint_loop": applied,
+            "world": world_identity(loop.cfg.world),
             "first_failure_html": None if html is None else str(html)}
     if out is not None:
-        meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}.json", meta,
+        suffix = "" if loop.cfg.world == "kinematic" else f"_{loop.cfg.world}"
+        meta["results_json"] = str(write_results(Path(out) / f"eval_{task_name}_{loop.cfg.mode}{suffix}.json", meta,
                                                  summary, results))
     return {**meta, "metrics": summary, "results": results, "table": table({f"{task_name}/{loop.cfg.mode}": summary})}

@@ -11,9 +11,10 @@ What happened is read from the physics state, not from rules:
 
 * tracking: the largest joint error and TCP position error against the plan's samples;
 * contacts: every touching pair, with its deepest penetration and largest normal force;
-* holds: an object is held by a gripper while both of its finger pads touch it (a
+* holds: an object is held by a gripper while both of its finger pads touch it (a pinch),
+  or by both arms while their grippers touch it and nothing else does (a squeeze): a
   ``grasp`` event when that starts; ``release`` when it ends after the gripper opened,
-  ``slip`` when it ends with the gripper still closed);
+  ``slip`` when it ends with the gripper still closed;
 * drops: an object that falls more than ``drop_height`` below where it was let go;
 * executed collisions: contacts that no plan should make -- robot with robot, robot with
   the table, an arm link (not the gripper) with an object.
@@ -50,6 +51,7 @@ log = logging.getLogger(__name__)
 
 PAD_PARTS = ("finger1", "finger2")
 GRIPPER_PARTS = ("gripper_body", *PAD_PARTS)
+PINCH_COS = float(np.cos(np.deg2rad(45.0)))  # a pad's contact normal within 45 deg of the closing axis
 
 
 @dataclass(frozen=True)
@@ -109,12 +111,15 @@ class MujocoSim(Backend):
         config: :class:`MujocoConfig`.
         q0: [12] initial joints; None: adopt the first plan's start.
         gripper0: [2] initial openness (left, right).
+        xml: a whole MJCF scene to run instead of ``scene``'s (a task's, from
+            :func:`rotri_exec.tasks.physics.task_mjcf`), with ``bodies`` the names of its
+            bodies that are objects (not robot, not table).
     """
 
     name = "mujoco"
 
     def __init__(self, model: DualArmModel, scene: Scene | None = None, config: MujocoConfig | None = None,
-                 q0=None, gripper0=(1.0, 1.0)):
+                 q0=None, gripper0=(1.0, 1.0), xml: str | None = None, bodies: tuple[str, ...] = ()):
         if mujoco is None:  # pragma: no cover
             raise ConfigError("MujocoSim needs the mujoco package")
         super().__init__()
@@ -123,11 +128,21 @@ class MujocoSim(Backend):
         self._scene = scene or Scene()
         self._q0 = None if q0 is None else as_array(q0, "q0", (12,))
         self._grip = as_array(gripper0, "gripper0", (2,)).copy()
+        self._given = (xml, tuple(bodies)) if xml is not None else None
+        self._observers: list = []
         self._build()
+
+    def add_observer(self, fn) -> None:
+        """Call ``fn(step, t)`` after every streamed sample (the physics state is current)."""
+        self._observers.append(fn)
 
     # ---- model ---------------------------------------------------------------------
     def _build(self) -> None:
-        self.xml = scene_mjcf(self.model, self._scene, self.config.objects)
+        if self._given is not None:
+            self.xml, names = self._given
+        else:
+            self.xml = scene_mjcf(self.model, self._scene, self.config.objects)
+            names = tuple(o.name for o in self._scene.objects)
         m = mujoco.MjModel.from_xml_string(self.xml)
         m.opt.timestep = self.config.timestep
         self.mj, self.data = m, mujoco.MjData(m)
@@ -143,7 +158,12 @@ class MujocoSim(Backend):
         self._kp = m.actuator_gainprm[self._arm_act, 0].copy()
         self._kv = -m.actuator_biasprm[self._arm_act, 2].copy()
         self._tcp = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{a}_tcp") for a in ARMS])
-        self._bodies = {o.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in self._scene.objects}
+        self._bodies = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in names}
+        missing = [n for n, b in self._bodies.items() if b < 0]
+        if missing:
+            raise ConfigError(f"the MJCF scene has no bodies {missing}")
+        # adhesion (a tight lid) is on from the start
+        self._adhesion = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_BODY]
         # who owns each geom: ("robot", arm, part) | ("table",) | ("object", name)
         owner = []
         names = set(self._bodies)
@@ -163,6 +183,7 @@ class MujocoSim(Backend):
     def _reset_state(self) -> None:
         m, d = self.mj, self.data
         mujoco.mj_resetData(m, d)
+        d.ctrl[self._adhesion] = 1.0
         q0 = self.model.home if self._q0 is None else self._q0
         d.qpos[self._qadr] = q0
         d.ctrl[self._arm_act] = q0
@@ -174,7 +195,7 @@ class MujocoSim(Backend):
         self._started = self._q0 is not None
         self._free_since: dict[str, float] = {}  # object -> z where it was let go
         self._held: list[str | None] = [None, None]
-        self._dropped: set[str] = set()
+        self._dropped: dict[str, float] = {}  # object -> how far it fell [m]
 
     # ---- Backend -------------------------------------------------------------------
     def _connect(self) -> None:
@@ -206,13 +227,13 @@ class MujocoSim(Backend):
         self._require_connected()
         wall0 = time.perf_counter()
         if scene is not None:
-            self._scene = scene
+            self._scene, self._given = scene, None
             self._q0 = None
             self._build()
         m, d, cfg = self.mj, self.data, self.config
         N = len(timed.t)
         period = 1.0 / timed.rate_hz
-        sub = int(round(period / m.opt.timestep))
+        sub = round(period / m.opt.timestep)
         if sub < 1 or abs(sub * m.opt.timestep - period) > 1e-9:
             return ExecutionReport(ExecutionStatus.REFUSED_PLAN, self.name,
                                    f"the plan's period {period:g} s is not a whole number of physics steps "
@@ -260,8 +281,10 @@ class MujocoSim(Backend):
             for a, h in enumerate(self._held):
                 if h is not None:
                     held[k, a] = names.index(h)
+            for fn in self._observers:
+                fn(k, t)
         t_end = float(timed.t[-1] - timed.t[0])
-        for s in range(int(round(cfg.settle_s / m.opt.timestep))):
+        for s in range(round(cfg.settle_s / m.opt.timestep)):
             mujoco.mj_step(m, d)
             self._contacts(t_end, contacts)
             if s % sub == sub - 1:
@@ -272,12 +295,12 @@ class MujocoSim(Backend):
             poses[n][-1] = self.object_poses[n]
         collisions = [c.to_dict() for c in contacts.values() if c.kind == "collision"]
         for c in collisions:
-            events.append(Event(c["first_t"], int(round(c["first_t"] * timed.rate_hz)), "collision", None, None,
+            events.append(Event(c["first_t"], round(c["first_t"] * timed.rate_hz), "collision", None, None,
                                 f"{c['pair'][0]} - {c['pair'][1]}: {1e3 * c['depth']:.1f} mm, {c['force']:.1f} N"))
         details = {"world": "mujoco", "mujoco": mujoco.__version__, "timestep": m.opt.timestep,
                    "tracking": {"joint_max": joint_err, "tcp_max": tcp_err},
                    "contacts": [c.to_dict() for c in contacts.values()], "collisions": collisions,
-                   "drops": sorted(self._dropped)}
+                   "drops": [{"object": n, "height": h} for n, h in sorted(self._dropped.items())]}
         return ExecutionReport(ExecutionStatus.COMPLETED, self.name, None, timed.t - timed.t[0], timed.q.copy(),
                                timed.gripper.copy(), q_out, g_out, poses, held, events, N,
                                time.perf_counter() - wall0, details)
@@ -342,26 +365,49 @@ class MujocoSim(Backend):
             return part not in GRIPPER_PARTS
         return False
 
-    def _pads_touching(self) -> list[set[str]]:
-        """Per arm, the objects that both finger pads touch."""
+    def _held_now(self) -> list[str | None]:
+        """Per arm, the object it holds now, read from the contacts:
+
+        * a pinch: both finger pads of the gripper press on the object across the closing axis
+          (contact normals within 45 deg of the TCP's y axis; a fingertip on a button is no pinch);
+        * a squeeze: grippers of both arms touch the object and nothing else does (it is off
+          the table and off every other body: the two hands carry it).
+        """
         d = self.data
-        touch = [[set(), set()], [set(), set()]]
+        pads = [[set(), set()], [set(), set()]]
+        hands: dict[str, set[str]] = {}  # object -> arms whose gripper touches it
+        other: set[str] = set()  # objects touched by something not a gripper
+        closing = d.site_xmat[self._tcp].reshape(2, 3, 3)[:, :, 1]  # each TCP's y axis: the pads close along it
         for i in range(d.ncon):
             c = d.contact[i]
-            for g, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            for g, h in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
                 kind, arm, part = self._owner[g]
-                ok, _, name = self._owner[other]
-                if kind == "robot" and part in PAD_PARTS and ok == "object":
-                    touch[ARMS.index(arm)][PAD_PARTS.index(part)].add(name)
-        return [t[0] & t[1] for t in touch]
+                okind, _, name = self._owner[h]
+                if okind != "object":
+                    continue
+                if kind == "robot" and part in GRIPPER_PARTS:
+                    hands.setdefault(name, set()).add(arm)
+                    a = ARMS.index(arm)
+                    # a pad pinches when it presses across the closing axis (not with its tip)
+                    if part in PAD_PARTS and abs(float(np.asarray(c.frame[:3]) @ closing[a])) > PINCH_COS:
+                        pads[a][PAD_PARTS.index(part)].add(name)
+                elif kind != "robot":
+                    other.add(name)
+        held: list[str | None] = []
+        for a, arm in enumerate(ARMS):
+            pinch = pads[a][0] & pads[a][1]
+            squeeze = {n for n, arms in hands.items() if arms == set(ARMS) and n not in other}
+            both = sorted(pinch) or sorted(squeeze)
+            held.append(both[0] if both else None)
+        return held
 
     def _holds(self, k: int, t: float, cmd: np.ndarray, prev: np.ndarray, events: list) -> None:
         """Update who holds what from the pads' contacts; grasp / release / slip / drop events."""
-        both = self._pads_touching()
+        held = self._held_now()
         before = {h for h in self._held if h is not None}
         for a, arm in enumerate(ARMS):
             was = self._held[a]
-            now = sorted(both[a])[0] if both[a] else None
+            now = held[a]
             if now == was:
                 continue
             if was is not None:
@@ -379,6 +425,9 @@ class MujocoSim(Backend):
             self._free_since.pop(name, None)
         for name, z0 in self._free_since.items():
             fell = z0 - float(poses[name][2])
-            if name not in self._dropped and fell > self.config.drop_height:
-                self._dropped.add(name)
+            if fell > self.config.drop_height and fell > self._dropped.get(name, 0.0):
+                new = name not in self._dropped
+                self._dropped[name] = fell
+                if not new:
+                    continue
                 events.append(Event(t, k, "drop", None, name, f"fell {1e3 * fell:.0f} mm after it was let go"))

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rotri_exec.tasks.base import WORLDS
+
 DATA = Path(__file__).resolve().parent.parent / "data" / "proposal_tray_lift.json"
 LIFT_SUCCESS = 0.15  # [m] the tray counts as lifted 15 cm above where it stood
-WORLDS = ("kinematic", "mujoco")
 
 
 def add_parser(sub):

@@ -25,6 +25,9 @@ from rotri_exec.spatial import pose_mul
 from rotri_exec.types import Scene, SceneObject, Shape
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+# Where a task's plans run: its kinematic world (rotri_exec.tasks.world) or MuJoCo contact
+# physics (rotri_exec.tasks.physics_world).
+WORLDS = ("kinematic", "mujoco")
 # TCP pointing straight down with the fingers closing along world y (the home orientation).
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -206,6 +209,10 @@ class Task:
     def adhesions(self, inst: TaskInstance) -> tuple:
         """Bodies that stick to what they touch (``Adhesion``), e.g. a tight lid."""
         return ()
+
+    def on_physics(self, world) -> None:
+        """Called after each motion in physics (``PhysicsWorld``): record in ``world.state``
+        what the success predicate reads that physics does not keep (a latched button)."""
 
     def instruction(self, rng: np.random.Generator) -> str:
         if not self.phrasings:

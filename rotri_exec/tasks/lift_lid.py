@@ -81,6 +81,14 @@ class LiftLid(Task):
         # the tight lid: it sticks to the jar more strongly than the jar weighs, less than a grip holds
         return (Adhesion("lid", LID_STICK),)
 
+    def on_physics(self, world) -> None:
+        # the jar came up with the lid (the adhesion held) farther than it may, then fell
+        rise = float(world.bodies["jar"].pose[2] - world.initial["jar"][2])
+        if rise > SLIP_HEIGHT:
+            world.state["jar_lifted"] = True
+        if world.state.get("jar_lifted") and (rise < SLIP_HEIGHT or tilt(world.bodies["jar"].pose[3:]) > 0.5):
+            world.state["jar_fell"] = True
+
     def on_step(self, world, tcp, gripper) -> None:
         st = world.state
         if st.get("separated"):

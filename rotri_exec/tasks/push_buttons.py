@@ -81,6 +81,18 @@ class PushButtons(Task):
         spring = Slide((0.0, 0.0, 1.0), (-TRAVEL, 0.0), stiffness=CAP_SPRING, spring_ref=CAP_PRELOAD, damping=0.5)
         return {f"button_{a}_cap": BodyPhysics(spring, mass=0.01, exclude=(f"button_{a}",)) for a in ARMS}
 
+    def on_physics(self, world) -> None:
+        # a cap pushed PRESS_DEPTH down its spring latches, as in the kinematic world
+        pressed = world.state.setdefault("pressed", {a: False for a in ARMS})
+        for arm in ARMS:
+            cap = f"button_{arm}_cap"
+            depth = float(world.initial[cap][2] - world.bodies[cap].pose[2])
+            low = world.state.setdefault("deepest", {}).get(arm, 0.0)
+            world.state["deepest"][arm] = max(low, depth)
+            if world.state["deepest"][arm] >= PRESS_DEPTH and not pressed[arm]:
+                pressed[arm] = True
+                world.emit("pressed", cap, arm, f"{1e3 * depth:.1f} mm")
+
     def on_step(self, world, tcp, gripper) -> None:
         pressed = world.state.setdefault("pressed", {a: False for a in ARMS})
         for a, arm in enumerate(ARMS):
