@@ -38,7 +38,7 @@ JOINT_BOUND_RAD = 12.6  # |q|: two turns either way; the joint limits themselves
 JSON_TYPES = ("application/json",)
 
 # a JSON string literal (escapes included), for finding the brackets outside strings
-_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.S)
+_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)
 _NOT_BRACKET = bytes(sorted(set(range(256)) - set(b"[]{}")))
 
 

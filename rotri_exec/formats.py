@@ -15,8 +15,16 @@ from typing import Any
 import numpy as np
 
 from rotri_exec.exceptions import FormatVersionError, InvalidInput
-from rotri_exec.types import (ARMS, ArmTrajectory, Keyposes, Proposal, RobotStateIn, Scene, as_array,
-                              as_gripper)
+from rotri_exec.types import (
+    ARMS,
+    ArmTrajectory,
+    Keyposes,
+    Proposal,
+    RobotStateIn,
+    Scene,
+    as_array,
+    as_gripper,
+)
 
 PROPOSAL_FORMAT = "rotri-proposal/1"
 PLAN_FORMAT = "rotri-plan/1"
@@ -124,9 +132,8 @@ def proposal_from_dict(d: Any, max_steps: int | None = None, what: str = "propos
     if d.get("pointflow") is not None:
         pointflow = as_array(d["pointflow"], "pointflow", (None, None, 3))
     dt = d.get("dt")
-    if dt is not None:
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)):
-            raise InvalidInput("dt", f"expected a number, got {dt!r}")
+    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float))):
+        raise InvalidInput("dt", f"expected a number, got {dt!r}")
     obj = d.get("object")
     if obj is not None and not isinstance(obj, str):
         raise InvalidInput("object", f"expected an object name, got {obj!r}")

@@ -89,7 +89,7 @@ def test_check_validates_the_start_like_plan(tmp_path, capsys, command, case):
 
 def test_view_reads_a_proposal_through_the_boundary(tmp_path, capsys):
     for content, words in (HOSTILE["deep"], HOSTILE["dt_string"], HOSTILE["utf8"]):
-        rc, out, err = _run(capsys, "view", _file(tmp_path, "p.json", content), "--html", str(tmp_path / "v.html"))
+        rc, _out, err = _run(capsys, "view", _file(tmp_path, "p.json", content), "--html", str(tmp_path / "v.html"))
         assert rc == 2 and words in err and "Traceback" not in err, err
 
 
@@ -121,24 +121,24 @@ def test_serve_refuses_bad_arguments(capsys, args, words):
 
 
 def test_serve_refuses_a_missing_config_and_a_taken_port(capsys, tmp_path):
-    rc, out, err = _run(capsys, "serve", "--config", "/nonexistent.yaml")
+    rc, _out, err = _run(capsys, "serve", "--config", "/nonexistent.yaml")
     assert rc == 2 and "/nonexistent.yaml" in err
     bad = tmp_path / "bad.yaml"
     bad.write_text("budget_s: -1\n")
-    rc, out, err = _run(capsys, "serve", "--config", str(bad))
+    rc, _out, err = _run(capsys, "serve", "--config", str(bad))
     assert rc == 2 and "budget_s" in err
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
-        rc, out, err = _run(capsys, "serve", "--port", str(s.getsockname()[1]))
+        rc, _out, err = _run(capsys, "serve", "--port", str(s.getsockname()[1]))
     assert rc == 2 and "--port" in err
 
 
 def test_serve_help_shows_defaults_and_a_working_curl():
     r = subprocess.run([sys.executable, "-m", "rotri_exec.cli", "serve", "--help"], capture_output=True, text=True,
-                       timeout=120)
+                       timeout=120, check=False)
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
     assert "Content-Type: application/json" in text

@@ -8,8 +8,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -19,7 +17,14 @@ import pytest
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
 
-from rotri_exec import hostile  # noqa: E402
+from service_server import alive as _alive
+from service_server import children as _children
+from service_server import free_port as _free_port
+from service_server import start_cli_server
+from service_server import wait_health as _wait_health
+from service_server import workers_of as _workers_of
+
+from rotri_exec import hostile
 
 ROOT = Path(__file__).resolve().parents[1]
 TEXT = (ROOT / "examples" / "proposal_tray_lift.json").read_text()
@@ -29,45 +34,9 @@ LIMIT = 1024 * 1024
 JSON = {"Content-Type": "application/json"}
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_health(url, proc=None, log=None, timeout=180):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        if proc is not None and proc.poll() is not None:
-            log.seek(0)
-            raise RuntimeError("server died: " + log.read().decode(errors="replace"))
-        try:
-            if httpx.get(url + "/v1/health", timeout=1.0).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.3)
-    raise RuntimeError("server did not start")
-
-
-def start_cli_server(*args):
-    port = _free_port()
-    log = tempfile.TemporaryFile()
-    proc = subprocess.Popen([sys.executable, "-m", "rotri_exec.cli", "serve", "--port", str(port), *args],
-                            cwd=ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=log,
-                            stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        _wait_health(url, proc, log)
-    except Exception:
-        proc.kill()
-        raise
-    return proc, url, port, log
-
-
 @pytest.fixture(scope="module")
 def server():
-    proc, url, port, log = start_cli_server("--workers", "1", "--token", TOKEN, "--max-body", str(LIMIT),
+    proc, url, port, _log = start_cli_server("--workers", "1", "--token", TOKEN, "--max-body", str(LIMIT),
                                             "--budget", "60")
     yield url, port
     proc.terminate()
@@ -237,19 +206,6 @@ def test_a_spent_budget_is_200_on_plan_and_check(tight):
     assert h["workers"] == 1
 
 
-def _workers_of(pid: int) -> list[int]:
-    """The planning processes of a server process (its spawned children but the resource tracker)."""
-    out = []
-    for p in _children(pid):
-        try:
-            cmd = Path(f"/proc/{p}/cmdline").read_bytes()
-        except OSError:
-            continue
-        if _alive(p) and b"multiprocessing" in cmd and b"resource_tracker" not in cmd:
-            out.append(p)
-    return out
-
-
 def _my_workers() -> list[int]:
     """The planning processes of the in-thread server."""
     return _workers_of(os.getpid())
@@ -311,32 +267,11 @@ def test_after_a_spent_budget_the_next_request_is_answered(tight):
 
 # ---- shutdown -------------------------------------------------------------------------
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return False
-    return fields[0] != "Z"
-
-
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_shutdown_leaves_no_worker_also_after_a_restart(sig):
     if not Path("/proc").exists():
         pytest.skip("needs /proc")
-    proc, url, port, log = start_cli_server("--workers", "2")
+    proc, url, _port, log = start_cli_server("--workers", "2")
     try:
         first = _workers_of(proc.pid)
         assert len(first) == 2

@@ -136,10 +136,10 @@ class Guard:
             return await self.app(scope, receive, send)
         headers = dict(scope.get("headers") or [])
         cfg = self.cfg
-        if cfg.token is not None and scope.get("path") != "/v1/health":
-            if not _authorized(headers.get(b"authorization"), cfg.token):
-                return await self._refuse(scope, receive, send, 401, "authorization", "missing or wrong bearer token",
-                                          {"WWW-Authenticate": "Bearer"})
+        if (cfg.token is not None and scope.get("path") != "/v1/health"
+                and not _authorized(headers.get(b"authorization"), cfg.token)):
+            return await self._refuse(scope, receive, send, 401, "authorization", "missing or wrong bearer token",
+                                      {"WWW-Authenticate": "Bearer"})
         limit = cfg.max_body_bytes
         declared = headers.get(b"content-length")
         if declared is not None and declared.strip().isdigit() and int(declared) > limit:
@@ -331,4 +331,4 @@ def serve(host: str = "127.0.0.1", port: int = 8000, cfg: ServiceConfig | None =
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     # in-flight requests end within their budget (and the kill grace): wait that long for them
     uvicorn.run(create_app(cfg), host=host, port=port, log_level="warning",
-                timeout_graceful_shutdown=int(math.ceil(cfg.plan_budget_s + cfg.kill_grace_s + 1)))
+                timeout_graceful_shutdown=math.ceil(cfg.plan_budget_s + cfg.kill_grace_s + 1))

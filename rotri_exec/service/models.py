@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -78,7 +78,7 @@ class Sphere(_Model):
 
 class SceneObject(_Model):
     name: Annotated[str, Field(min_length=1)]
-    shape: Annotated[Union[Box, Cylinder, Sphere], Field(discriminator="type")]
+    shape: Annotated[Box | Cylinder | Sphere, Field(discriminator="type")]
     pose: Pose
 
 
@@ -180,7 +180,7 @@ class Health(_Model):
 
 
 class ErrorItem(_Model):
-    loc: list[Union[str, int]] = Field(description="path of the failing field")
+    loc: list[str | int] = Field(description="path of the failing field")
     field: str = Field(description="the same path, dotted: dense.left.pose[3][2]; body for the body as a whole")
     msg: str
 

@@ -115,7 +115,7 @@ def worker_main(conn, config_path: str | None, max_steps: int, parent_pid: int, 
     threading.Thread(target=_orphan_watch, args=(parent_pid,), daemon=True).start()
     try:
         init_worker(config_path, max_steps, warm)
-    except Exception as exc:  # reported to the server, which refuses to start
+    except Exception as exc:  # noqa: BLE001 - reported to the server, which refuses to start
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
     conn.send(("ready", os.getpid()))

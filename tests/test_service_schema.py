@@ -1,0 +1,39 @@
+"""schemathesis against the live service (slow): requests generated from its own OpenAPI schema,
+valid and invalid, get no 5xx and only documented status codes, content types, headers and
+bodies."""
+
+import pytest
+
+pytest.importorskip("fastapi")
+schemathesis = pytest.importorskip("schemathesis")
+
+from hypothesis import HealthCheck, given, settings
+from schemathesis import checks as C
+from service_server import start_cli_server
+
+TOKEN = "schema-test-token"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+CHECKS = [C.not_a_server_error, C.status_code_conformance, C.content_type_conformance,
+          C.response_schema_conformance, C.response_headers_conformance]
+
+
+@pytest.fixture(scope="module")
+def live():
+    proc, url, _port, _log = start_cli_server("--workers", "2", "--token", TOKEN, "--budget", "3")
+    yield url
+    proc.terminate()
+    proc.wait(30)
+
+
+@pytest.mark.slow
+def test_the_service_conforms_to_its_schema(live):
+    schema = schemathesis.openapi.from_url(live + "/openapi.json", headers=AUTH)
+    operations = [r.ok() for r in schema.get_all_operations()]
+    assert {op.path for op in operations} >= {"/v1/plan", "/v1/check", "/v1/health", "/v1/robot"}
+    for op in operations:
+        @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+        @given(case=op.as_strategy())
+        def run(case):
+            case.call_and_validate(base_url=live, headers=AUTH, checks=CHECKS, timeout=60)
+
+        run()
