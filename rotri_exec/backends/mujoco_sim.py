@@ -253,6 +253,7 @@ class MujocoSim(Backend):
         held = np.full((N, 2), -1, dtype=int)
         events: list[Event] = []
         contacts: dict[tuple[str, str], _Contact] = {}
+        self._pair_rec: dict[tuple[int, int], _Contact] = {}  # geom pair -> its record in `contacts`
         joint_err = tcp_err = 0.0
         prev_cmd = timed.gripper[0].copy()
         for k in range(N):
@@ -268,7 +269,7 @@ class MujocoSim(Backend):
                 # the speed is the step size times the send rate)
                 d.ctrl[self._arm_act] = start + (target - start) * ((s + 1) / sub)
                 mujoco.mj_step(m, d)
-                self._contacts(t, contacts)
+                self._contacts(t, contacts, forces=s == sub - 1)
             joint_err = max(joint_err, float(np.abs(d.qpos[self._qadr] - timed.q[k]).max()))
             tcp_err = max(tcp_err, self._tcp_error(timed.q[k]))
             self._holds(k, t, timed.gripper[k], prev_cmd, events)
@@ -286,7 +287,7 @@ class MujocoSim(Backend):
         t_end = float(timed.t[-1] - timed.t[0])
         for s in range(round(cfg.settle_s / m.opt.timestep)):
             mujoco.mj_step(m, d)
-            self._contacts(t_end, contacts)
+            self._contacts(t_end, contacts, forces=s % sub == sub - 1)
             if s % sub == sub - 1:
                 self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
         self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
@@ -332,19 +333,31 @@ class MujocoSim(Backend):
         mujoco.mj_kinematics(self.mj, r)
         return float(np.linalg.norm(self.data.site_xpos[self._tcp] - r.site_xpos[self._tcp], axis=1).max())
 
-    def _contacts(self, t: float, out: dict) -> None:
+    def _contacts(self, t: float, out: dict, forces: bool = True) -> None:
+        """Fold the current contacts into ``out`` (pair -> worst depth, force, count). The
+        normal forces are read only when ``forces`` (once per streamed sample: a call per
+        contact); depths and pairs at every physics step."""
         m, d = self.mj, self.data
+        n = d.ncon
+        if n == 0:
+            return
+        g1, g2, dist = d.contact.geom1[:n], d.contact.geom2[:n], d.contact.dist[:n]
         force = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            o1, o2 = self._owner[c.geom1], self._owner[c.geom2]
-            pair = tuple(sorted((self._label(o1), self._label(o2))))
-            rec = out.get(pair)
-            if rec is None:
-                rec = out[pair] = _Contact(pair, "collision" if self._unexpected(o1, o2) else "contact", t)
-            mujoco.mj_contactForce(m, d, i, force)
-            rec.depth = max(rec.depth, float(-c.dist))
-            rec.force = max(rec.force, float(abs(force[0])))
+        for i in range(n):
+            key = (int(g1[i]), int(g2[i]))
+            rec = self._pair_rec.get(key)
+            if rec is None or rec.pair not in out:
+                o1, o2 = self._owner[key[0]], self._owner[key[1]]
+                pair = tuple(sorted((self._label(o1), self._label(o2))))
+                rec = out.get(pair) or _Contact(pair, "collision" if self._unexpected(o1, o2) else "contact", t)
+                out[pair] = self._pair_rec[key] = rec
+            depth = -float(dist[i])
+            if depth > rec.depth:
+                rec.depth = depth
+            if forces:
+                mujoco.mj_contactForce(m, d, i, force)
+                if abs(force[0]) > rec.force:
+                    rec.force = float(abs(force[0]))
             rec.samples += 1
 
     @staticmethod
