@@ -71,6 +71,7 @@ class FeasibilityChecker:
             w = self.world(None)
             if w.fast:
                 w.group_minima(model.home[None], w.layout())
+                w.close_pairs(model.home[None], w.layout(), 0.05)  # the projection's close pairs
 
     def world(self, scene: Scene | None = None) -> CollisionWorld:
         """The collision world of a scene (cached per scene object)."""

@@ -268,3 +268,71 @@ def group_minima(q, base, origins, lever, joint, local, kind, params, radius, pa
         n = _group_minima(*args, dmin, arg, fb, stats)
     LAST_STATS[0] = int(stats[0])
     return dmin, arg, fb[:n]
+
+
+@nb.njit(cache=True)
+def _close_pairs(q, base, origins, joint, local, kind, prm, rad, pairs, threshold, out_b, out_p, out_d, out_s):
+    B = q.shape[0]
+    G = joint.shape[0]
+    P = pairs.shape[0]
+    J = np.empty((13, 3, 4))
+    Pbuf = np.empty((3, 4))
+    Rw = np.empty((G, 3, 3))
+    tw = np.empty((G, 3))
+    vc = np.zeros((P, 3))
+    S = np.empty((7, 3))
+    v = np.empty(3)
+    tmp = np.empty(3)
+    core_r = np.empty(G)
+    for g in range(G):
+        core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
+    n = 0
+    cap = out_b.shape[0]
+    for b in range(B):
+        _fk(q, b, base, origins, J, Pbuf)
+        for g in range(G):
+            _place(J, joint, local, g, Rw, tw)
+        for p in range(P):
+            i = pairs[p, 0]
+            j = pairs[p, 1]
+            dx = tw[i, 0] - tw[j, 0]
+            dy = tw[i, 1] - tw[j, 1]
+            dz = tw[i, 2] - tw[j, 2]
+            if math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j] >= threshold:
+                continue
+            d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
+            if status != 0 or d < threshold:
+                if n < cap:
+                    out_b[n] = b
+                    out_p[n] = p
+                    out_d[n] = d
+                    out_s[n] = status
+                n += 1
+    return n
+
+
+def close_pairs(q, base, origins, joint, local, kind, params, radius, pairs, threshold):
+    """Every checked pair closer than ``threshold`` at each configuration of q [B, 12].
+
+    The same exact distances as :func:`group_minima` (bounding spheres cull the pairs that
+    are certainly farther), without its per-group pruning: every close pair is returned.
+
+    Returns:
+        (config index [K], pair index [K], signed distance [K], status [K]): status != 0 marks
+        a pair whose cores intersect or whose GJK did not converge (its distance is an upper
+        bound): the caller asks Coal for it.
+    """
+    args = (np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(base, dtype=float),
+            np.ascontiguousarray(origins, dtype=float), np.ascontiguousarray(joint, dtype=np.int64),
+            np.ascontiguousarray(local, dtype=float), kind, params, radius,
+            np.ascontiguousarray(pairs, dtype=np.int64), float(threshold))
+    cap = max(256, 16 * q.shape[0])
+    while True:
+        ob = np.empty(cap, np.int64)
+        op = np.empty(cap, np.int64)
+        od = np.empty(cap)
+        os_ = np.empty(cap, np.int64)
+        n = _close_pairs(*args, ob, op, od, os_)
+        if n <= cap:
+            return ob[:n], op[:n], od[:n], os_[:n]
+        cap = n

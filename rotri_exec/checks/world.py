@@ -160,6 +160,26 @@ class CollisionWorld:
                     dmin[b, grp], arg[b, grp] = d, p
         return dmin, arg
 
+    def close_pairs(self, q: np.ndarray, layout: Layout, threshold: float):
+        """Every pair of ``layout`` closer than ``threshold`` [m] at each row of q [B, 12], from the
+        compiled kernel: (row [K], pair index [K], signed distance [K]), rows ascending; pairs whose
+        cores intersect get Coal's penetration depth (EPA), as in :meth:`group_minima`."""
+        if self._kernel is None:
+            raise InvalidInput("engine", "the compiled kernel needs numba, which is not installed")
+        g = self.geometry
+        q = np.asarray(q, float)
+        rows, pairs, dist, status = self._kernel.close_pairs(q, self.fk.bases, self.fk.origins, layout.joint,
+                                                             layout.local, g.kind, g.params, g.radius, layout.pairs,
+                                                             float(min(threshold, 1e6)))
+        if np.any(status != 0):
+            for k in np.flatnonzero(status != 0):
+                W = geometry_placements(self.fk.joints(q[rows[k]][None]), layout)[0]
+                a, b = layout.pairs[pairs[k]]
+                dist[k] = self.pair_distance(W, int(a), int(b))[0]
+            keep = dist < threshold
+            rows, pairs, dist = rows[keep], pairs[keep], dist[keep]
+        return rows, pairs, dist
+
     def _coal_group_minima(self, W: np.ndarray, layout: Layout, n_groups: int | None = None):
         B = W.shape[0]
         ng = n_groups or len(GROUPS)

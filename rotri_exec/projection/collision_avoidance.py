@@ -52,10 +52,11 @@ class CollisionAvoidance:
         G = np.zeros((len(best), n))
         d = np.empty(len(best))
         margin = np.full(len(best), self.margin)
+        grads = state.pair_gradients([(s, k) for _, s, k in best.values()])  # only the rows' pairs
         for r, ((_, _, pair), (dist, s, k)) in enumerate(best.items()):
             if self.object_names and (pair[0] in self.object_names or pair[1] in self.object_names):
                 margin[r] = self.object_margin
-            grad = s.gradient[k]
+            grad = grads[r]
             if col[s.t0] >= 0:
                 G[r, col[s.t0]:col[s.t0] + NQ] -= (1.0 - s.alpha) * grad
             if s.alpha > 0.0 and col[s.t1] >= 0:

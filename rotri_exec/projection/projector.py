@@ -43,6 +43,7 @@ from rotri_exec.projection.holds import (
     schedule_for,
 )
 from rotri_exec.projection.joint_limit import JointLimitBox
+from rotri_exec.projection.kernel_proximity import KernelProximity
 from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.projection.result import ProjectionFailure, ProjectionResult, ProjectionStatus
 from rotri_exec.projection.swept import segment_samples
@@ -136,6 +137,11 @@ class Projector:
     def _proximity(self, scene):
         if self._robot_proximity is None:
             self._robot_proximity = make_proximity(self.model, None)
+        world = self.checker.world(scene) if hasattr(self.checker, "world") else None
+        if world is not None and world.fast:
+            # the checker's own collision world (its pairs, groups and allowed touches) through
+            # the compiled kernel: one pass over all samples instead of a Coal call per pair
+            return KernelProximity(self._robot_proximity, world)
         if scene is None or not scene.objects:
             return self._robot_proximity
         return make_proximity(self.model, scene, self.check_config, robot=self._robot_proximity)

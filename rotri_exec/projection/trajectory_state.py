@@ -45,15 +45,22 @@ class SampleRows:
         self.t0, self.t1, self.alpha = t0, t1, alpha
         self.q = q
         self.proximities = proximities
-        self.distance = np.array([p.distance + getattr(p, "allowance", 0.0) for p in proximities], float)
-        self.pairs = tuple((p.name_a, p.name_b) for p in proximities)
+        if hasattr(proximities, "names"):  # a PairSet (kernel_proximity): arrays already
+            self.distance = proximities.distance + proximities.allowance
+            self.pairs = proximities.names
+        else:
+            self.distance = np.array([p.distance + getattr(p, "allowance", 0.0) for p in proximities], float)
+            self.pairs = tuple((p.name_a, p.name_b) for p in proximities)
         self._state = state
         self._gradient = None
 
     @property
     def gradient(self) -> np.ndarray:
         if self._gradient is None:
-            if self.proximities:
+            batch = getattr(self._state.proximity, "pair_gradients", None)
+            if self.proximities and batch is not None:
+                self._gradient = batch(list(self.proximities))
+            elif self.proximities:
                 st = self._state
                 st._kinematics(self.q)
                 self._gradient = np.array([distance_gradient(st.model.model, st.data, p)
@@ -168,6 +175,15 @@ class TrajectoryState:
         Q = (1.0 - a)[:, None] * self.q[t0] + a[:, None] * self.q[t1]
         self.samples.extend(self._batch_rows(t0, t1, a, Q, keep_empty=False))
         return self
+
+    def pair_gradients(self, items) -> np.ndarray:
+        """[m, 12] distance gradients of the pairs ``(sample, k)``: in one batch when the
+        proximity source has ``pair_gradients`` (only these pairs' witness points are computed),
+        else each sample's :attr:`SampleRows.gradient` row."""
+        batch = getattr(self.proximity, "pair_gradients", None)
+        if batch is not None:
+            return batch([s.proximities[k] for s, k in items]).reshape(-1, NQ)
+        return np.array([s.gradient[k] for s, k in items], float).reshape(-1, NQ)
 
     def waypoint_distances(self) -> np.ndarray:
         """[T] smallest distance at each waypoint (the trigger where no pair is under it)."""

@@ -1,0 +1,258 @@
+"""Close pairs from the checks' compiled distance kernel, with batched distance gradients.
+
+:class:`KernelProximity` answers ``nearest_pairs_batch(Q, held, threshold)`` like
+:class:`~rotri_exec.projection.scene_proximity.HybridProximity` (the same pairs: the checks'
+``CollisionWorld`` layout of each holding state, its groups and allowed touches), but from
+one compiled pass over all configurations (:func:`rotri_exec.checks.kernels.close_pairs`:
+exact distances, bounding spheres cull the far pairs) instead of a Coal call per pair.
+Witness points and normals, which only the pairs that become QP rows need, are computed
+on demand (Coal, with the checks' tight tolerances), and their gradients in one batch
+(:meth:`KernelProximity.pair_gradients`) from the joint placements:
+
+    d d / d q_j = n . (z_j x (p_b - o_j)) [j moves b] - n . (z_j x (p_a - o_j)) [j moves a]
+
+with ``z_j``, ``o_j`` the axis and origin of revolute joint j: the point Jacobian of a
+point rigidly attached to a joint of a serial chain, as Pinocchio's frame Jacobian gives it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rotri_exec.checks.geometry import GROUPS
+from rotri_exec.checks.world import CollisionWorld, _holding_key
+from rotri_exec.types import NQ
+
+_ALLOWED_GROUPS = ("held_support", "grasp_approach")
+
+
+class KernelPair:
+    """One close pair (the fields of :class:`~rotri_exec.projection.proximity.Proximity`);
+    ``point_a``, ``point_b`` and ``normal`` are computed on first use."""
+
+    __slots__ = (
+        "_owner",
+        "_witness",
+        "allowance",
+        "distance",
+        "frame_a",
+        "frame_b",
+        "geom_a",
+        "geom_b",
+        "group",
+        "layout",
+        "name_a",
+        "name_b",
+        "q",
+    )
+
+    def __init__(self, owner, q, layout, p: int, distance: float):
+        a, b = int(layout.pairs[p, 0]), int(layout.pairs[p, 1])
+        names = owner.world.geometry.names
+        fa, fb = int(layout.frame[a]), int(layout.frame[b])
+        self.name_a, self.name_b = names[a], names[b]
+        self.frame_a, self.frame_b = (None if fa < 0 else fa), (None if fb < 0 else fb)
+        self.distance = float(distance)
+        self.group = GROUPS[int(layout.group[p])]
+        self.allowance = owner.allowed.get(self.group, 0.0)
+        self.geom_a, self.geom_b = a, b
+        self.layout = layout
+        self.q = q
+        self._owner = owner
+        self._witness = None
+
+    def _points(self):
+        if self._witness is None:
+            self._owner.witnesses([self])
+        return self._witness
+
+    @property
+    def point_a(self) -> np.ndarray:
+        return self._points()[0]
+
+    @property
+    def point_b(self) -> np.ndarray:
+        return self._points()[1]
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self._points()[2]
+
+
+class PairSet:
+    """The close pairs of one configuration as arrays (a sequence of :class:`KernelPair`,
+    each made on first access): ``distance`` [k] plus ``allowance`` [k], ``names`` k (a, b)."""
+
+    __slots__ = ("_items", "allowance", "distance", "index", "layout", "names", "owner", "q")
+
+    def __init__(self, owner, q, layout, index: np.ndarray, distance: np.ndarray):
+        info = owner._info(layout)
+        self.owner, self.q, self.layout = owner, q, layout
+        self.index, self.distance = index, distance
+        self.allowance = info[1][index]
+        names = info[0]
+        self.names = tuple(names[p] for p in index.tolist())
+        self._items = None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def _all(self) -> list[KernelPair]:
+        if self._items is None:
+            self._items = [KernelPair(self.owner, self.q, self.layout, int(p), float(d))
+                           for p, d in zip(self.index, self.distance)]
+        return self._items
+
+    def __getitem__(self, k):
+        return self._all()[k]
+
+    def __iter__(self):
+        return iter(self._all())
+
+
+class KernelProximity:
+    """Close pairs of the checks' collision world, batched (see the module docstring).
+
+    Args:
+        robot: the :class:`~rotri_exec.projection.proximity.RobotProximity` of the model (its
+            segment-motion bound and arm kinematics).
+        world: the checks' :class:`~rotri_exec.checks.CollisionWorld` of the scene (its kernel
+            must be available: ``world.fast``).
+    """
+
+    def __init__(self, robot, world: CollisionWorld):
+        if not world.fast:
+            raise ValueError("KernelProximity needs the compiled distance kernel (numba)")
+        self.robot = robot
+        self.world = world
+        self.arm_kinematics = robot.arm_kinematics
+        self.allowed = {"held_support": world.cfg.contact_tol, "grasp_approach": world.cfg.grasp_approach_depth}
+        objs = world.geometry.scene.objects
+        # held objects move with a TCP: their extent is added to the robot's motion bound
+        self._extent = 2.0 * max((float(o.shape.bounding_radius) for o in objs), default=0.0)
+        self._layouts: dict = {}
+        self._pair_info: dict = {}
+
+    def segment_motion(self, Q: np.ndarray) -> np.ndarray:
+        """[N-1] bound on the relative motion of any two points along each segment [m]
+        (the robot's bound plus the extent of what a TCP may carry)."""
+        m = self.robot.segment_motion(Q)
+        if self._extent > 0.0:
+            dq = np.abs(np.diff(np.atleast_2d(Q), axis=0))
+            m = m + self._extent * np.maximum(dq[:, :6].sum(1), dq[:, 6:].sum(1))
+        return m
+
+    def _layout(self, h: dict | None, key):
+        lay = self._layouts.get(key)
+        if lay is None:
+            h = h or {}
+            lay = self.world.layout({a: h.get(a) for a in ("left", "right")}, None, h.get("carried") or None,
+                                    h.get("approach") or None)
+            self._layouts[key] = lay
+        return lay
+
+    def _info(self, layout):
+        """(pair names [P] as (a, b), allowed depth [P]) of a layout."""
+        key = id(layout)
+        hit = self._pair_info.get(key)
+        if hit is None or hit[0] is not layout:
+            names = self.world.geometry.names
+            pn = [(names[int(a)], names[int(b)]) for a, b in layout.pairs]
+            allow = np.array([self.allowed.get(GROUPS[int(g)], 0.0) for g in layout.group])
+            hit = (layout, pn, allow)
+            self._pair_info[key] = hit
+        return hit[1:]
+
+    def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf) -> list[PairSet]:
+        """Pairs closer than ``threshold`` at every row of Q [N, 12]; ``held``: None or one
+        held dict per row (``held_per_step``'s entries)."""
+        Q = np.atleast_2d(np.asarray(Q, float))
+        groups: dict = {}
+        keys: dict = {}  # id(held dict) -> its key (the rows of one step share the dict)
+        for n in range(len(Q)):
+            h = None if held is None else held[n]
+            hit = keys.get(id(h))
+            if hit is None or hit[0] is not h:
+                hit = keys[id(h)] = (h, _holding_key(h))
+            groups.setdefault(hit[1], (h, []))[1].append(n)
+        thr = float(min(threshold, 1e6))
+        out: list = [None] * len(Q)
+        for key, (h, idx) in groups.items():
+            lay = self._layout(h, key)
+            idx = np.asarray(idx)
+            rows, pairs, dist = self.world.close_pairs(Q[idx], lay, thr)
+            # rows come out in configuration order: split them per configuration
+            cuts = np.searchsorted(rows, np.arange(len(idx) + 1))
+            for r, n in enumerate(idx.tolist()):
+                a, b = cuts[r], cuts[r + 1]
+                out[n] = PairSet(self, Q[n], lay, pairs[a:b], dist[a:b])
+        return out
+
+    def nearest_pairs(self, q: np.ndarray, held=None, threshold: float = np.inf) -> list[KernelPair]:
+        return list(self.nearest_pairs_batch(np.asarray(q, float)[None], None if held is None else [held],
+                                             threshold)[0])
+
+    def min_distances_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf) -> np.ndarray:
+        return np.array([min(float(ps.distance.min()) if len(ps) else np.inf, float(threshold))
+                         for ps in self.nearest_pairs_batch(Q, held, threshold)])
+
+    # ---- witness points and gradients of the pairs that become rows ------------------
+    def _placements(self, pairs: list[KernelPair]):
+        """Joint placements [R, 13, 3, 4] of the pairs' configurations and each pair's two
+        geometry placements [R, 2, 3, 4]."""
+        J = self.world.fk.joints(np.stack([p.q for p in pairs]))
+        R = len(pairs)
+        ja = np.array([[p.layout.joint[p.geom_a], p.layout.joint[p.geom_b]] for p in pairs])  # [R, 2]
+        loc = np.stack([np.stack([p.layout.local[p.geom_a], p.layout.local[p.geom_b]]) for p in pairs])  # [R,2,3,4]
+        Jg = J[np.arange(R)[:, None], ja]  # [R, 2, 3, 4]
+        rot = Jg[..., :3] @ loc[..., :3]
+        t = (Jg[..., :3] @ loc[..., 3:4] + Jg[..., 3:4])
+        return J, ja, np.concatenate([rot, t], axis=-1)
+
+    def witnesses(self, pairs: list[KernelPair]) -> None:
+        """Set the witness points and normal of each pair (one Coal call per pair)."""
+        import coal
+
+        from rotri_exec.checks.world import _tf
+
+        todo = [p for p in pairs if p._witness is None]
+        if not todo:
+            return
+        _, _, W = self._placements(todo)
+        geoms = self.world.geometry.geoms
+        req = self.world._req
+        for k, p in enumerate(todo):
+            res = coal.DistanceResult()
+            d = coal.distance(geoms[p.geom_a], _tf(W[k, 0]), geoms[p.geom_b], _tf(W[k, 1]), req, res)
+            pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+            n = np.array(res.normal, float)
+            nn = np.linalg.norm(n)
+            if abs(d) > 1e-12:
+                n = (pb - pa) / d
+            elif nn > 0:
+                n = n / nn
+            p._witness = (pa, pb, n)
+
+    def pair_gradients(self, pairs: list[KernelPair]) -> np.ndarray:
+        """[R, 12] gradient of each pair's signed distance with respect to its configuration."""
+        if not pairs:
+            return np.zeros((0, NQ))
+        self.witnesses(pairs)
+        J, ja, _ = self._placements(pairs)
+        pa = np.stack([p._witness[0] for p in pairs])
+        pb = np.stack([p._witness[1] for p in pairs])
+        n = np.stack([p._witness[2] for p in pairs])
+        z = J[:, 1:, :, 2]  # [R, 12, 3] joint axes (world)
+        o = J[:, 1:, :, 3]  # [R, 12, 3] joint origins
+        jq = np.arange(1, 13)
+        arm = (jq - 1) // 6  # [12]
+
+        def moves(j):  # [R, 12]: joint k moves geometry attached to joint j (0: world)
+            ja_arm = (j - 1) // 6
+            return (j[:, None] > 0) & (arm[None] == ja_arm[:, None]) & (jq[None] <= j[:, None])
+
+        # n . (z x (p - o)) = (p - o) . (n x z)
+        nz = np.cross(n[:, None, :], z)  # [R, 12, 3]
+        gb = np.einsum("rjk,rjk->rj", pb[:, None, :] - o, nz) * moves(ja[:, 1])
+        ga = np.einsum("rjk,rjk->rj", pa[:, None, :] - o, nz) * moves(ja[:, 0])
+        return gb - ga
