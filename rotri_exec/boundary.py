@@ -40,6 +40,20 @@ JSON_TYPES = ("application/json",)
 # a JSON string literal (escapes included), for finding the brackets outside strings
 _STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)
 _NOT_BRACKET = bytes(sorted(set(range(256)) - set(b"[]{}")))
+_BIG_EXPONENT = re.compile(rb"[eE][+-]?0*[0-9]{3}")
+
+
+def _suspect(raw: bytes) -> bool:
+    """Whether a number may overflow a double or pass the int-digit limit: a 3-digit exponent
+    or a run of 300 digits. Only then are numbers parsed one by one in Python (3x slower)."""
+    import numpy as np
+
+    if _BIG_EXPONENT.search(raw):
+        return True
+    digit = np.frombuffer(raw, np.uint8)
+    other = np.flatnonzero((digit < 48) | (digit > 57))
+    runs = np.diff(np.concatenate(([-1], other, [len(digit)]))) - 1
+    return bool(len(runs) and runs.max() >= 300)
 
 
 def field_name(loc) -> str:
@@ -141,8 +155,9 @@ def decode_json(data: bytes | str, what: str = "body") -> Any:
         refused.append(_Refused(s, f"{s} is not a valid number (NaN and infinities are rejected)"))
         return refused[-1]
 
+    hooks = {"parse_int": parse_int, "parse_float": parse_float} if _suspect(raw) else {}
     try:
-        out = json.loads(text, parse_int=parse_int, parse_float=parse_float, parse_constant=parse_constant)
+        out = json.loads(text, parse_constant=parse_constant, **hooks)
     except json.JSONDecodeError as exc:
         raise InvalidInput(what, f"malformed JSON: {exc}") from None
     except RecursionError:  # not reached below MAX_DEPTH; kept so that no RecursionError escapes
