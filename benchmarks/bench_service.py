@@ -40,21 +40,24 @@ def bench_boundary() -> None:
     med, p95 = median_ms(lambda: boundary.parse_proposal(data), runs=20)
     row("boundary.parse_proposal (model + deep checks)", f"{med:.1f} ms", f"p95 {p95:.1f}")
 
+    from rotri_exec.exceptions import InvalidInput
+
     def refuse():
         try:
             boundary.decode_json(deep)
-        except Exception:
-            pass
+        except InvalidInput:
+            return
+        raise AssertionError("a 100,000-deep body was accepted")
     med, p95 = median_ms(refuse, runs=20)
     row("refusing a 100,000-deep body", f"{med:.2f} ms", f"p95 {p95:.2f}")
 
 
 def bench_requests() -> None:
     import httpx
+    from service_server import start_cli_server
 
     from rotri_exec.formats import proposal_from_dict
     from rotri_exec.pipeline import Executor
-    from service_server import start_cli_server
 
     ex = Executor()
     p = proposal_from_dict(json.loads(TEXT))

@@ -1,6 +1,6 @@
 """schemathesis against the live service (slow): requests generated from its own OpenAPI schema,
-valid and invalid, get no 5xx and only documented status codes, content types, headers and
-bodies."""
+valid and invalid (negative mode for the bodies), get no 5xx and only documented status codes,
+content types, headers and bodies."""
 
 import pytest
 
@@ -30,10 +30,21 @@ def test_the_service_conforms_to_its_schema(live):
     schema = schemathesis.openapi.from_url(live + "/openapi.json", headers=AUTH)
     operations = [r.ok() for r in schema.get_all_operations()]
     assert {op.path for op in operations} >= {"/v1/plan", "/v1/check", "/v1/health", "/v1/robot"}
+    answered: set = set()
     for op in operations:
-        @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
-        @given(case=op.as_strategy())
-        def run(case):
-            case.call_and_validate(base_url=live, headers=AUTH, checks=CHECKS, timeout=60)
+        modes = [schemathesis.GenerationMode.POSITIVE]
+        if op.method.upper() == "POST":  # bodies that break the schema: refused with a documented 4xx
+            modes.append(schemathesis.GenerationMode.NEGATIVE)
+        for mode in modes:
+            _exercise(live, op, mode, answered)
+    assert ("/v1/plan", "negative", 4) in answered and ("/v1/check", "positive", 4) in answered, answered
 
-        run()
+
+def _exercise(url, op, mode, answered):
+    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    @given(case=op.as_strategy(generation_mode=mode))
+    def run(case):
+        r = case.call_and_validate(base_url=url, headers=AUTH, checks=CHECKS, timeout=60)
+        answered.add((op.path, mode.value, r.status_code // 100))
+
+    run()

@@ -17,8 +17,9 @@ import pytest
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
 
-from rotri_exec import hostile  # noqa: E402
-from service_server import alive, children, rss_mb, start_cli_server, workers_of  # noqa: E402
+from service_server import alive, children, rss_mb, start_cli_server, workers_of
+
+from rotri_exec import hostile
 
 ROOT = Path(__file__).resolve().parents[1]
 TEXT = (ROOT / "examples" / "proposal_tray_lift.json").read_text()
