@@ -9,6 +9,7 @@ the Executor plans with what is left of the request's budget.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import signal
@@ -29,7 +30,9 @@ def init_worker(config_path: str | None, max_steps: int, warm: bool = True) -> N
     from rotri_exec.config import ExecutorConfig
     from rotri_exec.pipeline import Executor
 
-    _CONFIG = ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
+    cfg = ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
+    # the service's step limit is the executor's (one limit: the boundary and Executor agree)
+    _CONFIG = dataclasses.replace(cfg, max_steps=max_steps)
     _EXECUTOR = Executor(config=_CONFIG)
     _MAX_STEPS = max_steps
     if warm:
