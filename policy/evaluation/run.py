@@ -11,6 +11,7 @@ from policy.evaluation.compare import checkpoint_identity
 from policy.evaluation.loop import ClosedLoop, EpisodeResult, EvalConfig
 from policy.evaluation.metrics import summarize, table, write_results
 from rotri_exec.exceptions import ConfigError, NotFound, RotriError
+from rotri_exec.tasks.physics_world import world_identity
 
 log = logging.getLogger(__name__)
 CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
@@ -127,15 +128,6 @@ def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | Non
     except Exception as e:  # drawing is for debugging: never lose an evaluation's results to it
         log.warning("failure page not written: %s: %s", type(e).__name__, e, exc_info=not isinstance(e, RotriError))
         return None
-
-
-def world_identity(world: str) -> dict:
-    """The world the results come from: its name, and the physics engine's version."""
-    if world == "mujoco":
-        import mujoco
-
-        return {"name": world, "mujoco": mujoco.__version__}
-    return {"name": world}
 
 
 def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalConfig | None = None,

@@ -67,6 +67,8 @@ class MujocoConfig:
         drop_height: an object that falls farther than this [m] below where it was let go
             is a ``drop``.
         feedforward: stream the plan's velocity and acceleration with the target.
+        release_samples: a hold ends after its contacts have been missing for this many
+            samples in a row (contacts flicker while pads settle on a surface).
         objects: mass density and friction of the scene's objects.
     """
 
@@ -75,6 +77,7 @@ class MujocoConfig:
     start_tolerance: float = 0.01
     drop_height: float = 0.03
     feedforward: bool = True
+    release_samples: int = 3
     objects: ObjectPhysics = field(default_factory=ObjectPhysics)
 
     def __post_init__(self):
@@ -82,6 +85,8 @@ class MujocoConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        if not (isinstance(self.release_samples, int) and self.release_samples >= 1):
+            raise ConfigError(f"`release_samples` must be an integer >= 1. Got {self.release_samples!r}")
         if not (np.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ConfigError(f"`settle_s` must be >= 0. Got {self.settle_s}")
 
@@ -100,6 +105,21 @@ class _Contact:
     def to_dict(self) -> dict:
         return {"pair": list(self.pair), "kind": self.kind, "first_t": round(self.first_t, 4),
                 "depth": self.depth, "force": self.force, "samples": self.samples}
+
+
+@dataclass
+class Motion:
+    """One streamed motion: its rate, what it has seen so far (see :meth:`MujocoSim.advance`)."""
+
+    rate_hz: float
+    sub: int  # physics steps per sample
+    names: list[str]  # the objects, sorted
+    prev: np.ndarray  # the gripper command in force [2]
+    k: int = 0  # samples streamed
+    events: list = field(default_factory=list)
+    contacts: dict = field(default_factory=dict)
+    joint_err: float = 0.0
+    tcp_err: float = 0.0
 
 
 class MujocoSim(Backend):
@@ -195,6 +215,7 @@ class MujocoSim(Backend):
         self._started = self._q0 is not None
         self._free_since: dict[str, float] = {}  # object -> z where it was let go
         self._held: list[str | None] = [None, None]
+        self._missing = [0, 0]  # samples each arm's hold has been missing from the contacts
         self._dropped: dict[str, float] = {}  # object -> how far it fell [m]
 
     # ---- Backend -------------------------------------------------------------------
@@ -221,6 +242,11 @@ class MujocoSim(Backend):
     def held(self) -> dict[str, str | None]:
         return dict(zip(ARMS, self._held))
 
+    @property
+    def drops(self) -> dict[str, float]:
+        """Objects that fell farther than ``drop_height`` after they were let go: how far [m]."""
+        return dict(self._dropped)
+
     def execute(self, timed: TimedTrajectory, scene: Scene | None = None) -> ExecutionReport:
         """Run a timed trajectory in physics. ``scene`` (if given) rebuilds the world with it."""
         validate_timed(timed)
@@ -230,51 +256,27 @@ class MujocoSim(Backend):
             self._scene, self._given = scene, None
             self._q0 = None
             self._build()
-        m, d, cfg = self.mj, self.data, self.config
         N = len(timed.t)
-        period = 1.0 / timed.rate_hz
-        sub = round(period / m.opt.timestep)
-        if sub < 1 or abs(sub * m.opt.timestep - period) > 1e-9:
-            return ExecutionReport(ExecutionStatus.REFUSED_PLAN, self.name,
-                                   f"the plan's period {period:g} s is not a whole number of physics steps "
-                                   f"({m.opt.timestep:g} s)", steps_planned=N)
+        refused = self._refusal(timed.rate_hz)
+        if refused:
+            return ExecutionReport(ExecutionStatus.REFUSED_PLAN, self.name, refused, steps_planned=N)
         if not self._started:
             self._q0 = timed.q[0].copy()
             self._grip = timed.gripper[0].copy()
             self._reset_state()
-        gap = float(np.abs(timed.q[0] - d.qpos[self._qadr]).max())
-        if gap > cfg.start_tolerance:
+        gap = float(np.abs(timed.q[0] - self.data.qpos[self._qadr]).max())
+        if gap > self.config.start_tolerance:
             return ExecutionReport(ExecutionStatus.REFUSED_START, self.name,
                                    f"the plan starts {gap:.4f} rad from the simulated state "
-                                   f"(tolerance {cfg.start_tolerance})", steps_planned=N)
-        names = sorted(self._bodies)
+                                   f"(tolerance {self.config.start_tolerance})", steps_planned=N)
+        motion = self.start_motion(timed.rate_hz, timed.gripper[0])
+        names = motion.names
         q_out, g_out = np.empty((N, 12)), np.empty((N, 2))
         poses = {n: np.empty((N, 7)) for n in names}
         held = np.full((N, 2), -1, dtype=int)
-        events: list[Event] = []
-        contacts: dict[tuple[str, str], _Contact] = {}
-        self._pair_rec: dict[tuple[int, int], _Contact] = {}  # geom pair -> its record in `contacts`
-        joint_err = tcp_err = 0.0
-        prev_cmd = timed.gripper[0].copy()
         for k in range(N):
-            t = float(timed.t[k] - timed.t[0])
-            start, target = d.ctrl[self._arm_act].copy(), self._target(timed, k)
-            d.ctrl[self._grip_act] = [mjcf.gripper_ctrl(g) for g in timed.gripper[k]]
-            for a, arm in enumerate(ARMS):
-                if timed.gripper[k, a] != prev_cmd[a]:
-                    events.append(Event(t, k, "gripper", arm, None,
-                                        f"{prev_cmd[a]:.3f} -> {timed.gripper[k, a]:.3f}"))
-            for s in range(sub):
-                # the controller moves to the latest target over one command period (servo mode:
-                # the speed is the step size times the send rate)
-                d.ctrl[self._arm_act] = start + (target - start) * ((s + 1) / sub)
-                mujoco.mj_step(m, d)
-                self._contacts(t, contacts, forces=s == sub - 1)
-            joint_err = max(joint_err, float(np.abs(d.qpos[self._qadr] - timed.q[k]).max()))
-            tcp_err = max(tcp_err, self._tcp_error(timed.q[k]))
-            self._holds(k, t, timed.gripper[k], prev_cmd, events)
-            prev_cmd = timed.gripper[k].copy()
-            q_out[k] = d.qpos[self._qadr]
+            self.advance(motion, timed.q[k], timed.qd[k], timed.qdd[k], timed.gripper[k])
+            q_out[k] = self.data.qpos[self._qadr]
             g_out[k] = self._openness()
             obj = self.object_poses
             for n in names:
@@ -282,44 +284,96 @@ class MujocoSim(Backend):
             for a, h in enumerate(self._held):
                 if h is not None:
                     held[k, a] = names.index(h)
-            for fn in self._observers:
-                fn(k, t)
-        t_end = float(timed.t[-1] - timed.t[0])
-        for s in range(round(cfg.settle_s / m.opt.timestep)):
-            mujoco.mj_step(m, d)
-            self._contacts(t_end, contacts, forces=s % sub == sub - 1)
-            if s % sub == sub - 1:
-                self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
-        self._holds(N - 1, t_end, timed.gripper[-1], timed.gripper[-1], events)
-        self._grip = self._openness()
+        details = self.finish_motion(motion)
         for n in names:  # the rest pose after settling
             poses[n][-1] = self.object_poses[n]
-        collisions = [c.to_dict() for c in contacts.values() if c.kind == "collision"]
-        for c in collisions:
-            events.append(Event(c["first_t"], round(c["first_t"] * timed.rate_hz), "collision", None, None,
-                                f"{c['pair'][0]} - {c['pair'][1]}: {1e3 * c['depth']:.1f} mm, {c['force']:.1f} N"))
-        details = {"world": "mujoco", "mujoco": mujoco.__version__, "timestep": m.opt.timestep,
-                   "tracking": {"joint_max": joint_err, "tcp_max": tcp_err},
-                   "contacts": [c.to_dict() for c in contacts.values()], "collisions": collisions,
-                   "drops": [{"object": n, "height": h} for n, h in sorted(self._dropped.items())]}
         return ExecutionReport(ExecutionStatus.COMPLETED, self.name, None, timed.t - timed.t[0], timed.q.copy(),
-                               timed.gripper.copy(), q_out, g_out, poses, held, events, N,
+                               timed.gripper.copy(), q_out, g_out, poses, held, motion.events, N,
                                time.perf_counter() - wall0, details)
 
+    # ---- streaming, one sample at a time (what execute does; demonstrations use it) ----
+    def _refusal(self, rate_hz: float) -> str | None:
+        period = 1.0 / rate_hz
+        sub = round(period / self.mj.opt.timestep)
+        if sub < 1 or abs(sub * self.mj.opt.timestep - period) > 1e-9:
+            return (f"the plan's period {period:g} s is not a whole number of physics steps "
+                    f"({self.mj.opt.timestep:g} s)")
+        return None
+
+    def start_motion(self, rate_hz: float, gripper) -> Motion:
+        """Begin streaming samples at ``rate_hz`` from the current state (gripper: the command
+        in force)."""
+        self._require_connected()
+        refused = self._refusal(rate_hz)
+        if refused:
+            raise ConfigError(refused)
+        self._pair_rec = {}  # geom pair -> its record in the motion's contacts
+        return Motion(rate_hz, round(1.0 / rate_hz / self.mj.opt.timestep), sorted(self._bodies),
+                      np.asarray(gripper, float).copy())
+
+    def advance(self, motion: Motion, q, qd, qdd, gripper) -> None:
+        """Stream one sample (joint target q [12] with its qd, qdd; gripper openness [2]) and run
+        physics for one command period."""
+        m, d = self.mj, self.data
+        k, t = motion.k, motion.k / motion.rate_hz
+        gripper = np.asarray(gripper, float)
+        start, target = d.ctrl[self._arm_act].copy(), self._target(q, qd, qdd)
+        d.ctrl[self._grip_act] = [mjcf.gripper_ctrl(g) for g in gripper]
+        for a, arm in enumerate(ARMS):
+            if gripper[a] != motion.prev[a]:
+                motion.events.append(Event(t, k, "gripper", arm, None, f"{motion.prev[a]:.3f} -> {gripper[a]:.3f}"))
+        sub = motion.sub
+        for s in range(sub):
+            # the controller moves to the latest target over one command period (servo mode:
+            # the speed is the step size times the send rate)
+            d.ctrl[self._arm_act] = start + (target - start) * ((s + 1) / sub)
+            mujoco.mj_step(m, d)
+            self._contacts(t, motion.contacts, forces=s == sub - 1)
+        motion.joint_err = max(motion.joint_err, float(np.abs(d.qpos[self._qadr] - q).max()))
+        motion.tcp_err = max(motion.tcp_err, self._tcp_error(q))
+        self._holds(k, t, gripper, motion.prev, motion.events)
+        motion.prev = gripper.copy()
+        motion.k += 1
+        for fn in self._observers:
+            fn(k, t)
+
+    def finish_motion(self, motion: Motion) -> dict:
+        """Let things settle (``settle_s``, the last targets held) and report the motion:
+        tracking, contacts, executed collisions, drops; its events are in ``motion.events``."""
+        m, d = self.mj, self.data
+        k, t_end = max(0, motion.k - 1), max(0, motion.k - 1) / motion.rate_hz
+        sub = motion.sub
+        for s in range(round(self.config.settle_s / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+            self._contacts(t_end, motion.contacts, forces=s % sub == sub - 1)
+            if s % sub == sub - 1:
+                self._holds(k, t_end, motion.prev, motion.prev, motion.events)
+        self._holds(k, t_end, motion.prev, motion.prev, motion.events)
+        self._grip = self._openness()
+        collisions = [c.to_dict() for c in motion.contacts.values() if c.kind == "collision"]
+        for c in collisions:
+            motion.events.append(Event(c["first_t"], round(c["first_t"] * motion.rate_hz), "collision", None, None,
+                                       f"{c['pair'][0]} - {c['pair'][1]}: {1e3 * c['depth']:.1f} mm, "
+                                       f"{c['force']:.1f} N"))
+        return {"world": "mujoco", "mujoco": mujoco.__version__, "timestep": m.opt.timestep,
+                "tracking": {"joint_max": motion.joint_err, "tcp_max": motion.tcp_err},
+                "contacts": [c.to_dict() for c in motion.contacts.values()], "collisions": collisions,
+                "drops": [{"object": n, "height": h} for n, h in sorted(self._dropped.items())]}
+
     # ---- one sample ----------------------------------------------------------------
-    def _target(self, timed: TimedTrajectory, k: int) -> np.ndarray:
-        """The joint target streamed for sample k, with the plan's velocity and acceleration as
+    def _target(self, q, qd, qdd) -> np.ndarray:
+        """The joint target streamed for a sample, with its velocity and acceleration as
         feedforward: the servo's force is kp (ctrl - q) - kv qd, so a target shifted by
         (kv qd_ref + M qdd_ref) / kp gives kp e + kv e_dot + M qdd_ref (gravity is compensated
         apart)."""
-        target = timed.q[k].copy()
+        target = np.array(q, float)
         if self.config.feedforward:
             m, d = self.mj, self.data
             acc = np.zeros(m.nv)
-            acc[self._vadr] = timed.qdd[k]
+            acc[self._vadr] = qdd
             tau = np.zeros(m.nv)
             mujoco.mj_mulM(m, d, tau, acc)
-            target += (self._kv * timed.qd[k] + tau[self._vadr]) / self._kp
+            target += (self._kv * np.asarray(qd, float) + tau[self._vadr]) / self._kp
         return target
 
     def _openness(self) -> np.ndarray:
@@ -352,8 +406,7 @@ class MujocoSim(Backend):
                 rec = out.get(pair) or _Contact(pair, "collision" if self._unexpected(o1, o2) else "contact", t)
                 out[pair] = self._pair_rec[key] = rec
             depth = -float(dist[i])
-            if depth > rec.depth:
-                rec.depth = depth
+            rec.depth = max(rec.depth, depth)
             if forces:
                 mujoco.mj_contactForce(m, d, i, force)
                 if abs(force[0]) > rec.force:
@@ -422,7 +475,15 @@ class MujocoSim(Backend):
             was = self._held[a]
             now = held[a]
             if now == was:
+                self._missing[a] = 0
                 continue
+            if was is not None and now is None:
+                # contacts flicker while pads settle on a surface: a hold ends when it has been
+                # missing for `release_samples` samples in a row
+                self._missing[a] += 1
+                if self._missing[a] < self.config.release_samples:
+                    continue
+            self._missing[a] = 0
             if was is not None:
                 opened = cmd[a] > prev[a] or cmd[a] >= 0.5
                 events.append(Event(t, k, "release" if opened else "slip", arm, was,

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import sys
 
+from rotri_exec.tasks.base import WORLDS
+
 
 def add_parser(sub):
     p = sub.add_parser("demos", help="generate scripted-expert demonstrations of a bimanual task (HDF5 + card)",
                        epilog="examples:\n  rotri-exec demos --task lift_tray --episodes 100 --workers 2 --out data/lift_tray\n"
+                              "  rotri-exec demos --task put_item_in_drawer --episodes 10 --world mujoco --out data/drawer_mj\n"
                               "  rotri-exec demos --task nope   # exit 2, lists the known tasks",
                        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help="task name (an unknown name lists the known tasks)")
@@ -27,6 +30,9 @@ def add_parser(sub):
     p.add_argument("--miss-rate", type=float, default=0.0, metavar="P",
                    help="recovery demonstrations: fraction of episodes whose first grasp misses on purpose, then "
                         "the expert opens, backs off and grasps again (default 0)")
+    p.add_argument("--world", choices=WORLDS, default="kinematic",
+                   help="where the expert's motions run: the kinematic task world or MuJoCo contact physics "
+                        "(default kinematic)")
     p.add_argument("--keep-failed", action="store_true", help="also write episodes whose expert failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -42,7 +48,8 @@ def run(args) -> int:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
     cfg = GenerateConfig(workers=args.workers, keep_failed=args.keep_failed, obs_every=args.obs_every,
                          image_size=args.image_size, backend=args.planner,
-                         perturb_pos=args.perturb_pos, perturb_rot=args.perturb_rot, miss_rate=args.miss_rate)
+                         perturb_pos=args.perturb_pos, perturb_rot=args.perturb_rot, miss_rate=args.miss_rate,
+                         world=args.world)
     out = args.out or f"data/{args.task}"
     bar = None
     if not args.no_progress:

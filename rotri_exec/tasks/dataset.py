@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.tasks.base import WORLDS
+from rotri_exec.tasks.physics_world import world_identity
 
 log = logging.getLogger(__name__)
 CARD_FORMAT = "rotri-dataset-card/1"
@@ -40,6 +42,8 @@ class GenerateConfig:
             :mod:`rotri_exec.tasks.perturb`).
         miss_rate: fraction of episodes whose first grasp misses on purpose and is recovered
             (open, back off, grasp again; :mod:`rotri_exec.tasks.recovery`; 0: none).
+        world: where the expert's motions run: ``kinematic`` (the task's rules) or ``mujoco``
+            (contact physics; the recorded bodies are the physics state).
     """
 
     workers: int = 1
@@ -50,6 +54,7 @@ class GenerateConfig:
     perturb_pos: float = 0.0
     perturb_rot: float = 0.0
     miss_rate: float = 0.0
+    world: str = "kinematic"
 
     def __post_init__(self):
         from rotri_exec.tasks.perturb import Perturbation
@@ -57,6 +62,8 @@ class GenerateConfig:
         Perturbation(self.perturb_pos, self.perturb_rot)  # ConfigError on bad noise levels
         if not (np.isfinite(self.miss_rate) and 0.0 <= self.miss_rate <= 1.0):
             raise ConfigError(f"`miss_rate` must be in [0, 1]. Got {self.miss_rate}")
+        if self.world not in WORLDS:
+            raise ConfigError(f"`world` must be one of {WORLDS}. Got {self.world!r}")
         if self.backend not in ("executor", "chain"):
             raise ConfigError(f"`backend` must be 'executor' or 'chain'. Got {self.backend!r}")
         if self.workers < 1:
@@ -122,7 +129,8 @@ def episode(task_name: str, seed: int, out_dir: str | None, cfg: GenerateConfig 
     w = _tools(task_name, cfg)
     task, model = w["task"], w["model"]
     inst = task.sample(seed)
-    roll = run_expert(task, inst, model, w["planner"], perturb=cfg.perturbation, recovery=cfg.recovery)
+    roll = run_expert(task, inst, model, w["planner"], perturb=cfg.perturbation, recovery=cfg.recovery,
+                      world=cfg.world)
     path, size, k, m = None, 0, 0, None
     if roll.success or cfg.keep_failed:
         names = tuple(sorted(p.name for b in inst.bodies.values() for p in b.parts))
@@ -203,6 +211,7 @@ def make_card(task, results: list[EpisodeSummary], wall_s: float, cfg: GenerateC
                               "recall_mean": float(np.mean(rec)) if rec else None, "tolerance_steps": 0},
         "rate_hz": 20.0,
         "generation": {"wall_s": wall_s, "workers": cfg.workers, "obs_every": cfg.obs_every, "planner": cfg.backend,
+                       "world": world_identity(cfg.world),
                        "perturbation": cfg.perturbation.as_dict(), "recovery": cfg.recovery.as_dict(),
                        "episodes_per_s": len(results) / wall_s if wall_s > 0 else None},
     }

@@ -13,16 +13,19 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from rotri_exec.exceptions import NotFound
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
-from rotri_exec.tasks.base import Task, TaskInstance
+from rotri_exec.tasks.base import WORLDS, Task, TaskInstance
 from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
 from rotri_exec.tasks.perturb import Perturbation, is_free_approach, perturbation_rng
+from rotri_exec.tasks.physics_world import PhysicsWorld
 from rotri_exec.tasks.recovery import MissedGrasp, closing_arms, recovery_segments
 from rotri_exec.tasks.world import ARMS, Event, World, WorldConfig
 
@@ -71,17 +74,23 @@ class Rollout:
 
 
 class _Recorder:
-    def __init__(self, world: World, sub: int):
-        self.world, self.sub = world, sub
+    def __init__(self, world, sub: int, rate_hz: float):
+        self.world, self.sub, self.rate_hz = world, sub, rate_hz
+        self.physics = isinstance(world, PhysicsWorld)
         self.q, self.qd, self.g, self.tcp = [], [], [], []
         self.poses = {k: [] for k in world.bodies}
         self.held = {"left": [], "right": []}
         self.n_fine = 0
 
-    def add(self, q, qd, g, tcp):
-        """Feed controller samples [n, ...]; every ``sub``-th one is recorded."""
+    def add(self, q, qd, g, tcp, qdd=None):
+        """Feed controller samples [n, ...]; every ``sub``-th one is recorded. ``qdd``: the
+        planned accelerations (physics streams them as feedforward; default: at rest)."""
+        qdd = np.zeros_like(q) if qdd is None else qdd
         for k in range(len(q)):
-            self.world.step(tcp[k], g[k])
+            if self.physics:
+                self.world.stream(q[k], qd[k], qdd[k], g[k], self.rate_hz)
+            else:
+                self.world.step(tcp[k], g[k])
             if self.n_fine % self.sub == 0:
                 self.q.append(q[k])
                 self.qd.append(qd[k])
@@ -92,6 +101,8 @@ class _Recorder:
                 for arm in ("left", "right"):
                     self.held[arm].append(self.world.held_by(arm))
             self.n_fine += 1
+        if self.physics:
+            self.world.sync()
 
     @property
     def frames(self) -> int:
@@ -99,6 +110,9 @@ class _Recorder:
 
 
 BACKENDS = ("executor", "chain")
+# [s] rest after a gripper command in physics: the MJCF gripper closes its 43 mm per finger in
+# ~0.3 s (force-limited at 0.15 m/s); the kinematic world's grippers act at once
+PHYSICS_GRIPPER_S = 0.4
 
 
 def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionConfig | None = None):
@@ -110,8 +124,6 @@ def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionC
         return ExecutorSegmentPlanner(model, motion)
     if backend == "chain":
         return SegmentPlanner(model, motion)
-    from rotri_exec.exceptions import NotFound
-
     raise NotFound("planner backend", backend, BACKENDS)
 
 
@@ -125,7 +137,7 @@ def _plan_segment(planner, q, start, target, seg, world, grip):
 def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None,
                motion: MotionConfig | None = None, world_config: WorldConfig | None = None,
                dwell: int = 1, max_segments: int = 40, perturb: Perturbation | None = None,
-               recovery: MissedGrasp | None = None) -> Rollout:
+               recovery: MissedGrasp | None = None, world: str = "kinematic") -> Rollout:
     """Execute the task's script on its instance; never raises for an infeasible motion.
 
     ``perturb`` (DART-style, :mod:`rotri_exec.tasks.perturb`) moves the target of every free-space
@@ -134,18 +146,27 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
 
     ``recovery`` (:mod:`rotri_exec.tasks.recovery`) makes the first grasp of some episodes miss
     (drawn from the seed); when the world then holds nothing for a missing arm, the recovery
-    segments (open, back off, the exact grasp again) run before the script goes on."""
+    segments (open, back off, the exact grasp again) run before the script goes on.
+
+    ``world``: ``kinematic`` (the task's rules) or ``mujoco`` (every controller sample streamed
+    into contact physics, :class:`~rotri_exec.tasks.physics_world.PhysicsWorld`; the success is
+    judged on the physics state after it settles)."""
     t0 = time.perf_counter()
     planner = planner or make_planner(model, "executor", motion)
     cfg = planner.cfg
     sub = round(cfg.control_hz / cfg.record_hz)
-    world = World(task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
-                  config=world_config or WorldConfig())
     q = model.home.copy()
     grip = np.ones(2)
     tcp0 = tcp_poses(model, q[None])[0]
-    world.tcp = tcp0
-    rec = _Recorder(world, sub)
+    if world == "mujoco":
+        world = PhysicsWorld(task, inst, model, q0=q, world_config=world_config or WorldConfig())
+    elif world == "kinematic":
+        world = World(task, inst.bodies, table_z=model.table_top_z if np.isfinite(model.table_top_z) else 0.0,
+                      config=world_config or WorldConfig())
+        world.tcp = tcp0
+    else:
+        raise NotFound("world", world, WORLDS)
+    rec = _Recorder(world, sub, cfg.control_hz)
     rec.add(q[None], np.zeros((1, 12)), grip[None], tcp0[None])
     keys: list[int] = []
     names: list[str] = []
@@ -197,13 +218,15 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
             plans.append((res.reason or "planned") + tag)
             n = len(res.q)
             tcps = tcp_poses(model, res.q[1:])
-            rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps)
+            rec.add(res.q[1:], res.qd[1:], np.repeat(grip[None], n - 1, 0), tcps, res.qdd[1:])
             q = res.q[-1].copy()
         new_grip = np.asarray(seg.gripper, float)
         if np.any(new_grip != grip):
             grip = new_grip
             rec_start = rec.frames
             m = (1 + dwell) * sub
+            if rec.physics:  # a real gripper takes its time: wait at rest until it has opened or closed
+                m = max(m, sub * math.ceil(PHYSICS_GRIPPER_S * cfg.record_hz))
             tcp_end = tcps[-1]
             rec.add(np.repeat(q[None], m, 0), np.zeros((m, 12)), np.repeat(grip[None], m, 0),
                     np.repeat(tcp_end[None], m, 0))
@@ -218,6 +241,8 @@ def run_expert(task: Task, inst: TaskInstance, model: DualArmModel, planner=None
             log.info("segment %d '%s': grasp missed on purpose by %s, recovering", n_seg, seg.name, empty)
             pending.extend(recovery_segments(seg, start, tcps[-1], closing, grip_before))
             imitate_from = keys[-1] + 1  # the first frame after the missed grasp's gripper command
+    if isinstance(world, PhysicsWorld):
+        world.finish()  # what was let go comes to rest before the success is judged
     if status is RolloutStatus.SUCCESS:
         ok = task.success(world)
         if not ok:

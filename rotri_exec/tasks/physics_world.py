@@ -34,6 +34,11 @@ from rotri_exec.types import TimedTrajectory
 log = logging.getLogger(__name__)
 
 
+def world_identity(world: str) -> dict:
+    """What results and datasets record of their world: its name and the physics engine's version."""
+    return {"name": world, "mujoco": mujoco.__version__} if world == "mujoco" else {"name": world}
+
+
 class PhysicsWorld:
     """One task instance in MuJoCo.
 
@@ -48,9 +53,9 @@ class PhysicsWorld:
     kind = "mujoco"
 
     def __init__(self, task: Task, inst: TaskInstance, model: DualArmModel, q0: np.ndarray | None = None,
-                 config: MujocoConfig | None = None, world_config: WorldConfig = WorldConfig()):
+                 config: MujocoConfig | None = None, world_config: WorldConfig | None = None):
         self.task = task
-        self.cfg = world_config
+        self.cfg = world_config or WorldConfig()
         self.model = model
         self.table_z = model.table_top_z if np.isfinite(model.table_top_z) else 0.0
         self.bodies = {k: b.copy() for k, b in inst.bodies.items()}
@@ -64,6 +69,7 @@ class PhysicsWorld:
         self.step_index = 0
         self.riders: dict[str, tuple[str, np.ndarray]] = {}
         self.collisions: list[dict] = []
+        self._motion = None
         self.initial = self.poses()
         self._settle()
         self.initial = self.poses()  # at rest, as the success predicates compare against
@@ -82,6 +88,16 @@ class PhysicsWorld:
     def gripper_state(self) -> np.ndarray:
         return self.sim.current_state().gripper
 
+    @property
+    def grasp(self) -> dict:
+        """arm -> (body, its pose in the TCP frame [7]) for what each gripper holds now, else None."""
+        tcp = self.tcp
+        out = {}
+        for a, arm in enumerate(ARMS):
+            body = self.sim.held[arm]
+            out[arm] = None if body is None else (body, pose_mul(pose_inv(tcp[a]), self.bodies[body].pose))
+        return out
+
     def holders(self, body: str) -> tuple[str, ...]:
         return tuple(a for a in ARMS if self.sim.held[a] == body)
 
@@ -98,21 +114,50 @@ class PhysicsWorld:
     def execute(self, timed: TimedTrajectory):
         """Run a timed trajectory in physics (then the backend's settling time); returns the
         backend's :class:`~rotri_exec.backends.base.ExecutionReport`."""
+        self.finish()
         rep = self.sim.execute(timed)
-        for e in rep.events:
-            if e.kind in ("grasp", "release"):
-                self.emit(e.kind, e.object, e.arm, e.detail)
-            elif e.kind == "slip":
-                self.emit("hold_broken", e.object, e.arm, e.detail)
-            elif e.kind == "drop":
-                fell = {x["object"]: x["height"] for x in rep.details.get("drops", [])}
-                self.emit("drop", e.object, None, e.detail, fell.get(e.object))
-            elif e.kind == "collision":
-                self.emit("collision", "", None, e.detail)
-        self.collisions += rep.details.get("collisions", [])
+        self._absorb(rep.events, rep.details, self.step_index)
         self.step_index += rep.steps_sent
         self._read_back()
         return rep
+
+    # ---- streaming sample by sample (the scripted experts' recorder) -------------------
+    def stream(self, q, qd, qdd, gripper, rate_hz: float) -> None:
+        """One controller sample: joint target q [12] with its velocity and acceleration, gripper
+        openness [2]."""
+        if self._motion is None:
+            self._motion, self._seen, self._k0 = self.sim.start_motion(rate_hz, gripper), 0, self.step_index
+        self.sim.advance(self._motion, q, qd, qdd, gripper)
+        self.step_index += 1
+
+    def sync(self) -> None:
+        """Bring the world's view (events, riders) up to the streamed samples."""
+        if self._motion is not None:
+            self._absorb(self._motion.events[self._seen:], {}, self._k0)
+            self._seen = len(self._motion.events)
+        self._read_back()
+
+    def finish(self) -> None:
+        """End the streamed motion: let things settle; executed collisions and drops counted."""
+        if self._motion is None:
+            return
+        details = self.sim.finish_motion(self._motion)
+        self._absorb(self._motion.events[self._seen:], details, self._k0)
+        self._motion = None
+        self._read_back()
+
+    def _absorb(self, events, details: dict, k0: int | None = None) -> None:
+        """The backend's events as the world's (a slip of a hold is a broken hold), at the world
+        step where they happened (``k0``: the world step of the motion's first sample)."""
+        fell = self.sim.drops
+        k0 = self.step_index if k0 is None else k0
+        kinds = {"grasp": "grasp", "release": "release", "slip": "hold_broken", "drop": "drop",
+                 "collision": "collision"}
+        for e in events:
+            if e.kind in kinds:
+                self.events.append(Event(k0 + e.step, kinds[e.kind], e.object or "", e.arm, e.detail,
+                                         fell.get(e.object) if e.kind == "drop" else None))
+        self.collisions += details.get("collisions", [])
 
     def _settle(self, seconds: float = 0.3) -> None:
         """Let the sampled scene come to rest (its poses float 1 mm above their supports)."""
