@@ -95,10 +95,18 @@ class _Worker:
 
     # ---- the driving thread ---------------------------------------------------------
     def _run(self) -> None:
+        backoff = 1.0
         try:
             while not self.pool.closing:
                 if not self._start():
-                    return
+                    self._reap("failed")
+                    if self.index not in self.pool._ever_ready:
+                        return  # the first start failed: the pool refuses to start
+                    # a replacement failed to start: try again, less and less often
+                    time.sleep(backoff)
+                    backoff = min(30.0, 2 * backoff)
+                    continue
+                backoff = 1.0
                 why = self._serve()
                 self._reap(why)
         finally:
@@ -246,7 +254,7 @@ class _Worker:
         if conn is not None:
             conn.close()
         self.proc = self.conn = None
-        if why != "shutdown" and not self._counted:
+        if why not in ("shutdown", "failed") and not self._counted:
             self.pool.restarts += 1
         self._counted = False
 
