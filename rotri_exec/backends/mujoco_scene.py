@@ -56,25 +56,31 @@ def geom_attrs(shape: Shape) -> str:
     return f'type="sphere" size="{shape.size[0]:.17g}"'
 
 
-def _quat_wxyz(xyzw) -> np.ndarray:
+def wxyz(xyzw) -> np.ndarray:
+    """The project's quaternion order (x, y, z, w) -> MuJoCo's (w, x, y, z)."""
     x, y, z, w = np.asarray(xyzw, float)
     return np.array([w, x, y, z])
+
+
+def table_geom(model: DualArmModel, physics: ObjectPhysics) -> list[str]:
+    """The robot's table (from its scene file) as a static box geom; none without a table."""
+    table = model.scene_data.get("table")
+    if not table:
+        return []
+    pose = np.asarray(table["pose"], float)
+    return [(f'    <geom name="{TABLE}" type="box" size="{fmt(np.asarray(table["size"], float) / 2)}" '
+            f'pos="{fmt(pose[:3])}" quat="{fmt(wxyz(pose[3:]))}" '
+            f'friction="{physics.friction:g} 0.005 0.0001" rgba="0.55 0.45 0.35 1"/>')]
 
 
 def scene_mjcf(model: DualArmModel, scene: Scene, physics: ObjectPhysics | None = None) -> str:
     """The robot, its table and the scene's objects (free bodies) as one MJCF document."""
     physics = physics or ObjectPhysics()
     xml = dual_mjcf(model.base_placements["left"], model.base_placements["right"])
-    parts = []
-    table = model.scene_data.get("table")
-    if table:
-        pose = np.asarray(table["pose"], float)
-        parts.append(f'    <geom name="{TABLE}" type="box" size="{fmt(np.asarray(table["size"], float) / 2)}" '
-                     f'pos="{fmt(pose[:3])}" quat="{fmt(_quat_wxyz(pose[3:]))}" '
-                     f'friction="{physics.friction:g} 0.005 0.0001" rgba="0.55 0.45 0.35 1"/>')
+    parts = table_geom(model, physics)
     for o in scene.objects:
         mass = physics.density * volume(o.shape)
-        parts.append(f'    <body name="{o.name}" pos="{fmt(o.pose[:3])}" quat="{fmt(_quat_wxyz(o.pose[3:]))}">')
+        parts.append(f'    <body name="{o.name}" pos="{fmt(o.pose[:3])}" quat="{fmt(wxyz(o.pose[3:]))}">')
         parts.append("      <freejoint/>")
         parts.append(f'      <geom name="{o.name}" {geom_attrs(o.shape)} mass="{mass:.6g}" condim="4" '
                      f'friction="{physics.friction:g} 0.01 0.0002" rgba="0.3 0.5 0.8 1"/>')

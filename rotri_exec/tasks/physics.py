@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.mjcf import dual_mjcf, fmt
-from rotri_exec.backends.mujoco_scene import TABLE, ObjectPhysics, geom_attrs, volume
+from rotri_exec.backends.mujoco_scene import ObjectPhysics, geom_attrs, table_geom, volume, wxyz
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.base import Body, Task, TaskInstance
@@ -77,13 +77,8 @@ class Adhesion:
     force: float
 
 
-def _quat_wxyz(xyzw) -> np.ndarray:
-    x, y, z, w = np.asarray(xyzw, float)
-    return np.array([w, x, y, z])
-
-
 def _body(b: Body, spec: BodyPhysics, physics: ObjectPhysics, indent: str, sticky: bool = False) -> list[str]:
-    lines = [f'{indent}<body name="{b.name}" pos="{fmt(b.pose[:3])}" quat="{fmt(_quat_wxyz(b.pose[3:]))}">']
+    lines = [f'{indent}<body name="{b.name}" pos="{fmt(b.pose[:3])}" quat="{fmt(wxyz(b.pose[3:]))}">']
     if spec.joint is not None:
         j = spec.joint
         lines.append(f'{indent}  <joint name="{b.name}_slide" type="slide" axis="{fmt(j.axis)}" '
@@ -100,7 +95,7 @@ def _body(b: Body, spec: BodyPhysics, physics: ObjectPhysics, indent: str, stick
     for p, v in zip(b.parts, vols):
         rgba = (*p.color, 1.0)
         lines.append(f'{indent}  <geom name="{p.name}" {geom_attrs(p.shape)} pos="{fmt(p.offset[:3])}" '
-                     f'quat="{fmt(_quat_wxyz(p.offset[3:]))}" mass="{mass * v / vols.sum():.6g}" condim="4" solref="{SOLREF}" '
+                     f'quat="{fmt(wxyz(p.offset[3:]))}" mass="{mass * v / vols.sum():.6g}" condim="4" solref="{SOLREF}" '
                      f'friction="{friction:g} 0.01 0.0002" rgba="{fmt(rgba)}"{reach}/>')
     lines.append(f"{indent}</body>")
     return lines
@@ -115,13 +110,7 @@ def task_mjcf(task: Task, inst: TaskInstance, model: DualArmModel, physics: Obje
         raise ConfigError(f"task {task.name!r} gives physics for unknown bodies {unknown}")
     xml = dual_mjcf(model.base_placements["left"], model.base_placements["right"])
     xml = xml.replace('<mujoco model="dual_xarm6">', f'<mujoco model="{task.name}_seed{inst.seed}">', 1)
-    parts = []
-    table = model.scene_data.get("table")
-    if table:
-        pose = np.asarray(table["pose"], float)
-        parts.append(f'    <geom name="{TABLE}" type="box" size="{fmt(np.asarray(table["size"], float) / 2)}" '
-                     f'pos="{fmt(pose[:3])}" quat="{fmt(_quat_wxyz(pose[3:]))}" '
-                     f'friction="{physics.friction:g} 0.005 0.0001" rgba="0.55 0.45 0.35 1"/>')
+    parts = table_geom(model, physics)
     stick = tuple(task.adhesions(inst))
     sticky = {a.body for a in stick}
     for name, b in inst.bodies.items():
