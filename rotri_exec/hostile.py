@@ -70,8 +70,9 @@ def feasible(T: int = 500, dt: float = 0.05, reach: float = 0.1) -> dict:
     return d
 
 
-def tiny_dt(dt: float = 1e-9) -> dict:
-    """The bundled tray-lift proposal with nominal dt ``dt`` [s]."""
+def tiny_dt(dt: float = 1e-3) -> dict:
+    """The bundled tray-lift proposal with nominal dt ``dt`` [s] (1 ms, the smallest the input
+    boundary accepts)."""
     text = resources.files("rotri_exec.data").joinpath("proposal_tray_lift.json").read_text()
     d = copy.deepcopy(json.loads(text))
     d["dt"] = float(dt)

@@ -59,6 +59,7 @@ def test_png_alone_writes_only_the_screenshot(files, tmp_path):
 @needs_chromium
 def test_html_and_png_together(files, tmp_path):
     pf, _ = files
+    (tmp_path / "shots").mkdir()  # output folders must exist (every output path is checked before work)
     r = view(pf, "--html", tmp_path / "p.html", "--png", tmp_path / "shots" / "p.png", "--no-playback")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "p.html").is_file() and (tmp_path / "shots" / "p.png").is_file()
@@ -71,3 +72,12 @@ def test_png_without_a_browser_is_a_bad_input_naming_chromium(files, tmp_path):
     r = view(pf, "--png", tmp_path / "p.png", env=env)
     assert r.returncode == 2
     assert "Chromium" in r.stderr and not (tmp_path / "p.png").exists()
+
+
+@pytest.mark.parametrize("flag", ["--html", "--png"])
+def test_an_unwritable_output_is_refused_before_anything_is_drawn(files, tmp_path, flag):
+    plan, _ = files
+    out = tmp_path / "missing" / ("page.html" if flag == "--html" else "shot.png")
+    r = view(plan, flag, out)
+    assert r.returncode == 2 and flag in r.stderr and "does not exist" in r.stderr, r.stderr
+    assert "drew" not in r.stdout and not out.parent.exists()

@@ -100,6 +100,10 @@ def run(args) -> int:
         show_plan,
     )
 
+    from rotri_exec.boundary import output_path
+
+    output_path(args.html, "--html")  # refused before anything is drawn
+    output_path(args.png, "--png")
     model = DualArmModel.load()
     view = load_document(args.file, model, args.proposal)
     if args.report:
