@@ -51,20 +51,46 @@ class ClosureEquality:
         self.T_lr0 = np.asarray(T_lr0, float)
 
     def errors(self, state) -> np.ndarray:
-        """[S, 6] closure errors at the hold steps."""
-        return np.array([closure_error(state.tcp[t, 0], state.tcp[t, 1], self.T_lr0)
-                         for t in self.steps]).reshape(-1, 6)
+        """[S, 6] closure errors at the hold steps (batched :func:`closure_error`)."""
+        return closure_errors(state.tcp[self.steps, 0], state.tcp[self.steps, 1], self.T_lr0).reshape(-1, 6)
 
-    def compute_qp_equalities(self, state) -> LinearEquality:
-        """Rows of the hold steps that are QP variables (a fixed step's row cannot change)."""
+    def compute_qp_equalities(self, state, sparse: bool = False) -> LinearEquality:
+        """Rows of the hold steps that are QP variables (a fixed step's row cannot change);
+        ``sparse``: A as a scipy CSR matrix."""
+        import scipy.sparse as sp
+
         col = state.offsets()
-        steps = [int(t) for t in self.steps if col[t] >= 0]
+        steps = self.steps[col[self.steps] >= 0]
         S = len(steps)
-        A = np.zeros((6 * S, state.n))
-        b = np.zeros(6 * S)
-        for k, t in enumerate(steps):
-            Tl, Tr = state.tcp[t]
-            Jl, Jr = state.tcp_jacobian[t]
-            A[6 * k:6 * k + 6, col[t]:col[t] + NQ] = closure_jacobian(Tl, Tr, Jl, Jr)
-            b[6 * k:6 * k + 6] = -closure_error(Tl, Tr, self.T_lr0)
-        return LinearEquality(A, b)
+        if S == 0:
+            A = sp.csr_matrix((0, state.n))
+            return LinearEquality(A if sparse else A.toarray(), np.zeros(0))
+        Tl, Tr = state.tcp[steps, 0], state.tcp[steps, 1]
+        Jl, Jr = state.tcp_jacobian[steps, 0], state.tcp_jacobian[steps, 1]
+        blocks = closure_jacobians(Tl, Tr, Jl, Jr)  # [S, 6, 12]
+        rows = np.broadcast_to(np.arange(6 * S).reshape(S, 6)[:, :, None], blocks.shape)
+        cols = np.broadcast_to((col[steps][:, None] + np.arange(NQ)[None])[:, None, :], blocks.shape)
+        A = sp.csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(6 * S, state.n))
+        b = -closure_errors(Tl, Tr, self.T_lr0).reshape(-1)
+        return LinearEquality(A if sparse else A.toarray(), b)
+
+
+def closure_errors(T_left: np.ndarray, T_right: np.ndarray, T_lr0: np.ndarray) -> np.ndarray:
+    """[S, 6] :func:`closure_error` of S pairs of TCP placements [S, 4, 4]."""
+    RL = T_left[:, :3, :3]
+    RLt = np.swapaxes(RL, -1, -2)
+    p_rel = np.einsum("sij,sj->si", RLt, T_right[:, :3, 3] - T_left[:, :3, 3])
+    R_rel = RLt @ T_right[:, :3, :3]
+    return np.concatenate([p_rel - T_lr0[:3, 3], quat_log(matrix_to_quat(R_rel @ T_lr0[:3, :3].T))], axis=-1)
+
+
+def closure_jacobians(T_left, T_right, J_left, J_right) -> np.ndarray:
+    """[S, 6, 12] :func:`closure_jacobian` of S steps."""
+    RLt = np.swapaxes(T_left[:, :3, :3], -1, -2)
+    r = T_right[:, :3, 3] - T_left[:, :3, 3]
+    sk = np.zeros((len(r), 3, 3))
+    sk[:, 0, 1], sk[:, 0, 2], sk[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    sk[:, 1, 0], sk[:, 2, 0], sk[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    Jp = RLt @ (J_right[:, :3] - J_left[:, :3] + sk @ J_left[:, 3:])
+    Jr = RLt @ (J_right[:, 3:] - J_left[:, 3:])
+    return np.concatenate([Jp, Jr], axis=1)

@@ -34,33 +34,76 @@ class CollisionAvoidance:
         self.object_names = frozenset(object_names)
         self.object_margin = object_margin
 
-    def compute_qp_inequalities(self, state) -> LinearInequality:
+    def compute_qp_inequalities(self, state, sparse: bool = False) -> LinearInequality:
         """One row per (waypoint or segment, pair): on a segment sampled densely only the
-        sample where the pair is closest gives a row (the others are nearly parallel)."""
+        sample where the pair is closest gives a row (the others are nearly parallel).
+        ``sparse``: G as a scipy CSR matrix (12 or 24 nonzeros per row)."""
+        import scipy.sparse as sp
+
         n = state.n
         col = state.offsets()  # columns of the variable steps (-1: fixed)
-        best: dict = {}  # (t0, t1, pair) -> (distance, sample, row index)
-        for s in state.samples:
-            if col[s.t0] < 0 and col[s.t1] < 0:
-                continue  # only fixed steps: the row cannot change (and is satisfied)
+        # only fixed steps: the row cannot change (and is satisfied)
+        samples = [s for s in state.samples if len(s.distance) and (col[s.t0] >= 0 or col[s.t1] >= 0)]
+        if not samples:
+            G = sp.csr_matrix((0, n))
+            return LinearInequality(G if sparse else G.toarray(), np.zeros(0))
+        if all(hasattr(s.proximities, "keys") for s in samples):
+            chosen = self._closest_batched(samples)
+        else:
+            chosen = self._closest(samples)
+        m = len(chosen)
+        s_of = [samples[i] for i, _ in chosen]
+        grads = state.pair_gradients([(s, k) for s, (_, k) in zip(s_of, chosen)])  # only the rows' pairs
+        d = np.array([s.distance[k] for s, (_, k) in zip(s_of, chosen)])
+        margin = np.full(m, self.margin)
+        if self.object_names:
+            obj = [s.pairs[k][0] in self.object_names or s.pairs[k][1] in self.object_names
+                   for s, (_, k) in zip(s_of, chosen)]
+            margin[np.asarray(obj, bool)] = self.object_margin
+        t0 = np.array([s.t0 for s in s_of])
+        t1 = np.array([s.t1 for s in s_of])
+        alpha = np.array([s.alpha for s in s_of])
+        r = np.arange(m)[:, None]
+        j = np.arange(NQ)[None]
+        a = col[t0] >= 0
+        b = (alpha > 0.0) & (col[t1] >= 0)
+        ri = np.concatenate([np.broadcast_to(r[a], (int(a.sum()), NQ)).ravel(),
+                             np.broadcast_to(r[b], (int(b.sum()), NQ)).ravel()])
+        ci = np.concatenate([(col[t0[a]][:, None] + j).ravel(), (col[t1[b]][:, None] + j).ravel()])
+        vals = np.concatenate([(-(1.0 - alpha[a])[:, None] * grads[a]).ravel(), (-alpha[b][:, None] * grads[b]).ravel()])
+        G = sp.csr_matrix((vals, (ri, ci)), shape=(m, n))  # duplicates (t0 == t1) are summed
+        gap = d - margin
+        return LinearInequality(G if sparse else G.toarray(),
+                                np.where(gap > 0.0, self.gain * gap, np.maximum(gap, -self.max_push)))
+
+    @staticmethod
+    def _closest(samples) -> list[tuple[int, int]]:
+        """(sample index, pair index) of the closest sample of each (t0, t1, pair), in order of
+        first appearance."""
+        best: dict = {}  # (t0, t1, pair) -> (distance, sample, pair index)
+        for i, s in enumerate(samples):
             for k, (d, pair) in enumerate(zip(s.distance, s.pairs)):
                 key = (s.t0, s.t1, pair)
                 if key not in best or d < best[key][0]:
-                    best[key] = (d, s, k)
-        if not best:
-            return LinearInequality(np.zeros((0, n)), np.zeros(0))
-        G = np.zeros((len(best), n))
-        d = np.empty(len(best))
-        margin = np.full(len(best), self.margin)
-        grads = state.pair_gradients([(s, k) for _, s, k in best.values()])  # only the rows' pairs
-        for r, ((_, _, pair), (dist, s, k)) in enumerate(best.items()):
-            if self.object_names and (pair[0] in self.object_names or pair[1] in self.object_names):
-                margin[r] = self.object_margin
-            grad = grads[r]
-            if col[s.t0] >= 0:
-                G[r, col[s.t0]:col[s.t0] + NQ] -= (1.0 - s.alpha) * grad
-            if s.alpha > 0.0 and col[s.t1] >= 0:
-                G[r, col[s.t1]:col[s.t1] + NQ] -= s.alpha * grad
-            d[r] = dist
-        gap = d - margin
-        return LinearInequality(G, np.where(gap > 0.0, self.gain * gap, np.maximum(gap, -self.max_push)))
+                    best[key] = (d, i, k)
+        return [(i, k) for _, i, k in best.values()]
+
+    @staticmethod
+    def _closest_batched(samples) -> list[tuple[int, int]]:
+        """:meth:`_closest` over the samples' integer pair keys, in numpy."""
+        lens = np.array([len(s.distance) for s in samples])
+        si = np.repeat(np.arange(len(samples)), lens)
+        k = np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens)
+        t0 = np.repeat([s.t0 for s in samples], lens)
+        t1 = np.repeat([s.t1 for s in samples], lens)
+        key = np.concatenate([s.proximities.keys for s in samples])
+        d = np.concatenate([s.distance for s in samples])
+        order = np.lexsort((d, key, t1, t0))  # stable: of equal distances the first sample wins
+        g = np.stack([t0, t1, key], 1)[order]
+        head = np.ones(len(order), bool)
+        head[1:] = np.any(g[1:] != g[:-1], axis=1)
+        group = np.cumsum(head) - 1
+        first = np.full(int(group[-1]) + 1, len(order))
+        np.minimum.at(first, group, order)  # each group's first appearance
+        pick = order[head][np.argsort(first, kind="stable")]
+        return list(zip(si[pick].tolist(), k[pick].tolist()))

@@ -2,7 +2,8 @@
 
 Variables are the step ``delta`` from the linearisation point ``state.q`` of the variable
 steps only (``state.steps``, 12 columns each): every matrix is [n, n] with ``n = state.n``,
-never [12 T, 12 T].
+never [12 T, 12 T]; ``sparse=True`` gives it as a scipy CSR matrix (what the assembler uses:
+each step couples only with its neighbours).
 """
 
 from __future__ import annotations
@@ -47,17 +48,16 @@ class EETracking:
         dR = self.targets[..., :3, :3] @ np.swapaxes(state.tcp[..., :3, :3], -1, -2)
         return np.concatenate([dp, quat_log(matrix_to_quat(dR))], axis=-1)
 
-    def compute_qp_objective(self, state) -> QuadraticCost:
+    def compute_qp_objective(self, state, sparse: bool = False) -> QuadraticCost:
+        """``sparse``: H as a scipy CSR matrix (block diagonal: one 12 x 12 block per step)."""
         steps, n = state.steps, state.n
         e = self.residuals(state)[steps]  # [k, 2, 6]
         J = state.tcp_jacobian[steps]  # [k, 2, 6, 12]
         WJ = self.W[None, None, :, None] * J
         Hb = 2.0 * np.einsum("taki,takj->tij", J, WJ)  # [k, 12, 12]
         gb = -2.0 * np.einsum("taki,tak->ti", WJ, e)  # [k, 12]
-        H = np.zeros((n, n))
-        for k in range(len(steps)):
-            H[k * NQ:(k + 1) * NQ, k * NQ:(k + 1) * NQ] = Hb[k]
-        return QuadraticCost(H, gb.ravel())
+        H = sp.block_diag(list(Hb), format="csr") if len(Hb) else sp.csr_matrix((n, n))
+        return QuadraticCost(H if sparse else H.toarray(), gb.ravel())
 
 
 @lru_cache(maxsize=8)
@@ -93,15 +93,16 @@ class CorrectionSmoothness:
         self.weight = weight
         self._DtD = _dtd(len(self.q_ref))
 
-    def compute_qp_objective(self, state) -> QuadraticCost:
+    def compute_qp_objective(self, state, sparse: bool = False) -> QuadraticCost:
+        """``sparse``: H as a scipy CSR matrix (banded: each step couples with two on each side)."""
         # the full Hessian is 2 w (D^T D kron I_12); its rows and columns of the variable steps
         steps = state.steps
         c = state.q - self.q_ref  # [T, 12]
         w2 = 2.0 * self.weight
-        sub = self._DtD[steps][:, steps].toarray()
-        H = np.kron(w2 * sub, np.eye(NQ))
+        sub = self._DtD[steps][:, steps]
+        H = sp.kron(w2 * sub, sp.identity(NQ), format="csr")
         g = w2 * np.asarray(self._DtD @ c)[steps].ravel()
-        return QuadraticCost(H, g)
+        return QuadraticCost(H if sparse else H.toarray(), g)
 
 
 class IKProximity:
@@ -115,6 +116,7 @@ class IKProximity:
         self.q_ref = np.asarray(q_ref, float)
         self.weight = weight
 
-    def compute_qp_objective(self, state) -> QuadraticCost:
+    def compute_qp_objective(self, state, sparse: bool = False) -> QuadraticCost:
         c = (state.q - self.q_ref)[state.steps].ravel()
-        return QuadraticCost(2.0 * self.weight * np.eye(state.n), 2.0 * self.weight * c)
+        H = 2.0 * self.weight * (sp.identity(state.n, format="csr") if sparse else np.eye(state.n))
+        return QuadraticCost(H, 2.0 * self.weight * c)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotri_exec.checks.geometry import GROUPS
+from rotri_exec.checks.geometry import CAPSULE, GROUPS
 from rotri_exec.checks.world import CollisionWorld, _holding_key
 from rotri_exec.types import NQ
 
@@ -83,7 +83,7 @@ class PairSet:
     """The close pairs of one configuration as arrays (a sequence of :class:`KernelPair`,
     each made on first access): ``distance`` [k] plus ``allowance`` [k], ``names`` k (a, b)."""
 
-    __slots__ = ("_items", "allowance", "distance", "index", "layout", "names", "owner", "q")
+    __slots__ = ("_items", "allowance", "distance", "index", "keys", "layout", "names", "owner", "q")
 
     def __init__(self, owner, q, layout, index: np.ndarray, distance: np.ndarray):
         info = owner._info(layout)
@@ -92,6 +92,7 @@ class PairSet:
         self.allowance = info[1][index]
         names = info[0]
         self.names = tuple(names[p] for p in index.tolist())
+        self.keys = info[2][index]  # [k] one integer per geometry pair, the same in every layout
         self._items = None
 
     def __len__(self) -> int:
@@ -108,6 +109,17 @@ class PairSet:
 
     def __iter__(self):
         return iter(self._all())
+
+
+class _NoPairs(tuple):
+    """The pairs of a configuration with none under the threshold (one shared instance)."""
+
+    distance = allowance = np.zeros(0)
+    keys = np.zeros(0, np.int64)
+    names = ()
+
+
+EMPTY = _NoPairs()
 
 
 class KernelProximity:
@@ -152,14 +164,15 @@ class KernelProximity:
         return lay
 
     def _info(self, layout):
-        """(pair names [P] as (a, b), allowed depth [P]) of a layout."""
+        """(pair names [P] as (a, b), allowed depth [P], pair keys [P]) of a layout."""
         key = id(layout)
         hit = self._pair_info.get(key)
         if hit is None or hit[0] is not layout:
             names = self.world.geometry.names
             pn = [(names[int(a)], names[int(b)]) for a, b in layout.pairs]
             allow = np.array([self.allowed.get(GROUPS[int(g)], 0.0) for g in layout.group])
-            hit = (layout, pn, allow)
+            keys = layout.pairs[:, 0].astype(np.int64) * len(names) + layout.pairs[:, 1]
+            hit = (layout, pn, allow, keys)
             self._pair_info[key] = hit
         return hit[1:]
 
@@ -183,10 +196,11 @@ class KernelProximity:
             rows, pairs, dist = self.world.close_pairs(Q[idx], lay, thr)
             # rows come out in configuration order: split them per configuration
             cuts = np.searchsorted(rows, np.arange(len(idx) + 1))
-            for r, n in enumerate(idx.tolist()):
+            for r in np.flatnonzero(np.diff(cuts)).tolist():
+                n = int(idx[r])
                 a, b = cuts[r], cuts[r + 1]
                 out[n] = PairSet(self, Q[n], lay, pairs[a:b], dist[a:b])
-        return out
+        return [EMPTY if o is None else o for o in out]
 
     def nearest_pairs(self, q: np.ndarray, held=None, threshold: float = np.inf) -> list[KernelPair]:
         return list(self.nearest_pairs_batch(np.asarray(q, float)[None], None if held is None else [held],
@@ -198,32 +212,55 @@ class KernelProximity:
 
     # ---- witness points and gradients of the pairs that become rows ------------------
     def _placements(self, pairs: list[KernelPair]):
-        """Joint placements [R, 13, 3, 4] of the pairs' configurations and each pair's two
-        geometry placements [R, 2, 3, 4]."""
+        """Joint placements [R, 13, 3, 4] of the pairs' configurations, each pair's two joints
+        [R, 2] and geometry placements [R, 2, 3, 4]."""
         J = self.world.fk.joints(np.stack([p.q for p in pairs]))
         R = len(pairs)
-        ja = np.array([[p.layout.joint[p.geom_a], p.layout.joint[p.geom_b]] for p in pairs])  # [R, 2]
-        loc = np.stack([np.stack([p.layout.local[p.geom_a], p.layout.local[p.geom_b]]) for p in pairs])  # [R,2,3,4]
+        ja = np.empty((R, 2), np.int64)
+        loc = np.empty((R, 2, 3, 4))
+        by: dict = {}
+        for r, p in enumerate(pairs):
+            by.setdefault(id(p.layout), (p.layout, []))[1].append(r)
+        for lay, rs in by.values():
+            ga = np.array([(pairs[r].geom_a, pairs[r].geom_b) for r in rs])
+            ja[rs] = lay.joint[ga]
+            loc[rs] = lay.local[ga]
         Jg = J[np.arange(R)[:, None], ja]  # [R, 2, 3, 4]
         rot = Jg[..., :3] @ loc[..., :3]
-        t = (Jg[..., :3] @ loc[..., 3:4] + Jg[..., 3:4])
+        t = Jg[..., :3] @ loc[..., 3:4] + Jg[..., 3:4]
         return J, ja, np.concatenate([rot, t], axis=-1)
 
-    def witnesses(self, pairs: list[KernelPair]) -> None:
-        """Set the witness points and normal of each pair (one Coal call per pair)."""
+    def witnesses(self, pairs: list[KernelPair], W: np.ndarray | None = None) -> None:
+        """Set the witness points and normal of each pair: closed form for two capsules
+        apart (closest points of their segments), Coal for the others (``W``: the pairs'
+        geometry placements [R, 2, 3, 4], as :meth:`_placements` gives them)."""
         import coal
 
         from rotri_exec.checks.world import _tf
 
-        todo = [p for p in pairs if p._witness is None]
-        if not todo:
-            return
-        _, _, W = self._placements(todo)
-        geoms = self.world.geometry.geoms
+        if W is None:
+            todo = [p for p in pairs if p._witness is None]
+            if not todo:
+                return
+            pairs, W = todo, self._placements(todo)[2]
+        g = self.world.geometry
+        ia = np.array([p.geom_a for p in pairs])
+        ib = np.array([p.geom_b for p in pairs])
+        caps = (g.kind[ia] == CAPSULE) & (g.kind[ib] == CAPSULE)
+        done = np.zeros(len(pairs), bool)
+        if caps.any():
+            c = np.flatnonzero(caps)
+            pa, pb, n, ok = _capsule_witnesses(W[c, 0], g.params[ia[c]], W[c, 1], g.params[ib[c]])
+            for k, r in enumerate(c.tolist()):
+                if ok[k]:
+                    pairs[r]._witness = (pa[k], pb[k], n[k])
+                    done[r] = True
+        geoms = g.geoms
         req = self.world._req
-        for k, p in enumerate(todo):
+        for r in np.flatnonzero(~done).tolist():
+            p = pairs[r]
             res = coal.DistanceResult()
-            d = coal.distance(geoms[p.geom_a], _tf(W[k, 0]), geoms[p.geom_b], _tf(W[k, 1]), req, res)
+            d = coal.distance(geoms[p.geom_a], _tf(W[r, 0]), geoms[p.geom_b], _tf(W[r, 1]), req, res)
             pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
             n = np.array(res.normal, float)
             nn = np.linalg.norm(n)
@@ -237,8 +274,10 @@ class KernelProximity:
         """[R, 12] gradient of each pair's signed distance with respect to its configuration."""
         if not pairs:
             return np.zeros((0, NQ))
-        self.witnesses(pairs)
-        J, ja, _ = self._placements(pairs)
+        J, ja, W = self._placements(pairs)
+        todo = [r for r, p in enumerate(pairs) if p._witness is None]
+        if todo:
+            self.witnesses([pairs[r] for r in todo], W[todo])
         pa = np.stack([p._witness[0] for p in pairs])
         pb = np.stack([p._witness[1] for p in pairs])
         n = np.stack([p._witness[2] for p in pairs])
@@ -256,3 +295,42 @@ class KernelProximity:
         gb = np.einsum("rjk,rjk->rj", pb[:, None, :] - o, nz) * moves(ja[:, 1])
         ga = np.einsum("rjk,rjk->rj", pa[:, None, :] - o, nz) * moves(ja[:, 0])
         return gb - ga
+
+
+def _capsule_witnesses(Wa: np.ndarray, pa_: np.ndarray, Wb: np.ndarray, pb_: np.ndarray):
+    """Witness points of capsule pairs (placements [R, 3, 4], params [R, 3]: radius, half
+    length): the closest points of the two segments (Ericson, Real-Time Collision Detection
+    5.1.9), moved out by the radii along their normal. ``ok`` is False where the segments
+    (nearly) meet: no unique normal, the caller asks Coal."""
+    ha, hb = pa_[:, 1], pb_[:, 1]
+    p1 = Wa[:, :, 3] - ha[:, None] * Wa[:, :, 2]
+    p2 = Wb[:, :, 3] - hb[:, None] * Wb[:, :, 2]
+    d1 = 2.0 * ha[:, None] * Wa[:, :, 2]
+    d2 = 2.0 * hb[:, None] * Wb[:, :, 2]
+    r = p1 - p2
+    a = np.einsum("rk,rk->r", d1, d1)
+    e = np.einsum("rk,rk->r", d2, d2)
+    f = np.einsum("rk,rk->r", d2, r)
+    c = np.einsum("rk,rk->r", d1, r)
+    b = np.einsum("rk,rk->r", d1, d2)
+    eps = 1e-18
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > 1e-14 * a * e, np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0)
+        t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
+        low, high = t < 0.0, t > 1.0
+        s = np.where(low, np.clip(-c / np.where(a > eps, a, 1.0), 0, 1), np.where(high, np.clip((b - c) / np.where(
+            a > eps, a, 1.0), 0, 1), s))
+        t = np.clip(t, 0.0, 1.0)
+        # degenerate segments (spheres)
+        s = np.where(a <= eps, 0.0, s)
+        t = np.where((a <= eps) & (e > eps), np.clip(f / np.where(e > eps, e, 1.0), 0, 1), t)
+        s = np.where((e <= eps) & (a > eps), np.clip(-c / np.where(a > eps, a, 1.0), 0, 1), s)
+        t = np.where(e <= eps, 0.0, t)
+    c1 = p1 + s[:, None] * d1
+    c2 = p2 + t[:, None] * d2
+    v = c2 - c1
+    dc = np.linalg.norm(v, axis=1)
+    ok = dc > 1e-9
+    n = v / np.where(ok, dc, 1.0)[:, None]
+    return c1 + pa_[:, :1] * n, c2 - pb_[:, :1] * n, n, ok

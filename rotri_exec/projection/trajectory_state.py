@@ -131,11 +131,10 @@ class TrajectoryState:
         for a in range(0, len(Q), CHUNK):
             self.deadline.check("projection")
             sl = slice(a, a + CHUNK)
-            rows = self._chunk_rows(t0s[sl], t1s[sl], alphas[sl], Q[sl])
-            out.extend(rows if keep_empty else (r for r in rows if len(r.distance)))
+            out.extend(self._chunk_rows(t0s[sl], t1s[sl], alphas[sl], Q[sl], keep_empty))
         return out
 
-    def _chunk_rows(self, t0s, t1s, alphas, Q: np.ndarray) -> list[SampleRows]:
+    def _chunk_rows(self, t0s, t1s, alphas, Q: np.ndarray, keep_empty: bool = True) -> list[SampleRows]:
         if hasattr(self.proximity, "nearest_pairs_batch"):
             held = None if self.held is None else [self.held[t] for t in t0s]
             all_pairs = self.proximity.nearest_pairs_batch(Q, held, self.trigger)
@@ -143,7 +142,7 @@ class TrajectoryState:
             all_pairs = [self.proximity.nearest_pairs(q, None if self.held is None else self.held[t], self.trigger)
                          for t, q in zip(t0s, Q)]
         return [SampleRows(int(t0), int(t1), float(a), q, pairs, self)
-                for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs)]
+                for t0, t1, a, q, pairs in zip(t0s, t1s, alphas, Q, all_pairs) if keep_empty or len(pairs)]
 
     def update(self, q: np.ndarray, extra_samples=()) -> TrajectoryState:
         """Linearise at q [T, 12] (waypoints), plus ``extra_samples`` (see :meth:`add_samples`)."""

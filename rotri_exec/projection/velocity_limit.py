@@ -25,29 +25,39 @@ class VelocityLimit:
         self.step = np.broadcast_to(np.asarray(v_max, float) * dt * (1.0 - INNER), (NQ,)).copy()  # [12] rad
         self.q_before = None if q_before is None else np.asarray(q_before, float)
 
-    def compute_qp_inequalities(self, state) -> LinearInequality:
+    def compute_qp_inequalities(self, state, sparse: bool = False) -> LinearInequality:
+        """``sparse``: G as a scipy CSR matrix (two nonzeros per row)."""
+        import scipy.sparse as sp
+
         q = state.q  # [T, 12]
         T = len(q)
         n = state.n
         col = state.offsets()  # columns of the variable steps (-1: fixed)
         first = 0 if self.q_before is not None else 1
         # rows whose two steps are both fixed cannot change: skipped
-        steps = [t for t in range(first, T) if col[t] >= 0 or (t > 0 and col[t - 1] >= 0)]
-        m = len(steps) * NQ
-        G = np.zeros((m, n))
-        diff = np.empty((len(steps), NQ))
+        t = np.arange(first, T)
+        prev_col = np.where(t > 0, col[np.maximum(t - 1, 0)], -1)
+        t = t[(col[t] >= 0) | (prev_col >= 0)]
+        prev_col = np.where(t > 0, col[np.maximum(t - 1, 0)], -1)
+        K = len(t)
         r = np.arange(NQ)
-        for k, t in enumerate(steps):
-            rows = k * NQ + r
-            if col[t] >= 0:
-                G[rows, col[t] + r] = 1.0
-            if t > 0:
-                if col[t - 1] >= 0:
-                    G[rows, col[t - 1] + r] = -1.0
-                diff[k] = q[t] - q[t - 1]
-            else:
-                diff[k] = q[0] - self.q_before
-        lim = np.tile(self.step, len(steps))
+        rows = (np.arange(K)[:, None] * NQ + r[None])  # [K, 12]
+        ri, ci, vals = [], [], []
+        own = col[t] >= 0
+        ri.append(rows[own].ravel())
+        ci.append((col[t[own]][:, None] + r[None]).ravel())
+        vals.append(np.ones(int(own.sum()) * NQ))
+        back = prev_col >= 0
+        ri.append(rows[back].ravel())
+        ci.append((prev_col[back][:, None] + r[None]).ravel())
+        vals.append(-np.ones(int(back.sum()) * NQ))
+        G = sp.csr_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))), shape=(K * NQ, n))
+        diff = np.empty((K, NQ))
+        later = t > 0
+        diff[later] = q[t[later]] - q[t[later] - 1]
+        if np.any(~later):
+            diff[~later] = q[0] - self.q_before
+        lim = np.tile(self.step, K)
         d = diff.ravel()
         # the current violation may exceed the limit: the rows then demand it be removed
-        return LinearInequality(G, lim - d, -lim - d)
+        return LinearInequality(G if sparse else G.toarray(), lim - d, -lim - d)
