@@ -196,6 +196,7 @@ class Executor:
                 where and after how long).
         """
         deadline = deadline or Deadline(self.config.budget_s)
+        self.checker.forget()
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
         self._validate(proposal, state, scene)
@@ -219,6 +220,7 @@ class Executor:
                 and the plan is infeasible, ``budget_exceeded``.
         """
         deadline = deadline or Deadline(self.config.budget_s)
+        self.checker.forget()  # one plan's checks share their work, plans do not
         clock = _Clock()
         try:
             return self._plan(proposal, state, scene, q_init, deadline, clock)

@@ -24,6 +24,7 @@ from .rotri_checks import RotriClosureCheck, RotriPredictionCheck
 from .world import CollisionWorld
 
 log = logging.getLogger(__name__)
+_REUSED = 4  # collision checks kept for a repeated evaluation of the same trajectory
 
 
 def validate_trajectory(traj: JointTrajectory) -> JointTrajectory:
@@ -67,6 +68,7 @@ class FeasibilityChecker:
         self.prediction = RotriPredictionCheck(self.cfg)
         self.release = ReleaseSupportCheck(self.cfg, model.table_top_z)
         self._worlds: dict = {}
+        self._collisions: list = []  # the last few collision checks: (q, gripper, scene, report)
         if warmup:
             w = self.world(None)
             if w.fast:
@@ -83,6 +85,22 @@ class FeasibilityChecker:
             hit = (scene, CollisionWorld(self.model, scene, self.cfg))
             self._worlds[key] = hit
         return hit[1]
+
+    def forget(self) -> None:
+        """Drop the kept collision checks (a caller starting unrelated work)."""
+        self._collisions = []
+
+    def _collision(self, traj: JointTrajectory, scene: Scene | None, sched: GraspSchedule, deadline):
+        """The swept collision check of ``traj``; the same trajectory (joints and grippers,
+        bit for bit) in the same scene object is checked once: the check depends on nothing
+        else (its grasp schedule is a function of the two and this checker's config)."""
+        for q, g, sc, rep in self._collisions:
+            if sc is scene and np.array_equal(q, traj.q) and np.array_equal(g, traj.gripper):
+                deadline.check("checks")  # a spent budget stops here as it does before a check's first chunk
+                return rep
+        rep = CollisionCheck(self.world(scene), self.cfg, deadline).evaluate(traj, sched)
+        self._collisions = [*self._collisions[-(_REUSED - 1):], (np.array(traj.q), np.array(traj.gripper), scene, rep)]
+        return rep
 
     def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
         return schedule_with(self.model, traj, scene, self.cfg, tcp)
@@ -121,7 +139,7 @@ class FeasibilityChecker:
             self.limits.evaluate(traj),
             self.velocity.evaluate(traj),
             self.reach.evaluate(traj, proposal, tcp),
-            CollisionCheck(self.world(scene), self.cfg, deadline).evaluate(traj, sched),
+            self._collision(traj, scene, sched, deadline),
             self.closure.evaluate(sched, tcp, object_poses),
             self.prediction.evaluate(proposal, sched, tcp),
             self.release.evaluate(sched, scene),
