@@ -222,17 +222,23 @@ class Executor:
         deadline = deadline or Deadline(self.config.budget_s)
         self.checker.forget()  # one plan's checks share their work, plans do not
         clock = _Clock()
+        done: dict = {}  # what the pipeline did before a stop (the path, the anchoring, a deferral's cut)
         try:
-            return self._plan(proposal, state, scene, q_init, deadline, clock)
+            return self._plan(proposal, state, scene, q_init, deadline, clock, done)
         except BudgetExceeded as exc:
             stage = getattr(exc, "pipeline_stage", exc.stage)
-            reason = budget_reason(deadline, stage, clock.ms)
+            reason = self._with_note(budget_reason(deadline, stage, clock.ms), done.get("deferred"))
             log.info("plan stopped: %s", reason)
+            details = dict(done.get("details", {}))
+            details["budget"] = {"stage": stage, "elapsed_s": round(deadline.elapsed(), 4),
+                                 "budget_s": deadline.budget_s}
+            path = done.get("path")
             return Plan(PlanStatus.INFEASIBLE, reason, InfeasibleReason.BUDGET_EXCEEDED, timings_ms=clock.ms,
-                        details={"budget": {"stage": stage, "elapsed_s": round(deadline.elapsed(), 4),
-                                            "budget_s": deadline.budget_s}})
+                        path=None if path is None else path.q, report_before=done.get("report_before"),
+                        details=details)
 
-    def _plan(self, proposal: Proposal, state, scene, q_init, deadline: Deadline, clock: _Clock) -> Plan:
+    def _plan(self, proposal: Proposal, state, scene, q_init, deadline: Deadline, clock: _Clock,
+              done: dict) -> Plan:
         def over_budget(stage: str) -> BudgetExceeded:
             """A stage returned its own budget status: the plan's answer names the stage."""
             return BudgetExceeded(stage, deadline.elapsed(), deadline.budget_s)
@@ -268,6 +274,8 @@ class Executor:
             proposal, path = self._hold_until(proposal, path, deferred)
             q_ik = path.q
             plan_kw.setdefault("details", {})["deferred_release"] = deferred
+        done.update(path=path, report_before=raw, deferred=deferred, details=plan_kw.get("details", {}))
+        if deferred is not None:
             with clock.stage("checks"):
                 before = self.checker.evaluate(path, scene, proposal, deadline=deadline)
 

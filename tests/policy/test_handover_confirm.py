@@ -95,8 +95,17 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     assert not d.executed_closure
     if drift:  # the same proposal with no time for its projection: refused, the cut still reported
         a, kw = calls[k]
-        tight = Executor(dual_model, ExecutorConfig(budget_s=1e-6)).plan(*a, **kw)
+        ex = Executor(dual_model)
+        project = ex.projector.project
+
+        def spent_at_projection(*pa, deadline, **pk):  # the budget runs out as the projection starts
+            deadline.t_end = deadline.t_start
+            return project(*pa, deadline=deadline, **pk)
+
+        ex.projector.project = spent_at_projection
+        tight = ex.plan(*a, **kw)
         assert tight.status.value == "infeasible" and tight.reason_code.value == "budget_exceeded"
+        assert tight.details["budget"]["stage"] == "projection"
         assert tight.details["deferred_release"] == deferred and "that grasp is measured first" in tight.reason
         assert tight.to_dict()["deferred_release"] == deferred and len(tight.path) == len(p.path)
     assert res.decisions[i + 1].state["held"] == {"left": "item", "right": "item"}
