@@ -39,12 +39,13 @@ class TimingConfig:
             SDK's 20 rad/s^2. Default 10.
         rate_hz: controller rate of the sampled trajectory [Hz], in (0, 250].
         tcp_speed: optional limit on the linear speed of each TCP [m/s] (<= 1.0).
-        solver: ``"toppra"`` (default: toppra's TOPPRA with the seidel solver wrapper) or
-            ``"compiled"`` (:mod:`rotri_exec.timing.reach`: TOPP-RA on the same discretized
-            problem, compiled with numba, several times faster; the tests check that the
-            two agree to ~1e-8 in path speed and duration). The library is the default so
-            that what is executed is timed by TOPPRA itself; the compiled path is for
-            throughput (benchmarks/bench_timing.py measures both).
+        solver: ``"compiled"`` (default: :mod:`rotri_exec.timing.reach`, TOPP-RA on the same
+            discretized problem that toppra is handed, compiled with numba, several times
+            faster) or ``"toppra"`` (toppra's TOPPRA with the seidel solver wrapper). Whichever
+            solves, every sample of the result is verified against the limits.
+            tests/test_timing_parity.py times the hard-case suite with both: the same statuses,
+            durations within 0.1 %, every limit met at every sample (benchmarks/bench_timing.py
+            measures both).
         gridpoints_per_interval: TOPPRA gridpoints per waypoint interval of the path
             spline (the gridpoints include every waypoint).
         min_gridpoints: fewest TOPPRA stages of a segment.
@@ -76,7 +77,7 @@ class TimingConfig:
     acceleration: float | np.ndarray = xd.PLAN_ACCELERATION
     rate_hz: float = 100.0
     tcp_speed: float | None = None
-    solver: str = "toppra"
+    solver: str = "compiled"
     gridpoints_per_interval: int = 6
     min_gridpoints: int = 20
     corrections: int = 1
