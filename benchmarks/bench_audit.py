@@ -4,9 +4,11 @@ Check-only audits (no --plan) of a generated dataset (rotri_exec.audit.synthetic
 joint paths, a bimanual hold, planted faults, unreadable files) of N episodes with
 T = 200 steps at 20 Hz. Baseline: the same audit with 1 worker in this process, in the
 same run. Goal: >= 100 episodes/s per core for check-only audits, and near-linear
-speed-up with workers. Wall times include starting the workers (and Ray), so they
-understate the steady-state rate on short runs; the per-episode CPU time (sum of the
-auditor's own stage timings) gives the per-core rate. This machine's 2 cores are shared
+speed-up with workers (Ray local with 2 actors >= 1.6x the inline worker). The rates and
+speed-ups are those once the workers are ready (RunStats.steady_episodes_per_s: Ray's start
+and each actor's model, checker and kernels excluded); the rate with the start-up and the
+start-up itself are printed beside them. The per-episode CPU time (sum of the auditor's own
+stage timings) gives the per-core rate. This machine's 2 cores are shared
 with other engineers: figures are noisy.
 
 Usage: .venv/bin/python benchmarks/bench_audit.py [N]
@@ -69,13 +71,14 @@ def main():
             runs.append((name, stats, cpu_ms))
     print(f"Audit throughput, {n} episodes x 200 steps at 20 Hz, check-only; checker: {checker_name(factory)}")
     print(f"  (dataset generated in {gen_s:.1f} s; 2 shared cores, noisy)")
-    base = runs[0][1].episodes_per_s if runs else 0.0
+    base = runs[0][1].steady_episodes_per_s if runs else 0.0
     for name, stats, cpu_ms in runs:
         stages = ", ".join(f"{k} {v / stats.audited:.2f}" for k, v in sorted(stats.timings_ms.items()))
-        row(name, f"{stats.episodes_per_s:.1f} ep/s",
-            f"wall {stats.wall_s:.2f} s, speed-up x{stats.episodes_per_s / base:.2f}, "
+        row(name, f"{stats.steady_episodes_per_s:.1f} ep/s",
+            f"speed-up x{stats.steady_episodes_per_s / base:.2f} (workers ready); with start-up "
+            f"{stats.episodes_per_s:.1f} ep/s (wall {stats.wall_s:.2f} s, start-up {stats.startup_s:.2f} s); "
             f"CPU {cpu_ms:.2f} ms/ep = {1e3 / cpu_ms:.0f} ep/s per core ({stages} ms/ep)")
-    row("goal", ">= 100 ep/s/core", "near-linear speed-up with workers")
+    row("goal", ">= 100 ep/s/core", "Ray local, 2 actors >= 1.6x the inline worker (workers ready)")
     print("Memory of an inline audit (tracemalloc peak of Python allocations, report building included)")
     for m_eps, peak, base_peak in memory_rows(factory, sizes=(20, 80)):
         row(f"{m_eps} episodes", f"{peak / 1e6:.2f} MB", f"model + checker alone: {base_peak / 1e6:.2f} MB")

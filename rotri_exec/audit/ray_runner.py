@@ -1,7 +1,7 @@
 """The audit on a Ray cluster (optional extra: ``pip install "ray==2.60.*"``).
 
-One actor per worker holds an :class:`~rotri_exec.audit.episode.EpisodeAuditor` (models
-and checker built once); chunks of episode handles go to the actors round-robin with at
+One actor per worker holds an :class:`~rotri_exec.audit.episode.EpisodeAuditor` (model
+and checker built once, when the actor starts); chunks of episode handles go to the actors round-robin with at
 most two chunks in flight per actor, and results stream back as they finish. The actors
 read the episode files themselves, so on a multi-node cluster the paths must be visible
 to every node (a shared file system).
@@ -28,13 +28,15 @@ def _import_ray():
 
 
 def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int, chunk: int,
-                checker_factory=None) -> Iterator[dict]:
+                checker_factory=None, on_ready=None) -> Iterator[dict]:
     """Audit ``refs`` on Ray; yields result dicts in completion order.
 
     Args:
         address: a cluster address, ``auto``, or ``local`` (start a local Ray with
             ``workers`` CPUs, shut down afterwards).
         workers: number of actors.
+        on_ready: called once every actor has built its model and checker (and loaded the
+            compiled kernels), before the first chunk is sent: what came before is start-up.
     """
     ray = _import_ray()
     from rotri_exec.audit.runner import _chunks
@@ -51,12 +53,22 @@ def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int,
         @ray.remote(num_cpus=1)
         class AuditActor:
             def __init__(self, cfg, factory):
+                # the model, checker and IK of the default scene (and the checker's compiled
+                # kernel) are built here, once per actor, not inside the first episode
                 self.auditor = EpisodeAuditor(cfg, factory)
+                if not cfg.plan:  # (a plan audit's executor process starts with its first episode)
+                    self.auditor.tools(None)
+
+            def ready(self) -> bool:
+                return True
 
             def audit(self, refs):
                 return [self.auditor.audit(r).to_dict(series=False) for r in refs]
 
         actors = [AuditActor.remote(config, checker_factory) for _ in range(workers)]
+        ray.get([a.ready.remote() for a in actors])
+        if on_ready is not None:
+            on_ready()
         chunks = _chunks(refs, chunk)
         pending = {}
         for k, c in enumerate(islice(chunks, 2 * workers)):

@@ -63,10 +63,17 @@ class RunStats:
     backend: str = "local"
     workers: int = 1
     timings_ms: dict = field(default_factory=dict)
+    startup_s: float = 0.0  # of wall_s: until the workers were ready (Ray start, actors' models and checkers)
 
     @property
     def episodes_per_s(self) -> float:
         return self.audited / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def steady_episodes_per_s(self) -> float:
+        """Episodes per second once the workers were ready (start-up excluded)."""
+        busy = self.wall_s - self.startup_s
+        return self.audited / busy if busy > 0 else 0.0
 
 
 class AuditRunner:
@@ -111,7 +118,10 @@ class AuditRunner:
                 todo = islice(todo, self.limit)
             bar = _progress(total, store.n_resumed, self.progress)
             try:
-                for result in self._results(todo):
+                def ready():
+                    stats.startup_s = time.perf_counter() - t0
+
+                for result in self._results(todo, ready):
                     store.append(result)
                     stats.audited += 1
                     for k, v in result.get("timings_ms", {}).items():
@@ -122,20 +132,24 @@ class AuditRunner:
         stats.wall_s = time.perf_counter() - t0
         return stats
 
-    def _results(self, refs: Iterator[episodes.EpisodeRef]) -> Iterator[dict]:
+    def _results(self, refs: Iterator[episodes.EpisodeRef], on_ready=None) -> Iterator[dict]:
         if self.ray_address:
             from rotri_exec.audit.ray_runner import ray_results
 
             yield from ray_results(refs, self.config, self.ray_address, self.workers, self.chunk,
-                                   self.checker_factory)
+                                   self.checker_factory, on_ready)
         elif self.workers == 1:
             auditor = EpisodeAuditor(self.config, self.checker_factory)
+            if not self.config.plan:  # the default scene's model and checker, before the first episode
+                auditor.tools(None)
+            if on_ready is not None:
+                on_ready()
             for r in refs:
                 yield auditor.audit(r).to_dict(series=False)
         else:
-            yield from self._pool_results(refs)
+            yield from self._pool_results(refs, on_ready)
 
-    def _pool_results(self, refs: Iterator[episodes.EpisodeRef]) -> Iterator[dict]:
+    def _pool_results(self, refs: Iterator[episodes.EpisodeRef], on_ready=None) -> Iterator[dict]:
         global _AUDITOR
         fork = sys.platform.startswith("linux")
         chunks = _chunks(refs, self.chunk)
@@ -143,6 +157,10 @@ class AuditRunner:
             # audit the first chunk here: models, checker and its JIT are then warm in
             # this process, and every forked worker inherits them instead of rebuilding
             _AUDITOR = EpisodeAuditor(self.config, self.checker_factory)
+            if not self.config.plan:
+                _AUDITOR.tools(None)
+            if on_ready is not None:
+                on_ready()
             first = next(chunks, None)
             if first is None:
                 return
