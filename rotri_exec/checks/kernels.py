@@ -271,7 +271,8 @@ def group_minima(q, base, origins, lever, joint, local, kind, params, radius, pa
 
 
 @nb.njit(cache=True)
-def _close_pairs(q, base, origins, joint, local, kind, prm, rad, pairs, threshold, out_b, out_p, out_d, out_s):
+def _close_pairs(q, base, origins, lever, joint, local, kind, prm, rad, pairs, threshold, out_b, out_p, out_d,
+                 out_s):
     B = q.shape[0]
     G = joint.shape[0]
     P = pairs.shape[0]
@@ -284,23 +285,48 @@ def _close_pairs(q, base, origins, joint, local, kind, prm, rad, pairs, threshol
     v = np.empty(3)
     tmp = np.empty(3)
     core_r = np.empty(G)
+    side = np.empty(G, dtype=np.int64)
+    placed = np.full(G, -1, dtype=np.int64)
     for g in range(G):
         core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
+        side[g] = 2 if joint[g] == 0 else (0 if joint[g] <= 6 else 1)
+    cache = np.full(P, -np.inf)  # a lower bound of each pair's distance at the previous configuration
+    motion = np.zeros(3)  # per side (left arm, right arm, world-fixed): bound of any point's motion
     n = 0
     cap = out_b.shape[0]
     for b in range(B):
         _fk(q, b, base, origins, J, Pbuf)
-        for g in range(G):
-            _place(J, joint, local, g, Rw, tw)
+        motion[0] = np.inf
+        motion[1] = np.inf
+        if b > 0:
+            # a point moves at most sum_j |dq_j| lever_j: a distance drops at most that much
+            motion[0] = 0.0
+            motion[1] = 0.0
+            for jq in range(6):
+                motion[0] += abs(q[b, jq] - q[b - 1, jq]) * lever[jq]
+                motion[1] += abs(q[b, 6 + jq] - q[b - 1, 6 + jq]) * lever[6 + jq]
         for p in range(P):
             i = pairs[p, 0]
             j = pairs[p, 1]
+            c = cache[p] - (motion[side[i]] + motion[side[j]])
+            if c >= threshold:
+                cache[p] = c
+                continue
+            if placed[i] != b:
+                _place(J, joint, local, i, Rw, tw)
+                placed[i] = b
+            if placed[j] != b:
+                _place(J, joint, local, j, Rw, tw)
+                placed[j] = b
             dx = tw[i, 0] - tw[j, 0]
             dy = tw[i, 1] - tw[j, 1]
             dz = tw[i, 2] - tw[j, 2]
-            if math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j] >= threshold:
+            lb = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+            if lb >= threshold:
+                cache[p] = max(c, lb)
                 continue
             d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
+            cache[p] = -np.inf if status != 0 else d - 1e-9
             if status != 0 or d < threshold:
                 if n < cap:
                     out_b[n] = b
@@ -311,11 +337,13 @@ def _close_pairs(q, base, origins, joint, local, kind, prm, rad, pairs, threshol
     return n
 
 
-def close_pairs(q, base, origins, joint, local, kind, params, radius, pairs, threshold):
+def close_pairs(q, base, origins, lever, joint, local, kind, params, radius, pairs, threshold):
     """Every checked pair closer than ``threshold`` at each configuration of q [B, 12].
 
-    The same exact distances as :func:`group_minima` (bounding spheres cull the pairs that
-    are certainly farther), without its per-group pruning: every close pair is returned.
+    The same exact distances as :func:`group_minima`, without its per-group pruning: every
+    close pair is returned. A pair is skipped where a lower bound of its distance is not
+    below the threshold: bounding spheres, or along a path the pair's previous distance less
+    the most its two bodies can have moved (joint displacement times ``lever`` [12]).
 
     Returns:
         (config index [K], pair index [K], signed distance [K], status [K]): status != 0 marks
@@ -323,7 +351,8 @@ def close_pairs(q, base, origins, joint, local, kind, params, radius, pairs, thr
         bound): the caller asks Coal for it.
     """
     args = (np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(base, dtype=float),
-            np.ascontiguousarray(origins, dtype=float), np.ascontiguousarray(joint, dtype=np.int64),
+            np.ascontiguousarray(origins, dtype=float), np.ascontiguousarray(lever, dtype=float),
+            np.ascontiguousarray(joint, dtype=np.int64),
             np.ascontiguousarray(local, dtype=float), kind, params, radius,
             np.ascontiguousarray(pairs, dtype=np.int64), float(threshold))
     cap = max(256, 16 * q.shape[0])

@@ -168,14 +168,16 @@ class CollisionWorld:
             raise InvalidInput("engine", "the compiled kernel needs numba, which is not installed")
         g = self.geometry
         q = np.asarray(q, float)
-        rows, pairs, dist, status = self._kernel.close_pairs(q, self.fk.bases, self.fk.origins, layout.joint,
+        lever = layout.lever if layout.lever is not None else g.lever_arms(layout)
+        rows, pairs, dist, status = self._kernel.close_pairs(q, self.fk.bases, self.fk.origins, lever, layout.joint,
                                                              layout.local, g.kind, g.params, g.radius, layout.pairs,
                                                              float(min(threshold, 1e6)))
         if np.any(status != 0):
-            for k in np.flatnonzero(status != 0):
-                W = geometry_placements(self.fk.joints(q[rows[k]][None]), layout)[0]
+            redo = np.flatnonzero(status != 0)
+            W = geometry_placements(self.fk.joints(q[rows[redo]]), layout)
+            for w, k in zip(W, redo):
                 a, b = layout.pairs[pairs[k]]
-                dist[k] = self.pair_distance(W, int(a), int(b))[0]
+                dist[k] = self.pair_distance(w, int(a), int(b))[0]
             keep = dist < threshold
             rows, pairs, dist = rows[keep], pairs[keep], dist[keep]
         return rows, pairs, dist

@@ -83,20 +83,26 @@ class PairSet:
     """The close pairs of one configuration as arrays (a sequence of :class:`KernelPair`,
     each made on first access): ``distance`` [k] plus ``allowance`` [k], ``names`` k (a, b)."""
 
-    __slots__ = ("_items", "allowance", "distance", "index", "keys", "layout", "names", "owner", "q")
+    __slots__ = ("_items", "_names", "allowance", "distance", "index", "keys", "layout", "owner", "q")
 
     def __init__(self, owner, q, layout, index: np.ndarray, distance: np.ndarray):
         info = owner._info(layout)
         self.owner, self.q, self.layout = owner, q, layout
         self.index, self.distance = index, distance
         self.allowance = info[1][index]
-        names = info[0]
-        self.names = tuple(names[p] for p in index.tolist())
+        self._names = None
         self.keys = info[2][index]  # [k] one integer per geometry pair, the same in every layout
         self._items = None
 
     def __len__(self) -> int:
         return len(self.index)
+
+    @property
+    def names(self) -> tuple:
+        if self._names is None:
+            names = self.owner._info(self.layout)[0]
+            self._names = tuple(names[p] for p in self.index.tolist())
+        return self._names
 
     def _all(self) -> list[KernelPair]:
         if self._items is None:

@@ -45,14 +45,21 @@ class SampleRows:
         self.t0, self.t1, self.alpha = t0, t1, alpha
         self.q = q
         self.proximities = proximities
-        if hasattr(proximities, "names"):  # a PairSet (kernel_proximity): arrays already
+        if hasattr(proximities, "keys"):  # a PairSet (kernel_proximity): arrays already, names on first use
             self.distance = proximities.distance + proximities.allowance
-            self.pairs = proximities.names
+            self._pairs = None
         else:
             self.distance = np.array([p.distance + getattr(p, "allowance", 0.0) for p in proximities], float)
-            self.pairs = tuple((p.name_a, p.name_b) for p in proximities)
+            self._pairs = tuple((p.name_a, p.name_b) for p in proximities)
         self._state = state
         self._gradient = None
+
+    @property
+    def pairs(self) -> tuple:
+        """k (name_a, name_b)."""
+        if self._pairs is None:
+            self._pairs = self.proximities.names
+        return self._pairs
 
     @property
     def gradient(self) -> np.ndarray:
