@@ -1,4 +1,4 @@
-"""OMPL fallback planning where the QP projection meets a local minimum (issue 4).
+"""OMPL fallback planning where the QP projection meets a local minimum.
 
     from rotri_exec.planning import PlannerConfig, FallbackPlanner, PlanningResult, PlanningStatus
     res = FallbackPlanner(model, cfg).plan(q_from, q_to, scene=None, held=None, time_budget_s=1.0)

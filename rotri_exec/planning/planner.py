@@ -136,7 +136,7 @@ class FallbackPlanner:
     def _recheck(self, proximity, path: np.ndarray, scene, held, deadline=None) -> tuple[float, int]:
         """Smallest distance along the path at the swept resolution and where.
 
-        The issue-3 checker does it when installed (its swept collision check is the
+        The FeasibilityChecker does it when installed (its swept collision check is the
         project's definition of collision-free): held objects are put at the start's
         TCP through their grasp transforms and the holding grippers closed, so that its
         grasp schedule attaches them as given. Without the checks, the certificate

@@ -1,4 +1,4 @@
-"""QP projection of a joint trajectory onto what the dual xArm6 can execute (issue 4).
+"""QP projection of a joint trajectory onto what the dual xArm6 can execute.
 
     from rotri_exec.projection import ProjectionConfig, Projector, ProjectionResult, ProjectionStatus
     res = Projector(model, cfg).project(traj, proposal=None, scene=None, q_ik=None)

@@ -32,11 +32,9 @@ import proxsuite
 from rotri_exec.types import NQ
 
 # proxsuite's inner-iteration cap per outer iteration (its default: 1500). A projection QP solves
-# in ~13 iterations in all; one that does not converge (a closed-loop lift; reached on some runs
-# only: proxsuite's solution of the same earlier QP differs in the last bits from run to run) ran
-# up to 300 outer x 1500 inner iterations, 40 to 250 s in one solve, single-threaded, against a 5 s
-# plan budget. With 25 the same QP gives up (MAX_ITER, as with 1500) in 0.5-2 s; the projection
-# tests' results are unchanged.
+# in ~13 iterations in all; one that does not converge can otherwise run 300 outer x 1500 inner
+# iterations (tens of seconds in one solve) against a 5 s plan budget; with 25 it gives up
+# (MAX_ITER) within a few seconds, and the QPs that converge converge the same.
 MAX_ITER_IN = 25
 
 # Under a deadline proxsuite runs in slices of outer iterations, continued from where the last

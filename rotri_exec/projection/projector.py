@@ -56,7 +56,7 @@ log = logging.getLogger(__name__)
 
 
 def default_checker(model: DualArmModel, check_config=None):
-    """The issue-3 FeasibilityChecker, or None when ``rotri_exec.checks`` is not installed."""
+    """The FeasibilityChecker, or None when ``rotri_exec.checks`` is not installed."""
     try:
         from rotri_exec.checks import CheckConfig, FeasibilityChecker
     except ImportError:
@@ -72,7 +72,7 @@ class Projector:
         model: the dual-arm model.
         config: weights, margins, budgets.
         checker: object with ``evaluate(traj, scene, proposal) -> report`` (``report.feasible``,
-            ``report.check(name)``); default the issue-3 ``FeasibilityChecker``. Pass
+            ``report.check(name)``); default the ``FeasibilityChecker``. Pass
             ``checker=False`` to verify with the projection's own samples only.
         check_config: the checks' config (swept resolution, grasp detection).
     """

@@ -7,7 +7,7 @@ carrying the geometry or None for world-fixed geometry; allowance: how far the p
 penetrate, the allowed touch of a hand on the object it is about to grasp):
 
 * :class:`WorldProximity` wraps ``rotri_exec.checks.CollisionWorld`` (robot, table, scene
-  objects and held objects, issue 3);
+  objects and held objects);
 * :class:`RobotProximity` uses Pinocchio/Coal on the model's own geometry (both arms and
   the table), batched with a broadphase, when no scene is given or the checks are absent;
 * :class:`~rotri_exec.projection.scene_proximity.HybridProximity` adds scene and held

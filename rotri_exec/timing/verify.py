@@ -2,7 +2,7 @@
 
 Both the analytic derivatives of the samples and the finite differences of the sampled
 positions (what a position-streaming controller actually receives) are checked. The
-collision and RoTri re-check of the same samples is the checker's (issue 3), wired by the
+collision and RoTri re-check of the same samples is the checker's, wired by the
 pipeline.
 """
 
