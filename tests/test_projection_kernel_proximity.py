@@ -127,3 +127,25 @@ def test_gradient_of_a_held_object_pair_matches_finite_differences(dual_model, r
         if checked >= 4:
             break
     assert checked > 0
+
+
+
+def test_penetrating_parallel_faces_take_the_patch_centroid_as_witness():
+    """Two boxes face to face: the witness is the centre of the overlap of the two faces
+    (EPA returns one point of the patch, which one depends on its iterations)."""
+    from rotri_exec.projection.kernel_proximity import _face_patch_centroid
+
+    Wa = np.hstack([np.eye(3), [[0.0], [0.0], [0.0]]])
+    Wb = np.hstack([np.eye(3), [[0.05], [0.02], [0.19]]])  # 1 cm into a's top face, shifted in x and y
+    ha, hb = np.array([0.1, 0.1, 0.1]), np.array([0.1, 0.1, 0.1])
+    n = np.array([0.0, 0.0, 1.0])
+    c = _face_patch_centroid(Wa, ha, Wb, hb, np.array([0.07, -0.09, 0.1]), n)
+    # overlap in x: [-0.05, 0.1], in y: [-0.08, 0.1] -> centre (0.025, 0.01) on a's top face
+    np.testing.assert_allclose(c, [0.025, 0.01, 0.1], atol=1e-12)
+    # a tilted box: no parallel faces, EPA's witness stays
+    t = 0.3
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    assert _face_patch_centroid(Wa, ha, np.hstack([R, [[0.0], [0.0], [0.19]]]), hb, np.zeros(3), n) is None
+    # faces parallel but side by side: no overlap in an area
+    Wc = np.hstack([np.eye(3), [[0.5], [0.0], [0.19]]])
+    assert _face_patch_centroid(Wa, ha, Wc, hb, np.zeros(3), n) is None

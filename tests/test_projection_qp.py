@@ -132,3 +132,17 @@ def test_an_infeasible_problem_stays_infeasible():
     _, status = _full_solve(p, max_iter=300)
     assert status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
     assert sol.status in (QPStatus.PRIMAL_INFEASIBLE, QPStatus.MAX_ITER)
+
+
+def test_a_sparse_false_infeasibility_is_overruled_by_the_dense_backend(dual_model):
+    """A grazing 50-step proposal in the default scene (264 variables: the sparse path): proxsuite's
+    sparse backend declares its first QP primally infeasible, the dense backend solves it with no
+    violation; the plan is projected, not sent to the fallback planner."""
+    from rotri_exec.formats import proposal_to_dict
+    from rotri_exec.projection.cases import graze_case
+
+    ex = Executor(dual_model)
+    p = proposal_from_dict(proposal_to_dict(graze_case(dual_model, T=50, penetration=0.005).proposal))
+    plan = ex.plan(p)
+    assert plan.status.value == "projected", plan.reason
+    assert plan.report_after.feasible

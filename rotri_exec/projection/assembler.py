@@ -47,6 +47,9 @@ FIRST_SLICE = 30
 # problem's origin, then the rows each solution violates, for at most this many rounds.
 WORKING_SET_SLACK = 1e-3
 WORKING_SET_ROUNDS = 4
+# A sparse solve that fails on a problem of at most this many variables is confirmed by the
+# dense backend (a few milliseconds at this size).
+DENSE_CONFIRM = 400
 
 log = logging.getLogger(__name__)
 
@@ -267,6 +270,21 @@ class QPAssembler:
         qp.init(sp.triu(sp.csc_matrix(p.H), format="csc"), p.g, sp.csc_matrix(p.A), p.b, C,
                 np.concatenate([p.l, p.l_box[boxed]]), np.concatenate([p.u, p.u_box[boxed]]))
         inner += self._run(qp, deadline)
+        if (qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+                and n <= DENSE_CONFIRM):
+            # the sparse backend can declare a feasible problem infeasible (seen on a graze with
+            # face-to-face gripper boxes, which the dense backend solves with no violation): a
+            # failure of a problem of this size is confirmed by the dense backend
+            pd = p.dense()
+            dq = proxsuite.proxqp.dense.QP(n, len(pd.b), len(pd.u), True)
+            dq.settings.eps_abs = self.eps_abs
+            dq.settings.eps_rel = 0.0
+            dq.settings.max_iter = self.max_iter
+            dq.settings.max_iter_in = self.max_iter_in
+            dq.init(pd.H, pd.g, pd.A, pd.b, pd.C, pd.l, pd.u, pd.l_box, pd.u_box)
+            inner += self._run(dq, deadline)
+            if dq.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                return self._result(dq, t0, warm=False, iterations=inner)
         return self._result(qp, t0, warm=False, iterations=inner)
 
     def _result(self, qp, t0: float, warm: bool, iterations: int | None = None,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotri_exec.checks.geometry import CAPSULE, GROUPS
+from rotri_exec.checks.geometry import BOX, CAPSULE, GROUPS
 from rotri_exec.checks.world import CollisionWorld, _holding_key
 from rotri_exec.types import NQ
 
@@ -274,6 +274,14 @@ class KernelProximity:
                 n = (pb - pa) / d
             elif nn > 0:
                 n = n / nn
+            if d < 0.0 and g.kind[p.geom_a] == BOX and g.kind[p.geom_b] == BOX:
+                # penetrating parallel faces overlap in a patch: EPA returns one point of it,
+                # which one depends on its iterations (and a corner's gradient can make the
+                # linearised push-out row unsatisfiable); the patch's centroid is the witness of
+                # the mean depth over the patch, the same whatever the history
+                c = _face_patch_centroid(W[r, 0], g.params[p.geom_a], W[r, 1], g.params[p.geom_b], pa, n)
+                if c is not None:
+                    pa, pb = c, c + d * n
             p._witness = (pa, pb, n)
 
     def pair_gradients(self, pairs: list[KernelPair]) -> np.ndarray:
@@ -340,3 +348,81 @@ def _capsule_witnesses(Wa: np.ndarray, pa_: np.ndarray, Wb: np.ndarray, pb_: np.
     ok = dc > 1e-9
     n = v / np.where(ok, dc, 1.0)[:, None]
     return c1 + pa_[:, :1] * n, c2 - pb_[:, :1] * n, n, ok
+
+
+
+def _face_patch_centroid(Wa: np.ndarray, half_a: np.ndarray, Wb: np.ndarray, half_b: np.ndarray,
+                         pa: np.ndarray, n: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
+    """The centroid of the contact patch of two boxes whose closest features are parallel
+    faces (normal ``n`` from a to b, placements [3, 4], half sides [3]), on a's face plane
+    through the witness ``pa``; None when the closest features are not two parallel faces
+    or their projections do not overlap in an area (an edge or a corner is closest)."""
+    faces = []
+    for W, half, sign in ((Wa, half_a, 1.0), (Wb, half_b, -1.0)):
+        R, t = W[:, :3], W[:, 3]
+        dots = R.T @ n * sign
+        k = int(np.argmax(np.abs(dots)))
+        if abs(dots[k]) < 1.0 - tol:
+            return None
+        u, v = [i for i in range(3) if i != k]
+        centre = t + np.sign(dots[k]) * half[k] * R[:, k]
+        faces.append([centre + su * half[u] * R[:, u] + sv * half[v] * R[:, v]
+                      for su, sv in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+    e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    A = [np.array([x @ e1, x @ e2]) for x in faces[0]]
+    B = [np.array([x @ e1, x @ e2]) for x in faces[1]]
+    poly = _clip(A, B)
+    if len(poly) < 3:
+        return None
+    P = np.array(poly)
+    x, y = P[:, 0], P[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
+    if abs(area) < 1e-12:
+        return None
+    cx = ((x + xn) * cross).sum() / (6.0 * area)
+    cy = ((y + yn) * cross).sum() / (6.0 * area)
+    return pa + (cx - pa @ e1) * e1 + (cy - pa @ e2) * e2
+
+
+def _clip(subject: list, clip: list) -> list:
+    """Sutherland-Hodgman: the convex polygon ``subject`` clipped by the convex ``clip`` (2-D)."""
+    def orient(poly):
+        P = np.array(poly)
+        a = np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+        return poly if a >= 0 else poly[::-1]
+
+    out = orient(list(subject))
+    clip = orient(list(clip))
+    for i in range(len(clip)):
+        a, b = clip[i], clip[(i + 1) % len(clip)]
+        e = b - a
+        inp, out = out, []
+        if not inp:
+            break
+
+        def inside(p, a=a, e=e):
+            return e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0]) >= -1e-12
+
+        for j in range(len(inp)):
+            cur, prev = inp[j], inp[j - 1]
+            if inside(cur):
+                if not inside(prev):
+                    out.append(_cross_point(prev, cur, a, b))
+                out.append(cur)
+            elif inside(prev):
+                out.append(_cross_point(prev, cur, a, b))
+    return out
+
+
+def _cross_point(p, q, a, b):
+    """Intersection of segment p-q with the line a-b (2-D)."""
+    r, s = q - p, b - a
+    den = r[0] * s[1] - r[1] * s[0]
+    if abs(den) < 1e-300:
+        return q
+    t = ((a[0] - p[0]) * s[1] - (a[1] - p[1]) * s[0]) / den
+    return p + t * r
