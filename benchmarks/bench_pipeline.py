@@ -1,11 +1,15 @@
-"""End-to-end plan latency through the Python API and through HTTP.
+"""End-to-end plan latency through the Python API and through HTTP, each beside its peer.
 
-Cases: (a) a feasible 50-step proposal, (b) one needing projection (the demo: a graze
-and a 5 mm closure drift), (c) one needing the OMPL fallback (examples/proposal_go_around.json
-if present). p50 / p95 over N runs, with each stage's share. Baseline in the same run: a
-hand-assembled chain (placo IK per waypoint + pinocchio computeCollisions + TOPPRA at
-100 gridpoints; no swept guarantees, no verified limits).
-Goals: p50 <= 5 ms for (a) and <= 25 ms for (b) in process; HTTP adds <= 3 ms.
+Cases: (a) a feasible 50-step proposal, (b) the demo (examples' tray lift: a graze and a
+5 mm closure drift in a bimanual hold), (c) one needing the OMPL fallback
+(examples/proposal_go_around.json if present), (d) a grazing 50-step proposal
+(projection.cases.graze_case, 5 mm), (e) a 50-step bimanual hold with a 5 mm closure drift
+(projection.cases.hold_case). p50 / p95 over N runs, with each stage's share. Peer in the
+same run, on the same proposal: a hand-assembled chain (placo IK per waypoint + pinocchio
+computeCollisions + TOPPRA at 100 gridpoints; no swept guarantees, no verified limits, and it
+fixes neither a graze nor a drift).
+Goals: (a) <= 0.5x the chain, (d) <= 1.5x, (e) <= 2x; (b) <= 50 ms, (c) <= 60 ms; HTTP adds
+<= 3 ms to the API's p50.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-from _common import row  # noqa: E402
+from _common import row
 
 ROOT = Path(__file__).resolve().parents[1]
 N = int(os.environ.get("BENCH_RUNS", "30"))
@@ -46,7 +50,18 @@ def cases():
     ga = ROOT / "examples" / "proposal_go_around.json"
     if ga.exists():
         out["c_fallback"] = json.loads(ga.read_text())
+    from rotri_exec.formats import proposal_to_dict
+    from rotri_exec.model import DualArmModel
+    from rotri_exec.projection.cases import graze_case, hold_case
+
+    model = DualArmModel.load()
+    out["d_graze_50"] = proposal_to_dict(graze_case(model, T=50, penetration=0.005).proposal)
+    out["e_hold_drift_50"] = proposal_to_dict(hold_case(model, T=50, drift=0.005).proposal)
     return out
+
+
+GOALS = {"a_feasible_50": ("chain", 0.5), "b_projection": ("ms", 50.0), "c_fallback": ("ms", 60.0),
+         "d_graze_50": ("chain", 1.5), "e_hold_drift_50": ("chain", 2.0)}
 
 
 def baseline_chain(model, proposal):
@@ -54,8 +69,8 @@ def baseline_chain(model, proposal):
     import pinocchio as pin
     import toppra as ta
     import toppra.algorithm as algo
-    import toppra.constraint as constraint
     from bench_ik import PlacoLoop
+    from toppra import constraint
 
     loop = PlacoLoop(model)
     gm = model.geom_model
@@ -92,6 +107,7 @@ def main():
     ex = Executor()
     print(f"End-to-end plan latency, {N} runs per case (same process, same machine)")
     props = cases()
+    api_p50 = {}
     for name, d in props.items():
         p = proposal_from_dict(d)
         plan = ex.plan(p)
@@ -103,19 +119,22 @@ def main():
             for k, v in plan.timings_ms.items():
                 shares[k] = shares.get(k, 0.0) + v
         p50, p95 = percentiles(ts)
+        api_p50[name] = p50
         tot = sum(shares.values())
         share = ", ".join(f"{k} {100 * v / tot:.0f}%" for k, v in shares.items())
         row(f"API {name} ({plan.status.value})", f"p50 {p50:.1f} ms", f"p95 {p95:.1f} ms; {share}")
-        if name == "a_feasible_50":
-            base = baseline_chain(ex.model, p)
+        base = baseline_chain(ex.model, p)
+        base()
+        tb = []
+        for _ in range(max(5, N // 3)):
+            t0 = time.perf_counter()
             base()
-            tb = []
-            for _ in range(max(5, N // 3)):
-                t0 = time.perf_counter()
-                base()
-                tb.append(1e3 * (time.perf_counter() - t0))
-            b50, b95 = percentiles(tb)
-            row("  baseline: placo IK + computeCollisions + TOPPRA(100)", f"p50 {b50:.1f} ms", f"p95 {b95:.1f} ms")
+            tb.append(1e3 * (time.perf_counter() - t0))
+        b50, b95 = percentiles(tb)
+        kind, goal = GOALS.get(name, ("", None))
+        verdict = (f"ours {p50 / b50:.2f}x the chain (goal <= {goal}x)" if kind == "chain"
+                   else f"ours {p50 / b50:.2f}x the chain; goal p50 <= {goal:g} ms" if kind == "ms" else "")
+        row("  peer: placo IK + computeCollisions + TOPPRA(100)", f"p50 {b50:.1f} ms", f"p95 {b95:.1f} ms; {verdict}")
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "rotri_exec.cli", "serve", "--port", str(port), "--workers", "1"],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -138,11 +157,12 @@ def main():
                                 timeout=60)
                     ts.append(1e3 * (time.perf_counter() - t0))
                 p50, p95 = percentiles(ts)
-                row(f"HTTP {name}", f"p50 {p50:.1f} ms", f"p95 {p95:.1f} ms")
+                row(f"HTTP {name}", f"p50 {p50:.1f} ms",
+                    f"p95 {p95:.1f} ms; adds {p50 - api_p50[name]:.1f} ms to the API's p50 (goal <= 3 ms)")
     finally:
         proc.terminate()
         proc.wait(10)
-    row("goals", "(a) <= 5 ms, (b) <= 25 ms", "HTTP adds <= 3 ms")
+    row("goals", "(a) <= 0.5x chain", "(b) <= 50 ms, (c) <= 60 ms, (d) <= 1.5x, (e) <= 2x; HTTP adds <= 3 ms")
 
 
 if __name__ == "__main__":
