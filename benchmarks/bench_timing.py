@@ -124,10 +124,10 @@ def bench(model, name, q):
     trap = trapezoid_baseline(q)
     n_grid = r.segments[0].gridpoints
     print(f"\n{name}: 12 DOF, {len(q)} waypoints, v {V} rad/s, a {A} rad/s^2, 100 Hz")
-    row("rotri_exec TimeParameterizer (solver='compiled')", f"{med:.2f} ms",
+    row("rotri_exec TimeParameterizer (solver='compiled', default)", f"{med:.2f} ms",
         f"p95 {p95:.2f} ms, cpu {cpu:.2f} ms, {n_grid} gridpoints, duration {r.duration:.4f} s, "
         f"sampled/limit vel {r.max_vel_ratio:.4f} acc {r.max_acc_ratio:.4f}")
-    row("  same with solver='toppra' (seidel, the default)", f"{med_s:.2f} ms",
+    row("  peer: same with solver='toppra' (seidel)", f"{med_s:.2f} ms",
         f"cpu {cpu_s:.2f} ms, duration {rs.duration:.4f} s ({100 * (rs.duration / r.duration - 1):+.5f}%), "
         f"sampled/limit vel {rs.max_vel_ratio:.4f} acc {rs.max_acc_ratio:.4f}")
     row("  reference: same, 10x gridpoints", f"{med_f:.2f} ms",
