@@ -1,22 +1,25 @@
-"""Stacks costs and constraints into one proxsuite dense QP; builds it once, then updates.
+"""Stacks costs and constraints into one proxsuite QP (sparse assembly; dense or sparse solve).
 
 The assembler never looks at what a term is: it calls ``compute_qp_objective``,
 ``compute_qp_box``, ``compute_qp_inequalities`` and ``compute_qp_equalities`` on the
-lists it is given and stacks the results (pink's ``build_ik`` / ``solve_ik`` split:
-:meth:`QPAssembler.build` returns the exact problem, which can be dumped for an audit).
+lists it is given (their sparse form) and stacks the results (pink's ``build_ik`` /
+``solve_ik`` split: :meth:`QPAssembler.build` returns the exact problem, which can be
+dumped for an audit). Every term couples a step only with its neighbours, so the matrices
+are assembled sparse whatever the size.
 
-The proxsuite object is created for a given (n, n_eq, n_in capacity) with box
+Small problems (at most ``sparse_above`` variables: a graze fixed in a window) go to
+proxsuite's dense backend, created for a given (n, n_eq, n_in capacity) with box
 constraints and reused: later iterations call ``update`` and solve with
 ``WARM_START_WITH_PREVIOUS_RESULT``. Inequality rows are padded to a capacity (zero rows
 with infinite bounds) so that a changing number of collision rows does not rebuild the
 solver; the capacity doubles when it is exceeded.
 
-Large problems (a long bimanual hold makes most of the trajectory a variable: hundreds of
-variables, a thousand banded rows) go to proxsuite's *sparse* backend instead: the
-Hessian, the closure equalities and the velocity / collision rows couple only
-neighbouring steps, so the sparse factorisation is several times cheaper than the dense
-one (measured on the demo's two SQP problems: 185 vs 1236 ms and 711 vs 1092 ms). The
-box constraints become identity rows there (the sparse backend has no box form).
+Larger ones (a long bimanual hold makes most of the trajectory a variable) go to the sparse
+backend through :class:`ReducedQP`: the closure of a hold eliminated step by step, the rows
+in a verified working set, the full problem deciding whatever that does not settle, and a
+failure of a problem of at most ``DENSE_CONFIRM`` variables confirmed by the dense backend
+(see :meth:`QPAssembler._solve_sparse`). The box becomes rows there (the sparse backend has
+no box form).
 """
 
 from __future__ import annotations

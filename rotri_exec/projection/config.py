@@ -49,9 +49,9 @@ class ProjectionConfig:
             stay so; the correction-smoothness term decays within a few steps, so the
             answer is nearly the same and the QP much smaller (bench_projection.py
             measures both).
-        max_variables: most QP variables of one projection (200 steps x 12 joints): the
-            QP is assembled densely, so a longer stretch needing projection is reported
-            ``TOO_LARGE`` instead of exhausting memory.
+        max_variables: most QP variables of one projection (200 steps x 12 joints): a
+            longer stretch needing projection is reported ``TOO_LARGE`` (before anything is
+            linearised) instead of spending the budget and memory on one QP.
     """
 
     w_position: float = 1.0
