@@ -3,8 +3,8 @@
 import copy
 import json
 import os
-import socket
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -18,8 +18,9 @@ import pytest
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from service_server import children
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = json.loads((ROOT / "examples" / "proposal_tray_lift.json").read_text())
@@ -223,26 +224,13 @@ def test_binding_elsewhere_needs_a_token():
     assert "token" in (r.stdout + r.stderr)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
 def test_dead_workers_are_replaced(server):
     """Every planning process killed (as the kernel's OOM killer would): requests meanwhile get
     200 or 503 with Retry-After (never another 5xx), the pool starts new processes, and checks
     answer 200 again."""
     if not Path("/proc").exists():
         pytest.skip("needs /proc to find the worker processes")
-    workers = [p for p in _children(SERVER["pid"])
+    workers = [p for p in children(SERVER["pid"])
                if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")]
     assert workers, "no planning workers found"
     for p in workers:
@@ -263,4 +251,4 @@ def test_dead_workers_are_replaced(server):
     assert codes[-1] == 200, codes
     h = httpx.get(server + "/v1/health").json()
     assert h["restarts"] >= len(workers)
-    assert not set(workers) & set(_children(SERVER["pid"])), "a killed worker is still listed as a child"
+    assert not set(workers) & set(children(SERVER["pid"])), "a killed worker is still listed as a child"

@@ -66,6 +66,22 @@ def distance_request() -> coal.DistanceRequest:
     return req
 
 
+def coal_witness(ga, Wa: np.ndarray, gb, Wb: np.ndarray,
+                 req: coal.DistanceRequest) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Coal's signed distance of two geometries at placements [3, 4] with its witness points and
+    the unit normal from a to b: (d, p_a, p_b, n)."""
+    res = coal.DistanceResult()
+    d = coal.distance(ga, _tf(Wa), gb, _tf(Wb), req, res)
+    pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+    n = np.array(res.normal, float)
+    nn = np.linalg.norm(n)
+    if abs(d) > 1e-12:
+        n = (pb - pa) / d
+    elif nn > 0:
+        n = n / nn
+    return float(d), pa, pb, n
+
+
 def _tf(W: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(np.ascontiguousarray(W[:, :3]), np.ascontiguousarray(W[:, 3]))
 
@@ -113,17 +129,7 @@ class CollisionWorld:
     def pair_distance(self, W: np.ndarray, a: int, b: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """Coal distance of geometries a, b at placements W [G, 3, 4]: (d, p_a, p_b, normal)."""
         g = self.geometry.geoms
-        res = coal.DistanceResult()
-        req = self._req
-        d = coal.distance(g[a], _tf(W[a]), g[b], _tf(W[b]), req, res)
-        pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
-        n = np.array(res.normal, float)
-        nn = np.linalg.norm(n)
-        if abs(d) > 1e-12:
-            n = (pb - pa) / d
-        elif nn > 0:
-            n = n / nn
-        return float(d), pa, pb, n
+        return coal_witness(g[a], W[a], g[b], W[b], self._req)
 
     def group_minima(self, q: np.ndarray, layout: Layout, engine: str | None = None, n_groups: int | None = None):
         """Per configuration and pair group, the exact minimum signed distance.

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.checks.geometry import BOX, CAPSULE, GROUPS
-from rotri_exec.checks.world import CollisionWorld, _holding_key
+from rotri_exec.checks.world import CollisionWorld, _holding_key, coal_witness
 from rotri_exec.types import NQ
 
 _ALLOWED_GROUPS = ("held_support", "grasp_approach")
@@ -240,10 +240,6 @@ class KernelProximity:
         """Set the witness points and normal of each pair: closed form for two capsules
         apart (closest points of their segments), Coal for the others (``W``: the pairs'
         geometry placements [R, 2, 3, 4], as :meth:`_placements` gives them)."""
-        import coal
-
-        from rotri_exec.checks.world import _tf
-
         if W is None:
             todo = [p for p in pairs if p._witness is None]
             if not todo:
@@ -265,15 +261,7 @@ class KernelProximity:
         req = self.world._req
         for r in np.flatnonzero(~done).tolist():
             p = pairs[r]
-            res = coal.DistanceResult()
-            d = coal.distance(geoms[p.geom_a], _tf(W[r, 0]), geoms[p.geom_b], _tf(W[r, 1]), req, res)
-            pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
-            n = np.array(res.normal, float)
-            nn = np.linalg.norm(n)
-            if abs(d) > 1e-12:
-                n = (pb - pa) / d
-            elif nn > 0:
-                n = n / nn
+            d, pa, pb, n = coal_witness(geoms[p.geom_a], W[r, 0], geoms[p.geom_b], W[r, 1], req)
             if d < 0.0 and g.kind[p.geom_a] == BOX and g.kind[p.geom_b] == BOX:
                 # penetrating parallel faces overlap in a patch: EPA returns one point of it,
                 # which one depends on its iterations (and a corner's gradient can make the
