@@ -102,6 +102,24 @@ def _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc):
     return dc - core_r[i] - core_r[j], status
 
 
+@nb.njit(cache=True, inline="always")
+def _bound(p, b, pairs, J, joint, local, rad, placed, Rw, tw):
+    """Lower bound of pair p's distance at configuration b: the distance of its geometries'
+    bounding-sphere centres less both radii (each geometry placed once per configuration)."""
+    i = pairs[p, 0]
+    j = pairs[p, 1]
+    if placed[i] != b:
+        _place(J, joint, local, i, Rw, tw)
+        placed[i] = b
+    if placed[j] != b:
+        _place(J, joint, local, j, Rw, tw)
+        placed[j] = b
+    dx = tw[i, 0] - tw[j, 0]
+    dy = tw[i, 1] - tw[j, 1]
+    dz = tw[i, 2] - tw[j, 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+
+
 @nb.njit(cache=True)
 def _record(fb, nfb, b, p):
     if nfb < fb.shape[0]:
@@ -204,18 +222,7 @@ def _group_minima(q, base, origins, lever, joint, local, kind, prm, rad, pairs, 
             cache[p] = c
             if c >= dmin[b, k]:
                 continue
-            i = pairs[p, 0]
-            j = pairs[p, 1]
-            if placed[i] != b:
-                _place(J, joint, local, i, Rw, tw)
-                placed[i] = b
-            if placed[j] != b:
-                _place(J, joint, local, j, Rw, tw)
-                placed[j] = b
-            dx = tw[i, 0] - tw[j, 0]
-            dy = tw[i, 1] - tw[j, 1]
-            dz = tw[i, 2] - tw[j, 2]
-            lb = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+            lb = _bound(p, b, pairs, J, joint, local, rad, placed, Rw, tw)
             cache[p] = max(cache[p], lb)
             if lb >= dmin[b, k]:
                 continue
@@ -312,16 +319,7 @@ def _close_pairs(q, base, origins, lever, joint, local, kind, prm, rad, pairs, t
             if c >= threshold:
                 cache[p] = c
                 continue
-            if placed[i] != b:
-                _place(J, joint, local, i, Rw, tw)
-                placed[i] = b
-            if placed[j] != b:
-                _place(J, joint, local, j, Rw, tw)
-                placed[j] = b
-            dx = tw[i, 0] - tw[j, 0]
-            dy = tw[i, 1] - tw[j, 1]
-            dz = tw[i, 2] - tw[j, 2]
-            lb = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j]
+            lb = _bound(p, b, pairs, J, joint, local, rad, placed, Rw, tw)
             if lb >= threshold:
                 cache[p] = max(c, lb)
                 continue
