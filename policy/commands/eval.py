@@ -32,6 +32,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--world", choices=WORLDS, default="kinematic",
                    help="where the plans run: the kinematic task world (grasp and support rules) or MuJoCo "
                         "contact physics (default kinematic)")
+    p.add_argument("--twin-mujoco", action="store_true",
+                   help="with the kinematic world: run every executed plan also in a MuJoCo twin of the episode "
+                        "and judge both (where the two worlds disagree on identical plans)")
     p.add_argument("--max-decisions", type=int, default=None,
                    help="decision budget per episode (default: the task's, about twice its expert's keyposes: "
                         "10, or 20 for handover_item and put_item_in_drawer)")
@@ -79,7 +82,7 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     given = {k: getattr(args, k) for k in loop_flags() if getattr(args, k) is not None}
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
-                     world=args.world, **given)
+                     world=args.world, twin_mujoco=args.twin_mujoco, **given)
 
     from tqdm import tqdm
 
@@ -91,8 +94,9 @@ def run(args) -> int:
     def progress(r):
         done["episodes"] += 1
         done["successes"] += int(r.success)
-        bar.write(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): {r.reason}",
-                  file=sys.stderr)
+        twin = "" if r.twin is None else f"; MuJoCo twin: {'success' if r.twin['success'] else 'failure'} ({r.twin['reason']})"
+        bar.write(f"  seed {r.seed}: {r.status.value} after {len(r.decisions)} decisions ({r.time_s:.0f} s): "
+                  f"{r.reason}{twin}", file=sys.stderr)
         bar.set_postfix(success=f"{done['successes']}/{done['episodes']}", refresh=False)
         bar.update(1)
 
@@ -105,6 +109,10 @@ def run(args) -> int:
         print(f"loop settings of the checkpoint (loop.json): {res['checkpoint_loop']}", file=sys.stderr)
     print(res["table"])
     print(f"columns:\n{legend()}")
+    m = res["metrics"]
+    if "twin_successes" in m:
+        print(f"MuJoCo twin on the same plans: {m['twin_successes']}/{m['episodes']} successes; the worlds disagree "
+              f"on {m['twin_disagreements']}/{m['episodes']} episodes (seeds {m['twin_disagreeing_seeds']})")
     if res.get("results_json"):
         print(f"results: {res['results_json']}")
     if res.get("first_failure_html"):

@@ -97,6 +97,9 @@ class EvalConfig:
         plan_budget_s: the executor's wall-clock budget per plan (``ExecutorConfig.budget_s``).
         world: where the plans run: ``kinematic`` (the task's grasp and support rules) or
             ``mujoco`` (contact physics, :class:`~rotri_exec.tasks.physics_world.PhysicsWorld`).
+        twin_mujoco: with ``world="kinematic"``, every executed plan also runs in a MuJoCo twin
+            of the same instance (the policy sees the kinematic world), and the episode is
+            judged in both: where the two worlds disagree on identical plans.
             Larger than the deployment default (5 s) so that success does not depend on the
             machine's load; planning times are reported per decision.
     """
@@ -117,12 +120,15 @@ class EvalConfig:
     acceleration: float = 5.0
     plan_budget_s: float = 30.0
     world: str = "kinematic"
+    twin_mujoco: bool = False
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ConfigError(f"`mode` must be one of {MODES}. Got {self.mode!r}")
         if self.world not in WORLDS:
             raise ConfigError(f"`world` must be one of {WORLDS}. Got {self.world!r}")
+        if self.twin_mujoco and self.world != "kinematic":
+            raise ConfigError("`twin_mujoco` runs a MuJoCo twin beside the kinematic world: it needs world='kinematic'")
         for k in ("gripper_window", "gripper_debounce"):
             if not (isinstance(getattr(self, k), int) and getattr(self, k) >= 0):
                 raise ConfigError(f"`{k}` must be an integer >= 0. Got {getattr(self, k)!r}")
@@ -181,14 +187,18 @@ class EpisodeResult:
     last_plan: object = None  # the last Plan with a path (for the failure HTML)
     last_proposal: object = None
     last_scene: object = None
+    twin: dict | None = None  # the MuJoCo twin's verdict on the same plans: {success, reason, refused}
 
     @property
     def success(self) -> bool:
         return self.status is EpisodeStatus.SUCCESS
 
     def to_dict(self) -> dict:
-        return {"task": self.task, "seed": self.seed, "status": self.status.value, "reason": self.reason,
-                "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
+        d = {"task": self.task, "seed": self.seed, "status": self.status.value, "reason": self.reason,
+             "time_s": self.time_s, "decisions": [d.to_dict() for d in self.decisions]}
+        if self.twin is not None:
+            d["twin"] = self.twin
+        return d
 
 
 def event_text(e) -> str:
@@ -366,6 +376,8 @@ class ClosedLoop:
                           config=WorldConfig())
             world.tcp = tcp_poses(model, q[None])[0]
             world.step(world.tcp, grip)
+        twin = PhysicsWorld(self.task, inst, model, q0=q) if c.twin_mujoco else None
+        twin_refused = None
         policy.reset(self, inst, world)
         res = EpisodeResult(self.task.name, seed, EpisodeStatus.BUDGET, "")
         for k in range(c.max_decisions):
@@ -391,6 +403,10 @@ class ClosedLoop:
                 if gap > 1e-6:  # the world would jump there: only with ExecutorConfig(anchor_start=False)
                     log.warning("decision %d: the plan starts %.4f rad from the state (not anchored)", k, gap)
                 q, grip, d = self._execute(world, timed, scene, d)
+                if twin is not None and twin_refused is None:
+                    rep = twin.execute(timed)
+                    if not rep.ok:  # physics went elsewhere: the twin stops following the plans
+                        twin_refused = f"decision {k}: {rep.reason}"
             res.decisions.append(d)
             if c.mode == "ik_only" and d.executed_collision:
                 res.status, res.reason = EpisodeStatus.COLLISION, f"decision {k}: executed path collided"
@@ -400,6 +416,11 @@ class ClosedLoop:
                 res.status, res.reason = EpisodeStatus.SUCCESS, ok.reason
                 break
             res.reason = ok.reason
+        if twin is not None:
+            verdict = self.task.success(twin)
+            res.twin = {"world": "mujoco", "success": bool(verdict), "reason": verdict.reason,
+                        "refused": twin_refused}
+            twin.close()
         res.time_s = time.perf_counter() - t0
         return res
 

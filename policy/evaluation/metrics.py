@@ -31,6 +31,17 @@ def _mean(x: list[float]) -> float | None:
     return float(np.mean(x)) if x else None
 
 
+def _twin(results: list[EpisodeResult]) -> dict:
+    """With a MuJoCo twin (``EvalConfig.twin_mujoco``): its successes on the same plans and the
+    episodes where the two worlds disagree."""
+    twins = [r for r in results if r.twin is not None]
+    if not twins:
+        return {}
+    differ = [r.seed for r in twins if r.twin["success"] != r.success]
+    return {"twin_successes": sum(r.twin["success"] for r in twins), "twin_disagreements": len(differ),
+            "twin_disagreement_rate": len(differ) / len(twins), "twin_disagreeing_seeds": differ}
+
+
 def summarize(results: list[EpisodeResult]) -> dict:
     """The metrics of one task's episodes (counts add up: see the module docstring)."""
     ds = [d for r in results for d in r.decisions]
@@ -40,6 +51,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
     return {
         "episodes": len(results),
         "successes": sum(r.success for r in results),
+        **_twin(results),
         "success_rate": (sum(r.success for r in results) / len(results)) if results else None,
         "status_counts": {s: sum(r.status.value == s for r in results) for s in sorted({r.status.value for r in results})},
         "decisions": n,

@@ -58,3 +58,17 @@ def test_eval_records_the_world_and_the_engine(dual_model, tmp_path):
     assert res["metrics"]["successes"] == 1 and res["metrics"]["executed_collisions"] == 0
     with pytest.raises(ConfigError):
         EvalConfig(world="bullet")
+
+
+def test_a_mujoco_twin_follows_the_kinematic_plans_and_is_judged_apart(dual_model, expert):
+    loop = ClosedLoop(get_task("lift_tray"), dual_model, EvalConfig(twin_mujoco=True))
+    res = loop.run_episode(expert, 1000)
+    assert res.success and res.twin == {"world": "mujoco", "success": True, "reason": res.twin["reason"],
+                                        "refused": None}
+    assert "tray lifted" in res.twin["reason"]
+    from policy.evaluation.metrics import summarize
+
+    m = summarize([res])
+    assert m["twin_successes"] == 1 and m["twin_disagreements"] == 0
+    with pytest.raises(ConfigError):
+        EvalConfig(world="mujoco", twin_mujoco=True)
