@@ -9,8 +9,9 @@ milliseconds) or, on a fresh install, compiles it (tens of seconds on a small ma
 once, on a two-step problem with the argument types a plan passes, so the compilation (or
 the cache load) happens while the executor is built and a plan's ``budget_s`` measures
 planning alone. :func:`warm_all` is what ``rotri-exec warmup`` (run by ``make`` right after
-the install) does: it also compiles the kernels the default configuration leaves off (the
-compiled TOPP-RA), so that the cache holds every kernel of the installed tree.
+the install) does: it also compiles the kernels a configuration may leave off (the compiled
+TOPP-RA when the executor times with toppra), so that the cache holds every kernel of the
+installed tree.
 """
 
 from __future__ import annotations
@@ -74,8 +75,9 @@ def warm_all(executor=None) -> dict[str, float]:
     t0 = time.perf_counter()
     executor = executor or Executor()
     seconds = {"executor": time.perf_counter() - t0}
-    t0 = time.perf_counter()
-    compiled = dataclasses.replace(executor.config.timing, solver="compiled")
-    TimeParameterizer(executor.model, compiled).parameterize(_two_step_path(executor))
-    seconds["compiled_toppra"] = time.perf_counter() - t0
+    if executor.config.timing.solver != "compiled":  # the executor's own timer did not build it
+        t0 = time.perf_counter()
+        compiled = dataclasses.replace(executor.config.timing, solver="compiled")
+        TimeParameterizer(executor.model, compiled).parameterize(_two_step_path(executor))
+        seconds["compiled_toppra"] = time.perf_counter() - t0
     return seconds

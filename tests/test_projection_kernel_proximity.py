@@ -29,6 +29,20 @@ def _as_dict(pairs):
     return {(p.name_a, p.name_b): (p.distance, p.allowance) for p in pairs}
 
 
+def _same_pairs(ref, fast, Q, held, threshold):
+    """The kernel source's pairs of each configuration equal the reference's: the same pairs, the
+    same distances to 1e-6, the same allowances; yields each configuration's pairs."""
+    got = fast.nearest_pairs_batch(Q, None if held is None else [held] * len(Q), threshold)
+    for q, g in zip(Q, got):
+        want = _as_dict(ref.nearest_pairs(q, held, threshold))
+        have = _as_dict(g)
+        assert set(have) == set(want)
+        for k, (d, allow) in want.items():
+            assert abs(have[k][0] - d) < 1e-6, k
+            assert have[k][1] == allow
+        yield have
+
+
 @pytest.mark.parametrize("with_scene", [False, True])
 def test_same_pairs_and_distances_as_the_coal_source(dual_model, rng, with_scene):
     scene = _scene(dual_model) if with_scene else None
@@ -36,15 +50,8 @@ def test_same_pairs_and_distances_as_the_coal_source(dual_model, rng, with_scene
     ref = make_proximity(dual_model, scene, robot=robot)
     fast = KernelProximity(robot, CollisionWorld(dual_model, scene))
     Q = dual_model.home + rng.normal(0, 0.3, (40, 12))
-    got = fast.nearest_pairs_batch(Q, None, 0.04)
     n_pairs = n_obj = 0
-    for q, g in zip(Q, got):
-        want = _as_dict(ref.nearest_pairs(q, None, 0.04))
-        have = _as_dict(g)
-        assert set(have) == set(want)
-        for k, (d, allow) in want.items():
-            assert abs(have[k][0] - d) < 1e-6, k
-            assert have[k][1] == allow
+    for want in _same_pairs(ref, fast, Q, None, 0.04):
         n_pairs += len(want)
         n_obj += sum("box" in k or "can" in k for k in want)
     assert n_pairs > 0
@@ -62,15 +69,8 @@ def test_held_object_pairs_follow_the_grasp_semantics(dual_model, rng):
     T_tcp_obj[2, 3] = 0.05
     held = {"left": ("box", T_tcp_obj), "right": None}
     Q = dual_model.home + rng.normal(0, 0.3, (40, 12))
-    got = fast.nearest_pairs_batch(Q, [held] * len(Q), 0.06)
     seen_box = 0
-    for q, g in zip(Q, got):
-        want = _as_dict(ref.nearest_pairs(q, held, 0.06))
-        have = _as_dict(g)
-        assert set(have) == set(want)
-        for k, (d, allow) in want.items():
-            assert abs(have[k][0] - d) < 1e-6, k
-            assert have[k][1] == allow
+    for have in _same_pairs(ref, fast, Q, held, 0.06):
         assert not any("box" in k and ("left_finger" in k[0] or "left_gripper" in k[0]) for k in have)
         seen_box += sum("box" in k for k in have)
     assert seen_box > 0

@@ -466,49 +466,39 @@ class ClosedLoop:
         return d, timed, None
 
     def _execute(self, world, timed: TimedTrajectory, scene, d: Decision):
-        """Step the world through the timed trajectory, then rest; check the executed path."""
-        if isinstance(world, PhysicsWorld):
-            return self._execute_physics(world, timed, scene, d)
+        """Run the timed trajectory in the world (then rest), and judge what was executed: the
+        checker on the executed path, the world's events. In physics the executed collisions are
+        the contacts physics made, and the measured joints are the next plan's start."""
         n0 = len(world.events)
         q, g = timed.q, timed.gripper
-        tcp = tcp_poses(self.model, q)
-        for i in range(1, len(q)):
-            world.step(tcp[i], g[i])
-        rest = (1 + self.cfg.dwell) * self.sub
-        for _ in range(rest):
-            world.step(tcp[-1], g[-1])
+        if isinstance(world, PhysicsWorld):
+            rep = world.execute(timed)
+            d.executed_samples = rep.steps_sent
+            d.tracking_mm = 1e3 * float(rep.details["tracking"]["tcp_max"])
+            collided = bool(rep.details.get("collisions"))  # what physics touched
+            q_end = world.q.copy()
+        else:
+            tcp = tcp_poses(self.model, q)
+            for i in range(1, len(q)):
+                world.step(tcp[i], g[i])
+            rest = (1 + self.cfg.dwell) * self.sub
+            for _ in range(rest):
+                world.step(tcp[-1], g[-1])
+            d.executed_samples = len(q) - 1 + rest
+            collided = None  # the checker on the executed path decides
+            q_end = q[-1].copy()
         executed = self.executor.checker.evaluate(timed.as_joint_trajectory(),
                                                    released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
-        d.executed_samples = len(q) - 1 + rest
-        d.executed_collision = bool(_failed(executed, "collision"))
+        d.executed_collision = bool(_failed(executed, "collision")) if collided is None else collided
         d.executed_drop = bool(_failed(executed, "release_support"))
         col = executed.check("collision")
         d.executed_touch_mm = 1e3 * float(col.details.get("approach_touch_depth", 0.0)) if col is not None else 0.0
         starts = col.details.get("start_contacts", []) if col is not None else []
         d.executed_start_contact_mm = 1e3 * max((c["depth"] for c in starts), default=0.0)
-        d.executed_closure = any(e.kind == "hold_broken" for e in world.events[n0:])
-        d.events = [event_text(e) for e in world.events[n0:]]
-        fell = self.executor.checker.cfg.release_drop
-        d.world_drop = any(e.kind == "drop" and (e.height or 0.0) > fell for e in world.events[n0:])
-        grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
-        return q[-1].copy(), grip, d
-
-    def _execute_physics(self, world: PhysicsWorld, timed: TimedTrajectory, scene, d: Decision):
-        """Stream the timed trajectory into physics; what happened is what physics did (contacts,
-        holds, falls); the measured joints are the next plan's start."""
-        n0 = len(world.events)
-        g = timed.gripper
-        rep = world.execute(timed)
-        executed = self.executor.checker.evaluate(timed.as_joint_trajectory(),
-                                                   released(scene, g[0], self.executor.checker.cfg.grasp_threshold), None)
         new = world.events[n0:]
-        d.executed_samples = rep.steps_sent
-        d.executed_collision = bool(rep.details.get("collisions"))
-        d.executed_drop = bool(_failed(executed, "release_support"))
         d.executed_closure = any(e.kind == "hold_broken" for e in new)
         d.events = [event_text(e) for e in new]
         fell = self.executor.checker.cfg.release_drop
         d.world_drop = any(e.kind == "drop" and (e.height or 0.0) > fell for e in new)
-        d.tracking_mm = 1e3 * float(rep.details["tracking"]["tcp_max"])
         grip = world.gripper_state if self.cfg.binary_gripper else np.asarray(g[-1], float).copy()
-        return world.q.copy(), grip, d
+        return q_end, grip, d

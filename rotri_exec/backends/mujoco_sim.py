@@ -217,6 +217,7 @@ class MujocoSim(Backend):
         self._held: list[str | None] = [None, None]
         self._missing = [0, 0]  # samples each arm's hold has been missing from the contacts
         self._dropped: dict[str, float] = {}  # object -> how far it fell [m]
+        self.poses_now = self.object_poses  # object -> [7] at the last streamed sample (or the reset)
 
     # ---- Backend -------------------------------------------------------------------
     def _connect(self) -> None:
@@ -241,6 +242,17 @@ class MujocoSim(Backend):
     @property
     def held(self) -> dict[str, str | None]:
         return dict(zip(ARMS, self._held))
+
+    def object_contacts(self) -> list[tuple[str, str, np.ndarray]]:
+        """The current contacts between two objects: (object, object, contact point [3])."""
+        d = self.data
+        out = []
+        for i in range(d.ncon):
+            c = d.contact[i]
+            o1, o2 = self._owner[c.geom1], self._owner[c.geom2]
+            if o1[0] == "object" and o2[0] == "object" and o1[2] != o2[2]:
+                out.append((o1[2], o2[2], np.array(c.pos)))
+        return out
 
     @property
     def drops(self) -> dict[str, float]:
@@ -278,7 +290,7 @@ class MujocoSim(Backend):
             self.advance(motion, timed.q[k], timed.qd[k], timed.qdd[k], timed.gripper[k])
             q_out[k] = self.data.qpos[self._qadr]
             g_out[k] = self._openness()
-            obj = self.object_poses
+            obj = self.poses_now  # read by the sample's hold update
             for n in names:
                 poses[n][k] = obj[n]
             for a, h in enumerate(self._held):
@@ -286,7 +298,7 @@ class MujocoSim(Backend):
                     held[k, a] = names.index(h)
         details = self.finish_motion(motion)
         for n in names:  # the rest pose after settling
-            poses[n][-1] = self.object_poses[n]
+            poses[n][-1] = self.poses_now[n]
         return ExecutionReport(ExecutionStatus.COMPLETED, self.name, None, timed.t - timed.t[0], timed.q.copy(),
                                timed.gripper.copy(), q_out, g_out, poses, held, motion.events, N,
                                time.perf_counter() - wall0, details)
@@ -492,7 +504,7 @@ class MujocoSim(Backend):
                 events.append(Event(t, k, "grasp", arm, now, "both pads touch it"))
             self._held[a] = now
         holding = {h for h in self._held if h is not None}
-        poses = self.object_poses
+        poses = self.poses_now = self.object_poses
         for name in before - holding:  # let go by every gripper: falls from here
             self._free_since[name] = float(poses[name][2])
         for name in holding:

@@ -168,16 +168,16 @@ class PhysicsWorld:
 
     def _on_sample(self, k: int, t: float) -> None:
         """After each streamed sample: the bodies' poses and the task's mechanism state."""
-        poses = self.sim.object_poses
+        self._take(self.sim.poses_now)
+        self.task.on_physics(self)
+
+    def _take(self, poses: dict) -> None:
         for name, b in self.bodies.items():
             b.pose = poses[name]
-        self.task.on_physics(self)
 
     def _read_back(self) -> None:
         """Bodies' poses, riders and the task's mechanism state from the physics state."""
-        poses = self.sim.object_poses
-        for name, b in self.bodies.items():
-            b.pose = poses[name]
+        self._take(self.sim.object_poses)
         held = {h for h in self.sim.held.values() if h is not None}
         self.riders = {}
         for rider, support in self._resting_on().items():
@@ -187,19 +187,11 @@ class PhysicsWorld:
 
     def _resting_on(self) -> dict[str, str]:
         """rider -> the body it rests on: touching it with its centre above the contact."""
-        sim, d = self.sim, self.sim.data
         out: dict[str, str] = {}
-        for i in range(d.ncon):
-            c = d.contact[i]
-            o1, o2 = sim._owner[c.geom1], sim._owner[c.geom2]
-            if o1[0] != "object" or o2[0] != "object":
-                continue
-            a, b = o1[2], o2[2]
-            if a == b:
-                continue
-            pos = np.asarray(c.pos)
+        for a, b, pos in self.sim.object_contacts():
             for rider, support in ((a, b), (b, a)):
-                if self.bodies[rider].pose[2] > pos[2] + 1e-3 and self.bodies[support].pose[2] < self.bodies[rider].pose[2]:
+                z = self.bodies[rider].pose[2]
+                if z > pos[2] + 1e-3 and self.bodies[support].pose[2] < z:
                     out.setdefault(rider, support)
         return out
 
