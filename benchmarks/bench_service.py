@@ -25,7 +25,7 @@ TEXT = (ROOT / "examples" / "proposal_tray_lift.json").read_text()
 
 
 def bench_boundary() -> None:
-    from rotri_exec import boundary, hostile
+    from rotri_exec import boundary, formats, hostile
 
     raw = json.dumps(hostile.feasible(2000)).encode()
     deep = b"[" * 100_000
@@ -37,8 +37,8 @@ def bench_boundary() -> None:
     data = boundary.decode_json(raw)
     med, p95 = median_ms(lambda: boundary.check_proposal_dict(data), runs=20)
     row("boundary.check_proposal_dict (strict model)", f"{med:.1f} ms", f"p95 {p95:.1f}")
-    med, p95 = median_ms(lambda: boundary.parse_proposal(data), runs=20)
-    row("boundary.parse_proposal (model + deep checks)", f"{med:.1f} ms", f"p95 {p95:.1f}")
+    med, p95 = median_ms(lambda: formats.parse_proposal(data), runs=20)
+    row("formats.parse_proposal (model + deep checks)", f"{med:.1f} ms", f"p95 {p95:.1f}")
 
     from rotri_exec.exceptions import InvalidInput
 

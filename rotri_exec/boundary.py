@@ -26,15 +26,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rotri_exec.exceptions import BodyTooLarge, InvalidInput, ValidationErrors
+from pydantic import ValidationError
+
+from rotri_exec.config import ExecutorConfig
+from rotri_exec.exceptions import BodyTooLarge, InvalidInput, ObjectNotFound, ValidationErrors
+from rotri_exec.limits import DT_MAX_S, DT_MIN_S, JOINT_BOUND_RAD, WORKSPACE_BOUND_M  # noqa: F401 (public here)
+from rotri_exec.service.models import Proposal as ProposalModel
 
 MAX_DEPTH = 32  # a proposal nests 5 deep (dense.left.pose[i][j]); pointflow 4
 MAX_INT_DIGITS = 4300  # Python's default int-string limit (sys.get_int_max_str_digits)
 MAX_FILE_BYTES = 64 * 1024 * 1024
-DT_MIN_S = 1e-3  # a dense step faster than 1 kHz is no nominal step of a 250 Hz controller
-DT_MAX_S = 10.0
-WORKSPACE_BOUND_M = 10.0  # |coordinate| bound of every pose, point and size [m]
-JOINT_BOUND_RAD = 12.6  # |q|: two turns either way; the joint limits themselves are checked after
 JSON_TYPES = ("application/json",)
 
 # a JSON string literal (escapes included), for finding the brackets outside strings
@@ -238,43 +239,22 @@ def check_proposal_dict(data: Any, max_steps: int | None = None, what: str = "bo
     Raises:
         ValidationErrors: every failing field (``field`` / ``message`` are the first's).
     """
-    from pydantic import ValidationError
-
-    from rotri_exec.service.models import Proposal
-
     if not isinstance(data, dict):
         raise InvalidInput(what, f"must be a JSON object (a rotri-proposal/1) sent as Content-Type: "
                                  f"application/json; got {_got(data)}")
     if max_steps is None:
-        from rotri_exec.config import ExecutorConfig
-
         max_steps = ExecutorConfig().max_steps
     _steps(data, max_steps)
     try:
-        Proposal.model_validate(data, strict=True)
+        ProposalModel.model_validate(data, strict=True)
     except ValidationError as exc:
         raise ValidationErrors(_errors(exc)) from None
     return data
 
 
-def parse_proposal(data: Any, max_steps: int | None = None, what: str = "body"):
-    """Decoded JSON -> :class:`~rotri_exec.types.Proposal`: the strict model, then the deep
-    checks of :func:`rotri_exec.formats.proposal_from_dict` (unit quaternions, lengths, names)."""
-    from rotri_exec.formats import proposal_from_dict
-
-    return proposal_from_dict(data, max_steps=max_steps, what=what)
-
-
-def read_proposal(path: str | Path, max_steps: int | None = None):
-    """A proposal file (``-``: standard input) through the whole boundary."""
-    return parse_proposal(load_json_file(path), max_steps, what=str(path))
-
-
 def check_object_names(proposal, scene) -> None:
     """The proposal's ``object`` is in the scene it is planned in (the robot's default scene
     where the proposal has none)."""
-    from rotri_exec.exceptions import ObjectNotFound
-
     if proposal.object is not None and proposal.object not in scene.names:
         raise ObjectNotFound(proposal.object, scene.names, field="object")
 

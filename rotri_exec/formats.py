@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from rotri_exec.exceptions import FormatVersionError, InvalidInput
+from rotri_exec.boundary import check_proposal_dict, decode_json, load_json_file
+from rotri_exec.exceptions import FormatVersionError, InvalidInput, ObjectNotFound
 from rotri_exec.types import (
     ARMS,
     ArmTrajectory,
@@ -43,23 +44,28 @@ def _require(d: dict, key: str, field: str):
 def loads(text: str | bytes) -> Any:
     """Parse JSON strictly (:func:`rotri_exec.boundary.decode_json`): NaN / Infinity literals,
     invalid UTF-8, over-deep nesting and out-of-range numbers are errors naming the field."""
-    from rotri_exec.boundary import decode_json
-
     return decode_json(text, "json")
 
 
 def load_file(path: str | Path) -> Any:
     """A JSON file through the input boundary (size, UTF-8, strict JSON)."""
-    from rotri_exec.boundary import load_json_file
-
     return load_json_file(path)
+
+
+def parse_proposal(data: Any, max_steps: int | None = None, what: str = "body") -> Proposal:
+    """Decoded JSON -> :class:`~rotri_exec.types.Proposal` through the whole boundary (the
+    strict model, then :func:`proposal_from_dict`'s deep checks)."""
+    return proposal_from_dict(data, max_steps=max_steps, what=what)
+
+
+def read_proposal(path: str | Path, max_steps: int | None = None) -> Proposal:
+    """A proposal file (``-``: standard input) through the whole boundary."""
+    return parse_proposal(load_json_file(path), max_steps, what=str(path))
 
 
 def _check_names(d: dict) -> None:
     """Object names the proposal refers to (``object``, ``scene.held.*``, ``scene.attached``)
     exist in its scene: an unknown one names its field."""
-    from rotri_exec.exceptions import ObjectNotFound
-
     scene = d.get("scene")
     if not isinstance(scene, dict):
         return
@@ -90,8 +96,6 @@ def proposal_from_dict(d: Any, max_steps: int | None = None, what: str = "propos
     ``ExecutorConfig.max_steps``), then the deep checks (unit quaternions, lengths against T,
     object names). ``what`` names the whole input in messages.
     """
-    from rotri_exec.boundary import check_proposal_dict
-
     if not isinstance(d, dict):
         raise InvalidInput(what, f"expected a JSON object (a rotri-proposal/1), got {type(d).__name__}")
     fmt = d.get("format")

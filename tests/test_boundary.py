@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rotri_exec import boundary
+from rotri_exec import boundary, formats
 from rotri_exec.exceptions import BodyTooLarge, InvalidInput, ObjectNotFound, ValidationErrors
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +31,7 @@ def _field(exc_info) -> str:
 
 
 def test_the_example_passes():
-    p = boundary.parse_proposal(boundary.decode_json(TEXT.encode()))
+    p = formats.parse_proposal(boundary.decode_json(TEXT.encode()))
     assert p.T == len(EXAMPLE["dense"]["left"]["pose"])
 
 
@@ -77,7 +77,7 @@ def test_string_brackets_do_not_count_as_depth():
 ])
 def test_strict_types_and_ranges_name_the_field(mutate, field, words):
     with pytest.raises(ValidationErrors) as info:
-        boundary.parse_proposal(_with(mutate))
+        formats.parse_proposal(_with(mutate))
     assert _field(info) == field and words in str(info.value), str(info.value)
     assert info.value.errors[0]["field"] == field
 
@@ -85,7 +85,7 @@ def test_strict_types_and_ranges_name_the_field(mutate, field, words):
 def test_several_errors_are_all_listed():
     d = _with(lambda d: d.update(dt="x") or d["state"]["q"].__setitem__(0, "y"))
     with pytest.raises(ValidationErrors) as info:
-        boundary.parse_proposal(d)
+        formats.parse_proposal(d)
     assert {e["field"] for e in info.value.errors} == {"dt", "state.q[0]"}
     assert "and 1 more" in str(info.value)
 
@@ -103,10 +103,10 @@ def test_step_limit_is_the_executor_configs():
     d = _with(lambda d: [d["dense"][a].update(pose=[d["dense"][a]["pose"][0]] * n, gripper=[1.0] * n)
                          for a in ("left", "right")])
     with pytest.raises(InvalidInput, match="ExecutorConfig.max_steps") as info:
-        boundary.parse_proposal(d)
+        formats.parse_proposal(d)
     assert _field(info) == "dense.left.pose"
     with pytest.raises(InvalidInput, match="exceed the limit of 10 "):
-        boundary.parse_proposal(EXAMPLE, max_steps=10)
+        formats.parse_proposal(EXAMPLE, max_steps=10)
 
 
 @pytest.mark.parametrize("mutate,field", [
@@ -117,7 +117,7 @@ def test_step_limit_is_the_executor_configs():
 ])
 def test_unknown_object_names_name_the_field(mutate, field):
     with pytest.raises(ObjectNotFound) as info:
-        boundary.parse_proposal(_with(mutate))
+        formats.parse_proposal(_with(mutate))
     assert info.value.field == field and str(info.value).startswith(field + ": unknown object")
 
 
@@ -128,7 +128,7 @@ def test_files_too_large_and_unreadable(tmp_path):
         boundary.read_bytes(f, limit=100)
     with pytest.raises(InvalidInput, match="cannot read"):
         boundary.read_bytes(tmp_path / "missing.json")
-    assert boundary.read_proposal(f).T == len(EXAMPLE["dense"]["left"]["pose"])
+    assert formats.read_proposal(f).T == len(EXAMPLE["dense"]["left"]["pose"])
 
 
 def test_output_paths_are_checked_before_work(tmp_path):
@@ -179,7 +179,7 @@ def test_fuzz_mutated_proposals(edits):
         except (KeyError, IndexError, TypeError):
             pass  # an earlier edit replaced a parent: this one does not apply
     try:
-        boundary.parse_proposal(json.loads(json.dumps(d)))
+        formats.parse_proposal(json.loads(json.dumps(d)))
     except InvalidInput:
         pass
     except ObjectNotFound as exc:  # an unknown name: must name its field
@@ -196,7 +196,7 @@ def test_fuzz_mutated_proposals(edits):
 def test_fuzz_raw_bytes(raw):
     try:
         data = boundary.decode_json(raw)
-        boundary.parse_proposal(data)
+        formats.parse_proposal(data)
     except InvalidInput:
         pass
     except ObjectNotFound as exc:

@@ -22,7 +22,7 @@ def add_parser(sub):
 
 def read_proposal(arg: str, max_steps: int | None = None):
     """The proposal file ``arg`` ('-': stdin) through the input boundary (:mod:`rotri_exec.boundary`)."""
-    from rotri_exec.boundary import read_proposal as read
+    from rotri_exec.formats import read_proposal as read
 
     return read(arg, max_steps)
 

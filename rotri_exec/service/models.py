@@ -17,8 +17,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from rotri_exec.boundary import DT_MAX_S, DT_MIN_S, JOINT_BOUND_RAD
-from rotri_exec.boundary import WORKSPACE_BOUND_M as BOUND_M
+from rotri_exec.limits import DT_MAX_S, DT_MIN_S, JOINT_BOUND_RAD
+from rotri_exec.limits import WORKSPACE_BOUND_M as BOUND_M
 
 Coord = Annotated[float, Field(ge=-BOUND_M, le=BOUND_M, allow_inf_nan=False)]
 Pose = Annotated[list[Coord], Field(min_length=7, max_length=7,
