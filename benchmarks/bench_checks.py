@@ -27,14 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pinocchio as pin
 from _common import median_ms, row
 
-from rotri_exec.checks import (
-    CheckConfig,
-    CollisionCheck,
-    CollisionWorld,
-    FeasibilityChecker,
-    kernels,
-)
-from rotri_exec.checks.sweep import subdivide, substep_counts
+from rotri_exec.checks import CheckConfig, CollisionCheck, FeasibilityChecker
+from rotri_exec.geometry import kernels
+from rotri_exec.geometry.sweep import subdivide, substep_counts
+from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import JointTrajectory

@@ -13,9 +13,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import median_ms, row  # noqa: E402
-
 import placo  # noqa: E402
+from _common import median_ms, row  # noqa: E402
 
 from rotri_exec.ik import IKConfig, TrajectoryIK, tcp_poses  # noqa: E402
 from rotri_exec.model import DualArmModel  # noqa: E402

@@ -8,7 +8,6 @@ Errors are :class:`~rotri_exec.exceptions.InvalidInput` naming the field.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,7 @@ import numpy as np
 
 from rotri_exec.boundary import check_proposal_dict, decode_json, load_json_file
 from rotri_exec.exceptions import FormatVersionError, InvalidInput, ObjectNotFound
+from rotri_exec.jsonsafe import to_jsonable  # noqa: F401  (re-exported: the wire formats' encoder)
 from rotri_exec.types import (
     ARMS,
     ArmTrajectory,
@@ -171,22 +171,6 @@ def proposal_to_dict(p: Proposal) -> dict:
     return d
 
 
-def to_jsonable(x: Any) -> Any:
-    """numpy-aware conversion for json.dumps; non-finite floats become None."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 def _np_default(o):

@@ -11,7 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.exceptions import InvalidInput, ShapeError
-from rotri_exec.spatial import normalize_quat, pose_inv, pose_mul, quat_conj, quat_mul, rotation_angle
+from rotri_exec.spatial import (
+    normalize_quat,
+    pose_inv,
+    pose_mul,
+    quat_conj,
+    quat_mul,
+    rotation_angle,
+)
 
 ROTRI_DIM = 21
 

@@ -6,8 +6,8 @@ import pytest
 
 from rotri_exec.backends import ExecutionStatus, KinematicSim, SimConfig, create_backend
 from rotri_exec.backends.base import Backend, BackendError, backend_class, register_backend
-from rotri_exec.backends.grasp import between_fingers, half_height, line_interval
 from rotri_exec.exceptions import InvalidInput
+from rotri_exec.grasping.fingers import between_fingers, half_height, line_interval
 from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.spatial import matrix_to_quat, pose_inv, pose_mul, pose_to_matrix, rotation_angle
 from rotri_exec.timing import TimeParameterizer

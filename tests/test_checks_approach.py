@@ -114,8 +114,8 @@ def test_touch_farther_from_the_grasp_is_a_collision(dual_model, descent):
 def test_only_the_approaching_hand_is_allowed(dual_model):
     """Layouts: the approaching arm's hand gets the group; its other links, the other arm's
     links and a hand already holding the object do not."""
-    from rotri_exec.checks import CollisionWorld
-    from rotri_exec.checks.geometry import GROUPS
+    from rotri_exec.geometry.sets import GROUPS
+    from rotri_exec.geometry.world import CollisionWorld
 
     world = CollisionWorld(dual_model, block_scene())
     geo = world.geometry
@@ -197,7 +197,7 @@ def test_the_executor_keeps_an_allowed_touch_and_pushes_out_without_it(dual_mode
 def test_the_world_batch_honours_the_approach_of_each_row(dual_model, descent):
     """CollisionWorld.nearest_pairs_batch with the projection's per-step held dicts gives each
     row what nearest_pairs gives it (the allowance where the row approaches the block)."""
-    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.geometry.world import CollisionWorld
 
     q, g, _ = descent
     scene = block_scene()
@@ -263,8 +263,8 @@ def test_an_object_between_the_fingers_at_the_start_may_be_touched_leaving_it(du
 def test_two_held_objects_touching_is_resting_contact(dual_model):
     """A lid held by one arm on a jar held by the other: their pair is resting contact
     (held_support: a collision only below -contact_tol), as for a held object on a free one."""
-    from rotri_exec.checks import CollisionWorld
-    from rotri_exec.checks.geometry import GROUPS
+    from rotri_exec.geometry.sets import GROUPS
+    from rotri_exec.geometry.world import CollisionWorld
 
     scene = Scene.from_dict({"objects": [
         {"name": "jar", "shape": {"type": "cylinder", "radius": 0.03, "length": 0.12}, "pose": [0.4, 0, 0.06, 0, 0, 0, 1]},

@@ -13,9 +13,10 @@ import pytest
 from hard_cases.helpers import drawer_held_by_right, traj
 from test_checks_carried import BAR, bar_moves
 
-from rotri_exec.checks import CheckConfig, FeasibilityChecker, grasp_schedule
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.checks.release import ReleaseSupportCheck
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound
+from rotri_exec.grasping.schedule import grasp_schedule
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import Scene
 
@@ -142,7 +143,7 @@ def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_mode
 def test_two_hands_on_two_parts_of_one_body_are_one_bimanual_hold(dual_model, slide):
     """The bar's ends split into two parts attached to each other: each hand grasps one, and the
     schedule holds one body with both hands (phase BOTH), so the closure check sees them."""
-    from rotri_exec.checks import GraspPhase
+    from rotri_exec.grasping.schedule import GraspPhase
 
     gr, q = slide
     half = lambda name, y: {"name": name, "shape": {"type": "box", "size": [0.06, 0.18, 0.04]},

@@ -11,9 +11,10 @@ import pinocchio as pin
 import pytest
 from hard_cases.helpers import DOWN_X, line, pose, solve, traj
 
-from rotri_exec.checks import CheckConfig, FeasibilityChecker, GraspPhase, grasp_schedule
-from rotri_exec.checks.carry import lowest_along, rests_on, top_face
-from rotri_exec.checks.world import distance_request
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
+from rotri_exec.geometry.world import distance_request
+from rotri_exec.grasping.carry import lowest_along, rests_on, top_face
+from rotri_exec.grasping.schedule import GraspPhase, grasp_schedule
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import Scene, Shape
 

@@ -6,7 +6,7 @@ import pytest
 from hard_cases.helpers import pose, solve, traj
 
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
-from rotri_exec.checks.sweep import subdivide, substep_counts
+from rotri_exec.geometry.sweep import subdivide, substep_counts
 from rotri_exec.types import Scene
 
 WRIST = ("link5", "link6", "gripper_body", "finger1", "finger2")
@@ -85,8 +85,7 @@ def test_thin_obstacle_only_a_swept_check_catches(dual_model):
 
 def test_subdivision_bounds_the_motion_of_every_point(dual_model, rng):
     """Dense sampling of the real motion: no geometry point moves more than the resolution per sub-step."""
-    from rotri_exec.checks import CollisionWorld
-    from rotri_exec.checks.world import geometry_placements
+    from rotri_exec.geometry.world import CollisionWorld, geometry_placements
 
     world = CollisionWorld(dual_model)
     lay = world.layout()

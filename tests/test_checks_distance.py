@@ -11,8 +11,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rotri_exec.checks import GROUPS, CheckConfig, CollisionWorld
-from rotri_exec.checks.world import distance_request, geometry_placements
+from rotri_exec.checks import CheckConfig
+from rotri_exec.geometry.sets import GROUPS
+from rotri_exec.geometry.world import CollisionWorld, distance_request, geometry_placements
 from rotri_exec.types import Scene
 
 BASE_L = np.array([0.0, 0.3, 0.105])  # left base capsule centre (world-fixed), radius 0.065, half length 0.045
@@ -24,7 +25,7 @@ def scene_with(*objs):
 
 
 def test_segment_distance_closed_form():
-    kernels = pytest.importorskip("rotri_exec.checks.kernels")  # the compiled kernel needs numba
+    kernels = pytest.importorskip("rotri_exec.geometry.kernels")  # the compiled kernel needs numba
     d = kernels.seg_seg_dist
     # skew perpendicular segments 0.3 apart along z
     assert d(-1, 0, 0, 1, 0, 0, 0, -1, 0.3, 0, 1, 0.3) == pytest.approx(0.3, abs=1e-15)
@@ -183,7 +184,7 @@ def _rz(a):
 @pytest.mark.parametrize("case", ["vertex_face", "edge_face", "random_rotations", "segment_box", "cylinder_box", "overlap"])
 def test_gjk_and_face_test_on_hand_built_shapes(case):
     """Known distances: unit boxes, a segment core and a cylinder core, through GJK and the face test."""
-    kernels = pytest.importorskip("rotri_exec.checks.kernels")
+    kernels = pytest.importorskip("rotri_exec.geometry.kernels")
     h = 0.5
     kind = np.array([kernels.BOX, kernels.BOX])
     prm = np.array([[h, h, h], [h, h, h]])

@@ -13,10 +13,10 @@ import pytest
 from hard_cases.helpers import pose, solve, traj
 
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
-from rotri_exec.checks.grasp import GraspPhase, GraspSchedule
 from rotri_exec.checks.release import ReleaseSupportCheck
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.grasping.schedule import GraspPhase, GraspSchedule
 from rotri_exec.ik import tcp_poses
 from rotri_exec.pipeline import Executor, PlanStatus
 from rotri_exec.plan import InfeasibleReason

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 from hard_cases.helpers import DOWN_X, line, pose, solve, traj
 
-from rotri_exec.checks import CheckConfig, FeasibilityChecker, GraspPhase, grasp_schedule
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound
+from rotri_exec.grasping.schedule import GraspPhase, grasp_schedule
 from rotri_exec.rotri import rotri_vector
 from rotri_exec.spatial import matrix_to_pose
 from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene

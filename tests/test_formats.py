@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from rotri_exec.exceptions import FormatVersionError, InvalidInput, ObjectNotFound, QuaternionError
-from rotri_exec.formats import (SCHEMA_DIR, from_peract2, load_file, loads, proposal_from_dict,
-                                proposal_to_arrays, proposal_to_dict, to_peract2)
+from rotri_exec.formats import (
+    SCHEMA_DIR,
+    from_peract2,
+    load_file,
+    loads,
+    proposal_from_dict,
+    proposal_to_arrays,
+    proposal_to_dict,
+    to_peract2,
+)
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "proposal_tray_lift.json"
 

@@ -1,7 +1,6 @@
 """Kinematics: numpy FK against pinocchio, Jacobians against finite differences."""
 
 import numpy as np
-import pinocchio as pin
 
 from robots import xarm6_description as xd
 from rotri_exec.ik import tcp_poses

@@ -133,7 +133,7 @@ def test_a_start_within_the_padding_is_planned_from_and_not_approached(dual_mode
     accepts): the start is where the robot is, so the planner plans from it, no closer to the table."""
     from hard_cases.helpers import DOWN, pose, solve
 
-    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.geometry.world import CollisionWorld
 
     world = CollisionWorld(dual_model)
     right = tcp_poses(dual_model, dual_model.home[None])[0, 1]

@@ -75,7 +75,7 @@ def test_distance_gradient_matches_finite_differences(dual_model, graze):
 
 def test_world_proximity_gradient_with_scene_object(dual_model):
     """The checks' CollisionWorld pairs (a gripper near a scene box) give the same FD agreement."""
-    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.geometry.world import CollisionWorld
     from rotri_exec.types import Scene, SceneObject, Shape
 
     q = dual_model.home.copy()
@@ -264,7 +264,7 @@ def test_broadphase_lower_bounds_and_swept_certificate(dual_model, rng):
 def test_hybrid_proximity_matches_the_collision_world(dual_model, rng):
     """Robot and free-object pairs from the hybrid source equal CollisionWorld's (names and
     distances), and a held object's pairs come from the world with its grasp semantics."""
-    from rotri_exec.checks import CollisionWorld
+    from rotri_exec.geometry.world import CollisionWorld
     from rotri_exec.projection.proximity import make_proximity
     from rotri_exec.types import Scene, SceneObject, Shape
 

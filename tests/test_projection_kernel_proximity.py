@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rotri_exec.checks import CheckConfig, CollisionWorld
+from rotri_exec.checks import CheckConfig
+from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.projection import RobotProximity, TrajectoryState
 from rotri_exec.projection.cases import graze_case
 from rotri_exec.projection.kernel_proximity import KernelProximity

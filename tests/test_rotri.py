@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from rotri_exec.exceptions import QuaternionError, ShapeError
-from rotri_exec.rotri import (normalize_rotri, poses_from_rotri, relative_pose, rotri_inconsistency,
-                              rotri_vector)
+from rotri_exec.rotri import (
+    normalize_rotri,
+    poses_from_rotri,
+    relative_pose,
+    rotri_inconsistency,
+    rotri_vector,
+)
 from rotri_exec.spatial import normalize_quat, pose_inv, pose_mul, quat_to_matrix
 
 

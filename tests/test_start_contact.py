@@ -117,7 +117,7 @@ def test_a_start_contact_once_left_is_not_allowed_back(dual_model):
 def test_the_robot_may_not_start_inside_itself(dual_model):
     """An inter-arm collision at the start is no start contact, however shallow."""
     from rotri_exec.checks.collision import START_GROUPS
-    from rotri_exec.checks.geometry import GROUP_ID
+    from rotri_exec.geometry.sets import GROUP_ID
 
     assert not {GROUP_ID[g] for g in ("self_left", "self_right", "inter_arm")} & START_GROUPS
 

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from rotri_exec.jsonsafe import to_jsonable
+
 AUDIT_FORMAT = "rotri-audit/1"
 
 
@@ -78,8 +80,8 @@ class Finding:
 
     def to_dict(self) -> dict:
         return {"check": self.check, "passed": self.passed, "severity": self.severity.label,
-                "worst": _num(self.worst), "unit": self.unit, "step": self.step, "where": _clean(self.where),
-                "limit": _num(self.limit), "details": _clean(self.details), "message": self.message,
+                "worst": to_jsonable(self.worst), "unit": self.unit, "step": self.step, "where": to_jsonable(self.where),
+                "limit": to_jsonable(self.limit), "details": to_jsonable(self.details), "message": self.message,
                 "source": self.source}
 
     @classmethod
@@ -147,8 +149,8 @@ class EpisodeAudit:
     def to_dict(self, series: bool = True) -> dict:
         d = {"id": self.id, "path": self.path, "status": self.status.value, "severity": self.severity.label,
              "score": round(self.score, 6), "T": self.T, "rate_hz": self.rate_hz,
-             "findings": [f.to_dict() for f in self.findings], "metrics": _clean(self.metrics),
-             "plan": _clean(self.plan), "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+             "findings": [f.to_dict() for f in self.findings], "metrics": to_jsonable(self.metrics),
+             "plan": to_jsonable(self.plan), "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
              "ref": self.ref}
         if series:
             d["series"] = {k: [None if not np.isfinite(x) else round(float(x), 6) for x in v]
@@ -168,28 +170,3 @@ class EpisodeAudit:
         bad = ", ".join(f"{f.check}@{f.step}" for f in self.failed) or "none"
         return f"{self.id}: {self.status.value} ({self.severity.label}); failed: {bad}"
 
-
-def _num(x):
-    if x is None:
-        return None
-    x = float(x)
-    return x if np.isfinite(x) else None
-
-
-def _clean(x):
-    """JSON-safe copy: numpy scalars/arrays to Python, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return _num(x)
-    if isinstance(x, enum.Enum):
-        return x.value
-    return x

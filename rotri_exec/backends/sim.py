@@ -36,8 +36,8 @@ from rotri_exec.backends.base import (
     ExecutionStatus,
     validate_timed,
 )
-from rotri_exec.backends.grasp import between_fingers, half_height
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.grasping.fingers import between_fingers, half_height
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import GRIPPER_MAX_OPENING, DualArmModel
 from rotri_exec.spatial import matrix_to_pose, pose_to_matrix, rotation_angle

@@ -14,16 +14,11 @@ Sign convention of every check: positive = safe.
 from .checker import FeasibilityChecker, validate_trajectory
 from .collision import CollisionCheck
 from .config import CHECK_NAMES, CheckConfig
-from .geometry import GROUPS, GeometrySet
-from .grasp import GraspPhase, GraspSchedule, grasp_schedule
 from .limits import JointLimitCheck, JointVelocityCheck
 from .reachability import ReachabilityCheck
 from .report import REPORT_FORMAT, CheckReport, FeasibilityReport, NearMiss
 from .rotri_checks import RotriClosureCheck, RotriPredictionCheck
-from .world import CollisionWorld, PairProximity
 
-__all__ = ["CHECK_NAMES", "GROUPS", "REPORT_FORMAT", "CheckConfig", "CheckReport", "CollisionCheck",
-           "CollisionWorld", "FeasibilityChecker", "FeasibilityReport", "GeometrySet", "GraspPhase",
-           "GraspSchedule", "JointLimitCheck", "JointVelocityCheck", "NearMiss", "PairProximity",
-           "ReachabilityCheck", "RotriClosureCheck", "RotriPredictionCheck", "grasp_schedule",
-           "validate_trajectory"]
+__all__ = ["CHECK_NAMES", "REPORT_FORMAT", "CheckConfig", "CheckReport", "CollisionCheck",
+           "FeasibilityChecker", "FeasibilityReport", "JointLimitCheck", "JointVelocityCheck", "NearMiss",
+           "ReachabilityCheck", "RotriClosureCheck", "RotriPredictionCheck", "validate_trajectory"]

@@ -9,19 +9,19 @@ import numpy as np
 
 from rotri_exec.budget import NEVER, Deadline
 from rotri_exec.exceptions import InvalidInput, ShapeError
+from rotri_exec.geometry.fk import JointFK
+from rotri_exec.geometry.world import CollisionWorld
+from rotri_exec.grasping.schedule import GraspSchedule, schedule_with
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import JointTrajectory, Proposal, Scene, as_array
 
 from .collision import CollisionCheck
 from .config import CheckConfig
-from .fk import JointFK
-from .grasp import GraspSchedule, schedule_with
 from .limits import JointLimitCheck, JointVelocityCheck
 from .reachability import ReachabilityCheck
 from .release import ReleaseSupportCheck
 from .report import FeasibilityReport, NearMiss
 from .rotri_checks import RotriClosureCheck, RotriPredictionCheck
-from .world import CollisionWorld
 
 log = logging.getLogger(__name__)
 _REUSED = 4  # collision checks kept for a repeated evaluation of the same trajectory

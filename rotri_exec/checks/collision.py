@@ -9,14 +9,14 @@ import time
 import numpy as np
 
 from rotri_exec.budget import NEVER
+from rotri_exec.geometry.sets import GROUP_ID, GROUPS
+from rotri_exec.geometry.sweep import arm_motion_bounds, subdivide, substep_counts
+from rotri_exec.geometry.world import CollisionWorld
+from rotri_exec.grasping.schedule import GraspSchedule
 from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
-from .geometry import GROUP_ID, GROUPS
-from .grasp import GraspSchedule
 from .report import CheckReport
-from .sweep import arm_motion_bounds, subdivide, substep_counts
-from .world import CollisionWorld
 
 log = logging.getLogger(__name__)
 SUPPORT = GROUP_ID["held_support"]

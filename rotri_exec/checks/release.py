@@ -32,11 +32,11 @@ import time
 
 import numpy as np
 
+from rotri_exec.grasping.carry import UP, lowest_along, signed_distance
+from rotri_exec.grasping.schedule import GraspSchedule
 from rotri_exec.types import ARMS, Scene, Shape
 
-from .carry import UP, lowest_along, signed_distance
 from .config import CheckConfig
-from .grasp import GraspSchedule
 from .report import CheckReport
 
 PROBE = 0.002  # [m] height of the columns that look for what is under the released object

@@ -8,32 +8,16 @@ Sign convention, the same for every check: ``worst`` is a margin, positive = saf
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from rotri_exec.exceptions import FormatVersionError, InvalidInput
+from rotri_exec.jsonsafe import to_jsonable
 
 REPORT_FORMAT = "rotri-report/1"
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 @dataclass
@@ -72,14 +56,14 @@ class CheckReport:
         return bool(self.passed and self.worst is not None and self.margin > 0 and self.worst < self.margin)
 
     def to_dict(self, with_values: bool = True) -> dict:
-        d = {"name": self.name, "passed": bool(self.passed), "worst": _jsonable(self.worst),
-             "unit": self.unit, "where": _jsonable(self.where), "margin": float(self.margin)}
+        d = {"name": self.name, "passed": bool(self.passed), "worst": to_jsonable(self.worst),
+             "unit": self.unit, "where": to_jsonable(self.where), "margin": float(self.margin)}
         if self.advisory:
             d["advisory"] = True
         if self.details:
-            d["details"] = _jsonable(self.details)
+            d["details"] = to_jsonable(self.details)
         if with_values and self.values is not None:
-            d["values"] = _jsonable(self.values)
+            d["values"] = to_jsonable(self.values)
         d["time_ms"] = round(float(self.time_ms), 4)
         return d
 
@@ -108,8 +92,8 @@ class NearMiss:
     where: dict
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "value": _jsonable(self.value), "margin": float(self.margin),
-                "where": _jsonable(self.where)}
+        return {"name": self.name, "value": to_jsonable(self.value), "margin": float(self.margin),
+                "where": to_jsonable(self.where)}
 
 
 @dataclass

@@ -13,12 +13,12 @@ import time
 import numpy as np
 
 from rotri_exec.exceptions import ShapeError
+from rotri_exec.grasping.schedule import GraspPhase, GraspSchedule
 from rotri_exec.rotri import normalize_rotri, rotri_distance, rotri_vector
 from rotri_exec.spatial import matrix_to_pose, matrix_to_quat, rotation_angle
 from rotri_exec.types import ARMS, Proposal
 
 from .config import CheckConfig
-from .grasp import GraspPhase, GraspSchedule
 from .report import CheckReport
 
 

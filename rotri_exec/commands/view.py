@@ -91,6 +91,7 @@ def write_static(vis, html: str | None, png: str | None) -> None:
 
 
 def run(args) -> int:
+    from rotri_exec.boundary import output_path
     from rotri_exec.model import DualArmModel
     from rotri_exec.viz import (
         close_viewer,
@@ -99,8 +100,6 @@ def run(args) -> int:
         server_viewer,
         show_plan,
     )
-
-    from rotri_exec.boundary import output_path
 
     output_path(args.html, "--html")  # refused before anything is drawn
     output_path(args.png, "--png")

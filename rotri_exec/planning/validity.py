@@ -13,6 +13,7 @@ import logging
 import numpy as np
 import pinocchio as pin
 
+from rotri_exec.geometry.convert import coal_shape
 from rotri_exec.ik import IKConfig, IKStatus, TrajectoryIK
 from rotri_exec.model import DualArmModel
 
@@ -22,14 +23,6 @@ log = logging.getLogger(__name__)
 HOLDING_LINKS = ("link6", "gripper_body", "finger1", "finger2")
 
 
-def _coal_shape(shape):
-    import coal
-
-    if shape.type == "box":
-        return coal.Box(*shape.size)
-    if shape.type == "cylinder":
-        return coal.Cylinder(*shape.size)
-    return coal.Sphere(shape.size[0])
 
 
 def _with_objects(model: DualArmModel, scene, held, carried=None) -> tuple[pin.GeometryModel, set[int]]:
@@ -69,7 +62,7 @@ def _with_objects(model: DualArmModel, scene, held, carried=None) -> tuple[pin.G
             M = model.model.frames[f].placement.homogeneous @ T_tcp_obj
         else:
             arm, joint, f, M = None, 0, 0, pose_to_matrix(o.pose)
-        g = pin.GeometryObject(o.name, joint, pin.SE3(M[:3, :3], M[:3, 3]), _coal_shape(o.shape))
+        g = pin.GeometryObject(o.name, joint, pin.SE3(M[:3, :3], M[:3, 3]), coal_shape(o.shape))
         g.parentFrame = f
         objs.append((gm.addGeometryObject(g), arm, holding.get(o.name, set()), moving.get(o.name, set())))
     pairs = set()

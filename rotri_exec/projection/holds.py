@@ -50,7 +50,7 @@ def schedule_for(model, traj, scene, check_config=None, approach_shrink: float =
         return None
     try:
         from rotri_exec.checks import CheckConfig
-        from rotri_exec.checks.grasp import schedule_with
+        from rotri_exec.grasping.schedule import schedule_with
     except ImportError:
         log.debug("rotri_exec.checks is not available: no grasp schedule")
         return None

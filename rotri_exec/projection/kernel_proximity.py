@@ -3,7 +3,7 @@
 :class:`KernelProximity` answers ``nearest_pairs_batch(Q, held, threshold)`` like
 :class:`~rotri_exec.projection.scene_proximity.HybridProximity` (the same pairs: the checks'
 ``CollisionWorld`` layout of each holding state, its groups and allowed touches), but from
-one compiled pass over all configurations (:func:`rotri_exec.checks.kernels.close_pairs`:
+one compiled pass over all configurations (:func:`rotri_exec.geometry.kernels.close_pairs`:
 exact distances, bounding spheres cull the far pairs) instead of a Coal call per pair.
 Witness points and normals, which only the pairs that become QP rows need, are computed
 on demand (Coal, with the checks' tight tolerances), and their gradients in one batch
@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotri_exec.checks.geometry import BOX, CAPSULE, GROUPS
-from rotri_exec.checks.world import CollisionWorld, _holding_key, coal_witness
+from rotri_exec.geometry.sets import BOX, CAPSULE, GROUPS
+from rotri_exec.geometry.world import CollisionWorld, _holding_key, coal_witness
 from rotri_exec.types import NQ
 
 _ALLOWED_GROUPS = ("held_support", "grasp_approach")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from rotri_exec.geometry.convert import coal_shape, transform
 from rotri_exec.model import DualArmModel
 from rotri_exec.projection.proximity import Proximity, RobotProximity
 
@@ -27,7 +28,6 @@ class HybridProximity:
     """
 
     def __init__(self, robot: RobotProximity, world, scene):
-        import coal
 
         from rotri_exec.spatial import pose_to_matrix
 
@@ -37,12 +37,8 @@ class HybridProximity:
         self.object_names = frozenset(o.name for o in scene.objects)
         self._objects = []  # (name, coal shape, 4x4 pose, half extents | None, bounding radius)
         for o in scene.objects:
-            if o.shape.type == "box":
-                shape, half = coal.Box(*o.shape.size), 0.5 * np.asarray(o.shape.size, float)
-            elif o.shape.type == "cylinder":
-                shape, half = coal.Cylinder(*o.shape.size), None
-            else:
-                shape, half = coal.Sphere(o.shape.size[0]), None
+            shape = coal_shape(o.shape)
+            half = 0.5 * np.asarray(o.shape.size, float) if o.shape.type == "box" else None
             self._objects.append((o.name, shape, pose_to_matrix(o.pose), half, float(o.shape.bounding_radius)))
         gm = robot.model.geom_model
         self._robot_geoms = [k for k, g in enumerate(gm.geometryObjects) if robot._frames[k] is not None]
@@ -99,8 +95,8 @@ class HybridProximity:
                 req, res = coal.DistanceRequest(), coal.DistanceResult()
                 req.enable_signed_distance = True
                 d = coal.distance(rp.model.geom_model.geometryObjects[int(g)].geometry,
-                                  coal.Transform3s(Tg.rotation, Tg.translation), shape,
-                                  coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy()), req, res)
+                                  transform(Tg.homogeneous), shape,
+                                  transform(M), req, res)
                 if d < threshold:
                     pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
                     allow = self._approach_depth if name in touch and touch[name][g] else 0.0
@@ -170,7 +166,8 @@ def make_proximity(model: DualArmModel, scene=None, check_config=None, robot: Ro
     robot = robot or RobotProximity(model)
     if scene is not None and scene.objects:
         try:
-            from rotri_exec.checks import CheckConfig, CollisionWorld
+            from rotri_exec.checks import CheckConfig
+            from rotri_exec.geometry.world import CollisionWorld
         except ImportError:
             return robot
         return HybridProximity(robot, CollisionWorld(model, scene, check_config or CheckConfig()), scene)

@@ -29,6 +29,7 @@ import toppra.constraint as ta_constraint
 
 from robots import xarm6_description as xd
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.geometry.convert import coal_shape
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import TABLE, DualArmModel
 from rotri_exec.spatial import quat_to_matrix
@@ -128,12 +129,6 @@ def _point_polyline_distance(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return np.min(np.linalg.norm(x[:, None] - closest, axis=-1), axis=1)
 
 
-def _coal_shape(shape):
-    if shape.type == "box":
-        return coal.Box(*shape.size)
-    if shape.type == "sphere":
-        return coal.Sphere(shape.size[0])
-    return coal.Cylinder(shape.size[0], shape.size[1])
 
 
 class SegmentPlanner:
@@ -284,7 +279,7 @@ class SegmentPlanner:
             for part, P in zip(b.parts, b.part_poses()):
                 key = (part.name, part.shape)
                 if key not in self._shape_cache:
-                    self._shape_cache[key] = _coal_shape(part.shape)
+                    self._shape_cache[key] = coal_shape(part.shape)
                 if holders:
                     a = ("left", "right").index(holders[0])
                     T_tcp_body = world.grasp[holders[0]][1]

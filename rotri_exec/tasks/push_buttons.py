@@ -28,6 +28,7 @@ from rotri_exec.tasks.base import (
 )
 from rotri_exec.tasks.physics import BodyPhysics, Slide
 from rotri_exec.tasks.world import REST_GAP
+from rotri_exec.types import ARMS
 
 BASE = (0.07, 0.07, 0.025)  # [m]
 CAP_R, CAP_H = 0.02, 0.015  # [m]
@@ -35,7 +36,6 @@ FINGERTIP = 0.008  # [m] fingertip beyond the TCP along the tool axis
 PRESS_DEPTH = 0.004  # [m] cap travel that latches the button
 TRAVEL = 0.008  # [m] maximum cap travel
 PRESS_TARGET = 0.006  # [m] how deep the expert presses
-ARMS = ("left", "right")
 CAP_SPRING = 300.0  # [N/m] button spring
 CAP_PRELOAD = 0.006  # [m] the spring's rest above the cap's rest (1.8 N preload)
 

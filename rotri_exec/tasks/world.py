@@ -30,9 +30,9 @@ from rotri_exec.tasks.fastpose import pmul as pose_mul
 from rotri_exec.tasks.fastpose import prel as relative_pose
 from rotri_exec.tasks.fastpose import qrot as quat_rotate
 from rotri_exec.tasks.fastpose import tilt as _tilt
+from rotri_exec.types import ARMS
 
 log = logging.getLogger(__name__)
-ARMS = ("left", "right")
 CLOSED_BELOW = 0.5  # openness below this counts as closed
 REST_GAP = 0.001  # [m] a resting body floats this far above its support (contacts stay non-penetrating)
 

@@ -34,10 +34,11 @@ import meshcat.geometry as mg
 import numpy as np
 
 from rotri_exec.exceptions import InvalidInput, NotFound
+from rotri_exec.geometry.convert import coal_shape, transform
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.state import RobotState
-from rotri_exec.types import Scene, Shape
+from rotri_exec.types import Scene
 from rotri_exec.viz.shapes import (
     COLORS,
     coal_geometry,
@@ -168,21 +169,13 @@ class _Geometries:
             poses = self.object_poses.get(c)
             pose = o.pose if poses is None else poses[min(step, len(poses) - 1)]
             geom, offset = shape_geometry(o.shape, inflate)
-            return _coal_of_shape(o.shape), pose_to_matrix(pose), geom, offset
+            return coal_shape(o.shape), pose_to_matrix(pose), geom, offset
         geom, offset = coal_geometry(self.geoms[c].geometry, inflate)
         return self.geoms[c].geometry, state.geom_data.oMg[c].homogeneous, geom, offset
 
 
-def _coal_of_shape(shape: Shape):
-    if shape.type == "box":
-        return coal.Box(*shape.size)
-    if shape.type == "cylinder":
-        return coal.Cylinder(*shape.size)
-    return coal.Sphere(shape.size[0])
 
 
-def _tf(T: np.ndarray) -> coal.Transform3s:
-    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
 def pair_distance(g1, T1: np.ndarray, g2, T2: np.ndarray) -> tuple[float, np.ndarray]:
@@ -190,7 +183,7 @@ def pair_distance(g1, T1: np.ndarray, g2, T2: np.ndarray) -> tuple[float, np.nda
     req = coal.DistanceRequest()
     req.enable_signed_distance = True
     res = coal.DistanceResult()
-    d = coal.distance(g1, _tf(T1), g2, _tf(T2), req, res)
+    d = coal.distance(g1, transform(T1), g2, transform(T2), req, res)
     return float(d), np.stack([np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())])
 
 

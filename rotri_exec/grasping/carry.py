@@ -19,22 +19,12 @@ from __future__ import annotations
 import coal
 import numpy as np
 
+from rotri_exec.geometry.convert import coal_shape
+from rotri_exec.geometry.convert import transform as tf
 from rotri_exec.types import Shape
 
 UP = np.array([0.0, 0.0, 1.0])
 NUMERIC_SLACK = 1e-6  # [m] GJK precision: a rest gap equal to contact_tol still counts
-
-
-def coal_shape(shape: Shape) -> coal.CollisionGeometry:
-    if shape.type == "box":
-        return coal.Box(*shape.size)
-    if shape.type == "cylinder":
-        return coal.Cylinder(shape.size[0], shape.size[1])
-    return coal.Sphere(shape.size[0])
-
-
-def tf(T: np.ndarray) -> coal.Transform3s:
-    return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
 def top_face(shape: Shape, P: np.ndarray) -> tuple[np.ndarray, float]:

@@ -22,8 +22,8 @@ from rotri_exec.model import TABLE, DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, Scene
 
+from .convert import coal_shape
 from .fk import TCP_JOINT
-from .grasp import coal_shape
 
 CAPSULE, BOX, CYLINDER = 0, 1, 2
 _JOINT_OFFSETS = np.array([np.linalg.norm(j.xyz) for j in xd.JOINTS])  # [6] joint i from joint i-1 [m]

@@ -19,9 +19,10 @@ from rotri_exec.exceptions import InvalidInput
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import ARMS, Scene, as_array
 
-from .config import CheckConfig
+from .config import GeometryConfig
+from .convert import transform
 from .fk import JointFK
-from .geometry import GROUPS, GeometrySet, Layout
+from .sets import GROUPS, GeometrySet, Layout
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +72,7 @@ def coal_witness(ga, Wa: np.ndarray, gb, Wb: np.ndarray,
     """Coal's signed distance of two geometries at placements [3, 4] with its witness points and
     the unit normal from a to b: (d, p_a, p_b, n)."""
     res = coal.DistanceResult()
-    d = coal.distance(ga, _tf(Wa), gb, _tf(Wb), req, res)
+    d = coal.distance(ga, transform(Wa), gb, transform(Wb), req, res)
     pa, pb = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
     n = np.array(res.normal, float)
     nn = np.linalg.norm(n)
@@ -82,8 +83,6 @@ def coal_witness(ga, Wa: np.ndarray, gb, Wb: np.ndarray,
     return float(d), pa, pb, n
 
 
-def _tf(W: np.ndarray) -> coal.Transform3s:
-    return coal.Transform3s(np.ascontiguousarray(W[:, :3]), np.ascontiguousarray(W[:, 3]))
 
 
 def geometry_placements(J: np.ndarray, layout: Layout) -> np.ndarray:
@@ -100,12 +99,12 @@ class CollisionWorld:
     Args:
         model: the dual-arm model.
         scene: movable objects (None: none).
-        config: uses ``fast`` (compiled kernel when numba is available).
+        config: a :class:`GeometryConfig` (or a ``CheckConfig``, which carries its fields).
     """
 
-    def __init__(self, model: DualArmModel, scene: Scene | None = None, config: CheckConfig | None = None):
+    def __init__(self, model: DualArmModel, scene: Scene | None = None, config: GeometryConfig | None = None):
         self.model = model
-        self.cfg = config or CheckConfig()
+        self.cfg = config or GeometryConfig()
         self.geometry = GeometrySet(model, scene)
         self.fk = JointFK(model)
         self._req = distance_request()

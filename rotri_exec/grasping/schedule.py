@@ -28,12 +28,14 @@ import coal
 import numpy as np
 
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound, ShapeError
+from rotri_exec.geometry.convert import coal_shape
+from rotri_exec.geometry.convert import transform as _tf
+from rotri_exec.geometry.fk import JointFK
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, JointTrajectory, Scene
 
-from .carry import coal_shape, riders, tf, tilt_of
-from .fk import JointFK
+from .carry import riders, tilt_of
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +52,6 @@ class GraspPhase(enum.IntEnum):
     BOTH = 3  # both hold the same object: a closed kinematic chain
     SEPARATE = 4  # each gripper holds a different object
 
-
-_tf = tf
 
 
 @dataclass
