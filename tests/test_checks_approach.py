@@ -15,7 +15,7 @@ from rotri_exec.config import ExecutorConfig
 from rotri_exec.ik import tcp_poses
 from rotri_exec.pipeline import Executor, PlanStatus
 from rotri_exec.projection.holds import held_per_step
-from rotri_exec.projection.scene_proximity import make_proximity
+from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.projection.trajectory_state import TrajectoryState
 from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene
 

@@ -5,7 +5,7 @@ import numpy as np
 from rotri_exec.ik import tcp_poses
 from rotri_exec.projection.cases import hold_case
 from rotri_exec.projection.holds import held_per_step, schedule_for
-from rotri_exec.projection.scene_proximity import make_proximity
+from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import Scene, SceneObject, Shape
 

@@ -22,7 +22,7 @@ from rotri_exec.types import ARMS, Scene, as_array
 from .config import GeometryConfig
 from .convert import transform
 from .fk import JointFK
-from .sets import GROUPS, GeometrySet, Layout
+from .sets import BOX, GROUPS, GeometrySet, Layout
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +108,7 @@ class CollisionWorld:
         self.geometry = GeometrySet(model, scene)
         self.fk = JointFK(model)
         self._req = distance_request()
+        self._boxes: dict = {}  # layout -> its world-fixed boxes (see _fixed_boxes)
         self._kernel = None
         if self.cfg.fast:
             try:
@@ -192,10 +193,10 @@ class CollisionWorld:
         ng = n_groups or len(GROUPS)
         dmin = np.full((B, ng), np.inf)
         arg = np.full((B, ng), -1, dtype=np.int64)
-        r = self.geometry.radius
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+        LB = self.bounds(W, layout)
         for b in range(B):
-            lb = np.linalg.norm(W[b, pa, :, 3] - W[b, pb, :, 3], axis=-1) - r[pa] - r[pb]
+            lb = LB[b]
             for p in np.argsort(lb):
                 grp = layout.group[p]
                 if lb[p] >= dmin[b, grp]:
@@ -269,11 +270,123 @@ class CollisionWorld:
         return out
 
     def _candidates(self, W: np.ndarray, layout: Layout, threshold: float) -> np.ndarray:
-        """Pair indices whose bounding spheres at placements W are closer than ``threshold``."""
+        """Pair indices whose lower bounds (:meth:`bounds`) at placements W are below ``threshold``."""
+        return np.flatnonzero(self.bounds(W[None], layout)[0] < threshold)
+
+    def _fixed_boxes(self, layout: Layout) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """(world-fixed box, the pairs it is in, the other geometry of each) of a layout: the
+        table and free box objects, whose sphere bound is far too loose (a table's radius is ~1 m)."""
+        key = (id(layout.pairs), layout.joint.tobytes())
+        hit = self._boxes.get(key)
+        if hit is None or hit[0] is not layout.pairs:
+            g = self.geometry
+            pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
+            out = []
+            for k in np.flatnonzero((layout.joint == 0) & (g.kind == BOX)):
+                for col, oth in ((pa, pb), (pb, pa)):
+                    sel = np.flatnonzero(col == k)
+                    if len(sel):
+                        out.append((int(k), sel, oth[sel]))
+            hit = self._boxes[key] = (layout.pairs, out)
+        return hit[1]
+
+    def bounds(self, W: np.ndarray, layout: Layout) -> np.ndarray:
+        """[N, P] lower bounds of every pair's signed distance at geometry placements W [N, G, 3, 4]:
+        bounding spheres, and for a pair with a world-fixed box the signed distance of the other's
+        bounding sphere to the box (a lower bound of the penetration depth too)."""
         r = self.geometry.radius
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
-        lb = np.linalg.norm(W[pa, :, 3] - W[pb, :, 3], axis=-1) - r[pa] - r[pb]
-        return np.flatnonzero(lb < threshold)
+        c = W[..., 3]  # [N, G, 3]
+        diff = c[:, pa] - c[:, pb]
+        lb = np.sqrt(np.einsum("npk,npk->np", diff, diff)) - r[pa] - r[pb]
+        for k, sel, other in self._fixed_boxes(layout):
+            M = W[0, k]  # world-fixed: the same placement in every row
+            loc = (c[:, other] - M[:, 3]) @ M[:, :3]  # [N, S, 3]
+            e = np.abs(loc) - self.geometry.params[k]
+            out = np.maximum(e, 0.0)
+            # the centre's signed distance to the box (negative inside: a depth) less the radius
+            inside = np.minimum(e.max(axis=-1), 0.0)
+            lb[:, sel] = np.sqrt(np.einsum("nsk,nsk->ns", out, out)) + inside - r[other]
+        return lb
+
+    def lower_bounds(self, Q: np.ndarray, layout: Layout | None = None) -> np.ndarray:
+        """[N, P] lower bounds (:meth:`bounds`) of the pairs of ``layout`` (default: nothing held)
+        at configurations Q [N, 12]."""
+        layout = layout or self.layout()
+        return self.bounds(geometry_placements(self.fk.joints(np.atleast_2d(np.asarray(Q, float))), layout), layout)
+
+    def pair_distances(self, q: np.ndarray, layout: Layout | None = None, threshold: float = np.inf) -> np.ndarray:
+        """[P] signed distance of every pair of ``layout`` at q [12]: exact (Coal) where a lower
+        bound is below ``threshold``, else that bound."""
+        layout = layout or self.layout()
+        W = geometry_placements(self.fk.joints(np.asarray(q, float).reshape(1, 12)), layout)
+        d = self.bounds(W, layout)[0]
+        for p in np.flatnonzero(d < threshold):
+            a, b = layout.pairs[p]
+            d[p] = self.pair_distance(W[0], int(a), int(b))[0]
+        return d
+
+    # ---- one configuration at a time: the planner's state validity --------------------
+    def closer_than(self, q: np.ndarray, layout: Layout, margin: np.ndarray) -> bool:
+        """True when some pair ``p`` of ``layout`` is closer than ``margin[p]`` [m] at q [12]
+        (the compiled kernel stops at the first; Coal where it is not available)."""
+        q = np.asarray(q, float).reshape(1, 12)
+        if self._kernel is None:
+            W = geometry_placements(self.fk.joints(q), layout)
+            lb = self.bounds(W, layout)[0]
+            return any(self.pair_distance(W[0], int(layout.pairs[p, 0]), int(layout.pairs[p, 1]))[0] < margin[p]
+                       for p in np.flatnonzero(lb < margin))
+        g = self.geometry
+        start = 0
+        while True:
+            p, status = self._kernel.first_closer(q, self.fk.bases, self.fk.origins, layout.joint, layout.local,
+                                                  g.kind, g.params, g.radius, layout.pairs, margin, start)
+            if p < 0:
+                return False
+            if status == 0:
+                return True
+            # cores intersect or GJK did not converge: Coal (EPA) decides this pair, the scan goes on
+            W = geometry_placements(self.fk.joints(q), layout)[0]
+            if self.pair_distance(W, int(layout.pairs[p, 0]), int(layout.pairs[p, 1]))[0] < margin[p]:
+                return True
+            start = p + 1
+
+    def distances_below(self, q: np.ndarray, layout: Layout, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs of ``layout`` closer than ``threshold`` [m] at q [12]: (pair index [K],
+        signed distance [K]), exact (the kernel's, or Coal's)."""
+        q = np.asarray(q, float).reshape(1, 12)
+        if self._kernel is not None:
+            _, pairs, dist = self.close_pairs(q, layout, threshold)
+            return pairs, dist
+        d = self.pair_distances(q[0], layout, threshold)
+        pairs = np.flatnonzero(d < threshold)
+        return pairs, d[pairs]
+
+    # ---- motion bounds -----------------------------------------------------------------
+    def segment_motion(self, Q: np.ndarray) -> np.ndarray:
+        """[N-1] bound on the relative motion of any two points (robot, and what a TCP carries)
+        along each straight joint segment Q[t] -> Q[t+1] [m].
+
+        Every point of a robot body moves by at most ``|dc| + r * theta`` between the end points
+        (centre motion, bounding radius, rotation angle); along the segment it leaves the chord
+        by at most ``L (sum_j |dq_j|)^2 / 8`` (second derivative of a revolute chain with lever
+        L = 1 m). Two points approach by at most the sum for both. A scene object may be held: its
+        extent times the arm's joint motion is added.
+        """
+        Q = np.atleast_2d(np.asarray(Q, float))
+        g = self.geometry
+        n = g.n_robot
+        F = self.fk.joints(Q)[:, g.joint0[:n]]  # [N, G, 3, 4] the robot geometries' joints
+        R = F[..., :3]
+        c = (R @ g.local0[None, :n, :, 3:4])[..., 0] + F[..., 3]
+        tr = np.einsum("ngij,ngij->ng", R[:-1], R[1:])  # trace(R0^T R1)
+        theta = np.arccos(np.clip(0.5 * (tr - 1.0), -1.0, 1.0))
+        moving = g.joint0[:n] > 0
+        body = np.linalg.norm(c[1:] - c[:-1], axis=-1) + np.where(moving, g.radius[:n], 0.0) * theta
+        dq = np.abs(np.diff(Q, axis=0))
+        arc = np.maximum(dq[:, :6].sum(1), dq[:, 6:].sum(1))
+        extent = 2.0 * max((float(o.shape.bounding_radius) for o in g.scene.objects), default=0.0)
+        return 2.0 * (body[:, moving].max(axis=1) + 1.0 * arc ** 2 / 8.0) + extent * arc
 
     def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
         # what the collision check allows (resting contact, a touch before a grasp)

@@ -1,12 +1,12 @@
-"""Close pairs from the checks' compiled distance kernel, with batched distance gradients.
+"""Close pairs from the collision world's compiled distance kernel, with batched distance gradients.
 
 :class:`KernelProximity` answers ``nearest_pairs_batch(Q, held, threshold)`` like
-:class:`~rotri_exec.projection.scene_proximity.HybridProximity` (the same pairs: the checks'
+:class:`~rotri_exec.projection.proximity.WorldProximity` (the same pairs: the
 ``CollisionWorld`` layout of each holding state, its groups and allowed touches), but from
 one compiled pass over all configurations (:func:`rotri_exec.geometry.kernels.close_pairs`:
 exact distances, bounding spheres cull the far pairs) instead of a Coal call per pair.
 Witness points and normals, which only the pairs that become QP rows need, are computed
-on demand (Coal, with the checks' tight tolerances), and their gradients in one batch
+on demand (Coal, with the world's tight tolerances), and their gradients in one batch
 (:meth:`KernelProximity.pair_gradients`) from the joint placements:
 
     d d / d q_j = n . (z_j x (p_b - o_j)) [j moves b] - n . (z_j x (p_a - o_j)) [j moves a]
@@ -27,7 +27,7 @@ _ALLOWED_GROUPS = ("held_support", "grasp_approach")
 
 
 class KernelPair:
-    """One close pair (the fields of :class:`~rotri_exec.projection.proximity.Proximity`);
+    """One close pair (the fields of :class:`~rotri_exec.geometry.world.PairProximity`);
     ``point_a``, ``point_b`` and ``normal`` are computed on first use."""
 
     __slots__ = (
@@ -129,12 +129,12 @@ EMPTY = _NoPairs()
 
 
 class KernelProximity:
-    """Close pairs of the checks' collision world, batched (see the module docstring).
+    """Close pairs of the collision world, batched (see the module docstring).
 
     Args:
         robot: the :class:`~rotri_exec.projection.proximity.RobotProximity` of the model (its
             segment-motion bound and arm kinematics).
-        world: the checks' :class:`~rotri_exec.checks.CollisionWorld` of the scene (its kernel
+        world: the :class:`~rotri_exec.geometry.world.CollisionWorld` of the scene (its kernel
             must be available: ``world.fast``).
     """
 
