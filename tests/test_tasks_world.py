@@ -5,10 +5,13 @@ import numpy as np
 import pytest
 
 from rotri_exec import spatial
+from rotri_exec.grasping.holds import FINGERTIP, HoldConfig
 from rotri_exec.tasks import fastpose as fp
-from rotri_exec.tasks.lift_ball import FINGERTIP, SLIP_TOL, SQUEEZE, SQUEEZE_TOL, LiftBall
+from rotri_exec.tasks.lift_ball import SQUEEZE, LiftBall
+
+SLIP_TOL, SQUEEZE_TOL = HoldConfig().slip_tol, HoldConfig().press_max
 from rotri_exec.tasks.lift_lid import LiftLid
-from rotri_exec.tasks.lift_tray import LiftTray
+from rotri_exec.tasks.lift_tray import INSERT, LiftTray
 from rotri_exec.tasks.push_buttons import CAP_H, PushButtons
 from rotri_exec.tasks.put_item_in_drawer import TRAVEL, PutItemInDrawer
 from rotri_exec.tasks.world import REST_GAP, World, tilt
@@ -43,17 +46,20 @@ def tray_world(seed=0):
     return task, w, grasp
 
 
-def test_closing_on_the_sites_grasps_and_off_site_does_not():
+def test_closing_on_the_plate_grasps_and_closing_beyond_its_end_does_not():
     task, w, grasp = tray_world()
     assert set(w.holders("tray")) == {"left", "right"}
     assert w.riders["item"][0] == "tray"
-    inst = task.sample(0)
-    w2 = World(task, inst.bodies)
-    off = grasp.copy()
-    off[:, 2] += 0.02  # 2 cm above the sites: beyond the 12 mm tolerance
-    w2.step(off, OPEN)
-    w2.step(off, CLOSED)
-    assert w2.holders("tray") == ()
+    for shift, held in ((np.array([0.0, 0.0, 0.02]), True),  # 2 cm above: the open fingers still span the plate
+                        (None, False)):  # drawn back out of the plate's end: the pads close on air
+        w2 = World(task, task.sample(0).bodies)
+        off = grasp.copy()
+        for a in range(2):
+            approach = spatial.quat_rotate(grasp[a, 3:], np.array([0.0, 0.0, 1.0]))
+            off[a, :3] += shift if shift is not None else -(INSERT + 0.01) * approach
+        w2.step(off, OPEN)
+        w2.step(off, CLOSED)
+        assert (w2.holders("tray") == ("left", "right")) == held
 
 
 def test_gripper_state_reads_the_binary_grippers_not_the_command():
@@ -139,8 +145,8 @@ def ball_world(gap_change=0.0):
     return w, tcp
 
 
-# the hold gap is the contact gap minus 2 SQUEEZE; it may grow to contact + SLIP_TOL, shrink
-# to contact - SQUEEZE_TOL (all below the 1 cm closure drift that would break any hold)
+# the hands press 2 SQUEEZE in all; the squeeze keeps while the total press stays within
+# [-slip_tol, press_max] (the hold rule's window; below the 1 cm drift that breaks a pinch)
 @pytest.mark.parametrize("change, held", [(0.0, True), (2 * SQUEEZE + SLIP_TOL - 0.0015, True),
                                           (2 * SQUEEZE + SLIP_TOL + 0.0015, False),
                                           (-(SQUEEZE_TOL - 2 * SQUEEZE) + 0.0015, True),

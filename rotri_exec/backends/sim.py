@@ -3,10 +3,10 @@
 It steps a timed trajectory sample by sample with perfect joint tracking and moves the
 scene's objects by simple rules:
 
-* grasp: a gripper closing with an object between its fingers (the line through the TCP
-  along its y axis crosses the object within the open fingers, and the fingers close to
-  less than the object's width there) holds it; the object then moves rigidly with the
-  TCP, and the fingers stop at its width;
+* grasp: a gripper closing on an object the hold rule says it pinches
+  (:mod:`rotri_exec.grasping.holds`, the rule the executor's checks use) holds it once the
+  fingers have closed to its width there; the object then moves rigidly with the TCP, and the
+  fingers stop at its width;
 * release: a holding gripper opening wider than the object lets it go;
 * an object that was held and is let go (released or dropped) falls straight down onto
   the table (it keeps its x, y and orientation) -- a kinematic rule, not a physics engine;
@@ -36,12 +36,14 @@ from rotri_exec.backends.base import (
     ExecutionStatus,
     validate_timed,
 )
-from rotri_exec.exceptions import ConfigError
+from rotri_exec.geometry.convert import coal_shape
 from rotri_exec.grasping.fingers import between_fingers, half_height
+from rotri_exec.grasping.holds import HoldConfig, grip_width, pinch
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import GRIPPER_MAX_OPENING, DualArmModel
 from rotri_exec.spatial import matrix_to_pose, pose_to_matrix, rotation_angle
 from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory, as_array
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -74,10 +76,7 @@ class SimConfig:
     realtime: bool = False
 
     def __post_init__(self):
-        for name in ("closure_tolerance", "closure_angle_tolerance", "finger_slack", "start_tolerance"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        require(self, positive=("closure_tolerance", "closure_angle_tolerance", "finger_slack", "start_tolerance"))
 
 
 @dataclass
@@ -246,16 +245,20 @@ class KinematicSim(Backend):
             return
         if cmd >= prev:
             return
-        # closing: grasp the object between the fingers that the fingers reach
-        best = None
-        for name, T in self._poses.items():
-            width = between_fingers(self._shape(name), T, tcp[a], prev * GRIPPER_MAX_OPENING,
-                                    self.config.finger_slack)
-            if width is not None and width > opening and (best is None or width < best[1]):
-                best = (name, width)
-        if best is None:
+        # closing: the fingers hold what the hold rule says they pinch, once they reach its width
+        names = list(self._poses)
+        if not names:
             return
-        name, width = best
+        shapes = [self._shape(n) for n in names]
+        hold = HoldConfig()
+        k = pinch(tcp[a], prev * GRIPPER_MAX_OPENING, shapes, [coal_shape(s) for s in shapes],
+                  np.stack([self._poses[n] for n in names]), hold)
+        if k < 0:
+            return
+        name = names[k]
+        width = grip_width(shapes[k], self._poses[name], tcp[a], prev * GRIPPER_MAX_OPENING, hold)
+        if width is None or opening >= width:
+            return
         self._holds[a] = _Hold(name, np.linalg.solve(tcp[a], self._poses[name]), width)
         self._moved.add(name)
         events.append(Event(t, k, "grasp", arm, name, f"width {width * 1e3:.1f} mm"))

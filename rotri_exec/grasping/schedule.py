@@ -11,6 +11,11 @@ so are the objects rigidly attached to it (``Scene.attached``: the other parts o
 which never fall off; what rests on those rides along too. A grasp of a part of a body that
 the other gripper holds by another part is a hold of that body (its held part stands for it):
 a bimanual hold whose closure the RoTri check measures.
+Both hands holding nothing that press one object from opposite sides squeeze it (:mod:`.holds`):
+the squeeze begins at the first step the rule holds once the hands have stopped pressing in (the
+press no longer grows), is a bimanual hold from there (the object follows the left TCP, the
+closure is checked), ignores the grippers' commands, and ends where the hands part (``"slip"``
+event: the rule no longer keeps it).
 In the steps just before an arm closes on an object (its TCP within ``approach_distance``
 of where it closes, the gripper open) the arm *approaches* that object, and likewise in the
 steps just after it lets go of one (the retreat) and, from the start, for an object between
@@ -20,29 +25,25 @@ of that object (``CheckConfig.grasp_approach_depth``; :func:`approach_steps`).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 from dataclasses import dataclass, field
 
-import coal
 import numpy as np
 
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound, ShapeError
 from rotri_exec.geometry.convert import coal_shape
-from rotri_exec.geometry.convert import transform as _tf
 from rotri_exec.geometry.fk import JointFK
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, JointTrajectory, Scene
 
 from .carry import riders, tilt_of
+from .holds import HoldConfig, between_pads, opening_of, pinch, squeeze_of, squeezed
 
 log = logging.getLogger(__name__)
 
-# Region between the finger pads in the TCP frame (fingers of robots/xarm6_description.py:
-# pads 86 mm apart, 20 mm wide, from 0.10 to 0.18 m along the flange z; the TCP is at 0.172).
-PAD_REGION_CENTER = np.array([0.0, 0.0, -0.032])
-PAD_REGION_HALF = np.array([0.01, 0.043, 0.04])
 
 
 class GraspPhase(enum.IntEnum):
@@ -146,18 +147,6 @@ class GraspSchedule:
         return self.object_poses[t, self.names.index(name)].copy()
 
 
-def object_between_fingers(tcp: np.ndarray, shapes: list, poses: np.ndarray, slack: float) -> int:
-    """Index of the object deepest in the finger-pad region of a TCP (4x4), or -1."""
-    region = coal.Box(*(2.0 * PAD_REGION_HALF))
-    Tr = tcp.copy()
-    Tr[:3, 3] = tcp[:3, :3] @ PAD_REGION_CENTER + tcp[:3, 3]
-    best, best_d = -1, np.inf
-    for k, (shp, P) in enumerate(zip(shapes, poses)):
-        res = coal.DistanceResult()
-        d = coal.distance(region, _tf(Tr), shp, _tf(P), coal.DistanceRequest(), res)
-        if d <= slack and d < best_d:
-            best, best_d = k, d
-    return best
 
 
 _FK: dict = {}
@@ -174,20 +163,25 @@ def _fk_of(model: DualArmModel) -> JointFK:
 def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | None,
                    threshold: float = 0.5, slack: float = 0.005, tcp: np.ndarray | None = None,
                    contact_tol: float = 0.001, tilt_limit: float = np.deg2rad(10.0),
-                   approach_distance: float = 0.02) -> GraspSchedule:
+                   approach_distance: float = 0.02, hold: HoldConfig | None = None) -> GraspSchedule:
     """Grasp phases of a trajectory in a scene (see the module docstring).
 
     Args:
+        threshold, slack: the pinch rule's ``closed_below`` and ``pad_slack`` (they override
+            ``hold``'s: one value per concept, the checks config's).
         tcp: optional [T, 2, 4, 4] TCP placements of ``traj.q`` (computed when not given).
         contact_tol: an object within this signed distance [m] of a grasped object's top
             face (and above it) rides on it (:mod:`.carry`).
         tilt_limit: a rider falls off when its support tilts beyond this [rad].
         approach_distance: the steps before a grasp (after a release) whose TCP is within
             this distance [m] of the TCP at the grasp (release) may touch the object (0: none).
+        hold: the other tolerances of the hold rules (:class:`~.holds.HoldConfig`).
     Raises:
         ObjectNotFound: ``scene.held`` names an object that is not in the scene.
-        InvalidInput: a held object at the start while that gripper is open; bad gripper data.
+        InvalidInput: a held object at the start while that gripper is open (unless both hands
+            squeeze it); bad gripper data.
     """
+    hcfg = dataclasses.replace(hold or HoldConfig(), closed_below=threshold, pad_slack=slack)
     scene = scene or Scene()
     q = np.asarray(traj.q, float)
     g = np.asarray(traj.gripper, float)
@@ -200,6 +194,7 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     objs = [scene.object(n) for n in names]
     scene_shapes = [o.shape for o in objs]
     shapes = [coal_shape(o.shape) for o in objs]
+    reach = np.array([o.shape.bounding_radius for o in objs]) + 0.05  # a hand farther away touches nothing
     pose = np.stack([pose_to_matrix(o.pose) for o in objs]) if objs else np.zeros((0, 4, 4))
     if tcp is None:
         tcp = _fk_of(model).tcp(q)  # [T, 2, 4, 4]
@@ -207,20 +202,27 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         T = len(q)
         return GraspSchedule(names, np.full((T, 2), -1, dtype=int), np.tile(np.eye(4), (T, 2, 1, 1)),
                              np.zeros((T, 0, 4, 4)), np.zeros(T, dtype=int), [])
+    opening = np.vectorize(opening_of)(g)  # [T, 2] m
 
     held = [-1, -1]
     grasp = [np.eye(4), np.eye(4)]
+    squeezing = False  # the two hands hold held[0] == held[1] by pressing it
+    given = {a: (scene.held or {}).get(arm) for a, arm in enumerate(ARMS)}
+    for a, h in given.items():
+        if h is not None and h not in names:
+            raise ObjectNotFound(h, names)
+    if given[0] is not None and given[0] == given[1]:
+        k = names.index(given[0])
+        squeezing = squeeze_of(tcp[0], (opening[0, 0], opening[0, 1]), scene_shapes[k], pose[k], hcfg).keeps(hcfg)
     for a, arm in enumerate(ARMS):
-        h = (scene.held or {}).get(arm)
+        h = given[a]
         if h is None:
             continue
-        if h not in names:
-            raise ObjectNotFound(h, names)
-        if g[0, a] >= threshold:
+        if g[0, a] >= threshold and not squeezing:
             raise InvalidInput(f"scene.held.{arm}", f"{arm} holds {h!r} at the start but its gripper is "
                                f"open ({g[0, a]:g} >= grasp threshold {threshold:g})")
         k = names.index(h)
-        if object_between_fingers(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
+        if not squeezing and between_pads(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
             log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
         if a == 1 and held[0] >= 0 and names[held[0]] in scene.rigid_group(h):
             k = held[0]  # two parts of one body: one hold of it (a bimanual hold, its closure checked)
@@ -250,6 +252,31 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         k = carried.pop(j)[0]
         events.append({"step": int(t), "arm": None, "event": why, "object": names[j], "carrier": names[k]})
 
+    def let_go(k: int, t: int) -> None:
+        """Nobody holds k any more: what rides on it stays where it is."""
+        if k not in held:
+            for j in [j for j, c in carried.items() if c[0] == k]:
+                put_down(j, t, "set_down")
+
+    def squeeze_total(t: int, k: int, P: np.ndarray) -> float:
+        sq = squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], P, hcfg)
+        return sq.total if sq.holds(hcfg) else -np.inf
+
+    def squeeze_onset(t0: int, t1: int) -> tuple[int, int] | None:
+        """(step, object) of the first squeeze in [t0, t1) once the hands stop pressing in."""
+        near = np.all(np.linalg.norm(tcp[t0:t1, :, None, :3, 3] - pose[None, None, :, :3, 3], axis=-1)
+                      <= reach[None, None], axis=1)  # [n, N] both hands near the object
+        for i, t in enumerate(range(t0, t1)):
+            for k in np.flatnonzero(near[i]):
+                if k in carried:
+                    continue
+                k = int(k)
+                if squeezed(tcp[t], (opening[t, 0], opening[t, 1]), [scene_shapes[k]], pose[k:k + 1], hcfg) < 0:
+                    continue
+                if t + 1 >= T or squeeze_total(t + 1, k, pose[k]) <= squeeze_total(t, k, pose[k]) + 1e-4:
+                    return t, k
+        return None
+
     for k in dict.fromkeys(h for h in held if h >= 0):
         pick_up(k, 0)
 
@@ -262,6 +289,7 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     event_steps = np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1
     bounds = list(event_steps) + [T]
     t0, acted = 0, 0
+    pending: tuple | None = None  # ("squeeze", step, object) | ("slip", step): a hold change inside a segment
     while t0 < T:
         t1 = next(b for b in bounds if b > t0)
         if t0 > acted:
@@ -274,15 +302,15 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
                 pose[j] = pose[k] @ rel
             for a, arm in enumerate(ARMS):
                 was, now = closed[t0 - 1, a], closed[t0, a]
+                if squeezing:  # the hands press the object whatever their grippers do
+                    continue
                 if was and not now and held[a] >= 0:
                     k = held[a]
                     events.append({"step": int(t0), "arm": arm, "event": "release", "object": names[k]})
                     held[a], grasp[a] = -1, np.eye(4)
-                    if k not in held:  # nobody holds it any more: what rides on it stays where it is
-                        for j in [j for j, c in carried.items() if c[0] == k]:
-                            put_down(j, t0, "set_down")
+                    let_go(k, t0)
                 elif now and not was:
-                    k = object_between_fingers(tcp[t0, a], shapes, pose, slack)
+                    k = pinch(tcp[t0, a], opening[t0 - 1, a], scene_shapes, shapes, pose, hcfg)
                     if k >= 0 and k in carried and carried[k][2] is None:
                         # a part of a body held by its other part: a hold of the body (the other
                         # hand's part represents it; a bimanual hold whose closure is checked)
@@ -296,11 +324,51 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
                         events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k]})
                         if new:
                             pick_up(k, t0)
+        if pending is not None and pending[1] == t0:
+            if pending[0] == "squeeze":
+                k = pending[2]
+                squeezing = True
+                for a, arm in enumerate(ARMS):
+                    held[a], grasp[a] = k, np.linalg.inv(tcp[t0, a]) @ pose[k]
+                    events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k],
+                                   "hold": "squeeze"})
+                pick_up(k, t0)
+            else:
+                k = held[0]
+                pose[k] = tcp[t0, 0] @ grasp[0]
+                for a, arm in enumerate(ARMS):
+                    events.append({"step": int(t0), "arm": arm, "event": "slip", "object": names[k],
+                                   "hold": "squeeze"})
+                held, grasp, squeezing = [-1, -1], [np.eye(4), np.eye(4)], False
+                let_go(k, t0)
+            pending = None
+        elif pending is not None and pending[1] < t1:
+            t1 = pending[1]
+        if pending is None and held == [-1, -1]:
+            found = squeeze_onset(t0, t1)
+            if found is not None:
+                pending = ("squeeze", found[0], found[1])
+                if found[0] == t0:
+                    continue  # this step again: the squeeze begins here
+                t1 = found[0]
         sl = slice(t0, t1)
         root = np.repeat(pose[None], t1 - t0, axis=0)  # [n, N, 4, 4] held objects follow their TCP
         for a in (1, 0):  # a bimanual hold: the object follows the left TCP
             if held[a] >= 0:
                 root[:, held[a]] = tcp[sl, a] @ grasp[a]
+        if squeezing and pending is None:  # the first step the hands part
+            k = held[0]
+            for i, t in enumerate(range(t0, t1)):
+                if not squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], root[i, k],
+                                  hcfg).keeps(hcfg):
+                    pending = ("slip", t)
+                    break
+            if pending is not None:
+                if pending[1] == t0:
+                    continue
+                t1 = pending[1]
+                sl = slice(t0, t1)
+                root = root[: t1 - t0]
         # a rider falls off at the first step its support tilts beyond the limit
         fall = {}
         for j, (k, _, n) in carried.items():
@@ -335,7 +403,7 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
     at_start = {}
     for a in range(2 if approach_distance > 0 else 0):  # an object between the fingers at the start, not held
         if H[0, a] < 0:
-            k = object_between_fingers(tcp[0, a], shapes, P[0], slack)
+            k = between_pads(tcp[0, a], shapes, P[0], slack)
             if k >= 0:
                 at_start[a] = k
     return GraspSchedule(names, H, G, P, phase, events, C, Rel,
@@ -358,6 +426,8 @@ def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray
     * the steps just before a grasp event, the gripper open (the approach);
     * the steps just after a release event, the gripper open (the retreat: the open fingers
       leave what they let go);
+    * for a squeeze (events with ``"hold": "squeeze"``), the steps before it begins and after the
+      hands part (``"slip"``), whatever the grippers' state: the fingertips press the object;
     * from step 0 while the gripper keeps its start state, ``at_start`` (``{arm index: object
       index}``): an object between the fingers at the start that the arm does not hold (a
       grasp the world refused, the fingers still around the object).
@@ -380,13 +450,15 @@ def approach_steps(events: list, names: tuple, held: np.ndarray, tcp: np.ndarray
             t += step
 
     for e in events:
-        if e["arm"] is None or e["event"] not in ("grasp", "release"):
+        if e["arm"] is None or e["event"] not in ("grasp", "release", "slip"):
             continue
         a, k, t = ARMS.index(e["arm"]), names.index(e["object"]), int(e["step"])
+        # a squeeze's hands press the object with their grippers in any state
+        ok = (held[:, a] < 0) if e.get("hold") == "squeeze" else free[:, a]
         if e["event"] == "grasp":
-            mark(a, k, t - 1, -1, t, free[:, a])
+            mark(a, k, t - 1, -1, t, ok)
         else:
-            mark(a, k, t, 1, t, free[:, a])
+            mark(a, k, t, 1, t, ok)
     for a, k in (at_start or {}).items():
         mark(a, k, 0, 1, 0, (held[:, a] < 0) & (is_open[:, a] == is_open[0, a]))
     return A

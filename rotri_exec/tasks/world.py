@@ -2,27 +2,32 @@
 
 The rules (kinematic, no dynamics, honest about what breaks):
 
-* A gripper that goes from open to closed (openness crosses 0.5) with its TCP on a
-  body's grasp site (position and axes within the site's tolerances) holds the body;
-  the body then follows that TCP rigidly.
-* A body held by both grippers follows the left TCP; the hold is a closed chain, and
-  it breaks (the body drops) when the relative pose of the TCPs drifts from its value
-  at the second grasp by more than ``closure_pos_tol`` / ``closure_rot_tol``.
-* Opening a gripper releases; a body with no holder drops straight down onto the
+* What is held is decided by the one model of holds (:mod:`rotri_exec.grasping.holds`), the same
+  rules the executor's checks use: a gripper that closes (openness crosses 0.5) with a movable
+  body's part between its pads, fitting between the open fingers, pinches the body; both hands,
+  holding nothing, that press one body from opposite sides squeeze it. The body then follows the
+  (left) TCP rigidly.
+* A body pinched by both grippers is a closed chain: it breaks (the body drops) when the relative
+  pose of the TCPs drifts from its value at the second grasp by more than ``closure_pos_tol`` /
+  ``closure_rot_tol``. A squeezed body drops when the hands part or squeeze it out (the squeeze
+  no longer keeps); the grippers' commands do not release it.
+* Opening a gripper releases a pinch; a body with no holder drops straight down onto the
   highest support under its centre (the table or a body's support face) and lies flat
   (its yaw is kept). A body resting on another body's support rides with it until that
   support tilts beyond ``tilt_limit``; then it falls off onto the table.
-* Task hooks add what is specific (a drawer's rail, a button, a squeeze).
+* Task hooks add what is specific (a drawer's rail, a button, a lid).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from rotri_exec.exceptions import ConfigError
+from rotri_exec.geometry.convert import coal_shape
+from rotri_exec.grasping.holds import HoldConfig, opening_of, pinch, squeeze_of, squeezed
+from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.tasks.base import Body, Task, yaw_quat
 from rotri_exec.tasks.fastpose import angle as rotation_angle
 from rotri_exec.tasks.fastpose import pinv as pose_inv
@@ -31,9 +36,10 @@ from rotri_exec.tasks.fastpose import prel as relative_pose
 from rotri_exec.tasks.fastpose import qrot as quat_rotate
 from rotri_exec.tasks.fastpose import tilt as _tilt
 from rotri_exec.types import ARMS
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
-CLOSED_BELOW = 0.5  # openness below this counts as closed
+CLOSED_BELOW = HoldConfig().closed_below  # openness below this counts as closed
 REST_GAP = 0.001  # [m] a resting body floats this far above its support (contacts stay non-penetrating)
 
 
@@ -45,16 +51,16 @@ class WorldConfig:
         closure_pos_tol: relative TCP position drift that breaks a bimanual hold [m].
         closure_rot_tol: relative TCP rotation drift that breaks a bimanual hold [rad].
         tilt_limit: tilt of a support beyond which what rides on it falls off [rad].
+        hold: the hold rules' tolerances (the executor's checks use the same defaults).
     """
 
     closure_pos_tol: float = 0.01
     closure_rot_tol: float = np.deg2rad(3.0)
     tilt_limit: float = np.deg2rad(10.0)
+    hold: HoldConfig = field(default_factory=HoldConfig)
 
     def __post_init__(self):
-        for name in ("closure_pos_tol", "closure_rot_tol", "tilt_limit"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        require(self, positive=("closure_pos_tol", "closure_rot_tol", "tilt_limit"))
 
 
 @dataclass
@@ -99,6 +105,8 @@ class World:
         self.state: dict = {}  # task-specific state (pressed buttons, ...)
         self.step_index = 0
         self._closed = np.zeros(2, bool)
+        self._opening = np.full(2, opening_of(1.0))
+        self.squeezed: dict[str, int] = {}  # body -> index of its part the hands squeeze
         self.tcp = np.zeros((2, 7))
         for name in self.bodies:
             self._settle_support(name)
@@ -129,36 +137,55 @@ class World:
     def step(self, tcp: np.ndarray, gripper: np.ndarray) -> None:
         """Advance one simulation step with TCP poses [2, 7] and gripper openness [2]."""
         self.tcp = np.asarray(tcp, float)
-        closed = np.asarray(gripper) < CLOSED_BELOW
+        gripper = np.asarray(gripper, float)
+        closed = gripper < self.cfg.hold.closed_below
         for a, arm in enumerate(ARMS):
+            body = self.held_by(arm)
+            if body is not None and body in self.squeezed:
+                continue  # the hands press it whatever their grippers do
             if closed[a] and not self._closed[a]:
                 self._try_grasp(a, arm)
-            elif not closed[a] and self._closed[a] and self.grasp[arm] is not None:
+            elif not closed[a] and self._closed[a] and body is not None:
                 self.release(arm)
         self._closed = closed
-        self.task.on_step(self, self.tcp, np.asarray(gripper, float))
+        self._opening = np.array([opening_of(x) for x in gripper])
+        if self.grasp["left"] is None and self.grasp["right"] is None:
+            self._try_squeeze()
+        self.task.on_step(self, self.tcp, gripper)
         self._move_held()
         self._move_riders()
         self.step_index += 1
 
+    def _parts(self) -> list[tuple[str, int, object, np.ndarray]]:
+        """(body, part index, part shape, part placement [4, 4]) of every movable body's parts."""
+        return [(name, i, part.shape, pose_to_matrix(P)) for name, b in self.bodies.items() if b.movable
+                for i, (part, P) in enumerate(zip(b.parts, b.part_poses()))]
+
     def _try_grasp(self, a: int, arm: str) -> None:
-        T = self.tcp[a]
-        zt = quat_rotate(T[3:], np.array([0.0, 0.0, 1.0]))
-        yt = quat_rotate(T[3:], np.array([0.0, 1.0, 0.0]))
-        for name, b in self.bodies.items():
-            if not b.movable:
-                continue
-            for s in b.sites:
-                S = pose_mul(b.pose, s.offset)
-                if np.linalg.norm(S[:3] - T[:3]) > s.pos_tol:
-                    continue
-                zs = quat_rotate(S[3:], np.array([0.0, 0.0, 1.0]))
-                ys = quat_rotate(S[3:], np.array([0.0, 1.0, 0.0]))
-                cz, cy = float(zt @ zs), abs(float(yt @ ys))
-                if cz < np.cos(s.angle_tol) or cy < np.cos(s.angle_tol):
-                    continue
-                self.attach(arm, name, site=s.name)
-                return
+        """The gripper of ``arm`` has just closed: it pinches what is between its pads."""
+        parts = self._parts()
+        if not parts:
+            return
+        tcp = pose_to_matrix(self.tcp[a])
+        k = pinch(tcp, self._opening[a], [p[2] for p in parts], [coal_shape(p[2]) for p in parts],
+                  np.stack([p[3] for p in parts]), self.cfg.hold)
+        if k >= 0:
+            self.attach(arm, parts[k][0], site=f"pinch {parts[k][2].type}")
+
+    def _try_squeeze(self) -> None:
+        """Both hands are free: they squeeze a body they press from opposite sides."""
+        parts = self._parts()
+        if not parts:
+            return
+        tcp = np.stack([pose_to_matrix(t) for t in self.tcp])
+        k = squeezed(tcp, tuple(self._opening), [p[2] for p in parts], np.stack([p[3] for p in parts]),
+                     self.cfg.hold)
+        if k >= 0:
+            body, i, shape, P = parts[k]
+            sq = squeeze_of(tcp, tuple(self._opening), shape, P, self.cfg.hold)
+            self.squeezed[body] = i
+            self.attach("left", body, site=f"squeeze, press {1e3 * sq.total:.1f} mm")
+            self.attach("right", body, site="squeeze")
 
     def attach(self, arm: str, body: str, site: str = "") -> None:
         """``arm`` holds ``body`` from now on (its current pose relative to the TCP)."""
@@ -176,6 +203,7 @@ class World:
             return
         self.grasp[arm] = None
         self.closure.pop(body, None)
+        self.squeezed.pop(body, None)
         self.emit("release", body, arm)
         if drop and not self.holders(body):
             self.drop(body)
@@ -184,6 +212,7 @@ class World:
         for arm in self.holders(body):
             self.grasp[arm] = None
         self.closure.pop(body, None)
+        self.squeezed.pop(body, None)
         self.emit("hold_broken", body, detail=reason)
         self.drop(body)
 
@@ -192,7 +221,19 @@ class World:
             hs = self.holders(name)
             if not hs:
                 continue
-            if len(hs) == 2:
+            if name in self.squeezed:
+                part = b.parts[self.squeezed[name]]
+                tcp = np.stack([pose_to_matrix(t) for t in self.tcp])
+                # the squeezed part where the left TCP carries the body this step
+                carried = pose_mul(self.tcp[ARMS.index(hs[0])], self.grasp[hs[0]][1])
+                P = pose_to_matrix(pose_mul(carried, part.offset))
+                sq = squeeze_of(tcp, tuple(self._opening), part.shape, P, self.cfg.hold)
+                if not sq.keeps(self.cfg.hold):
+                    why = "squeezed out" if sq.total > self.cfg.hold.press_max else "slipped"
+                    self.break_hold(name, f"{why}: press {1e3 * sq.total:.1f} mm "
+                                          f"(left {1e3 * sq.press[0]:.1f}, right {1e3 * sq.press[1]:.1f})")
+                    continue
+            elif len(hs) == 2:
                 rel = relative_pose(self.tcp[0], self.tcp[1])
                 c = self.closure[name]
                 dp = float(np.linalg.norm(rel[:3] - c[:3]))
