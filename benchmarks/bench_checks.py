@@ -62,7 +62,7 @@ def main():
     lay = world.layout()
     q = trajectory(model)
     traj = JointTrajectory.create(q, None, 0.05)
-    Q, _, _ = subdivide(q, substep_counts(q, lay.lever, cfg.resolution, cfg.max_substeps))
+    Q, _, _ = subdivide(q, substep_counts(q, lay.lever, cfg.swept_resolution, cfg.max_substeps))
     world.group_minima(Q[:2], lay)  # compile / load the kernel
     check = CollisionCheck(world, cfg)
     checker = FeasibilityChecker(model, cfg)
@@ -70,7 +70,7 @@ def main():
 
     print(f"Swept collision checking, dual xArm6, {model.n_pairs} robot pairs "
           f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: timings are noisy)")
-    print(f"  trajectory: 50 waypoints, resolution {cfg.resolution * 1e3:.0f} mm -> {len(Q)} checked configurations")
+    print(f"  trajectory: 50 waypoints, resolution {cfg.swept_resolution * 1e3:.0f} mm -> {len(Q)} checked configurations")
     med, p95 = median_ms(lambda: world.group_minima(Q, lay), runs=200)
     row("kernel: exact group minima of the swept trajectory", f"{med:.3f} ms", f"p95 {p95:.3f}, "
         f"cpu {cpu_ms(lambda: world.group_minima(Q, lay), 200):.3f} ms, {kernels.LAST_STATS[0] / len(Q):.1f} exact pairs/config")
@@ -85,7 +85,7 @@ def main():
     for _ in range(40):
         a = np.clip(model.home + rng.uniform(-0.8, 0.8, 12), model.lower, model.upper)
         b = np.clip(model.home + rng.uniform(-0.8, 0.8, 12), model.lower, model.upper)
-        n = substep_counts(np.stack([a, b]), lay.lever, cfg.resolution, 10**6)[0]
+        n = substep_counts(np.stack([a, b]), lay.lever, cfg.swept_resolution, 10**6)[0]
         paths.append(a + np.linspace(0, 1, n + 1)[:, None] * (b - a))
     dense = np.concatenate(paths)
     indep = np.clip(model.home + rng.uniform(-0.8, 0.8, (20000, 12)), model.lower, model.upper)

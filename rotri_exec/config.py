@@ -1,14 +1,19 @@
 """One validated configuration for the whole executor, loadable from YAML.
 
-The YAML holds limits, margins, resolution, rates and budgets only (style.md: configs
+The YAML holds limits, tolerances, resolutions, rates and budgets only (style.md: configs
 are dataclasses; YAML holds data). Example (every key optional)::
 
-    checks:   {resolution: 0.005, margin: 0.01}
+    checks:   {swept_resolution: 0.005, near_miss_distance: 0.01}
     timing:   {velocity: 2.14, acceleration: 10.0, rate_hz: 100}
     ik:       {pos_tol: 1.0e-4, rot_tol: 1.0e-3}
-    projection: {max_iterations: 10}
-    planning: {attempts: 3, margin: 0.01}
+    projection: {max_iterations: 10, clearance: 0.01}
+    planning: {attempts: 3, clearance: 0.01}
     budget_s: 5.0
+
+One name per concept across the stages: ``swept_resolution`` (the most a point moves between
+two checked configurations [m]), ``clearance`` (the distance a stage keeps from a collision [m]),
+``near_miss_distance`` (a passing check closer than this is reported [m]). A key under an older
+name (:data:`RENAMED`) is refused with the name to use.
 
 The OMPL fallback has no budget of its own: it gets what is left of ``budget_s``.
 """
@@ -16,22 +21,28 @@ The OMPL fallback has no budget of its own: it gets what is left of ``budget_s``
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from rotri_exec.checks.config import CheckConfig
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.ik import IKConfig
+from rotri_exec.planning.config import PlannerConfig
+from rotri_exec.projection.config import ProjectionConfig
+from rotri_exec.timing.config import TimingConfig
+from rotri_exec.validation import require
 
-
-def _lazy_default(module: str, name: str):
-    def make():
-        mod = __import__(module, fromlist=[name])
-        return getattr(mod, name)()
-    return make
+SUBCONFIGS = ("ik", "checks", "projection", "planning", "timing")
+# sub-config -> {old key: the key that replaced it}: an old key is refused with its new name
+RENAMED = {
+    "checks": {"resolution": "swept_resolution", "margin": "near_miss_distance"},
+    "projection": {"margin": "clearance", "object_margin": "object_clearance", "limit_margin": "limit_clearance"},
+    "planning": {"margin": "clearance"},
+    "timing": {"limit_margin": "limit_headroom"},
+}
 
 
 @dataclass(frozen=True)
@@ -64,10 +75,10 @@ class ExecutorConfig:
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
-    checks: Any = field(default_factory=_lazy_default("rotri_exec.checks", "CheckConfig"))
-    projection: Any = field(default_factory=_lazy_default("rotri_exec.projection", "ProjectionConfig"))
-    planning: Any = field(default_factory=_lazy_default("rotri_exec.planning", "PlannerConfig"))
-    timing: Any = field(default_factory=_lazy_default("rotri_exec.timing", "TimingConfig"))
+    checks: CheckConfig = field(default_factory=CheckConfig)
+    projection: ProjectionConfig = field(default_factory=ProjectionConfig)
+    planning: PlannerConfig = field(default_factory=PlannerConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
     budget_s: float = 5.0
     max_steps: int = 2000
     workspace_radius: float = 1.0
@@ -79,29 +90,25 @@ class ExecutorConfig:
     confirm_handover: bool = True
 
     def __post_init__(self):
-        for name in ("bridge_step", "bridge_rot", "retime_tolerance"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"`{name}` must be >= 0 (0: off). Got {v}")
-        if not self.budget_s > 0:
-            raise ConfigError(f"`budget_s` must be > 0. Got {self.budget_s}")
-        if not self.max_steps >= 1:
-            raise ConfigError(f"`max_steps` must be >= 1. Got {self.max_steps}")
-        if not self.workspace_radius > 0:
-            raise ConfigError(f"`workspace_radius` must be > 0. Got {self.workspace_radius}")
+        require(self, positive=("budget_s", "workspace_radius"), non_negative=("bridge_step", "bridge_rot",
+                                                                                  "retime_tolerance"),
+                at_least_one=("max_steps",))
 
     @classmethod
     def from_dict(cls, d: dict | None) -> ExecutorConfig:
         d = dict(d or {})
         base = cls()
         kwargs: dict[str, Any] = {}
-        for key in ("ik", "checks", "projection", "planning", "timing"):
+        for key in SUBCONFIGS:
             if key in d:
                 sub = d.pop(key) or {}
                 if not isinstance(sub, dict):
                     raise ConfigError(f"`{key}` must be a mapping. Got {sub!r}")
+                for old, new in RENAMED.get(key, {}).items():
+                    if old in sub:
+                        raise ConfigError(f"`{key}.{old}` was renamed: use `{key}.{new}`")
                 default = getattr(base, key)
-                names = {f.name for f in dataclasses.fields(default)}
+                names = {f.name for f in dataclasses.fields(default) if f.init}
                 unknown = set(sub) - names
                 if unknown:
                     raise ConfigError(f"unknown keys in `{key}`: {sorted(unknown)}; valid: {sorted(names)}")

@@ -25,6 +25,7 @@ from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import matrix_to_quat, pose_to_matrix
 from rotri_exec.types import as_array, as_poses
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -64,10 +65,7 @@ class IKConfig:
     compiled: bool = True
 
     def __post_init__(self):
-        for name in ("pos_tol", "rot_tol", "max_step", "max_jump"):
-            v = getattr(self, name)
-            if not v > 0:
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        require(self, positive=("pos_tol", "rot_tol", "max_step", "max_jump"))
         if self.max_iter < 1 or self.restarts < 0:
             raise ConfigError(f"`max_iter` must be >= 1 and `restarts` >= 0. Got {self.max_iter}, {self.restarts}")
 

@@ -70,7 +70,7 @@ def test_thin_obstacle_only_a_swept_check_catches(dual_model):
     scene = _plate_scene(dual_model, dual_model.home)
     tr = traj([q0, q1])
     # the plate is clear of both waypoints ...
-    waypoints_only = FeasibilityChecker(dual_model, CheckConfig(resolution=10.0)).evaluate(tr, scene)
+    waypoints_only = FeasibilityChecker(dual_model, CheckConfig(swept_resolution=10.0)).evaluate(tr, scene)
     assert waypoints_only.n_configurations == 2
     assert waypoints_only.check("collision").passed
     # ... but not of the motion between them

@@ -35,10 +35,10 @@ def checker(dual_model):
 
 
 def test_config_validation_messages():
-    with pytest.raises(ConfigError, match=r"`resolution` must be > 0. Got -0.1"):
-        CheckConfig(resolution=-0.1)
-    with pytest.raises(ConfigError, match="`margin` must be >= 0"):
-        CheckConfig(margin=float("nan"))
+    with pytest.raises(ConfigError, match=r"`swept_resolution` must be > 0. Got -0.1"):
+        CheckConfig(swept_resolution=-0.1)
+    with pytest.raises(ConfigError, match="`near_miss_distance` must be >= 0"):
+        CheckConfig(near_miss_distance=float("nan"))
     with pytest.raises(ConfigError, match="`velocity`"):
         CheckConfig(velocity=(1.0, 2.0))
     with pytest.raises(ConfigError, match="unknown check names"):
@@ -47,7 +47,7 @@ def test_config_validation_messages():
     import dataclasses
 
     with pytest.raises(dataclasses.FrozenInstanceError):
-        CheckConfig().margin = 0.5
+        CheckConfig().near_miss_distance = 0.5
 
 
 def test_joint_limits_margin_and_location(dual_model, checker):

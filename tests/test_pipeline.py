@@ -125,9 +125,9 @@ def test_start_in_collision_is_bad_input(executor, dual_model):
 
 def test_config_from_yaml(tmp_path):
     f = tmp_path / "cfg.yaml"
-    f.write_text("checks: {margin: 0.02}\ntiming: {rate_hz: 250}\nbudget_s: 2.0\n")
+    f.write_text("checks: {near_miss_distance: 0.02}\ntiming: {rate_hz: 250}\nbudget_s: 2.0\n")
     cfg = ExecutorConfig.from_yaml(f)
-    assert cfg.checks.margin == 0.02 and cfg.timing.rate_hz == 250 and cfg.budget_s == 2.0
+    assert cfg.checks.near_miss_distance == 0.02 and cfg.timing.rate_hz == 250 and cfg.budget_s == 2.0
     with pytest.raises(ConfigError, match="unknown keys in `checks`"):
         ExecutorConfig.from_dict({"checks": {"margn": 0.1}})
     with pytest.raises(ConfigError, match="budget_s"):

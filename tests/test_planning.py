@@ -148,7 +148,7 @@ def test_a_start_within_the_padding_is_planned_from_and_not_approached(dual_mode
         lo, hi = (mid, hi) if at(mid)[1] < 0.004 else (lo, mid)
     q0, d0 = at(hi)
     assert 0.0039 < d0 < 0.0041
-    validity = StateValidity(dual_model, PlannerConfig().margin)
+    validity = StateValidity(dual_model, PlannerConfig().clearance)
     assert not validity(q0)  # the premise: inside the margin
     q1 = at(dual_model.table_top_z + 0.15)[0]
     res = FallbackPlanner(dual_model).plan(q0, q1, time_budget_s=5.0)

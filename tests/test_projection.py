@@ -37,7 +37,7 @@ def test_graze_is_fixed_with_the_geometric_minimum_deviation(dual_model, checker
     margin, pen = 0.002, 0.005
     case = graze_case(dual_model, T=9, penetration=pen)
     assert not checker.evaluate(case.traj).feasible
-    cfg = ProjectionConfig(margin=margin, w_rotation=10.0)
+    cfg = ProjectionConfig(clearance=margin, w_rotation=10.0)
     res = Projector(dual_model, cfg).project(case.traj, case.proposal)
     assert res.status is ProjectionStatus.PROJECTED, res.reason
     after = checker.evaluate(res.traj)
@@ -100,9 +100,9 @@ def test_closure_impossible_is_reported(dual_model):
 
 def test_windowed_and_full_qp_agree(dual_model):
     case = graze_case(dual_model, T=21, penetration=0.005)
-    cfg = ProjectionConfig(margin=0.002, w_rotation=10.0)
+    cfg = ProjectionConfig(clearance=0.002, w_rotation=10.0)
     a = Projector(dual_model, cfg).project(case.traj, case.proposal)
-    b = Projector(dual_model, ProjectionConfig(margin=0.002, w_rotation=10.0, window=None)).project(
+    b = Projector(dual_model, ProjectionConfig(clearance=0.002, w_rotation=10.0, window=None)).project(
         case.traj, case.proposal)
     assert a.status is b.status is ProjectionStatus.PROJECTED
     assert a.max_ee_deviation == pytest.approx(b.max_ee_deviation, rel=0.02)

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.mjcf import dual_mjcf, fmt
-from rotri_exec.exceptions import ConfigError
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import Scene, Shape
+from rotri_exec.validation import require
 
 TABLE = "table"
 
@@ -33,10 +33,7 @@ class ObjectPhysics:
     friction: float = 0.8
 
     def __post_init__(self):
-        for name in ("density", "friction"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        require(self, positive=("density", "friction"))
 
 
 def volume(shape: Shape) -> float:

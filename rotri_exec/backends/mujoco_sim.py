@@ -41,6 +41,7 @@ from rotri_exec.backends.mujoco_scene import TABLE, ObjectPhysics, scene_mjcf
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory, as_array
+from rotri_exec.validation import require
 
 try:
     import mujoco
@@ -81,14 +82,8 @@ class MujocoConfig:
     objects: ObjectPhysics = field(default_factory=ObjectPhysics)
 
     def __post_init__(self):
-        for name in ("timestep", "start_tolerance", "drop_height"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
-        if not (isinstance(self.release_samples, int) and self.release_samples >= 1):
-            raise ConfigError(f"`release_samples` must be an integer >= 1. Got {self.release_samples!r}")
-        if not (np.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ConfigError(f"`settle_s` must be >= 0. Got {self.settle_s}")
+        require(self, positive=("timestep", "start_tolerance", "drop_height"), non_negative=("settle_s",),
+                at_least_one=("release_samples",))
 
 
 @dataclass

@@ -37,6 +37,7 @@ from rotri_exec.exceptions import ConfigError
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -66,10 +67,7 @@ class XArmConfig:
     gripper_tolerance: float = 0.05
 
     def __post_init__(self):
-        for name in ("start_tolerance", "max_tcp_step", "max_lag", "gripper_tolerance"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        require(self, positive=("start_tolerance", "max_tcp_step", "max_lag", "gripper_tolerance"))
         if not 1000 <= self.gripper_speed <= 5000:
             raise ConfigError(f"`gripper_speed` must be in [1000, 5000] r/min. Got {self.gripper_speed}")
 

@@ -68,7 +68,7 @@ class CollisionCheck:
         lid, layouts = self._layouts(schedule, T)
         levers = np.stack([lay.lever for lay in layouts])  # [L, 12]
         seg_lever = levers[lid[:-1]] if T > 1 else levers[:0]
-        counts = substep_counts(q, seg_lever, self.cfg.resolution, self.cfg.max_substeps)
+        counts = substep_counts(q, seg_lever, self.cfg.swept_resolution, self.cfg.max_substeps)
         Q, step, sub = subdivide(q, counts)
         cfg_layout = lid[step]
         dmin, arg = self._minima(Q, cfg_layout, layouts)
@@ -142,7 +142,7 @@ class CollisionCheck:
             left = np.minimum(left, np.where(np.arange(N) < start_until[k], dmin[:, ng + k] + c["allowed"], np.inf))
         swept = 0.5 * (left[:-1] + left[1:] - delta)
         swept_lb = float(swept.min()) if len(swept) else worst
-        details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.resolution,
+        details = {"groups": groups, "contact_tol": self.cfg.contact_tol, "n_configurations": int(N), "resolution": self.cfg.swept_resolution,
                    "swept_lower_bound": min(swept_lb, worst), "certified_free": bool(min(swept_lb, worst) > 0),
                    "colliding_configurations": int(np.sum(dcfg < 0)),
                    "grasp_approach_depth": self.cfg.grasp_approach_depth}
@@ -153,7 +153,7 @@ class CollisionCheck:
             details["start_contacts"] = start_contacts
         if worst < 0:
             details["penetration_depth"] = -worst
-        return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.margin, per_step, details,
+        return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.near_miss_distance, per_step, details,
                            time_ms=1e3 * (time.perf_counter() - t0))
 
     def _minima(self, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list,

@@ -8,19 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.validation import require
 
 CHECK_NAMES = ("joint_limits", "joint_velocity", "reachability", "collision",
                "rotri_closure", "rotri_prediction", "release_support")
-
-
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ConfigError(f"`{name}` must be > 0. Got {value}")
-
-
-def _nonneg(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ConfigError(f"`{name}` must be >= 0. Got {value}")
 
 
 @dataclass(frozen=True)
@@ -28,9 +19,11 @@ class CheckConfig:
     """Tolerances of :class:`~rotri_exec.checks.FeasibilityChecker`.
 
     Attributes:
-        resolution: swept checking: the most any point of the robot (or a held object)
-            may move between two checked configurations [m].
-        margin: a collision check that passes with a distance below this is a near miss [m].
+        swept_resolution: swept checking: the most any point of the robot (or a held object)
+            may move between two checked configurations [m] (the same concept, and name, as
+            ``ProjectionConfig.swept_resolution`` and ``PlannerConfig.swept_resolution``).
+        near_miss_distance: a collision check that passes with a distance below this is a near
+            miss [m] (reported, not refused; the distance a stage keeps is its ``clearance``).
         velocity: joint velocity limits [rad/s], one value for all joints or 12 values
             (left first). Default: the xArm6 hardware limit, 180 deg/s.
         limit_tol: joint limit slack accepted as inside [rad].
@@ -73,8 +66,8 @@ class CheckConfig:
             the Coal path, which the tests check).
     """
 
-    resolution: float = 0.005
-    margin: float = 0.01
+    swept_resolution: float = 0.005
+    near_miss_distance: float = 0.01
     velocity: float | tuple = math.pi
     limit_tol: float = 1e-9
     reach_pos_tol: float = 1e-3
@@ -96,24 +89,19 @@ class CheckConfig:
     fast: bool = True
 
     def __post_init__(self):
-        for name in ("resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
-                     "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol", "carry_tilt_limit"):
-            _positive(name, getattr(self, name))
-        for name in ("margin", "limit_tol", "grasp_slack", "contact_tol", "grasp_approach_depth",
-                     "grasp_approach_distance", "start_contact_depth"):
-            _nonneg(name, getattr(self, name))
+        require(self, positive=("swept_resolution", "reach_pos_tol", "reach_rot_tol", "closure_pos_tol",
+                                "closure_rot_tol", "prediction_pos_tol", "prediction_rot_tol", "carry_tilt_limit"),
+                non_negative=("near_miss_distance", "limit_tol", "grasp_slack", "contact_tol",
+                              "grasp_approach_depth", "grasp_approach_distance", "start_contact_depth"),
+                unit=("grasp_threshold",), at_least_one=("max_substeps",))
         if not (isinstance(self.release_drop, (int, float)) and self.release_drop >= 0):
             raise ConfigError(f"`release_drop` must be >= 0 (inf: off). Got {self.release_drop}")
-        if not 0.0 < self.grasp_threshold < 1.0:
-            raise ConfigError(f"`grasp_threshold` must be in (0, 1). Got {self.grasp_threshold}")
         v = np.asarray(self.velocity, float)
         if v.shape not in ((), (12,)) or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ConfigError(f"`velocity` must be > 0, one value or 12 (left first). Got {self.velocity}")
         bad = set(self.advisory) - set(CHECK_NAMES)
         if bad:
             raise ConfigError(f"`advisory` has unknown check names {sorted(bad)}; valid: {list(CHECK_NAMES)}")
-        if self.max_substeps < 1:
-            raise ConfigError(f"`max_substeps` must be >= 1. Got {self.max_substeps}")
         if isinstance(self.velocity, list):
             object.__setattr__(self, "velocity", tuple(self.velocity))
         if isinstance(self.advisory, list):

@@ -47,7 +47,7 @@ def run(args) -> int:
     from rotri_exec.audit.report import build_report
     from rotri_exec.exceptions import ConfigError
 
-    check_kw = {k: v for k, v in (("resolution", args.resolution), ("margin", args.margin)) if v is not None}
+    check_kw = {k: v for k, v in (("swept_resolution", args.resolution), ("near_miss_distance", args.margin)) if v is not None}
     checks = audit_check_config(start_contact_depth=args.start_contact_depth, **check_kw)
     config = AuditConfig(checks=checks, accel_planned=args.accel_planned, accel_limit=args.accel_limit,
                          plan=args.plan, plan_timeout_s=args.plan_timeout)

@@ -22,7 +22,7 @@ def add_parser(sub):
                                     "workspace_radius bound the input as for `plan`)")
     p.add_argument("--resolution", type=float, default=None,
                    help="swept-check resolution [m] (default: the config's, 0.005)")
-    p.add_argument("--margin", type=float, default=None, help="near-miss margin [m] (default: the config's, 0.01)")
+    p.add_argument("--margin", type=float, default=None, help="near-miss distance [m] (default: the config's, 0.01)")
     p.add_argument("--no-values", action="store_true", help="leave the per-step values out of the JSON")
     return p
 
@@ -35,7 +35,8 @@ def _config(args):
 
     cfg = load_config(args.config)
     # CheckConfig validates the values (ConfigError naming the field: exit 2)
-    over = {name: getattr(args, name) for name in ("resolution", "margin") if getattr(args, name) is not None}
+    over = {name: getattr(args, flag) for flag, name in (("resolution", "swept_resolution"), ("margin", "near_miss_distance"))
+            if getattr(args, flag) is not None}
     return dataclasses.replace(cfg, checks=dataclasses.replace(cfg.checks, **over)) if over else cfg
 
 

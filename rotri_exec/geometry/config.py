@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rotri_exec.exceptions import ConfigError
+from rotri_exec.validation import require
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,4 @@ class GeometryConfig:
     grasp_approach_depth: float = 0.01
 
     def __post_init__(self):
-        for name in ("contact_tol", "grasp_approach_depth"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(f"GeometryConfig.{name} must be >= 0 (got {getattr(self, name)!r})")
+        require(self, non_negative=("contact_tol", "grasp_approach_depth"))

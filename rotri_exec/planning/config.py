@@ -2,26 +2,26 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from rotri_exec.exceptions import ConfigError
+from rotri_exec.validation import require
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Resolution, margins and budgets of :class:`~rotri_exec.planning.FallbackPlanner`.
+    """Resolutions, clearance and budgets of :class:`~rotri_exec.planning.FallbackPlanner`.
 
     Attributes:
-        margin: states closer than this to a collision are invalid while planning [m]
+        clearance: states closer than this to a collision are invalid while planning [m]
             (the slack that lets the swept re-check pass between checked states).
         segment_resolution: longest joint-space segment (2-norm) that OMPL's motion
             validator leaves unchecked [rad]; set explicitly as a fraction of the space's
             extent (OMPL's default, 1 % of the extent, is ~0.3 rad here: far too coarse).
-            With the clearance ``margin`` 0.04 rad gave paths that all passed the swept
+            With the ``clearance`` 0.04 rad gave paths that all passed the swept
             re-check on the go-around case, 2-3x faster than 0.01 rad; the re-check, not
             this number, is what guarantees the result.
-        swept_resolution: point motion between configurations of the re-check [m].
+        swept_resolution: point motion between configurations of the re-check [m] (as
+            ``CheckConfig.swept_resolution``).
         padding: the planning box is the hull of start and goal widened by this, within
             the joint limits [rad].
         range: RRTConnect's extension length [rad] (0: OMPL's default, 20 % of the extent).
@@ -37,7 +37,7 @@ class PlannerConfig:
         seed: OMPL's random seed (deterministic plans).
     """
 
-    margin: float = 0.01
+    clearance: float = 0.01
     segment_resolution: float = 0.04
     swept_resolution: float = 0.005
     padding: float = 1.2
@@ -49,13 +49,5 @@ class PlannerConfig:
     seed: int = 1
 
     def __post_init__(self):
-        for name in ("segment_resolution", "swept_resolution", "padding", "output_step", "hold_ik_jump"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise ConfigError(f"`margin` must be >= 0. Got {self.margin}")
-        if not (math.isfinite(self.range) and self.range >= 0):
-            raise ConfigError(f"`range` must be >= 0. Got {self.range}")
-        if not (isinstance(self.attempts, int) and self.attempts >= 1):
-            raise ConfigError(f"`attempts` must be an int >= 1. Got {self.attempts}")
+        require(self, positive=("segment_resolution", "swept_resolution", "padding", "output_step", "hold_ik_jump"),
+                non_negative=("clearance", "range"), at_least_one=("attempts",))

@@ -183,7 +183,7 @@ class FallbackPlanner:
             except ImportError:
                 self._checker = False
             else:
-                cc = self.check_config or CheckConfig(resolution=self.cfg.swept_resolution)
+                cc = self.check_config or CheckConfig(swept_resolution=self.cfg.swept_resolution)
                 self._checker = FeasibilityChecker(self.model, cc)
         return self._checker or None
 
@@ -246,7 +246,7 @@ class FallbackPlanner:
                     return status
             return v
 
-        margin = cfg.margin
+        margin = cfg.clearance
         validity = validity_for(margin)
         if isinstance(validity, PlanningStatus):
             end = "start" if validity is PlanningStatus.START_INVALID else "goal"

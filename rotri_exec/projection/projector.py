@@ -217,9 +217,9 @@ class Projector:
         state = TrajectoryState(self.model, proximity, cfg.trigger, held_per_step(schedule, T), deadline=deadline)
         costs = [EETracking(targets, cfg.w_position, cfg.w_rotation),
                  CorrectionSmoothness(q_ik, cfg.w_smooth), IKProximity(q_ik, cfg.w_ik)]
-        boxes = [JointLimitBox(self.model.lower, self.model.upper, cfg.limit_margin, cfg.max_step)]
+        boxes = [JointLimitBox(self.model.lower, self.model.upper, cfg.limit_clearance, cfg.max_step)]
         names = frozenset(scene.names) if scene is not None else frozenset()
-        inequalities = [CollisionAvoidance(cfg.margin, cfg.damper_gain, cfg.max_push, names, cfg.object_margin)]
+        inequalities = [CollisionAvoidance(cfg.clearance, cfg.damper_gain, cfg.max_push, names, cfg.object_clearance)]
         if dt is not None:
             inequalities.append(VelocityLimit(cfg.velocity, dt, anchor))
 
@@ -365,7 +365,7 @@ class Projector:
         need = self._needed(state.q, closures, dt, anchor)
         need[list(previous)] = True
         for s in state.samples:  # pairs inside the margin (rows elsewhere are satisfied and stay)
-            if len(s.distance) and s.distance.min() < self.cfg.margin:
+            if len(s.distance) and s.distance.min() < self.cfg.clearance:
                 need[s.t0] = need[s.t1] = True
         return self._widen(need)
 
@@ -376,7 +376,7 @@ class Projector:
         need = np.zeros(T, bool)
         for c in closures:
             need[c.steps] = True
-        need |= np.any((q < m.lower + self.cfg.limit_margin) | (q > m.upper - self.cfg.limit_margin), axis=1)
+        need |= np.any((q < m.lower + self.cfg.limit_clearance) | (q > m.upper - self.cfg.limit_clearance), axis=1)
         if dt is not None and T > 1:
             fast = np.any(np.abs(np.diff(q, axis=0)) > 0.9 * self.cfg.velocity * dt, axis=1)
             need[:-1] |= fast
@@ -457,7 +457,7 @@ class Projector:
                 return (ProjectionFailure.CLOSURE_IMPOSSIBLE,
                         ("the closure of the bimanual hold cannot be kept within the joint limits, "
                          "velocity limits and collision constraints"))
-        if state.min_distance() < self.cfg.margin:
+        if state.min_distance() < self.cfg.clearance:
             others = [c for c in inequalities if c is not inequalities[0]]  # [0]: the collision rows
             p = self.qp.build(state, costs, boxes, others, closures, active)
             if probe.solve(p, deadline).status in solvable:

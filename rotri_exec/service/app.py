@@ -38,6 +38,7 @@ from fastapi.responses import JSONResponse, Response
 from rotri_exec.exceptions import BodyTooLarge, ConfigError, InvalidInput
 from rotri_exec.service import models as M
 from rotri_exec.service.pool import WorkerLost, WorkerPool
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 VERSION = "0.1.0"
@@ -77,14 +78,8 @@ class ServiceConfig:
         def bad(name, want):
             raise ConfigError(f"`{name}` must be {want}. Got {getattr(self, name)!r}")
 
-        for name in ("workers", "max_body_bytes", "max_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                bad(name, "an integer >= 1")
-        for name in ("plan_budget_s", "kill_grace_s", "answer_grace_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                bad(name, "a finite number > 0")
+        require(self, at_least_one=("workers", "max_body_bytes", "max_steps"),
+                positive=("plan_budget_s", "kill_grace_s", "answer_grace_s"))
         if self.worker_memory_mb is not None and not (isinstance(self.worker_memory_mb, int)
                                                       and self.worker_memory_mb >= 1):
             bad("worker_memory_mb", "an integer >= 1 or None")

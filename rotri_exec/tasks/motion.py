@@ -34,6 +34,7 @@ from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import TABLE, DualArmModel
 from rotri_exec.spatial import quat_to_matrix
 from rotri_exec.state import RobotState
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -77,10 +78,8 @@ class MotionConfig:
     gridpoints: int = 200
 
     def __post_init__(self):
-        for name in ("velocity", "acceleration", "control_hz", "record_hz", "waypoint_spacing",
-                     "max_path_deviation"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"`{name}` must be > 0. Got {getattr(self, name)}")
+        require(self, positive=("velocity", "acceleration", "control_hz", "record_hz", "waypoint_spacing",
+                                "max_path_deviation"))
         if self.velocity > xd.SDK_MAX_VELOCITY or self.acceleration > xd.SDK_MAX_ACCELERATION:
             raise ConfigError(f"`velocity` / `acceleration` exceed the SDK caps {xd.SDK_MAX_VELOCITY} rad/s, "
                               f"{xd.SDK_MAX_ACCELERATION} rad/s^2. Got {self.velocity}, {self.acceleration}")

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotri_exec.exceptions import ConfigError
 from rotri_exec.spatial import normalize_quat, quat_exp, quat_mul
 from rotri_exec.tasks.world import CLOSED_BELOW
+from rotri_exec.validation import require
 
 
 @dataclass(frozen=True)
@@ -37,12 +37,7 @@ class Perturbation:
     clip: float = 2.0
 
     def __post_init__(self):
-        for name in ("pos_std", "rot_std"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"`{name}` must be finite and >= 0. Got {v}")
-        if not (np.isfinite(self.clip) and self.clip > 0):
-            raise ConfigError(f"`clip` must be finite and > 0. Got {self.clip}")
+        require(self, positive=("clip",), non_negative=("pos_std", "rot_std"))
 
     @property
     def active(self) -> bool:

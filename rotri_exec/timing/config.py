@@ -9,6 +9,7 @@ import numpy as np
 from robots import xarm6_description as xd
 from rotri_exec.exceptions import ConfigError
 from rotri_exec.types import NQ
+from rotri_exec.validation import require
 
 SOLVERS = ("compiled", "toppra")
 MAX_RATE_HZ = 250.0  # the xArm controller drops servo commands that come faster
@@ -53,7 +54,8 @@ class TimingConfig:
             overshoot between gridpoints; what is left is removed by a uniform slow-down.
         slowdown_threshold: an overshoot that a uniform slow-down of at most this
             fraction of the duration removes is removed that way, without a re-solve.
-        limit_margin: the corrections aim at ``(1 - limit_margin)`` of each limit.
+        limit_headroom: the corrections aim at ``(1 - limit_headroom)`` of each limit (a
+            fraction of each limit left unused).
         limit_tolerance: the sampled trajectory passes when every sample is within
             ``(1 + limit_tolerance)`` of the velocity, acceleration and TCP limits.
         merge_tolerance: consecutive waypoints closer than this (inf-norm) [rad] are merged.
@@ -62,7 +64,7 @@ class TimingConfig:
         path_tolerance: largest joint deviation [rad] (inf-norm) of the timed path from
             the piecewise-linear input path that the checker swept; beyond it the segment
             is densified, then refused. 0.01 rad of one joint moves a point at the
-            xArm6's 0.7 m reach by 7 mm (inside the checker's 10 mm near-miss margin);
+            xArm6's 0.7 m reach by 7 mm (inside the checker's 10 mm near-miss distance);
             several joints deviating together can add up, so the sampled trajectory is
             re-checked by the checker (the pipeline's final check).
         gripper_tolerance: a change of gripper openness larger than this is an event.
@@ -82,7 +84,7 @@ class TimingConfig:
     min_gridpoints: int = 20
     corrections: int = 1
     slowdown_threshold: float = 0.005
-    limit_margin: float = 0.0
+    limit_headroom: float = 0.0
     limit_tolerance: float = 0.005
     merge_tolerance: float = 1e-5
     corner_angle: float = float(np.deg2rad(60.0))
@@ -112,13 +114,10 @@ class TimingConfig:
             raise ConfigError(f"`corrections` must be an integer >= 0. Got {self.corrections}")
         if not 0.0 <= self.slowdown_threshold < 0.5:
             raise ConfigError(f"`slowdown_threshold` must be in [0, 0.5). Got {self.slowdown_threshold}")
-        if not 0.0 <= self.limit_margin < 0.1:
-            raise ConfigError(f"`limit_margin` must be in [0, 0.1). Got {self.limit_margin}")
-        for name in ("limit_tolerance", "merge_tolerance", "path_tolerance", "gripper_tolerance",
-                     "start_velocity_tolerance", "gripper_settle"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"`{name}` must be > 0. Got {v}")
+        if not 0.0 <= self.limit_headroom < 0.1:
+            raise ConfigError(f"`limit_headroom` must be in [0, 0.1). Got {self.limit_headroom}")
+        require(self, positive=("limit_tolerance", "merge_tolerance", "path_tolerance", "gripper_tolerance",
+                                "start_velocity_tolerance", "gripper_settle"))
         if not (np.isfinite(self.gripper_dwell) and self.gripper_dwell >= self.gripper_settle):
             raise ConfigError(f"`gripper_dwell` must be >= `gripper_settle` ({self.gripper_settle}). "
                               f"Got {self.gripper_dwell}")

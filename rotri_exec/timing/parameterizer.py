@@ -178,7 +178,7 @@ class TimeParameterizer:
             rate = lambda s: self._tcp.speed(path(s), path.d1(s))
         lim = SegmentLimits(cfg.vel, cfg.acc, cfg.tcp_speed, rate)
         corrections = max(cfg.corrections, START_CORRECTIONS) if sd0 > 0 else cfg.corrections
-        prof = solve_segment(path, lim, corrections, cfg.limit_margin, sd0,
+        prof = solve_segment(path, lim, corrections, cfg.limit_headroom, sd0,
                              allow_slowdown=sd0 == 0.0, slowdown_threshold=cfg.slowdown_threshold,
                              solver=cfg.solver)
         if not prof.ok:

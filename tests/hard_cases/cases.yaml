@@ -53,7 +53,7 @@
     - {q: home, set: {left_joint1: -0.3}}
     - {q: home, set: {left_joint1: 0.3}}
   scene: {objects: [{name: plate, shape: {type: box, size: [0.12, 0.002, 0.06]}, pose: [0.3511, 0.3, 0.2987, 0, 0, 0, 1]}]}
-  config: {resolution: 10.0}
+  config: {swept_resolution: 10.0}
   expect:
     feasible: true
     failed: []
