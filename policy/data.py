@@ -24,13 +24,17 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
 from policy.configs import ARM_VIEWS, PolicyConfig
+from policy.encoders.pointnet2 import set_abstraction_indices
+from policy.evaluation.convert import hold_index
 from rotri_exec.episodes import read_episode
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
+from rotri_exec.model import DualArmModel
 from rotri_exec.rotri import rotri_vector
 from rotri_exec.spatial import pose_inv, pose_mul, quat_rotate
 
@@ -111,15 +115,11 @@ def _manipulated(ep) -> str | None:
 
 def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArrays:
     """Read one episode file into :class:`EpisodeArrays` (the one reader of this module)."""
-    import h5py
-
     path = Path(path)
     ep = read_episode(path, obs=False)
     if ep.tcp is not None:
         tcp = ep.tcp
     else:  # only joints recorded: forward kinematics of the dual model
-        from rotri_exec.model import DualArmModel
-
         model = DualArmModel.load()
         tcp = np.stack([model.tcp_poses(q) for q in ep.q])
     T = ep.T
@@ -165,8 +165,6 @@ def read_episode_arrays(path: str | Path, n_q: int, seed: int = 0) -> EpisodeArr
             raise EpisodeFormatError(f"{path.name}:/arm_views", f"two of {ARM_VIEWS}. Got {arm_views}")
     arm_frame = None
     if arm_pts is not None:
-        from policy.evaluation.convert import hold_index
-
         if arm_pts.ndim != 4 or arm_pts.shape[1] != 2 or arm_pts.shape[0] != len(frames) or arm_pts.shape[3] != 3:
             raise EpisodeFormatError(f"{path.name}:obs/arm_pts",
                                      f"expected [{len(frames)}, 2, N, 3], got {arm_pts.shape}")
@@ -234,8 +232,6 @@ class EpisodeDataset(Dataset):
         return len(self.index)
 
     def _obs(self, e: int, t: int) -> tuple[np.ndarray, np.ndarray]:
-        import h5py
-
         f = self._files.get(e)
         if f is None:
             f = self._files[e] = h5py.File(self.episodes[e].path, "r")
@@ -290,8 +286,6 @@ class EpisodeDataset(Dataset):
 
 def scene_indices(points: np.ndarray, cfg: PolicyConfig) -> dict[str, np.ndarray]:
     """PointNet++ FPS / ball-query indices of one sample's points [N, 3] (cached per sample)."""
-    from policy.encoders.pointnet2 import set_abstraction_indices
-
     idx = set_abstraction_indices(torch.as_tensor(points)[None], (cfg.sa1_points, cfg.sa1_radius, cfg.sa1_samples),
                                   (cfg.sa2_points, cfg.sa2_radius, cfg.sa2_samples))
     return {k: v[0].numpy() for k, v in idx.items()}

@@ -14,6 +14,8 @@ import socket
 import torch
 import torch.distributed as dist
 
+from policy.checkpoint import load_checkpoint
+
 
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -29,8 +31,6 @@ def shard(batch: dict, rank: int, world: int) -> dict:
 
 
 def gradient_worker(rank: int, world: int, port: int, checkpoint: str, inputs: str, out: str) -> None:
-    from policy.checkpoint import load_checkpoint
-
     torch.set_num_threads(1)
     # a bounded rendezvous: a peer that never arrives is an error, not a hang
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world,

@@ -5,17 +5,20 @@ all L1: L_c, L_k on the epsilon of the noised continuous / keypose tokens, L_pf 
 regressed pointflow, L_rotri on the per-step RoTri deltas, all in normalised units.
 Noise and timesteps can be passed in (tests, DDP equivalence); otherwise they are drawn
 from ``generator``.
+
+``net`` is a :class:`policy.model.RoTriDiffNet`; the model's ``forward`` calls
+:func:`compute_losses` (DDP wraps ``forward``), so this module depends on the network's
+methods only, not on :mod:`policy.model`.
 """
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from torch import nn
 
-from policy.model import RoTriDiffNet
 
-
-def targets(net: RoTriDiffNet, batch: dict, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def targets(net: nn.Module, batch: dict, anchor: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalised clean tokens relative to ``anchor`` [B, 3] (or per arm [B, 2, 3]): keyposes [B, 2 h_k, 10],
     dense [B, 2 h_c, 10]."""
     B = batch["dense_tcp"].shape[0]
@@ -24,7 +27,7 @@ def targets(net: RoTriDiffNet, batch: dict, anchor: torch.Tensor) -> tuple[torch
     return kp, dense
 
 
-def draw_noise(net: RoTriDiffNet, B: int, generator: torch.Generator | None = None) -> dict:
+def draw_noise(net: nn.Module, B: int, generator: torch.Generator | None = None) -> dict:
     """The random inputs of one loss evaluation: timesteps [B], noise_kp, noise_dense."""
     c = net.cfg
     dev = net.kp_emb.device
@@ -33,7 +36,7 @@ def draw_noise(net: RoTriDiffNet, B: int, generator: torch.Generator | None = No
             "noise_dense": torch.randn(B, 2 * c.h_c, 10, generator=generator).to(dev)}
 
 
-def compute_losses(net: RoTriDiffNet, batch: dict, noise: dict | None = None,
+def compute_losses(net: nn.Module, batch: dict, noise: dict | None = None,
                    generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """-> {'loss', 'L_c', 'L_k', 'L_pf', 'L_rotri', 'L_time'} (scalars; absent terms are 0)."""
     c, nz = net.cfg, net.normalizer

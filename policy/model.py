@@ -36,16 +36,18 @@ from torch import nn
 from policy.attention import AttentionLayer, SinusoidalEmbedding, mlp
 from policy.configs import PolicyConfig
 from policy.diffusion import ACTION_DIM, ActionDiffusion
+from policy.encoders.dino import DinoPointFeatures
 from policy.encoders.language import CLIPTextEncoder, LearnedTextEncoder
 from policy.encoders.pointnet2 import PointNet2Encoder, farthest_point_sample
-
-SA_KEYS = ("sa1_centroids", "sa1_groups", "sa2_centroids", "sa2_groups")
 from policy.geometry import pose7_to_pose9
+from policy.losses import compute_losses
 from policy.normalizer import Normalizer
 from policy.rotri_aggregator import RoTriAggregator
 from rotri_exec.exceptions import InvalidInput
 
 log = logging.getLogger(__name__)
+
+SA_KEYS = ("sa1_centroids", "sa1_groups", "sa2_centroids", "sa2_groups")
 
 
 @dataclass
@@ -114,8 +116,6 @@ class RoTriDiffNet(nn.Module):
         self.diffusion = ActionDiffusion(c)
         in_feat = 3
         if c.feature == "dino":
-            from policy.encoders.dino import DinoPointFeatures
-
             self.dino = DinoPointFeatures(c.dino_path)
             in_feat = self.dino.dim
         self.scene_enc = PointNet2Encoder(in_feat, d, (c.sa1_points, c.sa1_radius, c.sa1_samples),
@@ -393,8 +393,6 @@ class RoTriDiffNet(nn.Module):
 
     def forward(self, batch: dict, noise: dict | None = None, generator: torch.Generator | None = None) -> dict:
         """The training losses (see :func:`policy.losses.compute_losses`); DDP calls this."""
-        from policy.losses import compute_losses
-
         return compute_losses(self, batch, noise, generator)
 
     def condition(self, cache: ObsCache, t: torch.Tensor | None) -> torch.Tensor:

@@ -27,7 +27,10 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
+from diffusers.optimization import get_cosine_schedule_with_warmup
+from diffusers.training_utils import EMAModel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+from tqdm import tqdm
 
 from policy.checkpoint import load_checkpoint, save_checkpoint, state_dict_of
 from policy.configs import PolicyConfig, TrainConfig
@@ -39,6 +42,7 @@ from policy.data import (
     read_episode_arrays,
     split_episodes,
 )
+from policy.evaluation.checkpoints import resolve_checkpoint
 from policy.model import RoTriDiffNet
 from policy.normalizer import Normalizer
 from rotri_exec.exceptions import ConfigError, InvalidInput
@@ -140,8 +144,6 @@ def init_weights(net: RoTriDiffNet, source: str | Path) -> Path:
     Fine-tuning a trained network (the optimiser, schedule and EMA start afresh); the normaliser
     is the checkpoint's, not the one fitted on this run's data, because the weights were learned in
     its units. Raises ConfigError when the networks differ."""
-    from policy.evaluation.run import resolve_checkpoint
-
     src = resolve_checkpoint(source)
     stored = load_checkpoint(src)
     was, now = stored.cfg.to_dict(), net.cfg.to_dict()
@@ -157,10 +159,6 @@ def init_weights(net: RoTriDiffNet, source: str | Path) -> Path:
 def train(data: str | Path, out: str | Path, cfg: PolicyConfig, tcfg: TrainConfig, resume: bool = True,
           progress: bool = True, device: str | None = None) -> TrainResult:
     """Train (or resume) a run; see the module docstring for what is written."""
-    from diffusers.optimization import get_cosine_schedule_with_warmup
-    from diffusers.training_utils import EMAModel
-    from tqdm import tqdm
-
     rank, world = init_distributed()
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if dev.type == "cuda" and world > 1:

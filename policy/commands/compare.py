@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+from dataclasses import asdict
+
+from rotri_exec.exceptions import InvalidInput
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -22,10 +25,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from dataclasses import asdict
-
-    from policy.evaluation.compare import load, markdown
-    from rotri_exec.exceptions import InvalidInput
+    from policy.evaluation.compare import load, markdown  # CLI start-up: numpy and the results reader
 
     paths = []
     for pattern in args.results:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from policy.evaluation.checkpoints import LOOP_FIELDS
+from rotri_exec.exceptions import ConfigError
 from rotri_exec.tasks.base import WORLDS
 
 
@@ -64,18 +66,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def loop_flags() -> tuple[str, ...]:
     """The loop settings this command has a flag for: the checkpoint loop fields but the cut's minimum step."""
-    from policy.evaluation.run import LOOP_FIELDS
-
     return tuple(k for k in LOOP_FIELDS if k != "min_keypose_step")
 
 
 def run(args) -> int:
-    import torch
+    import torch  # CLI start-up: torch and the closed loop load when the command runs
 
-    from policy.evaluation.loop import EvalConfig
-    from policy.evaluation.metrics import legend
-    from policy.evaluation.run import evaluate
-    from rotri_exec.exceptions import ConfigError
+    from policy.evaluation.loop import EvalConfig  # CLI start-up
+    from policy.evaluation.metrics import legend  # CLI start-up
+    from policy.evaluation.run import evaluate  # CLI start-up
 
     if args.episodes < 1:
         raise ConfigError(f"`--episodes` must be >= 1. Got {args.episodes}")
@@ -84,7 +83,7 @@ def run(args) -> int:
     cfg = EvalConfig(mode="ik_only" if args.no_executor else "executor", max_decisions=args.max_decisions,
                      world=args.world, twin_mujoco=args.twin_mujoco, **given)
 
-    from tqdm import tqdm
+    from tqdm import tqdm  # CLI start-up
 
     # disable=None: tqdm draws only on a terminal
     bar = tqdm(total=args.episodes, desc=args.task, unit="ep", file=sys.stderr,

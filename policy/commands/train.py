@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
+import math
 
+from policy.configs import ABLATIONS, BASES, TRAIN_BASES, get_config
 from rotri_exec.exceptions import ConfigError
 
 log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    from policy.configs import ABLATIONS, BASES
-
     p = subparsers.add_parser(
         "train", help="train the RoTri-Diff policy on HDF5 episodes",
         description="Train RoTri-Diff (AdamW, cosine warm-up, EMA, best-validation checkpoint). Resumes RUN/last "
@@ -47,10 +48,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    import torch
+    import torch  # CLI start-up: torch and the trainer load when the command runs
 
-    from policy.configs import TRAIN_BASES, get_config
-    from policy.train import TrainStatus, train
+    from policy.train import TrainStatus, train  # CLI start-up
 
     torch.set_num_threads(args.threads)
     cfg = get_config(args.config, args.ablation)
@@ -76,9 +76,6 @@ def parse_overrides(cfg, items: list[str]) -> dict:
 
     Values are JSON (numbers, booleans, lists -> tuples where the field holds a tuple), else the
     string itself. Raises ConfigError naming the unknown field or the malformed item."""
-    import dataclasses
-    import math
-
     fields = {f.name: f for f in dataclasses.fields(cfg)}
     out = {}
     for item in items:

@@ -2,10 +2,10 @@
 
 Each results file is one evaluation of one checkpoint on one task. The checkpoint's own
 ``config.json`` and ``meta.json`` say which variant it is (full RoTri-Diff or one of the
-paper's ablations, :func:`variant_of`) and which training seed made it; ``rotri-exec eval``
-copies both into the results file (key ``policy``), so nothing about the table is typed by
-hand and the table does not need the checkpoint. Files of the same checkpoint, task and mode are merged (an
-evaluation split over several processes, e.g. seeds 1000-1004 and 1005-1009); a merged
+paper's ablations, :func:`policy.evaluation.checkpoints.variant_of`) and which training seed
+made it; ``rotri-exec eval`` copies both into the results file (key ``policy``), so nothing
+about the table is typed by hand and the table does not need the checkpoint. Files of the
+same checkpoint, task and mode are merged (an evaluation split over several processes, e.g. seeds 1000-1004 and 1005-1009); a merged
 evaluation gives one success rate per training seed, and a table cell is the mean and
 standard deviation over training seeds (population std; 0 with one seed, shown with n).
 """
@@ -18,21 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.evaluation.checkpoints import checkpoint_identity
 from rotri_exec.exceptions import InvalidInput, RotriError
-
-
-def variant_of(cfg: dict) -> str:
-    """The :data:`policy.configs.ABLATIONS` name of a checkpoint's config dict (inverse of
-    :func:`policy.configs.ablation`)."""
-    if not cfg.get("keypose_module", True):
-        return "continuous_only"
-    rotri = cfg.get("rotri", "full")
-    if rotri == "off":
-        return "rotri_off"
-    if rotri == "keypose_only":
-        return "rotri_keypose_only"
-    stride = int(cfg.get("rotri_stride", 1))
-    return "full" if stride == 1 else f"sparse{stride}"
 
 
 @dataclass
@@ -60,23 +47,6 @@ class Evaluation:
     @property
     def raw_collision_rate(self) -> float | None:
         return self.raw_collisions / self.raw_checked if self.raw_checked else None
-
-
-def checkpoint_identity(ckpt: str) -> dict:
-    """``{"variant", "train_seed", "folder"}`` of a checkpoint as an evaluation names it: the
-    variant and training seed from its own ``config.json`` / ``meta.json``, and the folder's
-    absolute path (one checkpoint however it was spelled, e.g. a relative path or the
-    ``shipped`` default's absolute one). ``rotri-exec eval`` records it in the results file
-    (key ``policy``), so the table can be made after the checkpoint has moved or gone."""
-    from policy.evaluation.run import EXPERT, resolve_checkpoint
-
-    if str(ckpt) == EXPERT:
-        return {"variant": EXPERT, "train_seed": None, "folder": EXPERT}
-    folder = resolve_checkpoint(ckpt)
-    cfg = json.loads((folder / "config.json").read_text())
-    meta_file = folder / "meta.json"
-    seed = json.loads(meta_file.read_text()).get("train", {}).get("seed") if meta_file.is_file() else None
-    return {"variant": variant_of(cfg), "train_seed": seed, "folder": str(folder.resolve())}
 
 
 def _identity_of(d: dict, path: Path) -> tuple[str, int | None, str]:

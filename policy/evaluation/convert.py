@@ -19,11 +19,13 @@ seen at each rendered frame (``obs/arm_pts`` [F, 2, 200, 3], :mod:`.object_views
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import shutil
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from policy.evaluation.object_views import VIEWS, recorded_views
@@ -44,14 +46,12 @@ def convert_episode(src: str | Path, dst: str | Path, object: str | None = None,
                     arm_objects: tuple[str, str] | None = None, arm_views: tuple[str, str] = ("first", "first")) -> Path:
     """Copy ``src`` to ``dst`` with ``obs/points``, ``obs/colors`` [T, N, 3] and ``obs/f0`` added
     (``object``: the body whose F0 / RoTri the copy carries; default the episode's own)."""
-    import h5py
-
     src, dst = Path(src), Path(dst)
     check_arm_args(arm_objects, arm_views)
     tmp = dst.with_name(dst.name + ".tmp")  # a failed conversion leaves no half-written episode behind
     shutil.copyfile(src, tmp)
     try:
-        _convert_in_place(h5py, tmp, src.name, object, arm_objects, arm_views)
+        _convert_in_place(tmp, src.name, object, arm_objects, arm_views)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -71,7 +71,7 @@ def check_arm_args(arm_objects, arm_views) -> None:
         raise InvalidInput("arm_objects", f"two bodies, left first. Got {arm_objects!r}")
 
 
-def _convert_in_place(h5py, dst: Path, name: str, object, arm_objects, arm_views) -> None:
+def _convert_in_place(dst: Path, name: str, object, arm_objects, arm_views) -> None:
     """Add the policy's datasets to ``dst`` (a copy of episode ``name``, which the errors name)."""
     with h5py.File(dst, "a") as f:
         for key in ("obs/frames", "obs/pcd/xyz", "obs/pcd/rgb", "q"):
@@ -142,8 +142,6 @@ def convert_dir(src: str | Path, dst: str | Path, object: str | None = None,
 
 
 def main(argv=None) -> int:
-    import argparse
-
     p = argparse.ArgumentParser(description="convert rotri-exec demos output for rotri-exec train")
     p.add_argument("src")
     p.add_argument("dst")

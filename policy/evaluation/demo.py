@@ -8,26 +8,19 @@ simulation, decision by decision; a printable report and the meshcat HTML of the
     print(report["text"])          # its last line: "... SUCCESS" or "... FAILURE"
 
 ``DEMO_SEED`` is a held-out lift_tray seed the shipped checkpoint solves; ``FAILING_SEED`` is
-one of its test seeds it fails (the tray ends up held by the left gripper alone and the
-executor refuses the infeasible proposals that follow), kept as the instructive example.
+one of its test seeds it fails (both in :mod:`policy.evaluation.checkpoints`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from policy.evaluation.checkpoints import DEMO_SEED, DEMO_TASK, FAILING_SEED, SHIPPED_NAME, checkpoint_for
 from policy.evaluation.loop import ClosedLoop, EvalConfig
-from policy.evaluation.run import (
-    SHIPPED_NAME,
-    checkpoint_for,
-    failure_html,
-    make_policy,
-    with_checkpoint_loop,
-)
+from policy.evaluation.run import failure_html, make_policy, with_checkpoint_loop
+from rotri_exec.tasks.registry import get_task
 
-DEMO_TASK = "lift_tray"
-DEMO_SEED = 1001
-FAILING_SEED = 1000
+__all__ = ["DEMO_SEED", "DEMO_TASK", "FAILING_SEED", "report_lines", "run_policy_demo", "verdict"]
 
 
 def verdict(res) -> str:
@@ -54,8 +47,6 @@ def run_policy_demo(task: str = DEMO_TASK, seed: int = DEMO_SEED, checkpoint: st
     """One episode of the task's shipped (or the given) checkpoint; returns {"result", "text", "html"}.
 
     ``text`` ends with :func:`verdict`'s line (SUCCESS or FAILURE)."""
-    from rotri_exec.tasks.registry import get_task
-
     checkpoint = checkpoint_for(checkpoint or SHIPPED_NAME, task)
     config = EvalConfig(max_decisions=max_decisions)
     if checkpoint_settings:  # the checkpoint's loop.json (its loop settings chosen on validation)

@@ -20,6 +20,7 @@ from policy.configs import ARM_VIEWS
 from rotri_exec.exceptions import EpisodeFormatError, InvalidInput
 from rotri_exec.tasks.observations import initial_object_points
 from rotri_exec.tasks.recording import RecordConfig
+from rotri_exec.tasks.registry import get_task
 from rotri_exec.tasks.render import Frame
 
 VIEWS = ARM_VIEWS  # an arm's anchor: the first view (F0) or the view at each decision
@@ -38,8 +39,6 @@ def view_points(cameras, frames, seg_ids: list[int], n: int, rng, workspace, pre
 def recorded_views(f, body: str, record: RecordConfig | None = None) -> np.ndarray:
     """[F, n, 3] the body's points at every rendered frame of an open ``rotri-episode/1`` file
     ``f`` (h5py), frame 0 being its stored F0 (``obs/f0/<body>``, n points)."""
-    from rotri_exec.tasks.registry import get_task
-
     cfg = record or RecordConfig()
     where = Path(f.filename).name
     for key in ("task", "seed"):

@@ -26,7 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from policy.configs import ARM_VIEWS
+from policy.evaluation.observe import WorldObserver
+from policy.inference import RoTriDiffPolicy
 from rotri_exec.exceptions import InvalidInput
+from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
+from rotri_exec.tasks.expert import run_expert
+from rotri_exec.tasks.motion import MotionConfig
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
 
 log = logging.getLogger(__name__)
@@ -55,18 +60,19 @@ def trained_arm_objects(checkpoint) -> tuple[str, str] | None:
     return (str(arms[0]), str(arms[1])) if arms else None
 
 
+class ClippedGripperPolicy(RoTriDiffPolicy):
+    """RoTri-Diff whose predicted gripper openness is clipped to [0, 1] (the wire format's range)."""
+
+    def predict(self, *a, **kw):
+        o = super().predict(*a, **kw)
+        clip = lambda g: None if g is None else np.clip(g, 0.0, 1.0)
+        return dataclasses.replace(o, dense_gripper=clip(o.dense_gripper), kp_gripper=clip(o.kp_gripper))
+
+
 class RoTriDiffLoopPolicy:
     def __init__(self, policy, body: str | None = None, steps: int | None = None,
                  arm_bodies: tuple[str, str] | None = None, arm_views: tuple[str, str] | None = None):
-        from policy.inference import RoTriDiffPolicy
-
-        class _Clipped(RoTriDiffPolicy):
-            def predict(self, *a, **kw):
-                o = super().predict(*a, **kw)
-                clip = lambda g: None if g is None else np.clip(g, 0.0, 1.0)
-                return dataclasses.replace(o, dense_gripper=clip(o.dense_gripper), kp_gripper=clip(o.kp_gripper))
-
-        self.policy = _Clipped(policy.net)
+        self.policy = ClippedGripperPolicy(policy.net)
         self.body = body
         self.arm_bodies = arm_bodies  # each arm's object (a checkpoint with arm_anchors)
         self.arm_views = arm_views  # and whether it is its first view or the current one
@@ -84,14 +90,10 @@ class RoTriDiffLoopPolicy:
     def from_checkpoint(cls, path, body: str | None = None, steps: int | None = None) -> RoTriDiffLoopPolicy:
         """``body`` None: the object the checkpoint was trained on (its meta.json ``object``, written by
         training from the episodes' ``object``), else the task's first primary body."""
-        from policy.inference import RoTriDiffPolicy
-
         return cls(RoTriDiffPolicy.from_checkpoint(path), body or trained_object(path), steps,
                    trained_arm_objects(path), trained_arm_views(path))
 
     def reset(self, loop, inst, world) -> None:
-        from policy.evaluation.observe import WorldObserver
-
         body = self.body or loop.task.primary[0]
         if body not in inst.bodies:
             raise InvalidInput("policy body", f"the policy observes {body!r}, which task {loop.task.name!r} does not "
@@ -124,10 +126,6 @@ class ExpertReplayPolicy:
         self.pieces: list[tuple[int, int]] = []
 
     def reset(self, loop, inst, world) -> None:
-        from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
-        from rotri_exec.tasks.expert import run_expert
-        from rotri_exec.tasks.motion import MotionConfig
-
         c = loop.cfg
         motion = MotionConfig(velocity=c.velocity, acceleration=c.acceleration, control_hz=c.control_hz,
                               record_hz=c.record_hz)

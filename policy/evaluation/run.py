@@ -7,55 +7,23 @@ import json
 import logging
 from pathlib import Path
 
-from policy.evaluation.compare import checkpoint_identity
+from policy.evaluation.checkpoints import (
+    EXPERT,
+    LOOP_FIELDS,
+    LOOP_FILE,
+    checkpoint_for,
+    checkpoint_identity,
+    resolve_checkpoint,
+)
 from policy.evaluation.loop import ClosedLoop, EpisodeResult, EvalConfig
 from policy.evaluation.metrics import summarize, table, write_results
-from rotri_exec.exceptions import ConfigError, NotFound, RotriError
+from policy.evaluation.policies import ExpertReplayPolicy, RoTriDiffLoopPolicy
+from rotri_exec.exceptions import ConfigError, RotriError
 from rotri_exec.tasks.physics_world import world_identity
+from rotri_exec.tasks.registry import get_task
+from rotri_exec.viz import export_plan_html
 
 log = logging.getLogger(__name__)
-CHECKPOINTS = Path(__file__).resolve().parent.parent / "checkpoints"
-SHIPPED = CHECKPOINTS / "tiny"  # the default scene's task (lift_tray)
-EXPERT = "expert"  # the checkpoint name that replays the scripted expert
-SHIPPED_NAME = "shipped"  # the checkpoint name that picks the shipped checkpoint of the task
-LOOP_FILE = "loop.json"  # a checkpoint's closed-loop settings (EvalConfig fields), chosen on validation
-
-
-def shipped_checkpoints() -> dict[str, Path]:
-    """task -> the shipped checkpoint trained on it (the tasks of each folder's provenance data
-    cards; ``tiny`` first, then by name)."""
-    found: dict[str, Path] = {}
-    dirs = sorted((d for d in CHECKPOINTS.iterdir() if d.is_dir()), key=lambda d: (d != SHIPPED, d.name))
-    for d in dirs:
-        prov = d / "provenance.json"
-        if not (prov.is_file() and (d / "config.json").is_file()):
-            continue
-        cards = json.loads(prov.read_text()).get("data_card") or []
-        for card in [cards] if isinstance(cards, dict) else cards:  # one card, or one per demos call
-            found.setdefault(str(card.get("task")), d)
-    return found
-
-
-def checkpoint_for(checkpoint, task: str):
-    """``checkpoint`` as given, or the task's shipped folder for the name ``'shipped'``."""
-    return shipped_for(task) if str(checkpoint) == SHIPPED_NAME else checkpoint
-
-
-def shipped_for(task: str) -> Path:
-    """The shipped checkpoint trained on ``task``; NotFound lists the tasks that have one."""
-    ships = shipped_checkpoints()
-    if task not in ships:
-        raise NotFound("shipped checkpoint for task", task, sorted(ships))
-    return ships[task]
-
-
-def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint folder (config.json + weights): RUN/best when RUN is a training run."""
-    p = Path(path)
-    for c in (p, p / "best", p / "last"):
-        if (c / "config.json").is_file():
-            return c
-    raise NotFound("checkpoint", str(path), ["a folder with config.json", "a training run with best/"])
 
 
 def checkpoint_loop(checkpoint) -> dict:
@@ -72,12 +40,6 @@ def checkpoint_loop(checkpoint) -> dict:
     except (json.JSONDecodeError, AttributeError) as e:
         raise ConfigError(f"{path}: expected {{\"config\": {{field: value}}}}: {e}") from e
     return loop_settings(cfg, path)
-
-
-# the EvalConfig fields a checkpoint may set: how its proposals are decoded (not the world's timing,
-# the executor's budget or the evaluation's own mode and budget), with their types
-LOOP_FIELDS = {"min_keypose_step": int, "gripper_window": int, "gripper_events": bool, "gripper_debounce": int,
-               "gripper_from_keyposes": bool, "snap_to_keypose": bool, "binary_gripper": bool}
 
 
 def loop_settings(cfg, where) -> dict:
@@ -109,8 +71,6 @@ def with_checkpoint_loop(config: EvalConfig | None, checkpoint, explicit: set | 
 
 def make_policy(checkpoint: str | Path | None):
     """``None`` / ``'expert'``: the scripted expert replayed; otherwise RoTri-Diff from the checkpoint."""
-    from policy.evaluation.policies import ExpertReplayPolicy, RoTriDiffLoopPolicy
-
     if checkpoint is None or str(checkpoint) == EXPERT:
         return ExpertReplayPolicy()
     return RoTriDiffLoopPolicy.from_checkpoint(resolve_checkpoint(checkpoint))
@@ -118,8 +78,6 @@ def make_policy(checkpoint: str | Path | None):
 
 def failure_html(loop: ClosedLoop, res: EpisodeResult, path: Path) -> Path | None:
     """The meshcat page of an episode's last plan (None when there is nothing to draw)."""
-    from rotri_exec.viz import export_plan_html
-
     if res.last_plan is None or (res.last_plan.timed is None and res.last_plan.path is None):
         log.info("episode %d: no plan to draw (%s)", res.seed, res.decisions[-1].outcome.value if res.decisions else "-")
         return None
@@ -136,8 +94,6 @@ def evaluate(task_name: str, checkpoint, episodes: int, seed: int, config: EvalC
     """Run ``episodes`` episodes on seeds ``seed .. seed+episodes-1``; returns the results dict.
     ``checkpoint_settings``: apply the checkpoint's ``loop.json`` to the fields not in ``explicit``
     (:func:`with_checkpoint_loop`)."""
-    from rotri_exec.tasks.registry import get_task
-
     checkpoint = EXPERT if checkpoint is None else checkpoint_for(checkpoint, task_name)
     applied: dict = {}
     if checkpoint_settings:

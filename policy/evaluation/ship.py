@@ -14,8 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 from pathlib import Path
 
+from policy.evaluation.checkpoints import LOOP_FILE
+from policy.evaluation.run import loop_settings
 from rotri_exec.exceptions import InvalidInput
 
 LIMIT_BYTES = 20_000_000
@@ -35,8 +38,6 @@ def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: d
     """Copy RUN/best to DEST with provenance; ``data`` is one demonstration directory or a list.
     ``loop``: the closed-loop settings for DEST/loop.json (checked first); without them a loop.json
     left in DEST by an earlier checkpoint is removed (it was chosen for other weights)."""
-    from policy.evaluation.run import LOOP_FILE, loop_settings
-
     if loop:
         loop_settings(loop, Path(dest) / LOOP_FILE)
     src = Path(run) / "best"
@@ -69,8 +70,6 @@ def ship(run: str | Path, data: str | Path | list, dest: str | Path, commands: d
 def write_loop(dest: str | Path, config: dict, chosen_on: str = "") -> Path:
     """DEST/loop.json: the closed-loop settings the checkpoint is evaluated and demonstrated with
     (validated as ``rotri-exec eval`` reads them)."""
-    from policy.evaluation.run import LOOP_FILE, loop_settings
-
     path = Path(dest) / LOOP_FILE
     loop_settings(config, path)
     path.write_text(json.dumps({"config": config, "chosen_on": chosen_on}, indent=1) + "\n")
@@ -145,7 +144,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
     set_only = any(a == "--set-loop" or a.startswith("--set-loop=") for a in sys.argv[1:])
     raise SystemExit(main_set_loop() if set_only else main())

@@ -13,6 +13,7 @@ limits (:mod:`rotri_exec.audit.metrics`) where the checker does not check it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
@@ -25,7 +26,12 @@ import numpy as np
 from rotri_exec import episodes
 from rotri_exec.audit import metrics as M
 from rotri_exec.audit.findings import AuditStatus, EpisodeAudit, Finding, Severity
+from rotri_exec.audit.plan_runner import PlanProcess, plan_finding
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.exceptions import ConfigError, InvalidInput, NonFiniteError
+from rotri_exec.ik import TrajectoryIK, tcp_poses
+from rotri_exec.model import DualArmModel
+from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, RobotStateIn
 
 log = logging.getLogger(__name__)
@@ -76,8 +82,6 @@ class AuditConfig:
         c = self.checks
         cd = None
         if c is not None:
-            import dataclasses
-
             cd = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(c).items()}
         return {"checks": cd, "accel_planned": self.accel_planned, "accel_limit": self.accel_limit,
                 "plan": self.plan, "plan_timeout_s": self.plan_timeout_s}
@@ -91,15 +95,11 @@ def audit_check_config(**overrides):
     data like the others, so a contact there is a finding. ``overrides`` (e.g.
     ``start_contact_depth=0.005``) replace any field.
     """
-    from rotri_exec.checks import CheckConfig
-
     return CheckConfig(**{"start_contact_depth": 0.0, **overrides})
 
 
 def default_checker_factory(model, check_config):
-    """The project's checker (rotri_exec.checks); raises ImportError where it is missing."""
-    from rotri_exec.checks import FeasibilityChecker
-
+    """The project's checker (rotri_exec.checks)."""
     return FeasibilityChecker(model, check_config or audit_check_config())
 
 
@@ -163,15 +163,10 @@ class EpisodeAuditor:
         """Model, checker, IK (and executor) for a scene (cached by its JSON)."""
         key = json.dumps(scene, sort_keys=True) if scene is not None else ""
         if key not in self._tools:
-            from rotri_exec.ik import TrajectoryIK
-            from rotri_exec.model import DualArmModel
-
             model = DualArmModel.load(scene=scene)
             tools = {"model": model, "checker": self.checker_factory(model, self.config.checks),
                      "ik": TrajectoryIK(model), "executor": None}
             if self.config.plan:
-                from rotri_exec.audit.plan_runner import PlanProcess
-
                 tools["executor"] = PlanProcess(scene, self.config.plan_timeout_s)
             self._tools[key] = tools
         return self._tools[key]
@@ -254,8 +249,6 @@ class EpisodeAuditor:
         out.metrics.update(M.episode_metrics(model, q, ep, report))
         clock.lap("metrics")
         if tools["executor"] is not None:
-            from rotri_exec.audit.plan_runner import plan_finding
-
             out.plan = tools["executor"].plan(proposal, q)
             out.findings.append(plan_finding(out.plan))
             clock.lap("plan")
@@ -269,15 +262,11 @@ class EpisodeAuditor:
         """[T, N, 4, 4] recorded object poses (sorted names), for the closure drift of single holds."""
         if not ep.objects or not ep.recorded_objects:
             return None
-        from rotri_exec.spatial import pose_to_matrix
-
         return pose_to_matrix(np.stack([o.pose for o in ep.objects.values()], axis=1))
 
     @staticmethod
     def _proposal(ep: episodes.Episode, q: np.ndarray, model) -> Proposal:
         """The episode as a proposal: its TCP poses (or FK of q), grippers, rate, scene."""
-        from rotri_exec.ik import tcp_poses
-
         tcp = ep.tcp if ep.tcp is not None else tcp_poses(model, q)
         q0 = ep.q_start if ep.q_start is not None else q[0]
         kp = None

@@ -12,15 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rotri_exec import episodes
+from rotri_exec.types import JointTrajectory
+
 log = logging.getLogger(__name__)
 
 
 def episode_page(auditor, row: dict, out: Path, name: str) -> str | None:
     """Write ``out/name`` for one audited episode; returns the file name or None."""
-    from rotri_exec import episodes
-    from rotri_exec.types import JointTrajectory
-
-    try:
+    try:  # optional: the viewer needs meshcat
         from rotri_exec.viz import export_html, offline_viewer, show_plan
         from rotri_exec.viz.plan_view import PlanView
     except ImportError as exc:

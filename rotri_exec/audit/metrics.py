@@ -16,7 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 
+import pinocchio as pin
+
 from rotri_exec.audit.findings import Finding, Severity
+from rotri_exec.ik import tcp_poses
+from rotri_exec.rotri import relative_pose
+from rotri_exec.spatial import rotation_angle
 
 ACCEL_PLANNED = 10.0  # [rad/s^2] vendor motion-planning default
 ACCEL_SDK = 20.0  # [rad/s^2] the SDK's clamp
@@ -60,10 +65,6 @@ def closure_drift(model, q: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, n
     Returns:
         (drift_mm [T], drift_deg [T]); NaN where both do not hold the same object.
     """
-    from rotri_exec.ik import tcp_poses
-    from rotri_exec.rotri import relative_pose
-    from rotri_exec.spatial import rotation_angle
-
     T = len(q)
     mm = np.full(T, np.nan)
     deg = np.full(T, np.nan)
@@ -132,9 +133,6 @@ class InterArmDistance:
     """Minimum inter-arm distance per configuration (Pinocchio computeDistances, inter-arm pairs only)."""
 
     def __init__(self, model):
-        import pinocchio as pin
-
-        self.pin = pin
         self.model = model
         self.data = model.model.createData()
         self.geom_data = pin.GeometryData(model.geom_model)
@@ -144,7 +142,6 @@ class InterArmDistance:
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """[T, 12] -> [T] minimum signed distance between the arms [m] (positive = free)."""
-        pin = self.pin
         m, gm, gd = self.model.model, self.model.geom_model, self.geom_data
         out = np.empty(len(q))
         for t, qt in enumerate(np.asarray(q, float)):

@@ -17,6 +17,9 @@ import sys
 import numpy as np
 
 from rotri_exec.audit.findings import Finding, Severity
+from rotri_exec.config import ExecutorConfig
+from rotri_exec.model import DualArmModel
+from rotri_exec.pipeline import Executor
 
 log = logging.getLogger(__name__)
 
@@ -40,10 +43,6 @@ def plan_summary(plan, q: np.ndarray) -> dict:
 
 def _serve(conn, scene) -> None:
     """Child process: build the executor once, then plan what arrives until EOF."""
-    from rotri_exec.config import ExecutorConfig
-    from rotri_exec.model import DualArmModel
-    from rotri_exec.pipeline import Executor
-
     # a recorded episode is one trajectory whose grasps the recording made: a handover in it is not
     # deferred (ExecutorConfig.confirm_handover is for executing proposals step by step)
     executor = Executor(DualArmModel.load(scene=scene), ExecutorConfig(confirm_handover=False))

@@ -1,4 +1,8 @@
-"""Matplotlib figures of an audit, saved as PNG files into the report folder (Agg backend)."""
+"""Matplotlib figures of an audit, saved as PNG files into the report folder.
+
+Figures are made with :class:`matplotlib.figure.Figure` directly (no pyplot): nothing is
+shown, no GUI backend is chosen for the process, and each figure is freed with its object.
+"""
 
 from __future__ import annotations
 
@@ -6,17 +10,14 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
+
+from rotri_exec import episodes
+from rotri_exec.audit.metrics import InterArmDistance, closure_drift
+from rotri_exec.audit.summary import DIST_EDGES, DRIFT_EDGES
+from rotri_exec.types import JointTrajectory
 
 log = logging.getLogger(__name__)
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _bar_hist(ax, edges, counts, xlabel, scale=1.0):
@@ -28,33 +29,27 @@ def _bar_hist(ax, edges, counts, xlabel, scale=1.0):
 
 def histograms(summary, out: Path) -> dict[str, str]:
     """The two dataset histograms; returns {key: file name}."""
-    plt = _plt()
-    from rotri_exec.audit.report import DIST_EDGES, DRIFT_EDGES
-
     files = {}
-    fig, ax = plt.subplots(figsize=(6, 3.2), dpi=100)
+    fig = Figure(figsize=(6, 3.2), dpi=100)
+    ax = fig.subplots()
     _bar_hist(ax, DIST_EDGES, summary.dist_hist, "min inter-arm distance per episode [cm]", 100.0)
     ax.axvline(0.0, color="#c0392b", lw=1)
     ax.set_title(f"min inter-arm distance ({summary.n_dist} episodes; <= 0 is a collision)", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "hist_inter_arm_distance.png")
-    plt.close(fig)
     files["distance"] = "hist_inter_arm_distance.png"
-    fig, ax = plt.subplots(figsize=(6, 3.2), dpi=100)
+    fig = Figure(figsize=(6, 3.2), dpi=100)
+    ax = fig.subplots()
     _bar_hist(ax, DRIFT_EDGES, summary.drift_hist, "max closure drift per episode [mm]")
     ax.set_title(f"closure drift during bimanual holds ({summary.n_drift} episodes with a hold)", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "hist_closure_drift.png")
-    plt.close(fig)
     files["drift"] = "hist_closure_drift.png"
     return files
 
 
 def episode_series(auditor, row: dict) -> dict[str, np.ndarray] | None:
     """Per-step inter-arm distance [m] and closure drift [mm] of one audited episode."""
-    from rotri_exec import episodes
-    from rotri_exec.audit.metrics import InterArmDistance, closure_drift
-
     r = row.get("ref") or {}
     ref = episodes.EpisodeRef(row["id"], row["path"], r.get("kind", "hdf5"), r.get("offset", 0), r.get("line", 0))
     try:
@@ -70,8 +65,6 @@ def episode_series(auditor, row: dict) -> dict[str, np.ndarray] | None:
         q = res.q
     dist = InterArmDistance(model)(q)
     mm, _ = closure_drift(model, q, ep.held)
-    from rotri_exec.types import JointTrajectory
-
     report = tools["checker"].evaluate(JointTrajectory(q, ep.gripper, ep.dt), ep.scene_at(0), None,
                                        object_poses=auditor._object_poses(ep))
     for c in report.checks:  # prefer the checker's per-step drift (the grasps it detects)
@@ -84,13 +77,13 @@ def worst_series(worst: list[dict], out: Path, auditor=None) -> list[dict]:
     """A plot over time for each of the worst episodes; returns [{id, file}]."""
     if not worst:
         return []
-    plt = _plt()
     made = []
     for i, row in enumerate(worst):
         s = episode_series(auditor, row)
         if s is None:
             continue
-        fig, ax = plt.subplots(figsize=(7, 3), dpi=100)
+        fig = Figure(figsize=(7, 3), dpi=100)
+        ax = fig.subplots()
         ax.plot(s["t"], 100 * s["inter_arm_distance"], color="#4878a8", label="min inter-arm distance [cm]")
         ax.axhline(0.0, color="#c0392b", lw=0.8)
         ax.set_xlabel("time [s]")
@@ -107,6 +100,5 @@ def worst_series(worst: list[dict], out: Path, auditor=None) -> list[dict]:
         fig.tight_layout()
         name = f"worst_{i:02d}.png"
         fig.savefig(out / name)
-        plt.close(fig)
         made.append({"id": row["id"], "file": name})
     return made

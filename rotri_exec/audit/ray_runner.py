@@ -13,6 +13,7 @@ import logging
 from collections.abc import Iterator
 from itertools import islice
 
+from rotri_exec.audit.chunks import chunks
 from rotri_exec.audit.episode import AuditConfig, EpisodeAuditor
 from rotri_exec.exceptions import ConfigError
 
@@ -21,7 +22,7 @@ log = logging.getLogger(__name__)
 
 def _import_ray():
     try:
-        import ray
+        import ray  # optional extra (rotri-exec[ray])
     except ImportError:
         raise ConfigError('--ray needs Ray: pip install "ray==2.60.*"') from None
     return ray
@@ -39,7 +40,6 @@ def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int,
             compiled kernels), before the first chunk is sent: what came before is start-up.
     """
     ray = _import_ray()
-    from rotri_exec.audit.runner import _chunks
 
     started_here = False
     if not ray.is_initialized():
@@ -69,16 +69,16 @@ def ray_results(refs: Iterator, config: AuditConfig, address: str, workers: int,
         ray.get([a.ready.remote() for a in actors])
         if on_ready is not None:
             on_ready()
-        chunks = _chunks(refs, chunk)
+        work = chunks(refs, chunk)
         pending = {}
-        for k, c in enumerate(islice(chunks, 2 * workers)):
+        for k, c in enumerate(islice(work, 2 * workers)):
             pending[actors[k % workers].audit.remote(c)] = k % workers
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
                 actor = pending.pop(ref)
                 yield from ray.get(ref)
-                nxt = next(chunks, None)
+                nxt = next(work, None)
                 if nxt is not None:
                     pending[actors[actor].audit.remote(nxt)] = actor
         for a in actors:

@@ -14,14 +14,18 @@ import logging
 import multiprocessing as mp
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from itertools import islice
 from pathlib import Path
 
+from tqdm import tqdm
+
 from rotri_exec import episodes
+from rotri_exec.audit.chunks import chunks
 from rotri_exec.audit.episode import AuditConfig, EpisodeAuditor
+from rotri_exec.audit.ray_runner import ray_results
 from rotri_exec.audit.state import ResultStore
 from rotri_exec.exceptions import ConfigError
 
@@ -41,15 +45,6 @@ def _init_worker(config: AuditConfig, checker_factory) -> None:
 
 def _audit_chunk(refs: list[episodes.EpisodeRef]) -> list[dict]:
     return [_AUDITOR.audit(r).to_dict(series=False) for r in refs]
-
-
-def _chunks(it: Iterable, n: int) -> Iterator[list]:
-    it = iter(it)
-    while True:
-        c = list(islice(it, n))
-        if not c:
-            return
-        yield c
 
 
 @dataclass
@@ -134,8 +129,6 @@ class AuditRunner:
 
     def _results(self, refs: Iterator[episodes.EpisodeRef], on_ready=None) -> Iterator[dict]:
         if self.ray_address:
-            from rotri_exec.audit.ray_runner import ray_results
-
             yield from ray_results(refs, self.config, self.ray_address, self.workers, self.chunk,
                                    self.checker_factory, on_ready)
         elif self.workers == 1:
@@ -152,7 +145,7 @@ class AuditRunner:
     def _pool_results(self, refs: Iterator[episodes.EpisodeRef], on_ready=None) -> Iterator[dict]:
         global _AUDITOR
         fork = sys.platform.startswith("linux")
-        chunks = _chunks(refs, self.chunk)
+        work = chunks(refs, self.chunk)
         if fork:
             # audit the first chunk here: models, checker and its JIT are then warm in
             # this process, and every forked worker inherits them instead of rebuilding
@@ -161,7 +154,7 @@ class AuditRunner:
                 _AUDITOR.tools(None)
             if on_ready is not None:
                 on_ready()
-            first = next(chunks, None)
+            first = next(work, None)
             if first is None:
                 return
             yield from _audit_chunk(first)
@@ -170,12 +163,12 @@ class AuditRunner:
         try:
             with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
                                      initargs=(self.config, self.checker_factory)) as pool:
-                pending = {pool.submit(_audit_chunk, c) for c in islice(chunks, max_in_flight)}
+                pending = {pool.submit(_audit_chunk, c) for c in islice(work, max_in_flight)}
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for fut in done:
                         yield from fut.result()
-                        nxt = next(chunks, None)
+                        nxt = next(work, None)
                         if nxt is not None:
                             pending.add(pool.submit(_audit_chunk, nxt))
         finally:
@@ -193,6 +186,4 @@ class _NoBar:
 def _progress(total: int, initial: int, enabled: bool):
     if not enabled:
         return _NoBar()
-    from tqdm import tqdm
-
     return tqdm(total=total, initial=initial, unit="ep", desc="audit", file=sys.stderr, dynamic_ncols=True)

@@ -26,9 +26,12 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from rotri_exec.episodes import Episode, write_episode
+from rotri_exec.ik import TrajectoryIK, tcp_poses
+from rotri_exec.types import JointTrajectory
 
 log = logging.getLogger(__name__)
 
@@ -88,8 +91,6 @@ class Generator:
             return False
         if self.checker is None:
             return True
-        from rotri_exec.types import JointTrajectory
-
         rep = self.checker.evaluate(JointTrajectory(q, ep.gripper, ep.dt), ep.scene_at(0), None)
         return bool(rep.feasible) and not any(getattr(c, "near_miss", False) for c in rep.checks)
 
@@ -109,8 +110,6 @@ class Generator:
 
     def _bar_start(self):
         """Both TCPs pointing down at home, turned so that a bar along world y lies between the pads."""
-        from rotri_exec.ik import tcp_poses
-
         q0 = self.model.home.copy()
         q0[5] = q0[11] = np.pi / 2
         tcp = tcp_poses(self.model, q0[None])[0]
@@ -119,8 +118,6 @@ class Generator:
 
     def bimanual(self, drift_mm: float = 0.0) -> tuple[Episode, np.ndarray]:
         """Both grippers hold a bar and lift it 10 cm; the right TCP optionally drifts (bump at k)."""
-        from rotri_exec.ik import TrajectoryIK
-
         m, T = self.model, self.T
         q0, tcp0, bar0 = self._bar_start()
         lift = 0.10 * min_jerk(T, 2, T - 3)
@@ -161,8 +158,6 @@ class Generator:
 
     def write(self, out_dir: str | Path, n_clean: int = 3) -> dict:
         """Write the dataset; returns (and writes ``planted.json``) the expected findings."""
-        import h5py
-
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         k = self.k
@@ -173,8 +168,6 @@ class Generator:
             ids.append(f"clean_{i:03d}.h5")
         lift, _ = self.bimanual(0.0)
         write_episode(out / "clean_bimanual.h5", lift)
-        from rotri_exec.ik import tcp_poses
-
         tcp_only = Episode.create(tcp=tcp_poses(self.model, clean[0].q), q_start=clean[0].q[0],
                                   gripper=clean[0].gripper, rate_hz=RATE_HZ, objects=dict(clean[0].objects))
         write_episode(out / "clean_tcp_only.h5", tcp_only)

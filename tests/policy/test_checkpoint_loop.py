@@ -7,14 +7,9 @@ import shutil
 
 import pytest
 
+from policy.evaluation.checkpoints import EXPERT, LOOP_FILE, shipped_for
 from policy.evaluation.loop import EvalConfig
-from policy.evaluation.run import (
-    EXPERT,
-    LOOP_FILE,
-    checkpoint_loop,
-    shipped_for,
-    with_checkpoint_loop,
-)
+from policy.evaluation.run import checkpoint_loop, with_checkpoint_loop
 from rotri_exec.exceptions import ConfigError
 
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from policy.configs import ABLATIONS, get_config
-from policy.evaluation.compare import cells, load, markdown, variant_of
+from policy.evaluation.checkpoints import variant_of
+from policy.evaluation.compare import cells, load, markdown
 from rotri_exec.exceptions import InvalidInput
 
 
@@ -108,7 +109,7 @@ def test_cli_merges_a_glob_and_reports_missing_files(tmp_path, capsys):
 def test_table_from_recorded_identity_after_the_checkpoint_is_gone(tmp_path):
     import shutil
 
-    from policy.evaluation.compare import checkpoint_identity
+    from policy.evaluation.checkpoints import checkpoint_identity
 
     ck = _checkpoint(tmp_path, "sp5", "sparse5", 2)
     ident = checkpoint_identity(str(ck))

@@ -19,7 +19,7 @@ from policy.evaluation.loop import (
 )
 from policy.evaluation.metrics import summarize
 from policy.evaluation.policies import ExpertReplayPolicy
-from policy.evaluation.run import shipped_checkpoints
+from policy.evaluation.checkpoints import shipped_checkpoints
 from rotri_exec.exceptions import ConfigError, InvalidInput
 from rotri_exec.ik import tcp_poses
 from rotri_exec.tasks.registry import get_task, task_names
@@ -332,12 +332,12 @@ def test_ik_only_scene_lets_go_where_the_gripper_opens():
 def test_shipped_checkpoint_is_found_by_the_task_of_its_data_cards(tmp_path, monkeypatch):
     import json
 
-    from policy.evaluation import run as run_mod
+    from policy.evaluation import checkpoints as ckpt_mod
     from rotri_exec.exceptions import NotFound
 
     if not (SHIPPED / "provenance.json").is_file():
         pytest.skip("no shipped checkpoint in policy/checkpoints/tiny")
-    assert run_mod.shipped_for("lift_tray") == SHIPPED  # the default scene's task
+    assert ckpt_mod.shipped_for("lift_tray") == SHIPPED  # the default scene's task
     # a folder per checkpoint: the task comes from its provenance's data cards, tiny wins a tie
     for name, task in (("tiny", "lift_tray"), ("a_other", "lift_tray"), ("ball", "lift_ball"), ("bare", "x")):
         d = tmp_path / name
@@ -346,11 +346,11 @@ def test_shipped_checkpoint_is_found_by_the_task_of_its_data_cards(tmp_path, mon
         (d / "provenance.json").write_text(json.dumps({"data_card": cards}))
         if name != "bare":  # no config.json: not a checkpoint
             (d / "config.json").write_text("{}")
-    monkeypatch.setattr(run_mod, "CHECKPOINTS", tmp_path)
-    monkeypatch.setattr(run_mod, "SHIPPED", tmp_path / "tiny")
-    assert run_mod.shipped_checkpoints() == {"lift_tray": tmp_path / "tiny", "lift_ball": tmp_path / "ball"}
+    monkeypatch.setattr(ckpt_mod, "CHECKPOINTS", tmp_path)
+    monkeypatch.setattr(ckpt_mod, "SHIPPED", tmp_path / "tiny")
+    assert ckpt_mod.shipped_checkpoints() == {"lift_tray": tmp_path / "tiny", "lift_ball": tmp_path / "ball"}
     with pytest.raises(NotFound, match="lift_ball, lift_tray"):
-        run_mod.shipped_for("push_buttons")
+        ckpt_mod.shipped_for("push_buttons")
 
 
 def test_eval_cli_writes_results_that_name_their_policy(tmp_path, capsys):
@@ -358,8 +358,8 @@ def test_eval_cli_writes_results_that_name_their_policy(tmp_path, capsys):
     seed, folder) so ``rotri-exec compare`` reads it without the checkpoint; the expert succeeds."""
     import json
 
-    from policy.evaluation.compare import checkpoint_identity, load
-    from policy.evaluation.run import shipped_for
+    from policy.evaluation.checkpoints import checkpoint_identity, shipped_for
+    from policy.evaluation.compare import load
     from rotri_exec.cli import main
 
     assert main(["eval", "--task", "lift_ball", "--checkpoint", "expert", "--episodes", "1", "--seed", "1000",
