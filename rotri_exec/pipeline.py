@@ -9,6 +9,12 @@
     5. timing      TOPPRA -> timed trajectory at the controller rate
     6. final check the sampled trajectory at the controller rate -> report_after
 
+A stage that fails returns its typed status; the plan's ``reason_code`` comes from the one
+table of :mod:`rotri_exec.reasons`, never from a message's words. The replan splice is
+:func:`rotri_exec.planning.splice.splice`, a handover's deferral :mod:`rotri_exec.grasping.handover`.
+``Mode.IK_ONLY`` runs the same IK, checks, timing and final check without the projection, the
+planner or any refusal (the evaluation's baseline).
+
 Expected infeasibility is a status with a reason; broken contracts (bad shapes, NaN,
 unknown names, a start outside the limits or in collision, targets far outside the
 workspace) raise :class:`~rotri_exec.exceptions.InvalidInput`. Nothing reaches a backend
@@ -24,6 +30,7 @@ final check; a stage that meets it stops, and the plan is infeasible with reason
 from __future__ import annotations
 
 import dataclasses
+import enum
 import logging
 import time
 from contextlib import contextmanager
@@ -32,11 +39,20 @@ import numpy as np
 
 from rotri_exec.anchor import anchor_at_state
 from rotri_exec.budget import Deadline
+from rotri_exec.checks import FeasibilityChecker
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import BudgetExceeded, InvalidInput
+from rotri_exec.grasping.handover import deferred_release, hold_until, with_note
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.plan import InfeasibleReason, Plan, PlanStatus
+from rotri_exec.planning import FallbackPlanner
+from rotri_exec.planning.splice import splice
+from rotri_exec.projection import Projector
+from rotri_exec.projection.result import ProjectionFailure, ProjectionStatus
+from rotri_exec.reasons import CheckVerdict, Stage, reason_code
+from rotri_exec.timing import TimeParameterizer
+from rotri_exec.timing.result import TimingStatus
 from rotri_exec.types import (
     ARMS,
     JointTrajectory,
@@ -58,15 +74,14 @@ def default_scene(model: DualArmModel) -> Scene:
     return Scene(objs, {"left": None, "right": None})
 
 
-def scene_at(schedule, scene: Scene, t: int) -> Scene:
-    """``scene`` with every object where the grasp schedule has it at step ``t`` (what was
-    carried or let go before t has moved) and what is held at t as held."""
-    from rotri_exec.spatial import matrix_to_pose
+class Mode(str, enum.Enum):
+    """Which stages :meth:`Executor.plan` runs."""
 
-    poses = {n: matrix_to_pose(schedule.object_poses[t, i]) for i, n in enumerate(schedule.names)}
-    objs = tuple(SceneObject(o.name, o.shape, poses.get(o.name, o.pose)) for o in scene.objects)
-    held = {a: (h[0] if h else None) for a, h in schedule.held_at(t).items()}
-    return Scene(objs, held, dict(scene.attached))
+    FULL = "full"  # every stage; a stage that fails refuses the plan
+    # IK, checks, timing and the final check, no projection, planning, deferral or retime, and no
+    # refusal: the first failure the full pipeline would refuse on is the plan's verdict, and the
+    # plan carries what was timed (the ablation baseline executes it)
+    IK_ONLY = "ik_only"
 
 
 class _Clock:
@@ -105,11 +120,6 @@ class Executor:
     """
 
     def __init__(self, model: DualArmModel | None = None, config: ExecutorConfig | None = None):
-        from rotri_exec.checks import FeasibilityChecker
-        from rotri_exec.planning import FallbackPlanner
-        from rotri_exec.projection import Projector
-        from rotri_exec.timing import TimeParameterizer
-
         self.model = model or DualArmModel.load()
         self.config = config or ExecutorConfig()
         c = self.config
@@ -207,7 +217,8 @@ class Executor:
 
     # ---- the stages ---------------------------------------------------------------
     def plan(self, proposal: Proposal, state: RobotStateIn | None = None, scene: Scene | None = None,
-             q_init: np.ndarray | None = None, deadline: Deadline | None = None) -> Plan:
+             q_init: np.ndarray | None = None, deadline: Deadline | None = None,
+             mode: Mode | str = Mode.FULL) -> Plan:
         """Plan a proposal.
 
         Args:
@@ -218,16 +229,18 @@ class Executor:
             deadline: the plan's :class:`~rotri_exec.budget.Deadline` (default
                 ``ExecutorConfig.budget_s`` from now). Once it has passed the stage running stops
                 and the plan is infeasible, ``budget_exceeded``.
+            mode: :class:`Mode` (``full``, or ``ik_only``: the ablation baseline).
         """
+        mode = Mode(mode)
         deadline = deadline or Deadline(self.config.budget_s)
         self.checker.forget()  # one plan's checks share their work, plans do not
         clock = _Clock()
         done: dict = {}  # what the pipeline did before a stop (the path, the anchoring, a deferral's cut)
         try:
-            return self._plan(proposal, state, scene, q_init, deadline, clock, done)
+            return self._plan(proposal, state, scene, q_init, deadline, clock, done, mode)
         except BudgetExceeded as exc:
             stage = getattr(exc, "pipeline_stage", exc.stage)
-            reason = self._with_note(budget_reason(deadline, stage, clock.ms), done.get("deferred"))
+            reason = with_note(budget_reason(deadline, stage, clock.ms), done.get("deferred"))
             log.info("plan stopped: %s", reason)
             details = dict(done.get("details", {}))
             details["budget"] = {"stage": stage, "elapsed_s": round(deadline.elapsed(), 4),
@@ -238,86 +251,85 @@ class Executor:
                         details=details)
 
     def _plan(self, proposal: Proposal, state, scene, q_init, deadline: Deadline, clock: _Clock,
-              done: dict) -> Plan:
-        def over_budget(stage: str) -> BudgetExceeded:
-            """A stage returned its own budget status: the plan's answer names the stage."""
-            return BudgetExceeded(stage, deadline.elapsed(), deadline.budget_s)
-
+              done: dict, mode: Mode) -> Plan:
+        full = mode is Mode.FULL
         state = state or proposal.state
         scene = scene or proposal.scene or default_scene(self.model)
-        if proposal.object is not None:
-            scene.object(proposal.object)
-        with clock.stage("validate"):
-            self._validate(proposal, state, scene)
+        if full:  # the baseline refuses nothing, bad input included
+            if proposal.object is not None:
+                scene.object(proposal.object)
+            with clock.stage("validate"):
+                self._validate(proposal, state, scene)
 
         with clock.stage("ik"):
             proposal, gap, ik = self.solve_ik(proposal, state, q_init, deadline)
             deadline.check("ik")
         anchored = gap is not None and not gap.at_state
-        grip = proposal.grippers()
+        first: list = []  # ik_only: the first refusal (code, reason); the baseline goes on regardless
         if np.any(ik.status == IKStatus.UNREACHABLE):
             t, a = ik.unreachable[0]
-            arm = ("left", "right")[a]
-            return Plan(PlanStatus.INFEASIBLE, f"the {arm} target at step {t} is unreachable "
-                        f"(IK residual {1e3 * ik.pos_err[t, a]:.1f} mm)", InfeasibleReason.UNREACHABLE,
-                        timings_ms=clock.ms)
-        path = JointTrajectory(ik.q, grip, proposal.dt)
+            why = (f"the {ARMS[a]} target at step {t} is unreachable "
+                   f"(IK residual {1e3 * ik.pos_err[t, a]:.1f} mm)")
+            code = reason_code(Stage.IK, IKStatus.UNREACHABLE)
+            if full:
+                return Plan(PlanStatus.INFEASIBLE, why, code, timings_ms=clock.ms)
+            first.append((code, why))
+        path = JointTrajectory(ik.q, proposal.grippers(), proposal.dt)
         with clock.stage("checks"):
             before = self.checker.evaluate(path, scene, proposal, deadline=deadline)
         status = PlanStatus.UNCHANGED
+        details: dict = {"start_anchored": gap.to_dict()} if anchored else {}
         plan_kw: dict = {}
-        if anchored:
-            plan_kw["details"] = {"start_anchored": gap.to_dict()}
         q_ik, raw = ik.q, before  # raw: the proposal as given (report_before), before a deferral's cut
-        deferred = self._deferred_release(before) if self.config.confirm_handover else None
+        deferred = deferred_release(before) if full and self.config.confirm_handover else None
         if deferred is not None:
-            proposal, path = self._hold_until(proposal, path, deferred)
+            proposal, path = hold_until(proposal, path, deferred)
             q_ik = path.q
-            plan_kw.setdefault("details", {})["deferred_release"] = deferred
-        done.update(path=path, report_before=raw, deferred=deferred, details=plan_kw.get("details", {}))
+            details["deferred_release"] = deferred
+        done.update(path=path, report_before=raw, deferred=deferred, details=details)
         if deferred is not None:
             with clock.stage("checks"):
                 before = self.checker.evaluate(path, scene, proposal, deadline=deadline)
 
-        def refuse(reason: str, code: InfeasibleReason, **kw) -> Plan:
-            """An infeasible plan with what the pipeline did so far (anchoring, the deferral's cut)."""
-            return Plan(PlanStatus.INFEASIBLE, self._with_note(reason, deferred), code, path=path.q,
-                        report_before=raw, timings_ms=clock.ms, details=plan_kw.get("details", {}), **kw)
+        def refuse(stage: Stage, outcome, reason: str, **kw) -> Plan | None:
+            """The infeasible plan of a stage that failed with ``outcome`` (its code from the one
+            table), with what the pipeline did so far (anchoring, the deferral's cut); ik_only:
+            None, the refusal kept for the plan's verdict. A budget outcome stops the plan."""
+            code = reason_code(stage, outcome)
+            if code is InfeasibleReason.BUDGET_EXCEEDED:
+                raise BudgetExceeded(stage.value, deadline.elapsed(), deadline.budget_s)
+            if not full:
+                first.append((code, reason))
+                return None
+            return Plan(PlanStatus.INFEASIBLE, with_note(reason, deferred), code, path=path.q,
+                        report_before=raw, timings_ms=clock.ms, details=details, **kw)
 
-        drop = before.check("release_support")
-        if not (drop.passed or drop.advisory):  # a gripper command: nothing the projection or planner moves
-            w = drop.where
-            return refuse(f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
-                          f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "
-                          f"({drop.details['support'] or 'none'}) and the other gripper does not hold it: it would "
-                          f"fall (release_drop {100 * self.checker.cfg.release_drop:.1f} cm)",
-                          InfeasibleReason.UNSUPPORTED_RELEASE)
-        if not before.feasible:
+        if CheckVerdict.of(before) is CheckVerdict.RELEASE_UNSUPPORTED:
+            # a gripper command: nothing the projection or planner moves
+            refused = refuse(Stage.CHECKS, CheckVerdict.RELEASE_UNSUPPORTED, self._release_reason(before))
+            if refused is not None:
+                return refused
+        if full and not before.feasible:
             with clock.stage("projection"):
                 proj = self.projector.project(path, proposal=proposal, scene=scene, q_ik=q_ik, deadline=deadline)
-            if proj.failure is not None and proj.failure.name == "BUDGET_EXHAUSTED" and deadline.expired():
-                raise over_budget("projection")
-            if proj.status.name == "PROJECTED":
+            if proj.status is ProjectionStatus.PROJECTED:
                 path = proj.traj
                 status = PlanStatus.PROJECTED
                 plan_kw.update(max_ee_deviation=float(proj.max_ee_deviation), deviation_step=proj.where)
             elif self.config.replan and self._collision_only(proj):
                 with clock.stage("planning"):
-                    rp = self._replan(path, proj, scene, proposal, deadline)
-                if (rp is None or not rp[0]) and deadline.expired():
-                    raise over_budget("planning")
-                if rp is None or not rp[0]:
-                    why = rp[1] if rp else "no collision-free path was found"
-                    code = InfeasibleReason.PLANNER_TIMEOUT if "timeout" in why.lower() else InfeasibleReason.PROJECTION_FAILED
-                    return refuse(why, code)
-                path, planner = rp[2], rp[3]
+                    rp = splice(self.checker, self.planner, path, scene, proposal, deadline)
+                if not rp.ok:
+                    return refuse(Stage.PLANNING, rp.outcome, rp.reason)
+                path = rp.path
                 status = PlanStatus.REPLANNED
-                plan_kw.update(planner=planner)
-            else:
-                code = (InfeasibleReason.BUDGET_EXCEEDED if proj.reason and "time budget" in proj.reason
-                        else InfeasibleReason.CLOSURE_IMPOSSIBLE if proj.reason and "closure" in proj.reason
-                        else InfeasibleReason.PROJECTION_FAILED)
-                return refuse(proj.reason or "projection failed", code)
+                plan_kw.update(planner=rp.planner)
+            elif proj.status is ProjectionStatus.INFEASIBLE:
+                return refuse(Stage.PROJECTION, proj.failure, proj.reason)
+            else:  # UNCHANGED: what fails is nothing the projection changes (its own checks pass)
+                failed = ", ".join(c.name for c in before.checks if not c.passed)
+                return refuse(Stage.PROJECTION, proj.status, f"projection failed: it changes nothing and the "
+                              f"checks still fail ({failed})")
 
         if anchored and not np.array_equal(path.q[0], state.q):
             # the projection may move step 0 by a trace (it is a QP variable): the plan starts at the
@@ -328,29 +340,36 @@ class Executor:
             path = JointTrajectory(q, path.gripper, path.dt)
         with clock.stage("timing"):
             timing = self.timer.parameterize(path, deadline=deadline)
-        if timing.status.name == "BUDGET_EXCEEDED":
-            raise over_budget("timing")
-        if timing.status.name != "OK":
-            return refuse(f"time parameterization failed: {timing.status.name}"
-                          f" (TOPPRA code {getattr(timing, 'toppra_code', None)})", InfeasibleReason.TIMING_FAILED)
+        if not timing.ok:
+            refused = refuse(Stage.TIMING, timing.status, f"time parameterization failed: {timing.status.name}"
+                             f" (TOPPRA code {timing.toppra_code})")
+            if refused is not None:
+                return refused
+            return self._baseline(first, None, path, raw, None, clock, details)
         timed = timing.timed
         with clock.stage("final_check"):
             after = self.checker.evaluate(timed.as_joint_trajectory(), scene, None, deadline=deadline)
         over = deadline.expired()
-        if (not after.feasible and not over and self.retimer is not None
+        if (full and not after.feasible and not over and self.retimer is not None
                 and timing.path_deviation > self.retimer.config.path_tolerance):
             with clock.stage("retime"):
                 retimed = self._retime(path, timing, after, scene, deadline)
             if retimed is not None:
                 info, timing, after = retimed
-                plan_kw.setdefault("details", {})["retimed"] = info
+                details["retimed"] = info
                 timed = timing.timed
-        if not after.feasible:
+        verdict = CheckVerdict.of(after)
+        if verdict is not None:
             failed = ", ".join(c.name for c in after.checks if not c.passed)
-            twice = (" (also when timed again closer to the path)" if "retimed" in plan_kw.get("details", {})
-                     else " (the plan's budget was spent: not timed again)" if over and self.retimer is not None else "")
-            return refuse(f"the timed trajectory fails the final check ({failed}){twice}",
-                          InfeasibleReason.FINAL_CHECK_FAILED, report_after=after)
+            twice = (" (also when timed again closer to the path)" if "retimed" in details
+                     else " (the plan's budget was spent: not timed again)" if full and over and self.retimer is not None
+                     else "")
+            refused = refuse(Stage.FINAL_CHECK, verdict, f"the timed trajectory fails the final check ({failed}){twice}",
+                             report_after=after)
+            if refused is not None:
+                return refused
+        if not full:
+            return self._baseline(first, timed, path, raw, after, clock, details)
         if status == PlanStatus.REPLANNED or "max_ee_deviation" not in plan_kw:
             dev = self._deviation(path.q, proposal)
             if status != PlanStatus.UNCHANGED:
@@ -360,39 +379,28 @@ class Executor:
             reason = "projected onto the feasible set: " + ", ".join(c.name for c in before.checks if not c.passed)
         elif status == PlanStatus.REPLANNED:
             reason = "a colliding segment was replanned around the obstacle"
-        reason = self._with_note(reason, deferred)
+        reason = with_note(reason, deferred)
         return Plan(status, reason, None, timed=timed, path=path.q, gripper_path=path.gripper,
-                    report_before=raw, report_after=after, timings_ms=clock.ms, **plan_kw)
+                    report_before=raw, report_after=after, timings_ms=clock.ms, details=details, **plan_kw)
 
     @staticmethod
-    def _deferred_release(report) -> dict | None:
-        """The first release (``release_support``'s handovers) into a hold that begins in this
-        trajectory, not a measured one: ``{step, arm, object, receiver, received_at}``, or None."""
-        for h in report.check("release_support").details.get("handovers", []):
-            if h["received_at"] is not None:
-                return {**h, "receiver": ARMS[1 - ARMS.index(h["arm"])]}
-        return None
+    def _baseline(first: list, timed, path: JointTrajectory, raw, after, clock: _Clock, details: dict) -> Plan:
+        """The ik_only plan: its verdict is the first refusal the full pipeline would have made
+        (unchanged when none), and it carries whatever was timed, checked or not: the baseline
+        executes it."""
+        code, reason = first[0] if first else (None, None)
+        return Plan(PlanStatus.UNCHANGED if code is None else PlanStatus.INFEASIBLE, reason, code, timed=timed,
+                    path=path.q, gripper_path=path.gripper, report_before=raw, report_after=after,
+                    timings_ms=clock.ms, details=details)
 
-    @staticmethod
-    def _with_note(reason: str | None, deferred: dict | None) -> str | None:
-        """``reason`` with the deferral's note (the plan ends at a release into an unmeasured grasp)."""
-        if deferred is None:
-            return reason
-        d = deferred
-        note = (f"ends at step {d['step']}, where the {d['arm']} gripper would let go of {d['object']!r} into the "
-                f"{d['receiver']} gripper's grasp of step {d['received_at']}: that grasp is measured first")
-        return f"{reason}; {note}" if reason else note
-
-    @staticmethod
-    def _hold_until(proposal: Proposal, path: JointTrajectory, deferred: dict):
-        """(proposal, path) up to the deferred release step, the releasing gripper still closed there."""
-        r, a = int(deferred["step"]), ARMS.index(deferred["arm"])
-        if r < 1:  # the grasp schedule acts from step 1 on: a release needs the gripper closed before it
-            raise ValueError(f"a release at step {r} cannot be deferred")
-        g = np.array(path.gripper[: r + 1], float, copy=True)
-        g[r, a] = g[r - 1, a]
-        cut = proposal.head(r + 1)
-        return cut.with_grippers(g), JointTrajectory(path.q[: r + 1], g, path.dt)
+    def _release_reason(self, report) -> str:
+        """The sentence of a failed ``release_support``."""
+        drop = report.check("release_support")
+        w = drop.where
+        return (f"the {w['arm']} gripper lets go of {w['object']!r} at step {w['step']} "
+                f"{100 * drop.details['drop_height']:.1f} cm from the nearest support "
+                f"({drop.details['support'] or 'none'}) and the other gripper does not hold it: it would "
+                f"fall (release_drop {100 * self.checker.cfg.release_drop:.1f} cm)")
 
     def _retime(self, path: JointTrajectory, timing, after, scene: Scene, deadline: Deadline | None = None):
         """The spline of ``timing`` left the checked path by more than the retimer's tolerance and
@@ -400,9 +408,9 @@ class Executor:
         -> (details, timing, report): the new timing and report where they pass, else the old
         ones; None when the second timing itself fails."""
         again = self.retimer.parameterize(path, deadline=deadline)
-        if again.status.name == "BUDGET_EXCEEDED":
+        if again.status is TimingStatus.BUDGET_EXCEEDED:
             raise BudgetExceeded("retime", deadline.elapsed(), deadline.budget_s)
-        if again.status.name != "OK":
+        if not again.ok:
             return None
         report = self.checker.evaluate(again.timed.as_joint_trajectory(), scene, None, deadline=deadline)
         failed = ", ".join(c.name for c in after.checks if not c.passed)
@@ -415,8 +423,6 @@ class Executor:
     @staticmethod
     def _collision_only(proj) -> bool:
         """The projection failed only on a collision it could not remove (the planner's case)."""
-        from rotri_exec.projection import ProjectionFailure
-
         if proj.failure not in (ProjectionFailure.COLLISION_REMAINS, ProjectionFailure.CHECKER_REJECTS):
             return False
         rep = getattr(proj, "report", None)
@@ -440,51 +446,3 @@ class Executor:
             d = diff.min(axis=1).max(axis=1)
         i = int(np.argmax(d))
         return float(d[i]), i
-
-    def _replan(self, path: JointTrajectory, proj, scene: Scene, proposal: Proposal, deadline: Deadline):
-        """Replace the colliding stretch of the path by an OMPL path between the last
-        collision-free waypoint before it and the next keypose (or the first free waypoint after).
-
-        Returns (ok, reason, new_path, planner) or None.
-        """
-        rep = self.checker.evaluate(path, scene, proposal, deadline=deadline)
-        col = rep.check("collision")
-        if col is None or col.passed:
-            return None
-        values = col.values
-        T = len(path)
-        bad = np.flatnonzero(values < 0) if values is not None and len(values) == T else np.array([col.where.get("step", 0)])
-        if len(bad) == 0:
-            bad = np.array([int(col.where.get("step", 0))])
-        first, last = int(bad.min()), int(bad.max())
-        a = max(0, first - 1)
-        b = min(T - 1, last + 1)
-        if proposal.keyposes is not None:
-            later = [int(k) for k in proposal.keyposes.index if k > last]
-            if later:
-                b = min(later)
-        # the planner has no allowed touch: end before a hand's touch of what it grasps next
-        sched = self.checker.schedule(path, scene)
-        touching = np.any(sched.approaching >= 0, axis=1)
-        while b > last + 1 and touching[b]:
-            b -= 1
-        if a == b or b <= a:
-            return False, "the start configuration is in collision", None, None
-        held = sched.held_at(a)
-        res = self.planner.plan(path.q[a], path.q[b], scene=scene_at(sched, scene, a), held=held,
-                                time_budget_s=max(0.05, deadline.left()), carried=sched.carried_at(a),
-                                deadline=deadline)
-        if res.status.name != "SOLVED":
-            return False, f"fallback planner: {res.status.name.lower()}", None, None
-        seg = np.asarray(res.path)
-        q_new = np.vstack([path.q[:a], seg, path.q[b + 1:]])
-        g_seg = np.repeat(path.gripper[a][None], len(seg), 0)
-        g_new = np.vstack([path.gripper[:a], g_seg, path.gripper[b + 1:]])
-        new = JointTrajectory(q_new, g_new, path.dt)
-        check = self.checker.evaluate(new, scene, None, deadline=deadline)
-        if not check.feasible:
-            failed = ", ".join(c.name for c in check.checks if not c.passed)
-            return False, f"the replanned path fails the checks ({failed})", None, None
-        return True, None, new, getattr(res, "planner", "RRTConnect")
-
-

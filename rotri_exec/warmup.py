@@ -9,9 +9,9 @@ milliseconds) or, on a fresh install, compiles it (tens of seconds on a small ma
 once, on a two-step problem with the argument types a plan passes, so the compilation (or
 the cache load) happens while the executor is built and a plan's ``budget_s`` measures
 planning alone. :func:`warm_all` is what ``rotri-exec warmup`` (run by ``make`` right after
-the install) does: it also compiles the kernels a configuration may leave off (the compiled
-TOPP-RA when the executor times with toppra), so that the cache holds every kernel of the
-installed tree.
+the install) does with the executor it builds: it also compiles the kernels a configuration
+may leave off (the compiled TOPP-RA when the executor times with toppra), so that the cache
+holds every kernel of the installed tree.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from rotri_exec.ik import tcp_poses
+from rotri_exec.timing import TimeParameterizer
 from rotri_exec.types import JointTrajectory
 
 log = logging.getLogger(__name__)
@@ -40,8 +42,6 @@ def warm_executor(executor) -> dict[str, float]:
     Uses the executor's own IK, checker and timer, so the argument types (and with them
     the compiled specialisations) are exactly those of a plan.
     """
-    from rotri_exec.ik import tcp_poses
-
     seconds: dict[str, float] = {}
     path = _two_step_path(executor)
 
@@ -63,18 +63,14 @@ def warm_executor(executor) -> dict[str, float]:
     return seconds
 
 
-def warm_all(executor=None) -> dict[str, float]:
-    """Every compiled kernel of the executor, including those of non-default options.
+def warm_all(executor) -> dict[str, float]:
+    """Every compiled kernel of ``executor`` (an :class:`~rotri_exec.pipeline.Executor`, which
+    warmed its own stages when it was built), including those of non-default options.
 
     Returns seconds per part (the first run of a fresh install compiles; later runs load
     the cache).
     """
-    from rotri_exec.pipeline import Executor
-    from rotri_exec.timing import TimeParameterizer
-
-    t0 = time.perf_counter()
-    executor = executor or Executor()
-    seconds = {"executor": time.perf_counter() - t0}
+    seconds: dict[str, float] = {}
     if executor.config.timing.solver != "compiled":  # the executor's own timer did not build it
         t0 = time.perf_counter()
         compiled = dataclasses.replace(executor.config.timing, solver="compiled")

@@ -8,8 +8,9 @@ instance, the robot at home with open grippers. Each decision:
 2. the chunk is cut at its first keypose at dense index >= ``min_keypose_step`` (the whole
    chunk if none): the motion "until the next keypose";
 3. ``executor`` mode: :meth:`rotri_exec.pipeline.Executor.plan` (IK, checks, projection, OMPL
-   fallback, TOPPRA, final check); ``ik_only`` mode: the executor's IK and TOPPRA only, no
-   checks, projection or planning (the executor's own contribution is the difference);
+   fallback, TOPPRA, final check); ``ik_only`` mode: the same call in the executor's
+   ``Mode.IK_ONLY`` (IK, checks, TOPPRA and the final check, no projection or planning, and
+   executed whatever the checks say: the executor's own contribution is the difference);
 4. the timed trajectory is executed sample by sample in the world (grasp / hold / closure
    rules of the task), then the arms rest ``1 + dwell`` recording periods with the last
    gripper command (as the experts do after a gripper change);
@@ -32,17 +33,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rotri_exec.budget import NEVER
+from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import ConfigError, RotriError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
+from rotri_exec.pipeline import Executor, Mode
+from rotri_exec.spatial import canonicalize_quat, interpolate_pose
 from rotri_exec.tasks.base import WORLDS
 from rotri_exec.tasks.executor_backend import world_scene
 from rotri_exec.tasks.physics_world import PhysicsWorld
 from rotri_exec.tasks.world import CLOSED_BELOW, World, WorldConfig
+from rotri_exec.timing import TimingConfig
 from rotri_exec.types import (
     ARMS,
     ArmTrajectory,
-    JointTrajectory,
     Keyposes,
     Proposal,
     Scene,
@@ -284,8 +289,6 @@ def snap_to_keypose(p: Proposal, blend: int = 4) -> Proposal:
     move onto it linearly in position (rotations slerped), so the dense head's lag behind its own
     keypose (a grasp closing a few centimetres short of where the keypose head puts it) is not
     executed. Unchanged when the chunk does not end at a keypose."""
-    from rotri_exec.spatial import canonicalize_quat, interpolate_pose
-
     kp = p.keyposes
     if kp is None or not len(kp.index) or int(np.max(kp.index)) != p.T - 1:
         return p
@@ -351,10 +354,6 @@ class ClosedLoop:
     """Runs episodes of one task with one policy (``propose(ctx) -> Proposal``, see :mod:`.policies`)."""
 
     def __init__(self, task, model: DualArmModel | None = None, config: EvalConfig | None = None, executor=None):
-        from rotri_exec.config import ExecutorConfig
-        from rotri_exec.pipeline import Executor
-        from rotri_exec.timing import TimingConfig
-
         self.task = task
         self.model = model or DualArmModel.load()
         self.cfg = c = config or EvalConfig()
@@ -447,21 +446,23 @@ class ClosedLoop:
         return d, (plan.timed if plan.feasible else None), plan
 
     def _ik_only(self, prop: Proposal, scene, policy_ms: float, tp: float):
+        """The baseline: the executor's ``ik_only`` mode (its IK, checks, timing and final check,
+        refusing nothing, no budget), executed whatever its verdict; where TOPPRA refused the IK
+        path, its waypoints are played at the proposal's rate."""
         ex = self.executor
-        prop, _, ik = ex.solve_ik(prop, prop.state)  # anchored at the state, as the executor's plans
-        path = JointTrajectory(np.clip(ik.q, self.model.lower, self.model.upper), prop.grippers(), prop.dt)
-        timing = ex.timer.parameterize(path)
-        if timing.status.name == "OK":
-            timed = timing.timed
-        else:  # TOPPRA refused the raw path: play the IK waypoints at the proposal's rate
-            n = len(path.q)
+        anchored, _ = ex.anchor(prop, prop.state)  # the plan's first sample: its grippers decide what is let go
+        scene = released(scene, anchored.grippers()[0], ex.checker.cfg.grasp_threshold)
+        plan = ex.plan(prop, scene=scene, deadline=NEVER, mode=Mode.IK_ONLY)
+        timed = plan.timed
+        if timed is None:  # TOPPRA refused the raw path: play the IK waypoints at the proposal's rate
+            q = plan.path
             dt = prop.dt or 1.0 / self.cfg.record_hz
-            timed = TimedTrajectory(np.arange(n) * dt, path.q, np.gradient(path.q, dt, axis=0),
-                                    np.zeros_like(path.q), path.gripper, 1.0 / dt)
+            timed = TimedTrajectory(np.arange(len(q)) * dt, q, np.gradient(q, dt, axis=0), np.zeros_like(q),
+                                    plan.gripper_path, 1.0 / dt)
         ms = 1e3 * (time.perf_counter() - tp)
-        raw = ex.checker.evaluate(path, released(scene, path.gripper[0], ex.checker.cfg.grasp_threshold), prop)
-        d = Decision(Outcome.IK_ONLY, prop.T, 0, policy_ms, ms, _failed(raw, "collision"),
-                     _failed(raw, "rotri_closure"), False, False, f"timing {timing.status.name}",
+        raw = plan.report_before
+        d = Decision(Outcome.IK_ONLY, anchored.T, 0, policy_ms, ms, _failed(raw, "collision"),
+                     _failed(raw, "rotri_closure"), False, False, plan.reason or "",
                      raw_drop=_failed(raw, "release_support"))
         return d, timed, None
 

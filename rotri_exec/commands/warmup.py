@@ -30,10 +30,12 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    from rotri_exec.pipeline import Executor
     from rotri_exec.warmup import warm_all
 
     t0 = time.perf_counter()
-    parts = warm_all()
+    executor = Executor()  # builds (or loads) the kernels of its own stages
+    parts = {"executor": time.perf_counter() - t0, **warm_all(executor)}
     try:
         policy = importlib.import_module(POLICY_WARMUP)
     except ImportError as exc:  # torch missing: the executor alone is installed

@@ -10,7 +10,8 @@ Each iteration linearises at the current trajectory (:class:`TrajectoryState`), 
 
 solves the QP (proxsuite, built once, then updated and warm-started) and steps. It
 stops when the samples are collision-free, the closure holds and the checker passes
-the output at its swept resolution, or when the iteration budget is spent, or when its
+the output at its swept resolution, or when the iteration budget is spent (infeasible,
+``ITERATIONS_SPENT`` unless a collision or the closure is what remains), or when its
 deadline passes (checked between chunks of collision samples, SQP iterations, slices of
 proxsuite iterations and inside the checker): then it is infeasible, ``BUDGET_EXHAUSTED``.
 
@@ -304,7 +305,7 @@ class Projector:
                 failure = ProjectionFailure.CLOSURE_IMPOSSIBLE
                 reason = f"the closure drift stays at {1e3 * drift:.2f} mm after {it} iterations"
             else:
-                failure = ProjectionFailure.BUDGET_EXHAUSTED
+                failure = ProjectionFailure.ITERATIONS_SPENT
                 reason = f"the iteration budget ({cfg.max_iterations}) is spent"
         out = JointTrajectory(q, traj.gripper, traj.dt)
         dev, rot, _ = self._deviation(q, targets)

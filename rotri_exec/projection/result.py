@@ -23,7 +23,8 @@ class ProjectionFailure(enum.Enum):
     COLLISION_REMAINS = "collision_remains"  # a local minimum: the fallback planner's case
     CLOSURE_IMPOSSIBLE = "closure_impossible"  # the hold's closure conflicts with limits or collisions
     QP_INFEASIBLE = "qp_infeasible"  # the linearised constraints have no solution
-    BUDGET_EXHAUSTED = "budget_exhausted"  # iterations spent with a violation other than a collision
+    BUDGET_EXHAUSTED = "budget_exhausted"  # the time budget (the plan's deadline) passed
+    ITERATIONS_SPENT = "iterations_spent"  # max_iterations spent with a violation other than a collision
     CHECKER_REJECTS = "checker_rejects"  # constraints met at the samples, the checker still fails
     TOO_LARGE = "too_large"  # more steps need projecting at once than ``max_variables`` allows
 
