@@ -169,9 +169,9 @@ def test_two_hands_on_two_parts_of_one_body_are_one_bimanual_hold(dual_model, sl
 
 
 def test_scene_at_a_step_has_what_moved_and_what_is_held(dual_model):
-    """``pipeline.scene_at`` (the planner's scene at a replan start): the bar and its leg where the
+    """``planning.splice.scene_at`` (the planner's scene at a replan start): the bar and its leg where the
     schedule carried them, held at a step before the release and let go after it."""
-    from rotri_exec.pipeline import scene_at
+    from rotri_exec.planning.splice import scene_at
 
     sched, _ = _moved_and_let_go(dual_model, attached=True)
     sc = Scene.from_dict({"objects": [{**BAR, "pose": [0.45, 0.0, 0.12, 0, 0, 0, 1]},
