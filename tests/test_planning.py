@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rotri_exec.checks import FeasibilityChecker
+from rotri_exec.geometry.world import geometry_placements
 from rotri_exec.ik import tcp_poses
 from rotri_exec.planning import (
     FallbackPlanner,
@@ -177,19 +178,14 @@ def test_attached_parts_move_with_the_held_one_in_the_planner(dual_model):
     assert set(carried) == {"fin"} and carried["fin"][0] == "bar"
     np.testing.assert_allclose(carried["fin"][1][:3, 3], [-0.05, 0.0, 0.0], atol=1e-12)
     v = StateValidity(dual_model, 0.01, scene, held, carried=carried)
-    gm = v.geom_model
-    names = [g.name for g in gm.geometryObjects]
+    lay, names = v.layout, v.world.geometry.names
     joint = dual_model.model.frames[dual_model.tcp_frame_ids[0]].parentJoint
-    assert gm.geometryObjects[names.index("fin")].parentJoint == joint
-    assert gm.geometryObjects[names.index("bar")].parentJoint == joint
-    pairs = {frozenset((names[p.first], names[p.second])) for p in gm.collisionPairs}
+    assert lay.joint[names.index("fin")] == joint
+    assert lay.joint[names.index("bar")] == joint
+    pairs = {frozenset((names[a], names[b])) for a, b in lay.pairs}
     assert frozenset(("bar", "fin")) not in pairs
     assert any("fin" in p and any(n.startswith("right_") for n in p) for p in pairs)  # checked against the arms
     # placed where the held bar's transform puts it: the fin at the left TCP, 5 cm along -x of the bar
-    import pinocchio as pin
-
-    data = dual_model.model.createData()
-    gd = pin.GeometryData(gm)
-    pin.updateGeometryPlacements(dual_model.model, data, gm, gd, dual_model.home)
-    np.testing.assert_allclose(gd.oMg[names.index("fin")].translation, (tcp @ T_tcp_bar @ carried["fin"][1])[:3, 3],
+    W = geometry_placements(v.world.fk.joints(dual_model.home[None]), lay)[0]
+    np.testing.assert_allclose(W[names.index("fin"), :, 3], (tcp @ T_tcp_bar @ carried["fin"][1])[:3, 3],
                                atol=1e-9)

@@ -363,3 +363,69 @@ def close_pairs(q, base, origins, lever, joint, local, kind, params, radius, pai
         if n <= cap:
             return ob[:n], op[:n], od[:n], os_[:n]
         cap = n
+
+
+@nb.njit(cache=True, inline="always")
+def _box_bound(prm, rad, Rw, tw, k, o):
+    """Lower bound of the signed distance of geometry o to the box k (both placed): the signed
+    distance of o's bounding-sphere centre to the box (negative inside) less its radius."""
+    out2 = 0.0
+    inside = -np.inf
+    for c in range(3):
+        x = ((tw[o, 0] - tw[k, 0]) * Rw[k, 0, c] + (tw[o, 1] - tw[k, 1]) * Rw[k, 1, c]
+             + (tw[o, 2] - tw[k, 2]) * Rw[k, 2, c])
+        e = abs(x) - prm[k, c]
+        if e > 0.0:
+            out2 += e * e
+        if e > inside:
+            inside = e
+    return math.sqrt(out2) + min(inside, 0.0) - rad[o]
+
+
+@nb.njit(cache=True)
+def _first_closer(q, base, origins, joint, local, kind, prm, rad, pairs, margin, start):
+    G = joint.shape[0]
+    P = pairs.shape[0]
+    J = np.empty((13, 3, 4))
+    Pbuf = np.empty((3, 4))
+    Rw = np.empty((G, 3, 3))
+    tw = np.empty((G, 3))
+    vc = np.zeros((P, 3))
+    S = np.empty((7, 3))
+    v = np.empty(3)
+    tmp = np.empty(3)
+    core_r = np.empty(G)
+    _fk(q, 0, base, origins, J, Pbuf)
+    for g in range(G):  # one configuration: every geometry is placed (cheaper than lazily)
+        core_r[g] = prm[g, 0] if kind[g] == CAPSULE else 0.0
+        _place(J, joint, local, g, Rw, tw)
+    for p in range(start, P):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        dx = tw[i, 0] - tw[j, 0]
+        dy = tw[i, 1] - tw[j, 1]
+        dz = tw[i, 2] - tw[j, 2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j] >= margin[p]:
+            continue
+        if kind[j] == BOX and joint[j] == 0:  # a world-fixed box (the table): point-box bound
+            if _box_bound(prm, rad, Rw, tw, j, i) >= margin[p]:
+                continue
+        elif kind[i] == BOX and joint[i] == 0:
+            if _box_bound(prm, rad, Rw, tw, i, j) >= margin[p]:
+                continue
+        d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
+        if d < margin[p]:  # (a failed pair's distance is an upper bound: below the margin, a verdict)
+            return p, 0
+        if status != 0:
+            return p, status
+    return -1, 0
+
+
+def first_closer(q, base, origins, joint, local, kind, params, radius, pairs, margin, start: int = 0):
+    """The first pair ``p >= start`` closer than ``margin[p]`` at the configuration q [1, 12]:
+    (p, 0), or (p, status != 0) for a pair whose cores intersect or whose GJK did not converge
+    with an upper bound not below its margin (the caller asks Coal, then goes on from p + 1), or
+    (-1, 0) when none is. Arguments as :func:`group_minima` (C-contiguous float64 and int64
+    arrays, as a layout holds them: the planner calls this per state, no copies), ``margin`` [P] [m]."""
+    p, status = _first_closer(q, base, origins, joint, local, kind, params, radius, pairs, margin, start)
+    return int(p), int(status)

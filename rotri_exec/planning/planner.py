@@ -1,11 +1,11 @@
 """The OMPL fallback: RRTConnect in joint space where the projection meets a local minimum.
 
 * Free motion: plan in the 12-D joint space (a box around start and goal within the
-  limits) with a validity checker on the collision geometry (a margin of clearance);
+  limits) with a validity checker on the collision world (a clearance);
   OMPL's longest valid segment is set explicitly (``segment_resolution`` in rad), the
   path is simplified within the budget, interpolated and re-checked at the swept
   resolution; a path that fails the re-check is discarded and planning is retried
-  with a larger margin.
+  with a larger clearance.
 * Bimanual hold: plan the left arm's 6 joints and derive the right arm through the
   closure (``T_right = T_left T_lr0``) and IK inside the validity checker, so that every
   planned state satisfies the closure. OMPL's constrained state spaces would be the
@@ -21,14 +21,17 @@ import time
 import numpy as np
 
 from rotri_exec.budget import NEVER, Deadline
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.exceptions import BudgetExceeded, InvalidInput
+from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.model import DualArmModel
 from rotri_exec.planning.config import PlannerConfig
 from rotri_exec.planning.recheck import interpolate, swept_min_distance
 from rotri_exec.planning.result import PlanningResult, PlanningStatus
 from rotri_exec.planning.validity import HoldClosure, StateValidity
-from rotri_exec.projection.proximity import make_proximity
-from rotri_exec.types import NQ, JointTrajectory, as_array
+from rotri_exec.projection.proximity import WorldProximity
+from rotri_exec.spatial import matrix_to_pose, pose_to_matrix
+from rotri_exec.types import ARMS, NQ, JointTrajectory, Scene, SceneObject, as_array
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +40,8 @@ _SEEDED = False
 
 
 def _ompl(seed: int):
-    """OMPL's modules; its global seed can be set once per process (before any sampling)."""
+    """OMPL's modules; its global seed can be set once per process (before any sampling).
+    Imported here: OMPL is an optional heavy dependency, needed only when a plan is made."""
     global _SEEDED
     from ompl import base as ob
     from ompl import geometric as og
@@ -104,8 +108,6 @@ def _bimanual(held) -> tuple[str, np.ndarray] | None:
 def attached_to_held(scene, held) -> dict:
     """``{name: (held part, T_part_obj)}`` for the parts attached to a held one (``Scene.attached``),
     from the scene's poses."""
-    from rotri_exec.spatial import pose_to_matrix
-
     out = {}
     for h in (held or {}).values():
         if h is None:
@@ -122,8 +124,10 @@ class FallbackPlanner:
 
     Args:
         model: the dual-arm model.
-        config: resolution, margins, budgets.
-        check_config: the checks' config (for scene objects).
+        config: resolutions, clearance, budgets.
+        check_config: the checks' config (of the checker made when none is given).
+        checker: the feasibility checker that re-checks every path (its collision world is the
+            planner's too); False: none, the planner's own certificate sampler re-checks.
     """
 
     def __init__(self, model: DualArmModel, config: PlannerConfig | None = None, check_config=None,
@@ -133,37 +137,32 @@ class FallbackPlanner:
         self.check_config = check_config
         self._checker = checker
 
-    def _recheck(self, proximity, path: np.ndarray, scene, held, deadline=None) -> tuple[float, int]:
+    def _recheck(self, world: CollisionWorld, path: np.ndarray, scene, held, deadline=None) -> tuple[float, int]:
         """Smallest distance along the path at the swept resolution and where.
 
-        The FeasibilityChecker does it when installed (its swept collision check is the
-        project's definition of collision-free): held objects are put at the start's
-        TCP through their grasp transforms and the holding grippers closed, so that its
-        grasp schedule attaches them as given. Without the checks, the certificate
-        sampler of :func:`swept_min_distance` on the proximity source.
+        The FeasibilityChecker does it (its swept collision check is the project's definition of
+        collision-free): held objects are put at the start's TCP through their grasp transforms
+        and the holding grippers closed, so that its grasp schedule attaches them as given. With
+        the checker switched off (``checker=False``), the certificate sampler of
+        :func:`swept_min_distance` on the planner's collision world.
         """
         chk = self._get_checker()
         if chk is None:
-            d, seg, _ = swept_min_distance(proximity, path, self.cfg.swept_resolution, held)
+            d, seg, _ = swept_min_distance(WorldProximity(world), path, self.cfg.swept_resolution, held)
             return d, seg
         check_scene, grip = self._check_scene(path[0], scene, held, len(path))
         col = chk.evaluate(JointTrajectory(path, grip, None), check_scene, deadline=deadline).check("collision")
         return float(col.worst), int((col.where or {}).get("step", 0))
 
     def _check_scene(self, q0: np.ndarray, scene, held, n: int):
-        from rotri_exec.spatial import matrix_to_pose
-        from rotri_exec.types import Scene, SceneObject
-
         grip = np.ones((n, 2))
-        if not held or all(held.get(a) is None for a in ("left", "right")):
+        if not held or all(held.get(a) is None for a in ARMS):
             return (Scene(scene.objects, {"left": None, "right": None}, dict(scene.attached))
                     if scene is not None else None), grip
         tcp = self.model.tcp_poses(q0)
-        from rotri_exec.spatial import pose_to_matrix
-
         objects = {o.name: o for o in (scene.objects if scene is not None else ())}
         names = {"left": None, "right": None}
-        for a, arm in enumerate(("left", "right")):
+        for a, arm in enumerate(ARMS):
             h = held.get(arm)
             if h is None:
                 continue
@@ -178,14 +177,17 @@ class FallbackPlanner:
 
     def _get_checker(self):
         if self._checker is None:
-            try:
-                from rotri_exec.checks import CheckConfig, FeasibilityChecker
-            except ImportError:
-                self._checker = False
-            else:
-                cc = self.check_config or CheckConfig(swept_resolution=self.cfg.swept_resolution)
-                self._checker = FeasibilityChecker(self.model, cc)
+            cc = self.check_config or CheckConfig(swept_resolution=self.cfg.swept_resolution)
+            self._checker = FeasibilityChecker(self.model, cc)
         return self._checker or None
+
+    def _world(self, scene) -> CollisionWorld:
+        """The collision world of the scene: the checker's own (the one its re-check asks), or
+        one of the planner's config when the checker is switched off."""
+        chk = self._get_checker()
+        if chk is not None:
+            return chk.world(scene)
+        return CollisionWorld(self.model, scene, self.check_config)
 
     def plan(self, q_from, q_to, scene=None, held=None, time_budget_s: float = 1.0, carried=None,
              deadline: Deadline | None = None) -> PlanningResult:
@@ -220,7 +222,7 @@ class FallbackPlanner:
         hold = _bimanual(held)
         if carried is None and scene is not None and scene.attached:
             carried = attached_to_held(scene, held)
-        proximity = make_proximity(self.model, scene, self.check_config)
+        world = self._world(scene)
 
         def done(status, reason=None, **kw):
             return PlanningResult(status, time_ms=1e3 * (time.perf_counter() - t0), reason=reason, **kw)
@@ -235,19 +237,19 @@ class FallbackPlanner:
 
         floor = getattr(self.check_config, "start_contact_depth", 0.005)  # CheckConfig's default without one
 
-        def validity_for(margin: float):
+        def validity_for(clearance: float):
             """The state validity, or the status of an end it refuses. A start (goal) within the
             padding or in a shallow contact is where the robot is (must go): those pairs keep
-            their distance there instead of the margin (:meth:`StateValidity.allow_contacts_at`)."""
-            v = StateValidity(self.model, margin, scene, held, self.check_config, carried)
+            their distance there instead of the clearance (:meth:`StateValidity.allow_contacts_at`)."""
+            v = StateValidity(self.model, clearance, scene, held, carried=carried, world=world)
             # (a goal only within the padding: the re-check allows a contact at the start alone)
             for q, status, deep in ((q_from, PlanningStatus.START_INVALID, floor), (q_to, PlanningStatus.GOAL_INVALID, 0.0)):
                 if not v(q) and not (v.allow_contacts_at(q, deep) and v(q)):
                     return status
             return v
 
-        margin = cfg.clearance
-        validity = validity_for(margin)
+        clearance = cfg.clearance
+        validity = validity_for(clearance)
         if isinstance(validity, PlanningStatus):
             end = "start" if validity is PlanningStatus.START_INVALID else "goal"
             return done(validity, f"the {end} is in collision or outside the limits")
@@ -255,7 +257,7 @@ class FallbackPlanner:
         # the straight segment may already be free
         if closure is None and segment_valid(validity, q_from, q_to, cfg.segment_resolution):
             straight = interpolate(np.stack([q_from, q_to]), cfg.output_step)
-            d, _ = self._recheck(proximity, straight, scene, held, deadline)
+            d, _ = self._recheck(world, straight, scene, held, deadline)
             if d > 0.0:
                 return done(PlanningStatus.SOLVED, path=straight, planner="straight", min_distance=d)
 
@@ -266,8 +268,8 @@ class FallbackPlanner:
             if left <= 0:
                 break
             attempts += 1
-            validity = validity_for(margin)
-            if isinstance(validity, PlanningStatus):  # (not expected: the ends passed at a smaller margin)
+            validity = validity_for(clearance)
+            if isinstance(validity, PlanningStatus):  # (not expected: the ends passed at a smaller clearance)
                 break
             ts = time.perf_counter()
             raw, simp_ms = self._rrt(q_from, q_to, validity, closure, left, cfg.seed + attempt, deadline)
@@ -278,7 +280,7 @@ class FallbackPlanner:
             tr = time.perf_counter()
             path = self._densify(raw, closure)
             if path is not None:
-                d, seg = self._recheck(proximity, path, scene, held, deadline)
+                d, seg = self._recheck(world, path, scene, held, deadline)
                 recheck_ms += 1e3 * (time.perf_counter() - tr)
                 if d > 0.0:
                     return done(PlanningStatus.SOLVED, path=path, min_distance=d, solve_ms=solve_ms,
@@ -288,7 +290,7 @@ class FallbackPlanner:
             else:
                 recheck_ms += 1e3 * (time.perf_counter() - tr)
                 log.info("the hold path switches IK branch; retrying")
-            margin *= 1.5
+            clearance *= 1.5
         return done(PlanningStatus.TIMEOUT, f"no path passed the swept re-check within {time_budget_s:.2f} s "
                     f"({attempts} attempts)", solve_ms=solve_ms, simplify_ms=simplify_ms,
                     recheck_ms=recheck_ms, attempts=attempts)
