@@ -74,6 +74,11 @@ class Layout:
     frame: np.ndarray
     lever: np.ndarray | None = None  # [12] lever-arm bounds of the joints [m]
 
+    def only(self, keep: np.ndarray) -> Layout:
+        """The same attachments with the pairs where ``keep`` [P] (bool) is True."""
+        return Layout(self.joint, self.local, np.ascontiguousarray(self.pairs[keep]),
+                      np.ascontiguousarray(self.group[keep]), self.frame, self.lever)
+
 
 class GeometrySet:
     """Robot (29 primitives incl. the table) + one primitive per scene object."""

@@ -7,9 +7,10 @@ the Cartesian path, TOPPRA time-optimal parameterisation (seidel solver,
 ``ParametrizeConstAccel``) under scaled joint velocity / acceleration limits, the
 duration rounded up to a whole number of recording periods (so that every segment ends
 on a recorded frame, at rest), and checks at every controller sample: joint limits,
-self / inter-arm / table distances (Pinocchio + Coal), distances to the task's bodies
-(Coal; the segment's ``allow`` list and held bodies excepted) and deviation from the
-Cartesian path.
+self / inter-arm / table distances and distances to the task's bodies (the segment's
+``allow`` list excepted; a held body against the other arm only), both from the one
+:class:`~rotri_exec.geometry.world.CollisionWorld` (its compiled kernel), and deviation from
+the Cartesian path.
 """
 
 from __future__ import annotations
@@ -20,20 +21,20 @@ import math
 import time
 from dataclasses import dataclass
 
-import coal
 import numpy as np
-import pinocchio as pin
 import toppra as ta
 import toppra.algorithm as ta_algo
 import toppra.constraint as ta_constraint
 
 from robots import xarm6_description as xd
 from rotri_exec.exceptions import ConfigError
-from rotri_exec.geometry.convert import coal_shape
+from rotri_exec.geometry.sets import GROUP_ID
+from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
-from rotri_exec.model import TABLE, DualArmModel
-from rotri_exec.spatial import quat_to_matrix
+from rotri_exec.model import DualArmModel
+from rotri_exec.spatial import canonicalize_quat, pose_mul, pose_to_matrix, quat_conj, quat_exp, quat_log, quat_mul
 from rotri_exec.state import RobotState
+from rotri_exec.types import ARMS, Scene, SceneObject
 from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
@@ -106,8 +107,6 @@ class MotionResult:
 
 def interpolate_path(start: np.ndarray, target: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Straight line + slerp from start [2, 7] to target [2, 7] at s [N] -> [N, 2, 7]."""
-    from rotri_exec.spatial import canonicalize_quat, quat_conj, quat_exp, quat_log, quat_mul
-
     p = start[None, :, :3] + s[:, None, None] * (target[None, :, :3] - start[None, :, :3])
     q0 = start[:, 3:]
     dq = canonicalize_quat(quat_mul(target[:, 3:], quat_conj(q0)))
@@ -130,6 +129,11 @@ def _point_polyline_distance(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
 
 
 
+_ROBOT_GROUPS = np.array([GROUP_ID[g] for g in ("self_left", "self_right", "inter_arm", "table")])
+_OBJECT_GROUPS = np.array([GROUP_ID["object"], GROUP_ID["held"]])
+_NEAR = 0.02  # [m] an object distance at or beyond this is reported as inf: no body near the robot
+
+
 class SegmentPlanner:
     """Plans the experts' segments (IK + TOPPRA + checks) on the dual xArm6."""
 
@@ -139,28 +143,9 @@ class SegmentPlanner:
         self.cfg = config
         self.ik = TrajectoryIK(model)
         self.state = RobotState(model)
-        self._data = model.model.createData()
-        self._gdata = pin.GeometryData(model.geom_model)
-        for r in self._gdata.collisionRequests:
-            r.security_margin = config.robot_margin
-        gm = model.geom_model
-        self.robot_geoms = [i for i, g in enumerate(gm.geometryObjects) if g.name != TABLE]
-        self.robot_radius = np.array([self._radius(gm.geometryObjects[i].geometry) for i in self.robot_geoms])
-        self._shape_cache: dict = {}
+        self._robot_world = CollisionWorld(model)  # the robot and the table: segments without bodies
         ta.setup_logging("WARNING") if hasattr(ta, "setup_logging") else None
         logging.getLogger("toppra").setLevel(logging.WARNING)
-
-    @staticmethod
-    def _radius(g) -> float:
-        if isinstance(g, coal.Capsule):
-            return g.radius + g.halfLength
-        if isinstance(g, coal.Box):
-            return float(np.linalg.norm(g.halfSide))
-        if isinstance(g, coal.Sphere):
-            return g.radius
-        if isinstance(g, coal.Cylinder):
-            return float(np.hypot(g.radius, g.halfLength))
-        return 1.0
 
     def waypoints(self, start: np.ndarray, target: np.ndarray, path=None) -> np.ndarray:
         """[N, 2, 7] TCP path of a segment (N from the longer arm's distance)."""
@@ -249,104 +234,82 @@ class SegmentPlanner:
         tcp = tcp_poses(self.model, q)
         return max(float(_point_polyline_distance(tcp[:, a, :3], targets[:, a, :3]).max()) for a in range(2))
 
-    def _body_shapes(self, world, allow, only=None):
-        """Parts to check: (body, coal shape, world pose [7] or (arm, T_tcp_part), radius, mask).
+    def _segment_world(self, world, allow, only=None):
+        """The collision world of a segment: (CollisionWorld, its layout, part -> body).
 
-        A held body (and what rides on it) moves with its holder's TCP and is checked
-        against the other arm only.
+        Every part of the task's bodies is a scene object, less the ``allow`` list (and what rides
+        on an allowed body) and, with ``only``, the bodies not in it. A held body and what rides on
+        it move with the first holder's TCP (one part held, the others carried on it) and are
+        checked against the other arm only; a body that both arms hold is not checked.
         """
-        from rotri_exec.spatial import pose_mul
-
-        out = []
-        if world is None:
-            return out
-        n_geoms = len(self.robot_geoms)
-        arm_of = np.array([self.model.arm_of(self.model.link_of(g)) or "" for g in self.robot_geoms])
-        skip_all = set(allow)
-        skip_all |= {r for r, (sup, _) in world.riders.items() if sup in skip_all}
+        skip = set(allow)
+        skip |= {r for r, (sup, _) in world.riders.items() if sup in skip}
+        objs, part_body = [], {}
+        moving: dict = {a: [] for a in ARMS}  # arm -> [(part, T_tcp_part [4, 4])] moving with its TCP
         for name, b in world.bodies.items():
-            if name in skip_all or (only is not None and name not in only):
+            if name in skip or (only is not None and name not in only):
                 continue
-            carrier = world.riders.get(name, (None, None))
-            holder_body, rel = (name, None) if world.holders(name) else carrier
+            holder_body, rel = (name, None) if world.holders(name) else world.riders.get(name, (None, None))
             holders = world.holders(holder_body) if holder_body else ()
-            mask = np.ones(n_geoms, bool)
-            for arm in holders:
-                mask &= arm_of != arm
-            if not mask.any():
+            if set(holders) >= set(ARMS):
                 continue
             for part, P in zip(b.parts, b.part_poses()):
-                key = (part.name, part.shape)
-                if key not in self._shape_cache:
-                    self._shape_cache[key] = coal_shape(part.shape)
+                objs.append(SceneObject(part.name, part.shape, P))
+                part_body[part.name] = name
                 if holders:
-                    a = ("left", "right").index(holders[0])
-                    T_tcp_body = world.grasp[holders[0]][1]
                     T_body_part = part.offset if rel is None else pose_mul(rel, part.offset)
-                    where = (a, pose_mul(T_tcp_body, T_body_part))
+                    moving[holders[0]].append((part.name, pose_to_matrix(pose_mul(world.grasp[holders[0]][1],
+                                                                                    T_body_part))))
+        if not objs:
+            return None
+        held, carried, arm_of_part = {a: None for a in ARMS}, {}, {}
+        for arm, parts in moving.items():
+            for k, (part, T) in enumerate(parts):
+                arm_of_part[part] = arm
+                if k == 0:
+                    held[arm] = (part, T)
                 else:
-                    where = P
-                out.append((name, self._shape_cache[key], where, part.shape.bounding_radius, mask))
-        return out
+                    carried[part] = (parts[0][0], np.linalg.inv(parts[0][1]) @ T)
+        cw = CollisionWorld(self.model, Scene(tuple(objs)))
+        lay = cw.layout(held, None, carried or None)
+        g = cw.geometry
+        # a moving part is checked against the other arm only
+        part_arm = np.array([arm_of_part.get(n, "") for n in g.names])
+        robot_arm = np.array([a or "" for a in g.arm])
+        a, b = lay.pairs[:, 0], lay.pairs[:, 1]
+        own = ((part_arm[a] != "") & (part_arm[a] == robot_arm[b])) | ((part_arm[b] != "") & (part_arm[b] == robot_arm[a]))
+        return cw, lay.only(np.isin(lay.group, np.concatenate([_ROBOT_GROUPS, _OBJECT_GROUPS])) & ~own), part_body
 
     def _distances(self, q: np.ndarray, world, allow, only=None, robot: bool = True):
         """(min robot distance, min object distance, where) over the samples q [N, 12].
 
-        Robot pairs go through Pinocchio's ``computeCollisions`` with the margin as Coal's
-        security margin (a boolean per sample, fast); the distances are computed only for
-        samples that come closer than the margin (then the robot distance reported is the
-        true minimum there; otherwise it is +inf, meaning ">= margin").
+        Both from the segment's collision world (:meth:`_segment_world`), exact per-group minima
+        of its compiled kernel. The robot distance is reported below ``robot_margin`` (else +inf,
+        meaning ">= margin"), the object distance below 2 cm (else +inf: no body near).
         """
-        from rotri_exec.spatial import pose_mul
-
-        bodies = self._body_shapes(world, allow, only)
-        moving = {}
-        if bodies:
-            tcp = tcp_poses(self.model, q)
-            for e, (_, _, at, _, _) in enumerate(bodies):
-                if not isinstance(at, np.ndarray):
-                    P = pose_mul(tcp[:, at[0]], at[1][None])
-                    moving[e] = (P[:, :3], quat_to_matrix(P[:, 3:]))
-        req, res = coal.DistanceRequest(), coal.DistanceResult()
-        dmin_r, dmin_o, where = math.inf, math.inf, ["", ""]
-        gm, m, d, gd = self.model.geom_model, self.model.model, self._data, self._gdata
-        centres = np.zeros((len(self.robot_geoms), 3))
-        static_tf = {e: coal.Transform3s(quat_to_matrix(at[3:]), at[:3])
-                     for e, (_, _, at, _, _) in enumerate(bodies) if isinstance(at, np.ndarray)}
-        E = len(bodies)
-        if E:
-            static_p = np.array([at[:3] if isinstance(at, np.ndarray) else np.zeros(3) for _, _, at, _, _ in bodies])
-            radii = np.array([rb for _, _, _, rb, _ in bodies])
-            masks = np.stack([mask for _, _, _, _, mask in bodies], axis=1)  # [G, E]
-        if not robot and not E:
-            return dmin_r, dmin_o, where
-        for k in range(len(q)):
+        found = self._segment_world(world, allow, only) if world is not None else None
+        if found is None:
             if not robot:
-                pin.framesForwardKinematics(m, d, q[k])
-                pin.updateGeometryPlacements(m, d, gm, gd)
-            elif pin.computeCollisions(m, d, gm, gd, q[k], False):
-                pin.computeDistances(gm, gd)
-                dist = np.array([r.min_distance for r in gd.distanceResults])
-                i = int(np.argmin(dist))
-                if dist[i] < dmin_r:
-                    dmin_r, where[0] = float(dist[i]), "/".join(self.model.pair_names(i))
-            if not E:
+                return math.inf, math.inf, ["", ""]
+            cw, lay, part_body = self._robot_world, self._robot_world.layout(), {}
+        else:
+            cw, lay, part_body = found
+        if not robot:
+            lay = lay.only(np.isin(lay.group, _OBJECT_GROUPS))
+        dmin_r, dmin_o, where = math.inf, math.inf, ["", ""]
+        if not len(lay.pairs):
+            return dmin_r, dmin_o, where
+        dmin, arg = cw.group_minima(np.asarray(q, float), lay)
+        names = cw.geometry.names
+        for cols, k in ((_ROBOT_GROUPS, 0), (_OBJECT_GROUPS, 1)):
+            d = dmin[:, cols]
+            n, c = np.unravel_index(int(np.argmin(d)), d.shape)
+            best = float(d[n, c])
+            if best >= (self.cfg.robot_margin if k == 0 else _NEAR):
                 continue
-            oMg = gd.oMg
-            for j, g in enumerate(self.robot_geoms):
-                centres[j] = oMg[g].translation
-            P = static_p.copy()
-            for e, (pm, _) in moving.items():
-                P[e] = pm[k]
-            gap = np.linalg.norm(centres[:, None] - P[None], axis=2) - self.robot_radius[:, None] - radii[None]
-            for j, e in np.argwhere(masks & (gap < 0.02)):
-                name, shape = bodies[e][0], bodies[e][1]
-                Tb = coal.Transform3s(moving[e][1][k], P[e]) if e in moving else static_tf[e]
-                g = self.robot_geoms[j]
-                M = oMg[g]
-                res.clear()
-                dd = coal.distance(gm.geometryObjects[g].geometry, coal.Transform3s(M.rotation, M.translation),
-                                   shape, Tb, req, res)
-                if dd < dmin_o:
-                    dmin_o, where[1] = float(dd), f"{gm.geometryObjects[g].name}/{name}"
+            ia, ib = (names[int(i)] for i in lay.pairs[arg[n, cols[c]]])
+            if k == 0:
+                dmin_r, where[0] = best, f"{ia}/{ib}"
+            else:
+                dmin_o, where[1] = best, f"{ia}/{part_body.get(ib, ib)}"
         return dmin_r, dmin_o, where
