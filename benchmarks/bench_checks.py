@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pinocchio as pin
 from _common import median_ms, row
 
-from rotri_exec.checks import CheckConfig, CollisionCheck, FeasibilityChecker
+from rotri_exec.checks import CheckConfig, CheckContext, CollisionCheck, FeasibilityChecker
 from rotri_exec.geometry import kernels
 from rotri_exec.geometry.sweep import subdivide, substep_counts
 from rotri_exec.geometry.world import CollisionWorld
@@ -64,7 +64,7 @@ def main():
     traj = JointTrajectory.create(q, None, 0.05)
     Q, _, _ = subdivide(q, substep_counts(q, lay.lever, cfg.swept_resolution, cfg.max_substeps))
     world.group_minima(Q[:2], lay)  # compile / load the kernel
-    check = CollisionCheck(world, cfg)
+    check, ctx = CollisionCheck(cfg), CheckContext(traj=traj, world=world)
     checker = FeasibilityChecker(model, cfg)
     checker.world(None)
 
@@ -74,7 +74,7 @@ def main():
     med, p95 = median_ms(lambda: world.group_minima(Q, lay), runs=200)
     row("kernel: exact group minima of the swept trajectory", f"{med:.3f} ms", f"p95 {p95:.3f}, "
         f"cpu {cpu_ms(lambda: world.group_minima(Q, lay), 200):.3f} ms, {kernels.LAST_STATS[0] / len(Q):.1f} exact pairs/config")
-    med, p95 = median_ms(lambda: check.evaluate(traj), runs=100)
+    med, p95 = median_ms(lambda: (check.forget(), check.evaluate(ctx)), runs=100)  # not its kept report
     row("CollisionCheck.evaluate (subdivide + kernel + report)", f"{med:.3f} ms", f"p95 {p95:.3f} ms")
     med, p95 = median_ms(lambda: checker.evaluate(traj), runs=50)
     row("FeasibilityChecker.evaluate (all seven checks)", f"{med:.3f} ms", f"p95 {p95:.3f} ms")

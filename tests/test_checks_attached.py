@@ -14,6 +14,7 @@ from hard_cases.helpers import drawer_held_by_right, traj
 from test_checks_carried import BAR, bar_moves
 
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
+from rotri_exec.checks.context import CheckContext
 from rotri_exec.checks.release import ReleaseSupportCheck
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound
 from rotri_exec.grasping.schedule import grasp_schedule
@@ -94,7 +95,8 @@ def _moved_and_let_go(dual_model, attached: bool):
     grip = np.tile([[0.0, 1.0]], (T, 1))
     grip[-2:, 0] = 1.0
     sched = grasp_schedule(dual_model, traj(np.tile(dual_model.home, (T, 1)), grip), sc, tcp=tcp)
-    return sched, ReleaseSupportCheck(CheckConfig(), dual_model.table_top_z).evaluate(sched, sc)
+    return sched, ReleaseSupportCheck(CheckConfig()).evaluate(CheckContext(schedule=sched, scene=sc,
+                                                                          table_z=dual_model.table_top_z))
 
 
 def test_a_body_let_go_by_one_part_rests_on_another(dual_model):
@@ -131,12 +133,12 @@ def test_the_drawer_pulled_by_its_handle_moves_whole_and_may_be_let_go(dual_mode
         np.testing.assert_allclose(moved[part.name], -0.10 * rail, atol=1e-9)
     for part in w.bodies["cabinet"].parts:
         np.testing.assert_allclose(moved[part.name], 0.0, atol=1e-12)
-    rep = ReleaseSupportCheck(CheckConfig(), dual_model.table_top_z).evaluate(sched, sc)
+    rep = ReleaseSupportCheck(CheckConfig()).evaluate(CheckContext(schedule=sched, scene=sc, table_z=dual_model.table_top_z))
     assert rep.details["releases"] == 1 and rep.passed
     assert rep.details["drop_height"] < 0.005  # the drawer's floor on its rail / the table
-    alone = ReleaseSupportCheck(CheckConfig(), dual_model.table_top_z).evaluate(
-        grasp_schedule(dual_model, traj(np.tile(dual_model.home, (T, 1)), grip), Scene(sc.objects, sc.held), tcp=tcp),
-        Scene(sc.objects, sc.held))
+    alone = ReleaseSupportCheck(CheckConfig()).evaluate(CheckContext(
+        schedule=grasp_schedule(dual_model, traj(np.tile(dual_model.home, (T, 1)), grip), Scene(sc.objects, sc.held), tcp=tcp),
+        scene=Scene(sc.objects, sc.held), table_z=dual_model.table_top_z))
     assert not alone.passed  # the handle alone, 7 cm up and pulled away from the drawer: a drop
 
 

@@ -13,6 +13,7 @@ import pytest
 from hard_cases.helpers import pose, solve, traj
 
 from rotri_exec.checks import CheckConfig, FeasibilityChecker
+from rotri_exec.checks.context import CheckContext
 from rotri_exec.checks.release import ReleaseSupportCheck
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.exceptions import ConfigError
@@ -157,12 +158,12 @@ def test_a_handover_release_is_not_a_drop_the_last_hand_letting_go_is():
     right lets go at step 3, nobody holds the item: a drop from its height."""
     held = np.array([[0, 0], [0, 0], [-1, 0], [-1, -1]])
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
-    check = ReleaseSupportCheck(CheckConfig(), table_z=0.0)
+    check = ReleaseSupportCheck(CheckConfig())
     left = {"step": 2, "arm": "left", "event": "release", "object": "item"}
-    c = check.evaluate(_schedule(held, [left]), scene)
+    c = check.evaluate(CheckContext(schedule=_schedule(held, [left]), scene=scene, table_z=0.0))
     assert c.passed and c.worst is None and c.details["releases"] == 1
     right = {"step": 3, "arm": "right", "event": "release", "object": "item"}
-    c = check.evaluate(_schedule(held, [left, right]), scene)
+    c = check.evaluate(CheckContext(schedule=_schedule(held, [left, right]), scene=scene, table_z=0.0))
     assert not c.passed and c.details["releases"] == 2
     assert c.where == {"step": 3, "arm": "right", "object": "item"}
     assert c.details["drop_height"] == pytest.approx(0.5 - 0.5 * SIZE[2])
@@ -172,23 +173,27 @@ def test_a_handover_reports_when_the_receiving_hold_began():
     """Held by both from the start: received_at None (a measured hold). The right closing at the
     step the left opens (the schedule lists the left's release first): received_at that step."""
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
-    check = ReleaseSupportCheck(CheckConfig(), table_z=0.0)
+    check = ReleaseSupportCheck(CheckConfig())
     left = {"step": 2, "arm": "left", "event": "release", "object": "item"}
-    c = check.evaluate(_schedule(np.array([[0, 0], [0, 0], [-1, 0]]), [left]), scene)
+    c = check.evaluate(CheckContext(schedule=_schedule(np.array([[0, 0], [0, 0], [-1, 0]]), [left]), scene=scene,
+                                    table_z=0.0))
     assert c.details["handovers"] == [{"step": 2, "arm": "left", "object": "item", "received_at": None}]
     right = {"step": 2, "arm": "right", "event": "grasp", "object": "item"}
-    c = check.evaluate(_schedule(np.array([[0, -1], [0, -1], [-1, 0]]), [left, right]), scene)
+    c = check.evaluate(CheckContext(schedule=_schedule(np.array([[0, -1], [0, -1], [-1, 0]]), [left, right]),
+                                    scene=scene, table_z=0.0))
     assert c.passed and c.details["handovers"] == [{"step": 2, "arm": "left", "object": "item", "received_at": 2}]
     earlier = {"step": 1, "arm": "right", "event": "grasp", "object": "item"}
-    c = check.evaluate(_schedule(np.array([[0, -1], [0, 0], [-1, 0]]), [earlier, left]), scene)
+    c = check.evaluate(CheckContext(schedule=_schedule(np.array([[0, -1], [0, 0], [-1, 0]]), [earlier, left]),
+                                    scene=scene, table_z=0.0))
     assert c.details["handovers"][0]["received_at"] == 1
 
 
 def test_without_a_table_or_other_objects_a_release_is_not_checked():
     held = np.array([[0, -1], [0, -1], [-1, -1]])
     scene = Scene.from_dict({"objects": [_box("item", [0.4, 0.0, 0.5])]})
-    c = ReleaseSupportCheck(CheckConfig(), table_z=-np.inf).evaluate(
-        _schedule(held, [{"step": 2, "arm": "left", "event": "release", "object": "item"}]), scene)
+    c = ReleaseSupportCheck(CheckConfig()).evaluate(CheckContext(
+        schedule=_schedule(held, [{"step": 2, "arm": "left", "event": "release", "object": "item"}]), scene=scene,
+        table_z=-np.inf))
     assert c.passed and c.worst is None and c.details == {"releases": 1, "unchecked": 1, "handovers": []}
 
 

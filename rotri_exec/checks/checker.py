@@ -15,16 +15,12 @@ from rotri_exec.grasping.schedule import GraspSchedule, schedule_with
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import JointTrajectory, Proposal, Scene, as_array
 
-from .collision import CollisionCheck
-from .config import CheckConfig
-from .limits import JointLimitCheck, JointVelocityCheck
-from .reachability import ReachabilityCheck
-from .release import ReleaseSupportCheck
+from .config import CHECK_NAMES, CheckConfig
+from .context import CheckContext
+from .registry import build_checks
 from .report import FeasibilityReport, NearMiss
-from .rotri_checks import RotriClosureCheck, RotriPredictionCheck
 
 log = logging.getLogger(__name__)
-_REUSED = 4  # collision checks kept for a repeated evaluation of the same trajectory
 
 
 def validate_trajectory(traj: JointTrajectory) -> JointTrajectory:
@@ -46,7 +42,8 @@ def validate_trajectory(traj: JointTrajectory) -> JointTrajectory:
 
 class FeasibilityChecker:
     """Joint limits, joint velocity, reachability, swept collisions, RoTri consistency and
-    release support (no object let go of in mid-air).
+    release support (no object let go of in mid-air): the checks of :data:`CHECK_NAMES`
+    (:mod:`.registry`), run in that order on one :class:`CheckContext` and reported in that order.
 
     Args:
         model: the dual-arm model (immutable; shared).
@@ -61,14 +58,8 @@ class FeasibilityChecker:
         self.model = model
         self.cfg = config or CheckConfig()
         self.fk = JointFK(model)
-        self.limits = JointLimitCheck(model, self.cfg)
-        self.velocity = JointVelocityCheck(model, self.cfg)
-        self.reach = ReachabilityCheck(self.cfg)
-        self.closure = RotriClosureCheck(self.cfg)
-        self.prediction = RotriPredictionCheck(self.cfg)
-        self.release = ReleaseSupportCheck(self.cfg, model.table_top_z)
+        self.checks = build_checks(self.cfg)  # name -> check, in CHECK_NAMES order
         self._worlds: dict = {}
-        self._collisions: list = []  # the last few collision checks: (q, gripper, scene, report)
         if warmup:
             w = self.world(None)
             if w.fast:
@@ -88,19 +79,9 @@ class FeasibilityChecker:
 
     def forget(self) -> None:
         """Drop the kept collision checks (a caller starting unrelated work)."""
-        self._collisions = []
-
-    def _collision(self, traj: JointTrajectory, scene: Scene | None, sched: GraspSchedule, deadline):
-        """The swept collision check of ``traj``; the same trajectory (joints and grippers,
-        bit for bit) in the same scene object is checked once: the check depends on nothing
-        else (its grasp schedule is a function of the two and this checker's config)."""
-        for q, g, sc, rep in self._collisions:
-            if sc is scene and np.array_equal(q, traj.q) and np.array_equal(g, traj.gripper):
-                deadline.check("checks")  # a spent budget stops here as it does before a check's first chunk
-                return rep
-        rep = CollisionCheck(self.world(scene), self.cfg, deadline).evaluate(traj, sched)
-        self._collisions = [*self._collisions[-(_REUSED - 1):], (np.array(traj.q), np.array(traj.gripper), scene, rep)]
-        return rep
+        for check in self.checks.values():
+            if hasattr(check, "forget"):
+                check.forget()
 
     def schedule(self, traj: JointTrajectory, scene: Scene | None, tcp: np.ndarray | None = None) -> GraspSchedule:
         return schedule_with(self.model, traj, scene, self.cfg, tcp)
@@ -134,22 +115,17 @@ class FeasibilityChecker:
         if proposal is not None and proposal.T != T:
             raise ShapeError("proposal.dense", f"{T} steps (as the trajectory)", (proposal.T,))
         tcp = self.fk.tcp(traj.q)
-        sched = self.schedule(traj, scene, tcp)
-        checks = [
-            self.limits.evaluate(traj),
-            self.velocity.evaluate(traj),
-            self.reach.evaluate(traj, proposal, tcp),
-            self._collision(traj, scene, sched, deadline),
-            self.closure.evaluate(sched, tcp, object_poses),
-            self.prediction.evaluate(proposal, sched, tcp),
-            self.release.evaluate(sched, scene),
-        ]
+        ctx = CheckContext(traj=traj, model=self.model, tcp=tcp, schedule=self.schedule(traj, scene, tcp),
+                           world=self.world(scene), scene=scene, proposal=proposal, object_poses=object_poses,
+                           table_z=self.model.table_top_z, deadline=deadline)
+        reports = {name: self.checks[name].evaluate(ctx) for name in CHECK_NAMES}
+        checks = list(reports.values())
         near = []
         for c in checks:
             c.advisory = c.name in self.cfg.advisory
             if c.near_miss:
                 near.append(NearMiss(c.name, float(c.worst), c.margin, dict(c.where)))
-        coll = checks[3]
+        coll = reports["collision"]
         if coll.passed and not coll.details.get("certified_free", True) and not coll.near_miss:
             near.append(NearMiss("collision_swept", float(coll.details["swept_lower_bound"]), coll.margin,
                                  dict(coll.where)))

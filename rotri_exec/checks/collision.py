@@ -8,14 +8,14 @@ import time
 
 import numpy as np
 
-from rotri_exec.budget import NEVER
+from rotri_exec.budget import Deadline
 from rotri_exec.geometry.sets import GROUP_ID, GROUPS
 from rotri_exec.geometry.sweep import arm_motion_bounds, subdivide, substep_counts
 from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.grasping.schedule import GraspSchedule
-from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
+from .context import CheckContext
 from .report import CheckReport
 
 log = logging.getLogger(__name__)
@@ -25,6 +25,7 @@ APPROACH = GROUP_ID["grasp_approach"]
 START_ID = GROUP_ID["start_contact"]
 START_GROUPS = {GROUP_ID[g] for g in ("table", "object", "held", "held_support", "grasp_approach")}
 CHUNK = 8192  # checked configurations per kernel call (the deadline is checked between calls)
+KEPT = 4  # reports kept for a repeated evaluation of the same trajectory
 
 
 class CollisionCheck:
@@ -38,48 +39,68 @@ class CollisionCheck:
     ``start_contact_depth``, may stay in contact no deeper than its own start depth plus
     ``contact_tol`` until it first separates, then counts as its group again), the penetration depth
     when colliding and a certified lower bound of the distance between checked configurations.
+
+    The same trajectory (joints and grippers, bit for bit) in the same scene and collision world
+    is checked once: the check depends on nothing else (its grasp schedule is a function of the
+    two and the config). The last :data:`KEPT` reports are kept; :meth:`forget` drops them.
     """
 
     name = "collision"
 
-    def __init__(self, world: CollisionWorld, config: CheckConfig, deadline=NEVER):
-        self.world = world
+    def __init__(self, config: CheckConfig):
         self.cfg = config
-        self.deadline = deadline
+        self._kept: list = []  # (world, scene, q, gripper, report)
 
-    def _layouts(self, schedule: GraspSchedule | None, T: int):
+    def forget(self) -> None:
+        """Drop the kept reports (a caller starting unrelated work)."""
+        self._kept = []
+
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.traj``, ``ctx.world``, ``ctx.scene``, ``ctx.schedule`` and ``ctx.deadline``."""
+        traj = ctx.traj
+        for world, scene, q, g, rep in self._kept:
+            if (world is ctx.world and scene is ctx.scene and np.array_equal(q, traj.q)
+                    and np.array_equal(g, traj.gripper)):
+                ctx.deadline.check("checks")  # a spent budget stops here as it does before a check's first chunk
+                return rep
+        rep = self._check(ctx.world, traj.q, ctx.schedule, ctx.deadline)
+        self._kept = [*self._kept[-(KEPT - 1):], (ctx.world, ctx.scene, np.array(traj.q), np.array(traj.gripper), rep)]
+        return rep
+
+    @staticmethod
+    def _layouts(world: CollisionWorld, schedule: GraspSchedule | None, T: int):
         """Per step: layout id, and the layouts (one per run of constant holding)."""
         if schedule is None or not schedule.names:
-            return np.zeros(T, np.int64), [self.world.layout()]
+            return np.zeros(T, np.int64), [world.layout()]
         ids = np.zeros(T, np.int64)
         layouts = []
         names = schedule.names
         for k, (first, last, _phase, _held) in enumerate(schedule.intervals(carried=True)):
             held = schedule.held_at(first)
             free = {n: schedule.object_poses[first, i] for i, n in enumerate(names)}
-            layouts.append(self.world.layout(held, free, schedule.carried_at(first), schedule.approaching_at(first)))
+            layouts.append(world.layout(held, free, schedule.carried_at(first), schedule.approaching_at(first)))
             ids[first:last + 1] = k
         return ids, layouts
 
-    def evaluate(self, traj: JointTrajectory, schedule: GraspSchedule | None = None) -> CheckReport:
+    def _check(self, world: CollisionWorld, q: np.ndarray, schedule: GraspSchedule | None,
+               deadline: Deadline) -> CheckReport:
         t0 = time.perf_counter()
-        q = traj.q
         T = len(q)
-        lid, layouts = self._layouts(schedule, T)
+        lid, layouts = self._layouts(world, schedule, T)
         levers = np.stack([lay.lever for lay in layouts])  # [L, 12]
         seg_lever = levers[lid[:-1]] if T > 1 else levers[:0]
         counts = substep_counts(q, seg_lever, self.cfg.swept_resolution, self.cfg.max_substeps)
         Q, step, sub = subdivide(q, counts)
         cfg_layout = lid[step]
-        dmin, arg = self._minima(Q, cfg_layout, layouts)
+        dmin, arg = self._minima(world, deadline, Q, cfg_layout, layouts)
         ng = len(GROUPS)
         allowed = {SUPPORT: self.cfg.contact_tol, APPROACH: self.cfg.grasp_approach_depth}
         start_contacts, start_until = [], np.zeros(0, np.int64)
         if self.cfg.start_contact_depth > 0 and np.any(self._effective(dmin[:1], allowed) < 0):
-            found = self._start_contact_layouts(q[0], layouts, lid[0], allowed)
+            found = self._start_contact_layouts(world, q[0], layouts, lid[0], allowed)
             if found is not None:
                 layouts, start_contacts, orig = found
-                dmin, arg = self._minima(Q, cfg_layout, layouts, ng + len(start_contacts))
+                dmin, arg = self._minima(world, deadline, Q, cfg_layout, layouts, ng + len(start_contacts))
         N = len(Q)
         # resting contact of a held object is not a collision: that group counts only below
         # -contact_tol; nor is the touch of a hand on the object it is about to grasp, down to
@@ -124,12 +145,12 @@ class CollisionCheck:
             if not np.isfinite(dmin[j, col]):
                 continue
             groups[gname] = {"worst": float(dmin[j, col]), "step": int(step[j]), "substep": int(sub[j]),
-                             "pair": self._pair_names(layouts[cfg_layout[j]], arg[j, col])}
+                             "pair": _pair_names(world, layouts[cfg_layout[j]], arg[j, col])}
         g = int(gcfg[i])
         if g >= ng:  # a start contact: within its allowance window, or its own group again after
             g = START_ID if i < start_until[g - ng] else int(orig[cfg_layout[i], g - ng])
         where = {"step": int(step[i]), "substep": int(sub[i]),
-                 "pair": self._pair_names(layouts[cfg_layout[i]], arg[i, gcfg[i]]), "group": GROUPS[g]}
+                 "pair": _pair_names(world, layouts[cfg_layout[i]], arg[i, gcfg[i]]), "group": GROUPS[g]}
         # certified lower bound between consecutive checked configurations of a segment
         dq = np.diff(Q, axis=0)
         lev = levers[cfg_layout[:-1]]
@@ -156,7 +177,8 @@ class CollisionCheck:
         return CheckReport(self.name, worst > 0.0, worst, "m", where, self.cfg.near_miss_distance, per_step, details,
                            time_ms=1e3 * (time.perf_counter() - t0))
 
-    def _minima(self, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list,
+    @staticmethod
+    def _minima(world: CollisionWorld, deadline: Deadline, Q: np.ndarray, cfg_layout: np.ndarray, layouts: list,
                 n_groups: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per checked configuration and group (column): minimum signed distance and its pair."""
         ng = n_groups or len(GROUPS)
@@ -165,9 +187,9 @@ class CollisionCheck:
         for k, lay in enumerate(layouts):
             sel = np.flatnonzero(cfg_layout == k)
             for a in range(0, len(sel), CHUNK):
-                self.deadline.check("checks")
+                deadline.check("checks")
                 part = sel[a:a + CHUNK]
-                dmin[part], arg[part] = self.world.group_minima(Q[part], lay, n_groups=ng)
+                dmin[part], arg[part] = world.group_minima(Q[part], lay, n_groups=ng)
         return dmin, arg
 
     @staticmethod
@@ -178,14 +200,14 @@ class CollisionCheck:
             eff[:, g] = np.where(eff[:, g] < -depth, eff[:, g], np.inf)
         return eff
 
-    def _start_contact_layouts(self, q0: np.ndarray, layouts: list, first: int, allowed: dict):
+    def _start_contact_layouts(self, world: CollisionWorld, q0: np.ndarray, layouts: list, first: int, allowed: dict):
         """The pairs of the environment groups (:data:`START_GROUPS`) colliding at q0 beyond
         their group's allowance: (layouts where the i-th has group id ``len(GROUPS) + i``, their
         ``[{"pair", "group", "depth"}]``, their original group per layout [L, n]), or None when
         there is none or a colliding pair at q0 is deeper than ``start_contact_depth`` or of a
         robot group (the start is in collision)."""
         lay0 = layouts[first]
-        contacts = [(p, d) for p, d in self.world.colliding_pairs(q0, lay0)
+        contacts = [(p, d) for p, d in world.colliding_pairs(q0, lay0)
                     if d < -allowed.get(int(lay0.group[p]), 0.0)]
         if (not contacts or min(d for _, d in contacts) < -self.cfg.start_contact_depth
                 or any(int(lay0.group[p]) not in START_GROUPS for p, _ in contacts)):
@@ -201,14 +223,15 @@ class CollisionCheck:
                     orig[k, i] = group[p]
                     group[p] = ng + i
             out.append(dataclasses.replace(lay, group=group))
-        names = [{"pair": self._pair_names(lay0, p), "group": GROUPS[int(lay0.group[p])], "depth": -d}
+        names = [{"pair": _pair_names(world, lay0, p), "group": GROUPS[int(lay0.group[p])], "depth": -d}
                  for p, d in contacts]
         log.info("trajectory starts in contact: %s", ", ".join(f"{'-'.join(c['pair'])} {1e3 * c['depth']:.1f} mm"
                                                              for c in names))
         return out, names, orig
 
-    def _pair_names(self, layout, p: int) -> list[str]:
-        if p < 0:
-            return []
-        a, b = layout.pairs[int(p)]
-        return [self.world.geometry.names[int(a)], self.world.geometry.names[int(b)]]
+
+def _pair_names(world: CollisionWorld, layout, p: int) -> list[str]:
+    if p < 0:
+        return []
+    a, b = layout.pairs[int(p)]
+    return [world.geometry.names[int(a)], world.geometry.names[int(b)]]

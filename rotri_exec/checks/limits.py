@@ -7,9 +7,9 @@ import time
 import numpy as np
 
 from rotri_exec.model import DualArmModel
-from rotri_exec.types import JointTrajectory
 
 from .config import CheckConfig
+from .context import CheckContext
 from .report import CheckReport
 
 
@@ -22,18 +22,18 @@ class JointLimitCheck:
 
     name = "joint_limits"
 
-    def __init__(self, model: DualArmModel, config: CheckConfig):
-        self.model = model
+    def __init__(self, config: CheckConfig):
         self.cfg = config
 
-    def evaluate(self, traj: JointTrajectory) -> CheckReport:
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.traj`` and ``ctx.model``."""
         t0 = time.perf_counter()
-        q = traj.q
-        m = np.minimum(q - self.model.lower, self.model.upper - q)  # [T, 12]
+        q, model = ctx.traj.q, ctx.model
+        m = np.minimum(q - model.lower, model.upper - q)  # [T, 12]
         per_step = m.min(axis=1)
         t, j = np.unravel_index(int(np.argmin(m)), m.shape)
         worst = float(m[t, j])
-        return CheckReport(self.name, worst >= -self.cfg.limit_tol, worst, "rad", _joint_where(self.model, t, j),
+        return CheckReport(self.name, worst >= -self.cfg.limit_tol, worst, "rad", _joint_where(model, t, j),
                            0.0, per_step, {"violations": int(np.sum(per_step < -self.cfg.limit_tol))},
                            time_ms=1e3 * (time.perf_counter() - t0))
 
@@ -47,13 +47,14 @@ class JointVelocityCheck:
 
     name = "joint_velocity"
 
-    def __init__(self, model: DualArmModel, config: CheckConfig):
-        self.model = model
+    def __init__(self, config: CheckConfig):
         self.cfg = config
         self.limits = config.velocity_limits
 
-    def evaluate(self, traj: JointTrajectory) -> CheckReport:
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.traj`` and ``ctx.model``."""
         t0 = time.perf_counter()
+        traj = ctx.traj
         T = len(traj.q)
         if traj.dt is None or T < 2:
             why = "no nominal dt" if traj.dt is None else "a single waypoint"
@@ -64,7 +65,7 @@ class JointVelocityCheck:
         per_step = np.concatenate([[np.nan], h.min(axis=1)])
         t, j = np.unravel_index(int(np.argmin(h)), h.shape)
         worst = float(h[t, j])
-        return CheckReport(self.name, worst >= 0.0, worst, "rad/s", _joint_where(self.model, t + 1, j), 0.0,
+        return CheckReport(self.name, worst >= 0.0, worst, "rad/s", _joint_where(ctx.model, t + 1, j), 0.0,
                            per_step, {"max_velocity": float(v.max()), "dt": float(traj.dt),
                                       "violations": int(np.sum(h.min(axis=1) < 0))},
                            time_ms=1e3 * (time.perf_counter() - t0))

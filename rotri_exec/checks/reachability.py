@@ -8,9 +8,10 @@ import numpy as np
 
 from rotri_exec.exceptions import ShapeError
 from rotri_exec.spatial import matrix_to_quat, rotation_angle
-from rotri_exec.types import ARMS, JointTrajectory, Proposal
+from rotri_exec.types import ARMS
 
 from .config import CheckConfig
+from .context import CheckContext
 from .report import CheckReport
 
 
@@ -26,9 +27,10 @@ class ReachabilityCheck:
     def __init__(self, config: CheckConfig):
         self.cfg = config
 
-    def evaluate(self, traj: JointTrajectory, proposal: Proposal | None, tcp: np.ndarray) -> CheckReport:
-        """tcp: [T, 2, 4, 4] executed TCP placements (left, right)."""
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.traj``, ``ctx.proposal`` (none: skipped) and ``ctx.tcp``."""
         t0 = time.perf_counter()
+        traj, proposal, tcp = ctx.traj, ctx.proposal, ctx.tcp
         if proposal is None:
             return CheckReport(self.name, True, None, "1", {}, 0.0, None, {"skipped": "no proposal"})
         T = len(traj.q)

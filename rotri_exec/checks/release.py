@@ -33,10 +33,10 @@ import time
 import numpy as np
 
 from rotri_exec.grasping.carry import UP, lowest_along, signed_distance
-from rotri_exec.grasping.schedule import GraspSchedule
-from rotri_exec.types import ARMS, Scene, Shape
+from rotri_exec.types import ARMS, Shape
 
 from .config import CheckConfig
+from .context import CheckContext
 from .report import CheckReport
 
 PROBE = 0.002  # [m] height of the columns that look for what is under the released object
@@ -89,12 +89,13 @@ class ReleaseSupportCheck:
 
     name = "release_support"
 
-    def __init__(self, config: CheckConfig, table_z: float):
+    def __init__(self, config: CheckConfig):
         self.cfg = config
-        self.table_z = float(table_z)
 
-    def evaluate(self, schedule: GraspSchedule | None, scene: Scene | None) -> CheckReport:
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.schedule``, ``ctx.scene`` and ``ctx.table_z`` (not finite: no table)."""
         t0 = time.perf_counter()
+        schedule, scene, table_z = ctx.schedule, ctx.scene, float(ctx.table_z)
         T = 0 if schedule is None else len(schedule)
         values = np.full(T, np.nan)
         worst, where, details = None, {}, {"releases": 0, "unchecked": 0, "handovers": []}
@@ -121,7 +122,7 @@ class ReleaseSupportCheck:
                 riders = frozenset(np.flatnonzero(schedule.carrier[max(t - 1, 0)] == k).tolist())
                 body = [k, *sorted(schedule.names.index(m) for m in scene.rigid_group(e["object"]))]
                 exclude = riders | frozenset(body)
-                gap, sup = min((support_gap(m, shapes, schedule.object_poses[t], self.table_z, exclude)
+                gap, sup = min((support_gap(m, shapes, schedule.object_poses[t], table_z, exclude)
                                 for m in body), key=lambda gs: gs[0])
                 if not np.isfinite(gap):  # no table, nothing else: nothing to measure against
                     details["unchecked"] += 1

@@ -12,12 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rotri_exec.exceptions import FormatVersionError, InvalidInput
+from rotri_exec.exceptions import FormatVersionError, InvalidInput, NotFound
 from rotri_exec.jsonsafe import to_jsonable
 
 REPORT_FORMAT = "rotri-report/1"
-
-
 
 
 @dataclass
@@ -33,7 +31,7 @@ class CheckReport:
         where: location of the worst value: ``{"step": i, "substep": s, "pair": [a, b]}``
             or ``{"step": i, "arm": "left", "joint": "left_joint2"}``.
         margin: the threshold ``worst`` is compared against for a near miss (collision:
-            ``CheckConfig.margin``), 0 otherwise.
+            ``CheckConfig.near_miss_distance``), 0 otherwise (the wire name of rotri-report/1).
         values: [T] per-step worst margin (NaN where the check does not apply), or None.
         details: extra numbers (per-group worst distances, errors in mm/deg, ...).
         advisory: a failed advisory check is reported but does not make a report infeasible.
@@ -123,8 +121,6 @@ class FeasibilityReport:
         for c in self.checks:
             if c.name == name:
                 return c
-        from rotri_exec.exceptions import NotFound
-
         raise NotFound("check", name, self.names)
 
     def to_dict(self, with_values: bool = True) -> dict:

@@ -12,13 +12,14 @@ import time
 
 import numpy as np
 
-from rotri_exec.exceptions import ShapeError
-from rotri_exec.grasping.schedule import GraspPhase, GraspSchedule
+from rotri_exec.exceptions import ObjectNotFound, ShapeError
+from rotri_exec.grasping.schedule import GraspPhase
 from rotri_exec.rotri import normalize_rotri, rotri_distance, rotri_vector
 from rotri_exec.spatial import matrix_to_pose, matrix_to_quat, rotation_angle
-from rotri_exec.types import ARMS, Proposal
+from rotri_exec.types import ARMS
 
 from .config import CheckConfig
+from .context import CheckContext
 from .report import CheckReport
 
 
@@ -37,14 +38,14 @@ class RotriClosureCheck:
     def __init__(self, config: CheckConfig):
         self.cfg = config
 
-    def evaluate(self, schedule: GraspSchedule | None, tcp: np.ndarray,
-                 object_poses: np.ndarray | None = None) -> CheckReport:
-        """tcp [T, 2, 4, 4]; object_poses: optional measured [T, N, 4, 4] (schedule.names order).
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.schedule``, ``ctx.tcp`` and the optional measured ``ctx.object_poses``.
 
         Without measured object poses, a single-arm hold cannot drift (the object follows
         its TCP by construction); a bimanual hold's right TCP can.
         """
         t0 = time.perf_counter()
+        schedule, tcp, object_poses = ctx.schedule, ctx.tcp, ctx.object_poses
         T = len(tcp)
         if object_poses is not None and schedule is not None and np.shape(object_poses) != (T, len(schedule.names), 4, 4):
             raise ShapeError("object_poses", f"[{T}, {len(schedule.names)}, 4, 4]", np.shape(object_poses))
@@ -111,8 +112,10 @@ class RotriPredictionCheck:
     def __init__(self, config: CheckConfig):
         self.cfg = config
 
-    def evaluate(self, proposal: Proposal | None, schedule: GraspSchedule | None, tcp: np.ndarray) -> CheckReport:
+    def evaluate(self, ctx: CheckContext) -> CheckReport:
+        """Reads ``ctx.proposal`` (its ``rotri``; none: skipped), ``ctx.schedule`` and ``ctx.tcp``."""
         t0 = time.perf_counter()
+        proposal, schedule, tcp = ctx.proposal, ctx.schedule, ctx.tcp
 
         def skip(why: str) -> CheckReport:
             return CheckReport(self.name, True, None, "1", {}, 0.0, None, {"skipped": why}, advisory=True,
@@ -131,8 +134,6 @@ class RotriPredictionCheck:
             else:
                 return skip("no object named for the RoTri (proposal.object) and no single candidate")
         if obj not in names:
-            from rotri_exec.exceptions import ObjectNotFound
-
             raise ObjectNotFound(obj, names)
         T = len(tcp)
         pred = normalize_rotri(proposal.rotri, "proposal.rotri")
