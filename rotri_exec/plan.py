@@ -26,8 +26,12 @@ class PlanStatus(str, enum.Enum):
 
 
 class InfeasibleReason(str, enum.Enum):
+    """Why a plan is infeasible: one value per refusing stage and outcome, each produced by the
+    table of :mod:`rotri_exec.reasons`. A start in collision is not among them: like a start
+    outside the limits it is a broken contract, :class:`~rotri_exec.exceptions.InvalidInput`
+    naming ``state.q``."""
+
     UNREACHABLE = "unreachable"  # an EE target has no IK solution
-    START_IN_COLLISION = "start_in_collision"
     CLOSURE_IMPOSSIBLE = "closure_impossible"
     PLANNER_TIMEOUT = "planner_timeout"
     PROJECTION_FAILED = "projection_failed"
