@@ -18,6 +18,7 @@ import coal
 import numpy as np
 
 from robots import xarm6_description as xd
+from rotri_exec.exceptions import InvalidInput, ObjectNotFound
 from rotri_exec.model import TABLE, DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, Scene
@@ -164,8 +165,6 @@ class GeometrySet:
         Raises:
             ObjectNotFound: an unknown name; InvalidInput: a carrier that nobody holds.
         """
-        from rotri_exec.exceptions import InvalidInput, ObjectNotFound
-
         held = held or {}
         carried = carried or {}
         approach = {a: n for a, n in (approach or {}).items() if n is not None}

@@ -111,7 +111,7 @@ class CollisionWorld:
         self._boxes: dict = {}  # layout -> its world-fixed boxes (see _fixed_boxes)
         self._kernel = None
         if self.cfg.fast:
-            try:
+            try:  # numba is an optional heavy dependency: imported only when the kernel is asked for
                 from . import kernels
                 self._kernel = kernels
             except ImportError:  # numba missing: the Coal engine gives the same answers

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from rotri_exec.projection.linear import LinearInequality
 from rotri_exec.types import NQ
@@ -38,8 +39,6 @@ class CollisionAvoidance:
         """One row per (waypoint or segment, pair): on a segment sampled densely only the
         sample where the pair is closest gives a row (the others are nearly parallel).
         ``sparse``: G as a scipy CSR matrix (12 or 24 nonzeros per row)."""
-        import scipy.sparse as sp
-
         n = state.n
         col = state.offsets()  # columns of the variable steps (-1: fixed)
         # only fixed steps: the row cannot change (and is satisfied)
