@@ -4,7 +4,7 @@ grippers, dropped when one gripper opens and when the closure drifts."""
 import numpy as np
 import pytest
 
-from rotri_exec.backends import ExecutionStatus, KinematicSim, SimConfig, create_backend
+from rotri_exec.backends import ExecutionStatus, KinematicSim, create_backend
 from rotri_exec.backends.base import Backend, BackendError, backend_class, register_backend
 from rotri_exec.exceptions import InvalidInput
 from rotri_exec.grasping.fingers import between_fingers, half_height, line_interval
@@ -140,7 +140,8 @@ def test_grippers_closing_beside_the_tray_grasp_nothing(dual_model, ik):
     assert rep.events_of("land") == []
 
 
-def test_tray_drops_when_one_gripper_opens(dual_model, ik, q_grasp):
+def test_tray_stays_in_the_other_gripper_when_one_opens(dual_model, ik, q_grasp):
+    """A pinch holds on its own (the one hold model: the grasp schedule and the task worlds agree)."""
     T = 16
     dz = np.r_[np.linspace(0.0, 0.05, 8), np.linspace(0.05, 0.10, 8)]
     g = np.zeros((T, 2))
@@ -149,23 +150,7 @@ def test_tray_drops_when_one_gripper_opens(dual_model, ik, q_grasp):
     with KinematicSim(dual_model, tray_scene()) as sim:
         rep = sim.execute(timed)
     rel, = rep.events_of("release")
-    drop, = rep.events_of("drop")
-    assert rel.arm == "left" and drop.arm == "right" and drop.step == rel.step
-    k = rel.step
-    assert rep.objects["tray"][k - 1, 2] == pytest.approx(Z + 0.05, abs=1e-4)  # carried until then
-    assert rep.objects["tray"][k, 2] == pytest.approx(0.015)  # then on the table
-    assert np.all(rep.held[k:] == -1)
-    np.testing.assert_allclose(rep.final_object_poses["tray"][:2], [0.45, 0.0], atol=1e-4)
-
-
-def test_tray_stays_in_one_gripper_when_configured(dual_model, ik, q_grasp):
-    T = 16
-    dz = np.r_[np.linspace(0.0, 0.05, 8), np.linspace(0.05, 0.10, 8)]
-    g = np.zeros((T, 2))
-    g[8:, 0] = 1.0
-    timed = timed_path(dual_model, ik, q_grasp, targets(dz), g)
-    with KinematicSim(dual_model, tray_scene(), SimConfig(single_hold_after_bimanual=True)) as sim:
-        rep = sim.execute(timed)
+    assert rel.arm == "left"
     assert rep.events_of("drop") == []
     assert rep.final_object_poses["tray"][2] == pytest.approx(Z + 0.10, abs=2e-4)
     assert np.all(rep.held[-1] == [-1, 0])

@@ -12,7 +12,8 @@ What happened is read from the physics state, not from rules:
 * tracking: the largest joint error and TCP position error against the plan's samples;
 * contacts: every touching pair, with its deepest penetration and largest normal force;
 * holds: an object is held by a gripper while both of its finger pads touch it (a pinch),
-  or by both arms while their grippers touch it and nothing else does (a squeeze): a
+  or by both arms while their grippers touch it and nothing else does (a squeeze), the two
+  holds of :mod:`rotri_exec.grasping.holds` read from contacts (:func:`held_from_contacts`): a
   ``grasp`` event when that starts; ``release`` when it ends after the gripper opened,
   ``slip`` when it ends with the gripper still closed;
 * drops: an object that falls more than ``drop_height`` below where it was let go;
@@ -39,6 +40,7 @@ from rotri_exec.backends.base import (
 )
 from rotri_exec.backends.mujoco_scene import TABLE, ObjectPhysics, scene_mjcf
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.grasping.holds import HoldConfig, held_from_contacts
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import ARMS, RobotStateIn, Scene, TimedTrajectory, as_array
 from rotri_exec.validation import require
@@ -52,7 +54,8 @@ log = logging.getLogger(__name__)
 
 PAD_PARTS = ("finger1", "finger2")
 GRIPPER_PARTS = ("gripper_body", *PAD_PARTS)
-PINCH_COS = float(np.cos(np.deg2rad(45.0)))  # a pad's contact normal within 45 deg of the closing axis
+# a pad pinches when its contact normal is within the hold rule's grip cone of the closing axis
+PINCH_COS = float(np.cos(HoldConfig().grip_cone))
 
 
 @dataclass(frozen=True)
@@ -466,13 +469,7 @@ class MujocoSim(Backend):
                         pads[a][PAD_PARTS.index(part)].add(name)
                 elif kind != "robot":
                     other.add(name)
-        held: list[str | None] = []
-        for a, arm in enumerate(ARMS):
-            pinch = pads[a][0] & pads[a][1]
-            squeeze = {n for n, arms in hands.items() if arms == set(ARMS) and n not in other}
-            both = sorted(pinch) or sorted(squeeze)
-            held.append(both[0] if both else None)
-        return held
+        return held_from_contacts(pads, hands, other)
 
     def _holds(self, k: int, t: float, cmd: np.ndarray, prev: np.ndarray, events: list) -> None:
         """Update who holds what from the pads' contacts; grasp / release / slip / drop events."""

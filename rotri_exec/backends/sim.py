@@ -8,13 +8,18 @@ scene's objects by simple rules:
   fingers have closed to its width there; the object then moves rigidly with the TCP, and the
   fingers stop at its width;
 * release: a holding gripper opening wider than the object lets it go;
+* an object resting on the top face of an object a gripper picks up rides on it (the grasp
+  schedule's rule, :mod:`rotri_exec.grasping.carry`) until that face tilts beyond
+  ``carry_tilt_limit``;
 * an object that was held and is let go (released or dropped) falls straight down onto
   the table (it keeps its x, y and orientation) -- a kinematic rule, not a physics engine;
   objects that were never moved stay where the scene puts them (on the table, or on a
   support the scene does not model, such as a stand);
+* both hands, holding nothing, that press an object from opposite sides squeeze it (the same
+  hold rule); the squeeze ends, and the object drops, when the hands part or press it out;
 * an object held by both grippers is a rigid closed chain: if the relative pose of the
   two TCPs drifts from the one at the grasp by more than the tolerance (2 mm / 1 degree),
-  or if one gripper opens, the object is dropped.
+  the object is dropped; when one gripper of a bimanual pinch opens, the other holds it.
 
 It records joint states, gripper openness, object poses, what is held, and the events.
 Observers (e.g. a meshcat viewer) can watch every step through :meth:`add_observer`.
@@ -37,8 +42,9 @@ from rotri_exec.backends.base import (
     validate_timed,
 )
 from rotri_exec.geometry.convert import coal_shape
+from rotri_exec.grasping.carry import riders, tilt_of
 from rotri_exec.grasping.fingers import between_fingers, half_height
-from rotri_exec.grasping.holds import HoldConfig, grip_width, pinch
+from rotri_exec.grasping.holds import HoldConfig, grip_width, pinch, squeeze_of, squeezed
 from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import GRIPPER_MAX_OPENING, DualArmModel
 from rotri_exec.spatial import matrix_to_pose, pose_to_matrix, rotation_angle
@@ -63,20 +69,22 @@ class SimConfig:
             to release it.
         start_tolerance: largest joint difference [rad] between the simulated state and a
             plan's first sample (a farther start is refused, as on the real arms).
-        single_hold_after_bimanual: if True, an object held by both grippers stays in the
-            other gripper when one opens; by default it is dropped (a tray needs both).
         realtime: pace the steps at the plan's rate (for watching), else run at once.
+        contact_tol: an object this close [m] above a held object's top face rides on it.
+        carry_tilt_limit: a rider falls off when its support tilts beyond this [rad].
     """
 
     closure_tolerance: float = 0.002
     closure_angle_tolerance: float = float(np.deg2rad(1.0))
     finger_slack: float = 0.002
     start_tolerance: float = 0.01
-    single_hold_after_bimanual: bool = False
     realtime: bool = False
+    contact_tol: float = 0.001
+    carry_tilt_limit: float = float(np.deg2rad(10.0))
 
     def __post_init__(self):
-        require(self, positive=("closure_tolerance", "closure_angle_tolerance", "finger_slack", "start_tolerance"))
+        require(self, positive=("closure_tolerance", "closure_angle_tolerance", "finger_slack", "start_tolerance",
+                                "carry_tilt_limit"), non_negative=("contact_tol",))
 
 
 @dataclass
@@ -84,6 +92,7 @@ class _Hold:
     obj: str
     grasp: np.ndarray  # 4x4 object placement in the TCP frame
     width: float  # [m] between the fingers
+    squeeze: bool = False  # pressed between both hands: the gripper's command does not release it
 
 
 class KinematicSim(Backend):
@@ -165,12 +174,13 @@ class KinematicSim(Backend):
         for k in range(N):
             t = float(timed.t[k] - timed.t[0])
             cmd = timed.gripper[k]
-            self._follow(tcp[k])
+            self._follow(tcp[k], k, t, events)
             self._check_closure(tcp[k], k, t, events)
             for a, arm in enumerate(ARMS):
                 if cmd[a] != prev_cmd[a]:
                     events.append(Event(t, k, "gripper", arm, None, f"{prev_cmd[a]:.3f} -> {cmd[a]:.3f}"))
                 self._gripper_rules(a, cmd[a], prev_cmd[a], tcp[k], k, t, events)
+            self._squeeze_rules(cmd, tcp[k], k, t, events)
             prev_cmd = cmd.copy()
             self._settle_free(k, t, events)
             self._grip = np.array([max(cmd[a], (h.width / GRIPPER_MAX_OPENING) if h else 0.0)
@@ -195,10 +205,12 @@ class KinematicSim(Backend):
     # ---- rules ---------------------------------------------------------------------
     def _load_scene(self, scene: Scene) -> None:
         self._scene = scene
+        self._riders = {}
         self._poses = {o.name: pose_to_matrix(o.pose) for o in scene.objects}
         self._holds = [None, None]
         self._closure = {}
         self._moved: set[str] = set()  # objects held at some point: unsupported once let go
+        self._riders: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}  # rider -> (carrier, rel, face normal)
         self._pending_holds = True
 
     def _shape(self, name: str):
@@ -221,17 +233,43 @@ class KinematicSim(Backend):
             width = between_fingers(self._shape(name), T, tcp0[a], GRIPPER_MAX_OPENING, self.config.finger_slack)
             self._holds[a] = _Hold(name, np.linalg.solve(tcp0[a], T),
                                    width if width is not None else float(grip0[a]) * GRIPPER_MAX_OPENING)
-            self._moved.add(name)
+            self._pick_up(name)
         both = self._holds[0] and self._holds[1] and self._holds[0].obj == self._holds[1].obj
         if both:
             self._closure[self._holds[0].obj] = np.linalg.solve(tcp0[0], tcp0[1])
 
-    def _follow(self, tcp: np.ndarray) -> None:
-        """Held objects move with the first (left before right) gripper holding them."""
+    def _follow(self, tcp: np.ndarray, k: int = 0, t: float = 0.0, events: list | None = None) -> None:
+        """Held objects move with the first (left before right) gripper holding them, and what rides
+        on them with them until their top face tilts beyond the carry limit (then it falls off)."""
         for a in (1, 0):  # left last, so that it wins for a bimanual hold
             h = self._holds[a]
             if h is not None:
                 self._poses[h.obj] = tcp[a] @ h.grasp
+        held = {h.obj for h in self._holds if h is not None}
+        for name, (carrier, rel, n) in list(self._riders.items()):
+            if carrier not in held:  # set down with its carrier: it stays where it is
+                del self._riders[name]
+                continue
+            if float(tilt_of(self._poses[carrier][:3, :3], n)) > self.config.carry_tilt_limit:
+                del self._riders[name]
+                if events is not None:
+                    events.append(Event(t, k, "fell_off", None, name, f"{carrier} tilted"))
+                continue
+            self._poses[name] = self._poses[carrier] @ rel
+
+    def _pick_up(self, name: str) -> None:
+        """``name`` is now held: what rests on its top face rides on it (the grasp schedule's rule)."""
+        self._moved.add(name)
+        names = list(self._poses)
+        k = names.index(name)
+        free = {j for j, n in enumerate(names)
+                if n != name and n not in self._riders and all(h is None or h.obj != n for h in self._holds)}
+        shapes = [self._shape(n) for n in names]
+        found = riders(k, shapes, np.stack([self._poses[n] for n in names]), free, self.config.contact_tol,
+                       self.config.carry_tilt_limit)
+        for j, (rel, n) in found.items():
+            self._riders[names[j]] = (name, rel, n)
+            self._moved.add(names[j])
 
     def _holders(self, name: str) -> list[int]:
         return [a for a, h in enumerate(self._holds) if h is not None and h.obj == name]
@@ -240,7 +278,7 @@ class KinematicSim(Backend):
         arm, h = ARMS[a], self._holds[a]
         opening = cmd * GRIPPER_MAX_OPENING
         if h is not None:
-            if opening > h.width + self.config.finger_slack:
+            if not h.squeeze and opening > h.width + self.config.finger_slack:
                 self._release(a, k, t, events)
             return
         if cmd >= prev:
@@ -260,23 +298,47 @@ class KinematicSim(Backend):
         if width is None or opening >= width:
             return
         self._holds[a] = _Hold(name, np.linalg.solve(tcp[a], self._poses[name]), width)
-        self._moved.add(name)
+        self._riders.pop(name, None)  # picked off what it rode on
+        self._pick_up(name)
         events.append(Event(t, k, "grasp", arm, name, f"width {width * 1e3:.1f} mm"))
         if len(self._holders(name)) == 2:
             self._closure[name] = np.linalg.solve(tcp[0], tcp[1])
             events.append(Event(t, k, "grasp", None, name, "bimanual hold: closure recorded"))
 
+    def _squeeze_rules(self, cmd, tcp, k, t, events) -> None:
+        """Both hands free: they squeeze what they press from opposite sides (the hold rule); a
+        squeeze ends when the hands part or press it out (a drop)."""
+        hold = HoldConfig()
+        openings = (cmd[0] * GRIPPER_MAX_OPENING, cmd[1] * GRIPPER_MAX_OPENING)
+        h = self._holds[0]
+        if h is not None and h.squeeze:
+            sq = squeeze_of(tcp, openings, self._shape(h.obj), self._poses[h.obj], hold)
+            if not sq.keeps(hold):
+                self._holds = [None, None]
+                self._closure.pop(h.obj, None)
+                events.append(Event(t, k, "drop", None, h.obj, f"the hands let the squeeze go (press "
+                                                               f"{1e3 * sq.total:.1f} mm)"))
+            return
+        names = list(self._poses)
+        if not names or any(x is not None for x in self._holds):
+            return
+        i = squeezed(tcp, openings, [self._shape(n) for n in names], np.stack([self._poses[n] for n in names]), hold)
+        if i < 0:
+            return
+        name = names[i]
+        for a in range(2):
+            self._holds[a] = _Hold(name, np.linalg.solve(tcp[a], self._poses[name]), openings[a], squeeze=True)
+            events.append(Event(t, k, "grasp", ARMS[a], name, "squeeze"))
+        self._riders.pop(name, None)
+        self._pick_up(name)
+        self._closure[name] = np.linalg.solve(tcp[0], tcp[1])
+        events.append(Event(t, k, "grasp", None, name, "bimanual hold: closure recorded"))
+
     def _release(self, a, k, t, events) -> None:
         name = self._holds[a].obj
         self._holds[a] = None
         events.append(Event(t, k, "release", ARMS[a], name))
-        if name in self._closure:
-            del self._closure[name]
-            other = 1 - a
-            if self._holds[other] is not None and not self.config.single_hold_after_bimanual:
-                self._holds[other] = None
-                events.append(Event(t, k, "drop", ARMS[other], name,
-                                    f"{ARMS[a]} gripper opened during a bimanual hold"))
+        self._closure.pop(name, None)  # the other gripper's pinch holds it alone
 
     def _check_closure(self, tcp, k, t, events) -> None:
         for name, C0 in list(self._closure.items()):
@@ -296,7 +358,7 @@ class KinematicSim(Backend):
             return
         held = {h.obj for h in self._holds if h is not None}
         for name, T in self._poses.items():
-            if name in held or name not in self._moved:
+            if name in held or name in self._riders or name not in self._moved:
                 continue
             rest = table_z + half_height(self._shape(name), T[:3, :3])
             if T[2, 3] > rest + 1e-4:

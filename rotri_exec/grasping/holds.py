@@ -68,7 +68,7 @@ class HoldConfig:
     slip_tol: float = 0.004
     align_tol: float = 0.01
     facing_tol: float = 0.3
-    grip_cone: float = 0.8
+    grip_cone: float = float(np.pi / 4)
 
     def __post_init__(self):
         require(self, positive=("closed_below", "press_max", "slip_tol", "align_tol", "facing_tol", "grip_cone"),
@@ -238,3 +238,25 @@ def squeezed(tcp: np.ndarray, openings: tuple[float, float], shapes: list[Shape]
         if sq.holds(cfg) and sq.total > best_press:
             best, best_press = k, sq.total
     return best
+
+
+def held_from_contacts(pads: list, hands: dict[str, set[str]], supported: set[str]) -> list[str | None]:
+    """What each arm holds, read from measured contacts (a physics engine's, a robot's sensors):
+    the same two kinds of hold as the geometric rules above.
+
+    Args:
+        pads: per arm, per finger pad, the objects that pad presses across the closing axis
+            (its contact normal within ``grip_cone`` of the TCP's y axis): ``[[set, set], [set, set]]``.
+        hands: object -> the arms whose gripper (pads or body) touches it.
+        supported: objects touched by anything that is not a gripper (the table, another body).
+    Returns:
+        ``[left, right]``: a pinch (both pads of that gripper press the object) first, else a squeeze
+        (the grippers of both arms touch the object and nothing else carries it), else None.
+    """
+    squeeze = sorted(n for n, arms in hands.items() if set(arms) >= {"left", "right"} and n not in supported)
+    out: list[str | None] = []
+    for a in range(2):
+        pinched = sorted(pads[a][0] & pads[a][1])
+        both = pinched or squeeze
+        out.append(both[0] if both else None)
+    return out
