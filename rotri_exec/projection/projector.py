@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from rotri_exec.budget import NEVER, Deadline
+from rotri_exec.checks import CheckConfig, FeasibilityChecker
 from rotri_exec.exceptions import BudgetExceeded, InvalidInput, ShapeError
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
@@ -49,20 +50,15 @@ from rotri_exec.projection.proximity import make_proximity
 from rotri_exec.projection.result import ProjectionFailure, ProjectionResult, ProjectionStatus
 from rotri_exec.projection.swept import segment_samples
 from rotri_exec.projection.trajectory_state import TrajectoryState
-from rotri_exec.projection.velocity_limit import VelocityLimit
+from rotri_exec.projection.velocity_limit import INNER, VelocityLimit
 from rotri_exec.spatial import rotation_angle
 from rotri_exec.types import NQ, JointTrajectory, as_array
 
 log = logging.getLogger(__name__)
 
 
-def default_checker(model: DualArmModel, check_config=None):
-    """The FeasibilityChecker, or None when ``rotri_exec.checks`` is not installed."""
-    try:
-        from rotri_exec.checks import CheckConfig, FeasibilityChecker
-    except ImportError:
-        log.warning("rotri_exec.checks is not available: the projection verifies its own samples only")
-        return None
+def default_checker(model: DualArmModel, check_config=None) -> FeasibilityChecker:
+    """The FeasibilityChecker of ``check_config`` (default :class:`CheckConfig`)."""
     return FeasibilityChecker(model, check_config or CheckConfig())
 
 
@@ -405,8 +401,6 @@ class Projector:
         infeasible. A necessary condition of the rows and the box alone, found in one pass
         per joint (prefix minima).
         """
-        from rotri_exec.projection.velocity_limit import INNER
-
         lim = self.cfg.velocity * dt * (1.0 - INNER)
         r = self.cfg.max_step * active.astype(float)
         Q = q
