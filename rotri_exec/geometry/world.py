@@ -246,8 +246,8 @@ class CollisionWorld:
         object's resting contact, ``grasp_approach_depth`` for a hand on what it will grasp)."""
         q = as_array(q, "q", (12,))
         layout = self.layout(held, object_poses, carried, approach)
-        W = geometry_placements(self.fk.joints(q[None]), layout)[0]
-        return self._nearest(W, layout, threshold)
+        W = geometry_placements(self.fk.joints(q[None]), layout)
+        return self._nearest(W[0], layout, threshold, self._candidate_rows(q[None], W, layout, threshold)[0])
 
     def nearest_pairs_batch(self, Q: np.ndarray, held=None, threshold: float = 0.05) -> list[list[PairProximity]]:
         """:meth:`nearest_pairs` for every row of Q [N, 12]; ``held``: one dict for all rows,
@@ -265,9 +265,20 @@ class CollisionWorld:
             h = h or {}
             layout = self.layout(h, None, h.get("carried") or None, h.get("approach") or None)
             W = geometry_placements(J[idx], layout)
+            cand = self._candidate_rows(Q[idx], W, layout, threshold)
             for k, n in enumerate(idx):
-                out[n] = self._nearest(W[k], layout, threshold)
+                out[n] = self._nearest(W[k], layout, threshold, cand[k])
         return out
+
+    def _candidate_rows(self, Q: np.ndarray, W: np.ndarray, layout: Layout, threshold: float) -> list[np.ndarray]:
+        """Per row of Q [N, 12] (placements W [N, G, 3, 4]) the pairs that may be closer than
+        ``threshold``: the compiled kernel's close pairs (1 um of slack, Coal decides), else the
+        pairs whose lower bounds are below it."""
+        if self._kernel is None:
+            return [np.flatnonzero(c) for c in self.bounds(W, layout) < threshold]
+        rows, pairs, _ = self.close_pairs(Q, layout, threshold + 1e-6)
+        cuts = np.searchsorted(rows, np.arange(len(Q) + 1))
+        return [pairs[cuts[k]:cuts[k + 1]] for k in range(len(Q))]
 
     def _candidates(self, W: np.ndarray, layout: Layout, threshold: float) -> np.ndarray:
         """Pair indices whose lower bounds (:meth:`bounds`) at placements W are below ``threshold``."""
@@ -388,13 +399,20 @@ class CollisionWorld:
         extent = 2.0 * max((float(o.shape.bounding_radius) for o in g.scene.objects), default=0.0)
         return 2.0 * (body[:, moving].max(axis=1) + 1.0 * arc ** 2 / 8.0) + extent * arc
 
-    def _nearest(self, W: np.ndarray, layout: Layout, threshold: float) -> list[PairProximity]:
+    def _nearest(self, W: np.ndarray, layout: Layout, threshold: float,
+                 candidates: np.ndarray | None = None) -> list[PairProximity]:
+        """The pairs closer than ``threshold`` at placements W [G, 3, 4] among ``candidates``
+        (default: those whose lower bounds are below it), nearest first."""
+        if candidates is None:
+            candidates = self._candidates(W, layout, threshold)
+        if not len(candidates):
+            return []
         # what the collision check allows (resting contact, a touch before a grasp)
         allowed = {"held_support": self.cfg.contact_tol, "grasp_approach": self.cfg.grasp_approach_depth}
         pa, pb = layout.pairs[:, 0], layout.pairs[:, 1]
         out = []
         names = self.geometry.names
-        for p in self._candidates(W, layout, threshold):
+        for p in candidates:
             a, b = int(pa[p]), int(pb[p])
             d, xa, xb, n = self.pair_distance(W, a, b)
             if d < threshold:

@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from rotri_exec.geometry.config import GeometryConfig
-from rotri_exec.geometry.world import CollisionWorld, PairProximity
+from rotri_exec.geometry.world import CollisionWorld, PairProximity, _holding_key
 from rotri_exec.model import DualArmModel
 from rotri_exec.projection.linear import skew
 from rotri_exec.types import ARMS
@@ -60,9 +60,17 @@ class WorldProximity:
         return self.world.nearest_pairs_batch(Q, held, threshold)
 
     def min_distances_batch(self, Q: np.ndarray, held=None, threshold: float = np.inf) -> np.ndarray:
-        """[N] smallest pair distance per configuration: exact below ``threshold``, else ``threshold``."""
-        return np.array([min((p.distance for p in ps), default=float(threshold))
-                         for ps in self.nearest_pairs_batch(Q, held, threshold)])
+        """[N] smallest pair distance per configuration: exact below ``threshold``, else ``threshold``
+        (the world's per-group minima, the rows of one holding state at once)."""
+        Q = np.atleast_2d(np.asarray(Q, float))
+        rows: dict = {}
+        for n in range(len(Q)):
+            h = None if held is None else held[n]
+            rows.setdefault(_holding_key(h), (h or {}, []))[1].append(n)
+        out = np.empty(len(Q))
+        for h, idx in rows.values():
+            out[idx] = self.world.min_distances(Q[idx], {a: h.get(a) for a in ARMS}, carried=h.get("carried") or None)
+        return np.minimum(out, float(threshold))
 
 
 class RobotProximity(WorldProximity):
