@@ -34,12 +34,11 @@ RULES: dict[str, tuple[Callable[[object], bool], str]] = {
     "non_negative": (lambda v: _real(v) and v >= 0, ">= 0"),
     "unit": (lambda v: _real(v) and 0 < v < 1, "in (0, 1)"),
     "at_least_one": (lambda v: _integer(v) and v >= 1, "an integer >= 1"),
-    "count": (lambda v: _integer(v) and v >= 0, "an integer >= 0"),
 }
 
 
 def require(obj, *, positive: Iterable[str] = (), non_negative: Iterable[str] = (), unit: Iterable[str] = (),
-            at_least_one: Iterable[str] = (), count: Iterable[str] = ()) -> None:
+            at_least_one: Iterable[str] = ()) -> None:
     """Check the named fields of ``obj`` against their rule, in the order given.
 
     Args:
@@ -48,13 +47,12 @@ def require(obj, *, positive: Iterable[str] = (), non_negative: Iterable[str] = 
         non_negative: finite numbers >= 0.
         unit: finite numbers strictly between 0 and 1.
         at_least_one: integers >= 1 (not bools).
-        count: integers >= 0 (not bools).
     Raises:
         ConfigError: ``"<Class>: `<field>` must be <rule>. Got <value>"`` for the first field
             that breaks its rule.
     """
     for rule, names in (("positive", positive), ("non_negative", non_negative), ("unit", unit),
-                        ("at_least_one", at_least_one), ("count", count)):
+                        ("at_least_one", at_least_one)):
         test, want = RULES[rule]
         for name in names:
             v = getattr(obj, name)
