@@ -377,8 +377,7 @@ def _box_bound(prm, rad, Rw, tw, k, o):
         e = abs(x) - prm[k, c]
         if e > 0.0:
             out2 += e * e
-        if e > inside:
-            inside = e
+        inside = max(inside, e)
     return math.sqrt(out2) + min(inside, 0.0) - rad[o]
 
 
@@ -407,12 +406,11 @@ def _first_closer(q, base, origins, joint, local, kind, prm, rad, pairs, margin,
         dz = tw[i, 2] - tw[j, 2]
         if math.sqrt(dx * dx + dy * dy + dz * dz) - rad[i] - rad[j] >= margin[p]:
             continue
-        if kind[j] == BOX and joint[j] == 0:  # a world-fixed box (the table): point-box bound
-            if _box_bound(prm, rad, Rw, tw, j, i) >= margin[p]:
-                continue
-        elif kind[i] == BOX and joint[i] == 0:
-            if _box_bound(prm, rad, Rw, tw, i, j) >= margin[p]:
-                continue
+        # a world-fixed box (the table): the point-box bound
+        if kind[j] == BOX and joint[j] == 0 and _box_bound(prm, rad, Rw, tw, j, i) >= margin[p]:
+            continue
+        if kind[i] == BOX and joint[i] == 0 and _box_bound(prm, rad, Rw, tw, i, j) >= margin[p]:
+            continue
         d, status = _exact(p, pairs, kind, prm, core_r, Rw, tw, S, v, tmp, vc)
         if d < margin[p]:  # (a failed pair's distance is an upper bound: below the margin, a verdict)
             return p, 0

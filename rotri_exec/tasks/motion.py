@@ -32,7 +32,15 @@ from rotri_exec.geometry.sets import GROUP_ID
 from rotri_exec.geometry.world import CollisionWorld
 from rotri_exec.ik import IKStatus, TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
-from rotri_exec.spatial import canonicalize_quat, pose_mul, pose_to_matrix, quat_conj, quat_exp, quat_log, quat_mul
+from rotri_exec.spatial import (
+    canonicalize_quat,
+    pose_mul,
+    pose_to_matrix,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+)
 from rotri_exec.state import RobotState
 from rotri_exec.types import ARMS, Scene, SceneObject
 from rotri_exec.validation import require
