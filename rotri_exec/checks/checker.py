@@ -65,6 +65,7 @@ class FeasibilityChecker:
             if w.fast:
                 w.group_minima(model.home[None], w.layout())
                 w.close_pairs(model.home[None], w.layout(), 0.05)  # the projection's close pairs
+                w.closer_than(model.home, w.layout(), np.zeros(len(w.layout().pairs)))  # the planner's validity
 
     def world(self, scene: Scene | None = None) -> CollisionWorld:
         """The collision world of a scene (cached per scene object)."""
