@@ -19,12 +19,15 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import row
 
 from rotri_exec.audit import AuditConfig, AuditRunner
+from rotri_exec.audit.episode import EpisodeAuditor
+from rotri_exec.audit.report import build_report
 from rotri_exec.audit.synthetic import Generator
 from rotri_exec.episodes import write_episode
 from rotri_exec.model import DualArmModel
@@ -86,11 +89,6 @@ def main():
 
 
 def memory_rows(factory, sizes=(20, 80)):
-    import tracemalloc
-
-    from rotri_exec.audit.episode import EpisodeAuditor
-    from rotri_exec.audit.report import build_report
-
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -102,7 +100,7 @@ def memory_rows(factory, sizes=(20, 80)):
             write_episode(tmp / "data" / f"e{k:05d}.h5", ep)
         AuditRunner(AuditConfig(), progress=False, checker_factory=factory).run(
             sorted((tmp / "data").glob("*.h5"))[:2], tmp / "warmup")  # imports, JIT
-        build_report(tmp / "warmup", meshcat=False, worst_k=0)  # imports matplotlib
+        build_report(tmp / "warmup", meshcat=False, worst_k=0)  # the first figures (font cache)
         for n in sizes:
             paths = sorted((tmp / "data").glob("*.h5"))[:n]
             auditor = EpisodeAuditor(checker_factory=factory)

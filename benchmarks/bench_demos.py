@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import row
 
-from rotri_exec.tasks import dataset
+from rotri_exec.tasks import dataset, expert
 from rotri_exec.tasks.registry import task_names
 
 
@@ -35,8 +35,6 @@ def measure(task: str, n: int, backend: str, out: str) -> tuple[float, float, in
     """(episodes/s, share of time in the rollout, successes) for n episodes after one warm-up."""
     cfg = dataset.GenerateConfig(backend=backend)
     dataset.episode(task, 1000, None, cfg)  # warm-up: model, planner, numba kernels
-    from rotri_exec.tasks import expert
-
     spent = {"roll": 0.0}
     original = expert.run_expert
 

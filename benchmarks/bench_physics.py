@@ -17,6 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import mujoco
+import numpy as np
 from _common import row
 
 from rotri_exec.backends.mujoco_sim import MujocoSim
@@ -24,6 +25,8 @@ from rotri_exec.formats import load_file, proposal_from_dict
 from rotri_exec.pipeline import Executor, default_scene
 from rotri_exec.tasks.physics import task_mjcf
 from rotri_exec.tasks.registry import get_task
+from rotri_exec.timing import TimeParameterizer
+from rotri_exec.types import JointTrajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,11 +64,6 @@ def main() -> None:
     q = ex.model.home.copy()
     target = q.copy()
     target[6] += 0.3  # the right arm turns towards the drawer
-    import numpy as np
-
-    from rotri_exec.timing import TimeParameterizer
-    from rotri_exec.types import JointTrajectory
-
     path = JointTrajectory(np.linspace(q, target, 20), np.ones((20, 2)), None)
     timed = TimeParameterizer(ex.model).parameterize(path).timed
     best = 0.0

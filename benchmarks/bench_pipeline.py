@@ -23,10 +23,21 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
+import toppra as ta
+import toppra.algorithm as algo
+from toppra import constraint
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+import make_demo_proposal as demo
 from _common import row
+from bench_ik import PlacoLoop
+
+from rotri_exec.formats import proposal_from_dict, proposal_to_dict
+from rotri_exec.model import DualArmModel
+from rotri_exec.pipeline import Executor
+from rotri_exec.projection.cases import graze_case, hold_case
 
 ROOT = Path(__file__).resolve().parents[1]
 N = int(os.environ.get("BENCH_RUNS", "30"))
@@ -38,8 +49,6 @@ def percentiles(ts):
 
 
 def cases():
-    import make_demo_proposal as demo
-
     feasible = demo.build(bump=0.0, drift=0.0)
     for arm in ("left", "right"):  # keep the first 50 steps (approach + descent + grasp)
         for k in ("pose", "gripper"):
@@ -50,10 +59,6 @@ def cases():
     ga = ROOT / "examples" / "proposal_go_around.json"
     if ga.exists():
         out["c_fallback"] = json.loads(ga.read_text())
-    from rotri_exec.formats import proposal_to_dict
-    from rotri_exec.model import DualArmModel
-    from rotri_exec.projection.cases import graze_case, hold_case
-
     model = DualArmModel.load()
     out["d_graze_50"] = proposal_to_dict(graze_case(model, T=50, penetration=0.005).proposal)
     out["e_hold_drift_50"] = proposal_to_dict(hold_case(model, T=50, drift=0.005).proposal)
@@ -66,12 +71,6 @@ GOALS = {"a_feasible_50": ("chain", 0.5), "b_projection": ("ms", 50.0), "c_fallb
 
 def baseline_chain(model, proposal):
     """placo IK per waypoint + pinocchio computeCollisions + TOPPRA (100 gridpoints)."""
-    import pinocchio as pin
-    import toppra as ta
-    import toppra.algorithm as algo
-    from bench_ik import PlacoLoop
-    from toppra import constraint
-
     loop = PlacoLoop(model)
     gm = model.geom_model
     gd = pin.GeometryData(gm)
@@ -99,10 +98,7 @@ def free_port():
 
 
 def main():
-    import httpx
-
-    from rotri_exec.formats import proposal_from_dict
-    from rotri_exec.pipeline import Executor
+    import httpx  # optional extra (rotri-exec[service]): the HTTP rows
 
     ex = Executor()
     print(f"End-to-end plan latency, {N} runs per case (same process, same machine)")

@@ -23,6 +23,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import row
@@ -42,10 +45,6 @@ from rotri_exec.types import JointTrajectory
 
 def ompl_baseline(model, q0, q1, resolution_rad: float | None, budget_s: float = 5.0):
     """Plain OMPL: RRTConnect + simplifySolution; returns (path or None, solve ms, simplify ms)."""
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
     ou.setLogLevel(ou.LogLevel.LOG_ERROR)
     validity = StateValidity(model, 0.0)
     space = ob.RealVectorStateSpace(12)

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import placo
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import row
@@ -42,8 +43,6 @@ class PlacoBaseline:
     """Per-waypoint placo IK with the self-collision constraint (the robot's own pairs)."""
 
     def __init__(self, model: DualArmModel):
-        import placo
-
         self.robot = placo.RobotWrapper(str(model.description.urdf_path), 0)
         pairs = sorted({tuple(model.pair_links(k)) for k in range(model.n_pairs) if "table" not in model.pair_links(k)})
         with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
 import signal
 import sys
@@ -20,13 +21,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from _common import median_ms, row
 
+from rotri_exec import boundary, formats, hostile
+from rotri_exec.exceptions import InvalidInput
+from rotri_exec.formats import proposal_from_dict
+from rotri_exec.pipeline import Executor
+
 ROOT = Path(__file__).resolve().parent.parent
 TEXT = (ROOT / "examples" / "proposal_tray_lift.json").read_text()
 
 
 def bench_boundary() -> None:
-    from rotri_exec import boundary, formats, hostile
-
     raw = json.dumps(hostile.feasible(2000)).encode()
     deep = b"[" * 100_000
     print(f"boundary: a 2000-step proposal ({len(raw) / 1e6:.2f} MB)")
@@ -40,8 +44,6 @@ def bench_boundary() -> None:
     med, p95 = median_ms(lambda: formats.parse_proposal(data), runs=20)
     row("formats.parse_proposal (model + deep checks)", f"{med:.1f} ms", f"p95 {p95:.1f}")
 
-    from rotri_exec.exceptions import InvalidInput
-
     def refuse():
         try:
             boundary.decode_json(deep)
@@ -53,11 +55,8 @@ def bench_boundary() -> None:
 
 
 def bench_requests() -> None:
-    import httpx
-    from service_server import start_cli_server
-
-    from rotri_exec.formats import proposal_from_dict
-    from rotri_exec.pipeline import Executor
+    import httpx  # optional extra (rotri-exec[service]), as the test helper below
+    from service_server import start_cli_server  # tests/service_server.py needs httpx
 
     ex = Executor()
     p = proposal_from_dict(json.loads(TEXT))
@@ -77,8 +76,6 @@ def bench_requests() -> None:
             row("POST /v1/plan refused (422)", f"{med:.1f} ms", f"p95 {p95:.1f}")
             # a free worker answers while the other plans: concurrency, two at once
             t0 = time.perf_counter()
-            import concurrent.futures as cf
-
             with cf.ThreadPoolExecutor(4) as pool:
                 list(pool.map(lambda _: c.post(url + "/v1/plan", content=TEXT, headers=hdr), range(8)))
             took = time.perf_counter() - t0

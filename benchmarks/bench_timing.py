@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import logging
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import toppra.algorithm as talgo
 import toppra.constraint as tcon
-from _common import median_ms, row
+from _common import cpu_ms, median_ms, row
 
 from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
@@ -87,19 +86,6 @@ def plain_toppra(q, per):
 def overshoot(traj):
     t = np.arange(0.0, traj.duration, 0.01)
     return np.abs(traj(t, 1)).max() / V - 1, np.abs(traj(t, 2)).max() / A - 1
-
-
-def cpu_ms(fn, runs=30, warmup=3):
-    """Median process CPU time of fn() [ms]: less sensitive than wall time to the other
-    engineers' processes competing for the 2 cores."""
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(runs):
-        t0 = time.process_time()
-        fn()
-        ts.append(1e3 * (time.process_time() - t0))
-    return float(np.median(ts))
 
 
 def bench(model, name, q):

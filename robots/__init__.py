@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from robots import xarm6_description as xarm6
+from robots.generate import dual_urdf
 from robots.scene import SceneFileError, load_scene_yaml, pose_to_matrix, validate_scene
 
 HERE = Path(__file__).resolve().parent
@@ -84,8 +85,6 @@ def load(name: str = "dual_xarm6", scene: str | Path | dict | None = None) -> Ro
         urdf = HERE / "dual_xarm6.urdf"
     else:
         data = validate_scene(scene, "scene") if isinstance(scene, dict) else load_scene_yaml(scene)
-        from robots.generate import dual_urdf
-
         text = dual_urdf(pose_to_matrix(data["bases"]["left"]), pose_to_matrix(data["bases"]["right"]))
         digest = hashlib.sha1(text.encode()).hexdigest()[:12]
         urdf = Path(tempfile.gettempdir()) / f"rotri_dual_xarm6_{digest}.urdf"

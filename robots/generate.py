@@ -15,6 +15,7 @@ import numpy as np
 from robots import xarm6_description as D
 from robots.geometry import capsules_in_link_frames, disabled_pairs_single
 from robots.mjcf import dual_mjcf
+from robots.scene import load_scene_yaml, pose_to_matrix
 
 HERE = Path(__file__).resolve().parent
 
@@ -145,8 +146,6 @@ def srdf(prefixes: tuple[str, ...]) -> str:
 
 
 def default_files() -> dict[str, str]:
-    from robots.scene import load_scene_yaml, pose_to_matrix
-
     scene = load_scene_yaml(HERE / "scenes" / "dual_default.yaml")
     return {
         "xarm6.urdf": single_urdf(),

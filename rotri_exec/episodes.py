@@ -35,13 +35,16 @@ import logging
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
+import robots
 from rotri_exec.exceptions import EpisodeFormatError, FormatVersionError, InvalidInput
+from rotri_exec.formats import loads, proposal_from_dict
 from rotri_exec.types import NQ, Scene, SceneObject, Shape, as_array, as_gripper, as_poses
 
 log = logging.getLogger(__name__)
@@ -199,8 +202,6 @@ def write_episode(path: str | Path, episode: Episode, compression: str | None = 
         episode: a validated :class:`Episode`.
         compression: h5py compression of the larger datasets (None to disable).
     """
-    import h5py
-
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
@@ -234,8 +235,6 @@ def write_episode(path: str | Path, episode: Episode, compression: str | None = 
 
 
 def _read_tree(group) -> dict:
-    import h5py
-
     out = {}
     for key, item in group.items():
         out[key] = _read_tree(item) if isinstance(item, h5py.Group) else item[()]
@@ -285,8 +284,6 @@ def read_episode(path: str | Path, obs: bool = False) -> Episode:
         FormatVersionError: another format or version.
         InvalidInput: a field with a wrong shape, NaN (``NonFiniteError``), bad values.
     """
-    import h5py
-
     path = Path(path)
     try:
         f = h5py.File(path, "r")
@@ -431,8 +428,6 @@ class ProposalLinesReader(EpisodeReader):
                 offset += len(raw)
 
     def load(self, ref: EpisodeRef) -> Episode:
-        from rotri_exec.formats import loads, proposal_from_dict
-
         with open(ref.path, "rb") as f:
             f.seek(ref.offset)
             raw = f.readline()
@@ -486,8 +481,6 @@ def iter_episodes(paths) -> Iterator[Episode]:
 
 
 def _renamed(ep: Episode, name: str) -> Episode:
-    from dataclasses import replace
-
     return replace(ep, name=name)
 
 
@@ -498,8 +491,6 @@ def _default_scene() -> Scene:
     """The objects of the robot's default scene file (for proposals without a scene)."""
     global _DEFAULT_SCENE
     if _DEFAULT_SCENE is None:
-        import robots
-
         data = robots.load("dual_xarm6").scene or {}
         _DEFAULT_SCENE = Scene.from_dict({"objects": data.get("objects", [])}, "default scene")
     return _DEFAULT_SCENE

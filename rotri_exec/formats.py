@@ -16,6 +16,7 @@ import numpy as np
 from rotri_exec.boundary import check_proposal_dict, decode_json, load_json_file
 from rotri_exec.exceptions import FormatVersionError, InvalidInput, ObjectNotFound
 from rotri_exec.jsonsafe import to_jsonable  # noqa: F401  (re-exported: the wire formats' encoder)
+from rotri_exec.spatial import normalize_quat
 from rotri_exec.types import (
     ARMS,
     ArmTrajectory,
@@ -219,8 +220,6 @@ def from_peract2(actions) -> dict[str, dict[str, np.ndarray]]:
     out = {}
     for arm, o in (("right", 0), ("left", 9)):
         pose = a[:, o:o + 7].copy()
-        from rotri_exec.spatial import normalize_quat
-
         pose[:, 3:] = normalize_quat(pose[:, 3:], f"actions.{arm}.quaternion", strict=True)
         out[arm] = {"pose": pose, "gripper": as_gripper(a[:, o + 7], f"actions.{arm}.gripper"),
                     "ignore_collisions": a[:, o + 8] > 0.5}

@@ -20,7 +20,7 @@ import pinocchio as pin
 import robots
 from robots import xarm6_description as xd
 from rotri_exec.exceptions import FrameNotFound, NotFound, RotriError
-from rotri_exec.spatial import matrix_to_pose
+from rotri_exec.spatial import matrix_to_pose, pose_to_matrix
 
 log = logging.getLogger(__name__)
 
@@ -127,8 +127,6 @@ class DualArmModel:
         t = self.scene_data.get("table")
         if not t:
             return
-        from rotri_exec.spatial import pose_to_matrix
-
         T = pose_to_matrix(np.asarray(t["pose"], float))
         box = coal.Box(*[float(s) for s in t["size"]])
         obj = pin.GeometryObject(TABLE, 0, pin.SE3(T[:3, :3], T[:3, 3]), box)

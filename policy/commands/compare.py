@@ -25,7 +25,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from policy.evaluation.compare import load, markdown  # CLI start-up: numpy and the results reader
+    from policy.evaluation.compare import load, markdown  # CLI start-up: the results reader
 
     paths = []
     for pattern in args.results:

@@ -12,6 +12,7 @@ import argparse
 
 from policy.evaluation.checkpoints import DEMO_SEED, DEMO_TASK, FAILING_SEED
 from rotri_exec.exceptions import InvalidInput
+from rotri_exec.tasks.registry import task_names
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -32,7 +33,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from policy.evaluation.demo import run_policy_demo  # CLI start-up: torch, the executor
-    from rotri_exec.tasks.registry import task_names  # CLI start-up: the task worlds
 
     if args.task not in task_names():
         raise InvalidInput("--task", f"unknown task {args.task!r}; one of {', '.join(task_names())}")

@@ -15,7 +15,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from policy.evaluation.checkpoints import DEMO_SEED, DEMO_TASK, FAILING_SEED, SHIPPED_NAME, checkpoint_for
+from policy.evaluation.checkpoints import (
+    DEMO_SEED,
+    DEMO_TASK,
+    FAILING_SEED,
+    SHIPPED_NAME,
+    checkpoint_for,
+)
 from policy.evaluation.loop import ClosedLoop, EvalConfig
 from policy.evaluation.run import failure_html, make_policy, with_checkpoint_loop
 from rotri_exec.tasks.registry import get_task

@@ -14,13 +14,13 @@ from rotri_exec.audit.findings import AUDIT_FORMAT, AuditStatus, EpisodeAudit, F
 from rotri_exec.audit.runner import AuditRunner, RunStats
 
 __all__ = [
-           "AUDIT_FORMAT",
-           "AuditConfig",
-           "AuditRunner",
-           "AuditStatus",
-           "EpisodeAudit",
-           "EpisodeAuditor",
-           "Finding",
-           "RunStats",
-           "Severity",
+    "AUDIT_FORMAT",
+    "AuditConfig",
+    "AuditRunner",
+    "AuditStatus",
+    "EpisodeAudit",
+    "EpisodeAuditor",
+    "Finding",
+    "RunStats",
+    "Severity",
 ]

@@ -19,7 +19,6 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -33,6 +32,7 @@ from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ArmTrajectory, JointTrajectory, Keyposes, Proposal, RobotStateIn
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,7 @@ class AuditConfig:
         plan_timeout_s: longest executor run per episode [s] (then reported as a timeout).
     """
 
-    checks: Any = None
+    checks: CheckConfig | None = None
     accel_planned: float = M.ACCEL_PLANNED
     accel_limit: float = M.ACCEL_SDK
     plan: bool = False
@@ -66,17 +66,11 @@ class AuditConfig:
 
     def __post_init__(self):
         if self.checks is None:  # one meaning for "defaults" (manifests, resumes, custom factories)
-            try:
-                object.__setattr__(self, "checks", audit_check_config())
-            except ImportError:  # no checker package: a custom checker_factory gets None
-                pass
-        if not (np.isfinite(self.accel_planned) and self.accel_planned > 0):
-            raise ConfigError(f"`accel_planned` must be > 0. Got {self.accel_planned}")
+            object.__setattr__(self, "checks", audit_check_config())
+        require(self, positive=("accel_planned", "plan_timeout_s"))
         if not (np.isfinite(self.accel_limit) and self.accel_limit >= self.accel_planned):
             raise ConfigError(f"`accel_limit` must be >= `accel_planned` ({self.accel_planned}). "
                               f"Got {self.accel_limit}")
-        if not (np.isfinite(self.plan_timeout_s) and self.plan_timeout_s > 0):
-            raise ConfigError(f"`plan_timeout_s` must be > 0. Got {self.plan_timeout_s}")
 
     def to_dict(self) -> dict:
         c = self.checks

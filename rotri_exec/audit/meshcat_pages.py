@@ -1,8 +1,8 @@
 """Static meshcat pages (rotri_exec.viz) of the worst episodes, linked from report.html.
 
 Each page shows the episode's joint path at its worst step, the colliding or closest
-pairs of its checker report highlighted, and a playback of the whole episode. Viz is
-optional: a page that cannot be made is logged and left out, never failing the audit.
+pairs of its checker report highlighted, and a playback of the whole episode. A page that
+cannot be made is logged and left out, never failing the audit.
 """
 
 from __future__ import annotations
@@ -14,18 +14,14 @@ import numpy as np
 
 from rotri_exec import episodes
 from rotri_exec.types import JointTrajectory
+from rotri_exec.viz import export_html, offline_viewer, show_plan
+from rotri_exec.viz.plan_view import PlanView
 
 log = logging.getLogger(__name__)
 
 
 def episode_page(auditor, row: dict, out: Path, name: str) -> str | None:
     """Write ``out/name`` for one audited episode; returns the file name or None."""
-    try:  # optional: the viewer needs meshcat
-        from rotri_exec.viz import export_html, offline_viewer, show_plan
-        from rotri_exec.viz.plan_view import PlanView
-    except ImportError as exc:
-        log.info("no meshcat pages: %s", exc)
-        return None
     r = row.get("ref") or {}
     ref = episodes.EpisodeRef(row["id"], row["path"], r.get("kind", "hdf5"), r.get("offset", 0), r.get("line", 0))
     try:

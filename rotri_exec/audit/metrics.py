@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 import pinocchio as pin
 
 from rotri_exec.audit.findings import Finding, Severity

@@ -27,7 +27,7 @@ from rotri_exec.audit.chunks import chunks
 from rotri_exec.audit.episode import AuditConfig, EpisodeAuditor
 from rotri_exec.audit.ray_runner import ray_results
 from rotri_exec.audit.state import ResultStore
-from rotri_exec.exceptions import ConfigError
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 
@@ -88,14 +88,11 @@ class AuditRunner:
 
     def __init__(self, config: AuditConfig | None = None, workers: int = 1, ray_address: str | None = None,
                  chunk: int = 4, progress: bool = True, checker_factory=None, limit: int | None = None):
-        if workers < 1:
-            raise ConfigError(f"`workers` must be >= 1. Got {workers}")
-        if chunk < 1:
-            raise ConfigError(f"`chunk` must be >= 1. Got {chunk}")
         self.config = config or AuditConfig()
         self.workers = workers
         self.ray_address = ray_address
         self.chunk = chunk
+        require(self, at_least_one=("workers", "chunk"))
         self.progress = progress
         self.checker_factory = checker_factory
         self.limit = limit

@@ -88,7 +88,7 @@ class MonotonicClock:
 
 def _sdk_factory() -> Callable:
     try:
-        from xarm.wrapper import XArmAPI
+        from xarm.wrapper import XArmAPI  # optional extra (rotri-exec[xarm]): the arms' SDK
     except ImportError as exc:
         raise BackendError("the xArm backend needs xarm-python-sdk: pip install xarm-python-sdk==1.18.4") from exc
     return XArmAPI

@@ -9,7 +9,10 @@ input (a path that does not exist, a bad option).
 
 from __future__ import annotations
 
+import argparse
 import os
+
+from rotri_exec.exceptions import ConfigError
 
 
 def add_parser(sub):
@@ -18,7 +21,7 @@ def add_parser(sub):
                        epilog="examples:\n  rotri-exec audit data/lift_tray --out reports/lift_tray --workers 2\n"
                               "  rotri-exec audit proposals.jsonl --out reports/policy --plan\n"
                               "  rotri-exec audit data/ --out reports/all --ray local",
-                       formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("paths", nargs="+", metavar="PATH", help="episode directory, .h5 file, or proposals .jsonl")
     p.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder (resumed if it exists)")
     p.add_argument("--workers", type=int, default=None,
@@ -42,10 +45,10 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # CLI start-up: the checker, the executor and matplotlib load when the command runs
     from rotri_exec.audit import AuditConfig, AuditRunner
     from rotri_exec.audit.episode import audit_check_config
     from rotri_exec.audit.report import build_report
-    from rotri_exec.exceptions import ConfigError
 
     check_kw = {k: v for k, v in (("swept_resolution", args.resolution), ("near_miss_distance", args.margin)) if v is not None}
     checks = audit_check_config(start_contact_depth=args.start_contact_depth, **check_kw)

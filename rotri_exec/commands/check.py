@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
+
+from rotri_exec.commands.plan import load_config, make_executor, read_proposal
+from rotri_exec.types import JointTrajectory
 
 
 def add_parser(sub):
@@ -29,10 +33,6 @@ def add_parser(sub):
 
 def _config(args):
     """The executor config of ``--config`` with ``--resolution`` / ``--margin`` applied."""
-    import dataclasses
-
-    from rotri_exec.commands.plan import load_config
-
     cfg = load_config(args.config)
     # CheckConfig validates the values (ConfigError naming the field: exit 2)
     over = {name: getattr(args, flag) for flag, name in (("resolution", "swept_resolution"), ("margin", "near_miss_distance"))
@@ -41,11 +41,10 @@ def _config(args):
 
 
 def run(args) -> int:
+    # CLI start-up: the executor stack loads when the command runs, not for --help
     from rotri_exec.boundary import check_object_names, output_path
-    from rotri_exec.commands.plan import make_executor, read_proposal
     from rotri_exec.formats import dumps
     from rotri_exec.pipeline import default_scene
-    from rotri_exec.types import JointTrajectory
 
     # the same input contract as `plan`: the boundary, the step limit, then the executor's own
     # validation of the start (joint limits, start collision) and of the workspace

@@ -10,10 +10,13 @@ No server or network is needed.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
 
+from rotri_exec.backends import KinematicSim
+from rotri_exec.rotri import relative_pose
 from rotri_exec.tasks.base import WORLDS
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "proposal_tray_lift.json"
@@ -22,7 +25,7 @@ LIFT_SUCCESS = 0.15  # [m] the tray counts as lifted 15 cm above where it stood
 
 def add_parser(sub):
     p = sub.add_parser("demo", help="run the bundled tray-lift proposal through the executor and the simulation",
-                       description=__doc__, formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/demo", help="folder for plan.json and plan.html (default out/demo)")
     p.add_argument("--proposal", default=str(DATA), help="another rotri-proposal/1 file to run instead")
     p.add_argument("--no-html", action="store_true", help="do not write the meshcat HTML page")
@@ -34,8 +37,7 @@ def add_parser(sub):
 
 def _drift(model, q, hold) -> float:
     """Largest change of the left -> right TCP position over the hold steps [m]."""
-    from rotri_exec.ik import tcp_poses
-    from rotri_exec.rotri import relative_pose
+    from rotri_exec.ik import tcp_poses  # CLI start-up: IK compiles its kernel on load
 
     tcp = tcp_poses(model, q[hold])
     rel = relative_pose(tcp[:, 0], tcp[:, 1])
@@ -54,7 +56,7 @@ def _failed_lines(report) -> list[str]:
 
 
 def run(args) -> int:
-    from rotri_exec.backends import KinematicSim
+    # CLI start-up: the executor stack loads when the command runs, not for --help
     from rotri_exec.formats import dumps, load_file, proposal_from_dict
     from rotri_exec.pipeline import Executor, default_scene
 
@@ -93,6 +95,7 @@ def run(args) -> int:
     print(f"  duration {plan.duration:.2f} s at {plan.timed.rate_hz:g} Hz; stage timings: "
           + ", ".join(f"{k} {v:.1f} ms" for k, v in plan.timings_ms.items()))
     if args.world == "mujoco":
+        # CLI start-up: MuJoCo loads only for --world mujoco
         from rotri_exec.backends.mujoco_sim import MujocoSim
 
         backend = MujocoSim(executor.model, scene)
@@ -113,13 +116,10 @@ def run(args) -> int:
               f"{1e3 * tr['joint_max']:.1f} mrad at the joints; executed collisions "
               f"{len(physics['collisions'])}; drops {len(physics['drops'])}")
     if not args.no_html:
-        try:
-            from rotri_exec.viz import export_plan_html
-        except ImportError:
-            export_plan_html = None
-        if export_plan_html is not None:
-            path = export_plan_html(executor.model, plan, proposal, scene, out / "plan.html")
-            print(f"  meshcat page: {path}")
+        from rotri_exec.viz import export_plan_html  # CLI start-up: meshcat, only for the page
+
+        path = export_plan_html(executor.model, plan, proposal, scene, out / "plan.html")
+        print(f"  meshcat page: {path}")
     ok = lifted > LIFT_SUCCESS and not (physics and (physics["collisions"] or physics["drops"]))
     print(f"  tray lifted by {100 * lifted:.1f} cm: {'SUCCESS' if ok else 'FAILURE'}")
     return 0 if ok else 1

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
+from rotri_exec.exceptions import ConfigError
 from rotri_exec.tasks.base import WORLDS
+from rotri_exec.tasks.registry import get_task
 
 
 def add_parser(sub):
@@ -12,7 +15,7 @@ def add_parser(sub):
                        epilog="examples:\n  rotri-exec demos --task lift_tray --episodes 100 --workers 2 --out data/lift_tray\n"
                               "  rotri-exec demos --task put_item_in_drawer --episodes 10 --world mujoco --out data/drawer_mj\n"
                               "  rotri-exec demos --task nope   # exit 2, lists the known tasks",
-                       formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help="task name (an unknown name lists the known tasks)")
     p.add_argument("--episodes", type=int, default=10, help="number of episodes (seeds SEED .. SEED+N-1)")
     p.add_argument("--out", default=None, help="output folder (default: data/<task>)")
@@ -39,9 +42,10 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from rotri_exec.exceptions import ConfigError
-    from rotri_exec.tasks.dataset import GenerateConfig, generate
-    from rotri_exec.tasks.registry import get_task
+    from rotri_exec.tasks.dataset import (  # CLI start-up: the expert and the executor
+        GenerateConfig,
+        generate,
+    )
 
     get_task(args.task)  # NotFound (exit 2) lists the tasks
     if args.episodes < 1:
@@ -53,7 +57,7 @@ def run(args) -> int:
     out = args.out or f"data/{args.task}"
     bar = None
     if not args.no_progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # CLI start-up
 
         bar = tqdm(total=args.episodes, desc=args.task, unit="ep", file=sys.stderr)
     n_ok = [0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -13,7 +14,7 @@ def add_parser(sub):
                     "Exit 0: feasible plan, 1: infeasible (see the reason), 2: bad input.",
         epilog="examples:\n  rotri-exec plan examples/proposal_tray_lift.json -o plan.json\n"
                "  rotri-exec plan proposal.json --config my_limits.yaml > plan.json",
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("proposal", help="rotri-proposal/1 JSON file ('-' for stdin)")
     p.add_argument("-o", "--out", help="write the rotri-plan/1 JSON here (default: stdout)")
     p.add_argument("--config", help="executor config YAML (limits, margins, resolution, rates, budgets)")
@@ -22,24 +23,26 @@ def add_parser(sub):
 
 def read_proposal(arg: str, max_steps: int | None = None):
     """The proposal file ``arg`` ('-': stdin) through the input boundary (:mod:`rotri_exec.boundary`)."""
+    # CLI start-up: the boundary and the config stack load when a command reads a proposal
     from rotri_exec.formats import read_proposal as read
 
     return read(arg, max_steps)
 
 
 def load_config(config_path: str | None):
-    from rotri_exec.config import ExecutorConfig
+    from rotri_exec.config import ExecutorConfig  # CLI start-up: the stages' configs
 
     return ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
 
 
 def make_executor(config_path: str | None, config=None):
-    from rotri_exec.pipeline import Executor
+    from rotri_exec.pipeline import Executor  # CLI start-up: the executor stack
 
     return Executor(config=config or load_config(config_path))
 
 
 def run(args) -> int:
+    # CLI start-up: the executor stack loads when the command runs, not for --help
     from rotri_exec.boundary import check_object_names, output_path
     from rotri_exec.formats import dumps
     from rotri_exec.pipeline import default_scene

@@ -10,7 +10,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import socket
 import sys
+
+from rotri_exec.commands.plan import load_config
 
 
 def _int_in(lo: int, hi: int | None, what: str):
@@ -72,8 +75,6 @@ def add_parser(sub):
 
 def _port_free(host: str, port: int) -> str | None:
     """None when ``host:port`` can be bound now, else why not."""
-    import socket
-
     if port == 0:
         return None
     try:
@@ -91,14 +92,12 @@ def _port_free(host: str, port: int) -> str | None:
 
 
 def run(args) -> int:
-    try:
+    try:  # CLI start-up, and the optional service extra (fastapi, uvicorn)
         from rotri_exec.service.app import ServiceConfig, serve
     except ImportError as exc:
         print(f"rotri-exec serve needs the service extra (pip install 'rotri-exec[service]'): {exc}",
               file=sys.stderr)
         return 2
-    from rotri_exec.commands.plan import load_config
-
     executor_cfg = load_config(args.config)  # ConfigError (exit 2) on a missing or invalid file
     cfg = ServiceConfig(token=args.token, max_body_bytes=args.max_body,
                         max_steps=args.max_steps or executor_cfg.max_steps,

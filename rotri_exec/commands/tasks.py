@@ -5,6 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from rotri_exec.exceptions import InvalidInput
+from rotri_exec.model import DualArmModel
+from rotri_exec.tasks.physics import task_mjcf
+from rotri_exec.tasks.registry import get_task, task_names
+
 
 def add_parser(sub):
     p = sub.add_parser("tasks", help="the bimanual task library: list, export-mjcf",
@@ -25,9 +30,6 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from rotri_exec.exceptions import InvalidInput
-    from rotri_exec.tasks.registry import get_task, task_names
-
     if args.verb == "list" or args.verb is None:
         for name in task_names():
             t = get_task(name)
@@ -39,9 +41,6 @@ def run(args) -> int:
         raise InvalidInput("out", f"the folder {str(out.parent)!r} does not exist")
     if out.is_dir():
         raise InvalidInput("out", f"{str(out)!r} is a folder; give a file name such as {out / (task.name + '.xml')}")
-    from rotri_exec.model import DualArmModel
-    from rotri_exec.tasks.physics import task_mjcf
-
     out.write_text(task_mjcf(task, task.sample(args.seed), DualArmModel.load()))
     print(f"wrote {out} ({task.name}, seed {args.seed})")
     return 0

@@ -9,9 +9,15 @@ Exit 0 when drawn (whatever the plan's status), 2 on bad input or when the scree
 
 from __future__ import annotations
 
+import argparse
 import logging
 import sys
+import tempfile
 import time
+from pathlib import Path
+
+from rotri_exec.exceptions import FormatVersionError
+from rotri_exec.model import DualArmModel
 
 log = logging.getLogger(__name__)
 
@@ -26,7 +32,7 @@ def add_parser(sub):
                "  rotri-exec view plan.json --proposal prop.json --html plan.html\n"
                "  rotri-exec view prop.json --report report.json --html prop.html --png prop.png\n"
                "  rotri-exec view plan.json --png plan.png                # screenshot only",
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", help="rotri-plan/1 or rotri-proposal/1 JSON file")
     p.add_argument("--html", metavar="OUT.html", help="write the static page instead of serving")
     p.add_argument("--png", metavar="OUT.png", help="write a headless-Chromium screenshot of the static page "
@@ -44,8 +50,7 @@ def add_parser(sub):
 
 
 def _report(path):
-    from rotri_exec import formats
-    from rotri_exec.exceptions import FormatVersionError
+    from rotri_exec import formats  # CLI start-up: the boundary and the config stack
 
     r = formats.load_file(path)
     if not isinstance(r, dict) or r.get("format") != "rotri-report/1":
@@ -72,17 +77,14 @@ def summary(view, drawn: dict) -> str:
 def write_static(vis, html: str | None, png: str | None) -> None:
     """Write the static page to ``html`` and/or its screenshot to ``png`` (the page then goes to a
     temporary file when ``html`` is None)."""
-    import tempfile
-    from pathlib import Path
-
-    from rotri_exec.viz import export_html
+    from rotri_exec.viz import export_html  # CLI start-up: meshcat and the drawing code
 
     if html:
         export_html(vis, html)
         print(f"wrote {html}")
     if not png:
         return
-    from rotri_exec.viz.browser import screenshot
+    from rotri_exec.viz.browser import screenshot  # CLI start-up
 
     with tempfile.TemporaryDirectory(prefix="rotri-view-") as tmp:
         page = html or export_html(vis, Path(tmp) / "page.html")
@@ -91,8 +93,8 @@ def write_static(vis, html: str | None, png: str | None) -> None:
 
 
 def run(args) -> int:
+    # CLI start-up: the boundary, meshcat and the drawing code load when the command runs
     from rotri_exec.boundary import output_path
-    from rotri_exec.model import DualArmModel
     from rotri_exec.viz import (
         close_viewer,
         load_document,

@@ -30,6 +30,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    # CLI start-up: the executor stack loads when the command runs, not for --help
     from rotri_exec.pipeline import Executor
     from rotri_exec.warmup import warm_all
 

@@ -14,14 +14,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from rotri_exec.projection.linear import QuadraticCost
-from rotri_exec.spatial import pose_to_matrix
+from rotri_exec.spatial import matrix_to_quat, pose_to_matrix, quat_log
 from rotri_exec.types import NQ
 
 
 def tcp_error(T_target: np.ndarray, T_current: np.ndarray) -> np.ndarray:
     """[6] world-frame error [dp, dw] moving ``T_current`` onto ``T_target`` (4x4 each)."""
-    from rotri_exec.spatial import matrix_to_quat, quat_log
-
     dp = T_target[:3, 3] - T_current[:3, 3]
     dw = quat_log(matrix_to_quat(T_target[:3, :3] @ T_current[:3, :3].T))
     return np.concatenate([dp, dw])
@@ -42,8 +40,6 @@ class EETracking:
 
     def residuals(self, state) -> np.ndarray:
         """[T, 2, 6] current errors (batched :func:`tcp_error`)."""
-        from rotri_exec.spatial import matrix_to_quat, quat_log
-
         dp = self.targets[..., :3, 3] - state.tcp[..., :3, 3]
         dR = self.targets[..., :3, :3] @ np.swapaxes(state.tcp[..., :3, :3], -1, -2)
         return np.concatenate([dp, quat_log(matrix_to_quat(dR))], axis=-1)

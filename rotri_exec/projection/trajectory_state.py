@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from rotri_exec.budget import NEVER
+from rotri_exec.kinematics import ArmKinematics
 from rotri_exec.model import DualArmModel
 from rotri_exec.projection.proximity import distance_gradient
 from rotri_exec.types import NQ
@@ -103,8 +104,6 @@ class TrajectoryState:
         self.active: np.ndarray | None = None  # [T] bool: steps that are QP variables (None: all)
         kin = getattr(proximity, "arm_kinematics", None)
         if kin is None:
-            from rotri_exec.kinematics import ArmKinematics
-
             kin = [ArmKinematics(base=model.base_placements[a]) for a in ("left", "right")]
         self._kin = kin
 

@@ -35,7 +35,10 @@ from fastapi import FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, Response
 
+from rotri_exec import boundary
+from rotri_exec.boundary import loc_of
 from rotri_exec.exceptions import BodyTooLarge, ConfigError, InvalidInput
+from rotri_exec.model import DualArmModel
 from rotri_exec.service import models as M
 from rotri_exec.service.pool import WorkerLost, WorkerPool
 from rotri_exec.validation import require
@@ -92,8 +95,6 @@ class ServiceConfig:
 
 
 def _error(status: int, field: str, msg: str, headers: dict | None = None, errors: list | None = None) -> JSONResponse:
-    from rotri_exec.boundary import loc_of
-
     detail = errors or [{"loc": loc_of(field), "msg": msg, "field": field}]
     return JSONResponse(status_code=status, content={"detail": detail}, headers=headers)
 
@@ -192,8 +193,6 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
         state["pool"] = pool
         try:
             await pool.start()
-            from rotri_exec.model import DualArmModel
-
             state["model"] = DualArmModel.load()
             yield
         finally:
@@ -232,8 +231,6 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
 
     async def read_proposal(request: Request):
         """The body through the input boundary: a dict, or the refusal to send."""
-        from rotri_exec import boundary
-
         ctype = request.headers.get("content-type", "")
         media = ctype.split(";", 1)[0].strip().lower()
         if media != "application/json" and not (media.startswith("application/") and media.endswith("+json")):
@@ -242,7 +239,7 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
                                        f"Content-Type: application/json; got {got}")
         try:
             raw = await request.body()
-            return await asyncio.to_thread(_decode, raw, cfg.max_steps, boundary)
+            return await asyncio.to_thread(_decode, raw, cfg.max_steps)
         except InvalidInput as exc:
             return _invalid(exc)
 
@@ -313,13 +310,13 @@ def create_app(cfg: ServiceConfig | None = None) -> FastAPI:
     return app
 
 
-def _decode(raw: bytes, max_steps: int, boundary) -> dict:
+def _decode(raw: bytes, max_steps: int) -> dict:
     return boundary.check_proposal_dict(boundary.decode_json(raw, "body"), max_steps, "body")
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, cfg: ServiceConfig | None = None) -> None:
     """Run the service with uvicorn (blocking). SIGTERM and Ctrl-C end it and every worker."""
-    import uvicorn
+    import uvicorn  # optional extra (rotri-exec[service]); only serve() runs a server
 
     cfg = cfg or ServiceConfig()
     cfg.check_host(host)

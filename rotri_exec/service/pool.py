@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import asyncio
 import atexit
+import importlib
 import logging
 import multiprocessing
 import os
 import queue
+import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -26,6 +28,17 @@ log = logging.getLogger(__name__)
 
 STARTING, IDLE, BUSY, STOPPED = "starting", "idle", "busy", "stopped"
 POLL_S = 0.25  # how often a waiting worker thread looks at memory, liveness and shutdown
+# the planning process's module: it loads the Executor and its kernels, so only the spawned
+# process imports it (by name, in planning_process); the server process stays small and starts fast
+WORKER_MODULE = "rotri_exec.service.worker"
+
+
+def planning_process(*args) -> None:
+    """The spawned process's target: :func:`rotri_exec.service.worker.worker_main` (``args``
+    are its arguments). Ctrl-C reaches the whole process group and the server ends its workers
+    itself, so it is ignored from the start (the worker module takes seconds to load)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    importlib.import_module(WORKER_MODULE).worker_main(*args)
 
 
 class WorkerLost(RuntimeError):
@@ -115,12 +128,10 @@ class _Worker:
                 self.state = STOPPED
 
     def _start(self) -> bool:
-        from rotri_exec.service.worker import worker_main
-
         ctx = multiprocessing.get_context("spawn")
         parent, child = ctx.Pipe(duplex=True)
         p = self.pool
-        proc = ctx.Process(target=worker_main, args=(child, p.config_path, p.max_steps, os.getpid(), p.warm),
+        proc = ctx.Process(target=planning_process, args=(child, p.config_path, p.max_steps, os.getpid(), p.warm),
                            name=f"rotri-planner-{self.index}", daemon=True)
         with self.lock:
             self.state = STARTING

@@ -5,6 +5,9 @@ the compiled kernels) and plan the bundled proposal once, so that no request pay
 first use; say ``ready``; then answer one job at a time over the pipe until the pipe
 closes, the server says stop, or the server process is gone. A job carries its own budget:
 the Executor plans with what is left of the request's budget.
+
+This module loads the planning stack at import; the server process never imports it (the pool
+names it to the spawned process, :data:`rotri_exec.service.pool.WORKER_MODULE`).
 """
 
 from __future__ import annotations
@@ -15,8 +18,14 @@ import os
 import signal
 import threading
 import time
+from importlib import resources
 
-from rotri_exec.exceptions import RotriError
+from rotri_exec.boundary import check_object_names, loc_of
+from rotri_exec.budget import Deadline
+from rotri_exec.config import ExecutorConfig
+from rotri_exec.exceptions import BudgetExceeded, RotriError
+from rotri_exec.formats import dumps, loads, proposal_from_dict
+from rotri_exec.pipeline import Executor, default_scene
 
 log = logging.getLogger(__name__)
 _EXECUTOR = None
@@ -27,19 +36,12 @@ _MAX_STEPS = 2000
 def init_worker(config_path: str | None, max_steps: int, warm: bool = True) -> None:
     """Build this process's Executor (and, with ``warm``, plan the bundled proposal once)."""
     global _EXECUTOR, _CONFIG, _MAX_STEPS
-    from rotri_exec.config import ExecutorConfig
-    from rotri_exec.pipeline import Executor
-
     cfg = ExecutorConfig.from_yaml(config_path) if config_path else ExecutorConfig()
     # the service's step limit is the executor's (one limit: the boundary and Executor agree)
     _CONFIG = dataclasses.replace(cfg, max_steps=max_steps)
     _EXECUTOR = Executor(config=_CONFIG)
     _MAX_STEPS = max_steps
     if warm:
-        from importlib import resources
-
-        from rotri_exec.formats import loads, proposal_from_dict
-
         text = resources.files("rotri_exec.data").joinpath("proposal_tray_lift.json").read_text()
         _EXECUTOR.plan(proposal_from_dict(loads(text)))
 
@@ -49,17 +51,11 @@ def _error(exc: RotriError) -> dict:
     if not errors:
         field = getattr(exc, "field", None) or "body"
         msg = getattr(exc, "message", None) or str(exc)
-        from rotri_exec.boundary import loc_of
-
         errors = [{"loc": loc_of(field), "field": field, "msg": msg}]
     return {"error": True, "errors": errors}
 
 
 def _proposal(payload: dict):
-    from rotri_exec.boundary import check_object_names
-    from rotri_exec.formats import proposal_from_dict
-    from rotri_exec.pipeline import default_scene
-
     p = proposal_from_dict(payload, max_steps=_MAX_STEPS, what="body")
     check_object_names(p, p.scene if p.scene is not None else default_scene(_EXECUTOR.model))
     return p
@@ -67,15 +63,11 @@ def _proposal(payload: dict):
 
 def _deadline(budget_s: float | None):
     """This job's deadline: what is left of the request's budget (default the config's)."""
-    from rotri_exec.budget import Deadline
-
     return Deadline(_CONFIG.budget_s if budget_s is None else max(0.0, float(budget_s)))
 
 
 def plan_job(payload: dict, budget_s: float | None = None) -> dict:
     """A spent budget is in the plan itself (infeasible, budget_exceeded)."""
-    from rotri_exec.formats import dumps
-
     try:
         deadline = _deadline(budget_s)
         plan = _EXECUTOR.plan(_proposal(payload), deadline=deadline)
@@ -86,9 +78,6 @@ def plan_job(payload: dict, budget_s: float | None = None) -> dict:
 
 def check_job(payload: dict, budget_s: float | None = None) -> dict:
     """A spent budget is ``{"budget": reason}`` (the server answers a report with budget_exceeded)."""
-    from rotri_exec.exceptions import BudgetExceeded
-    from rotri_exec.formats import dumps
-
     try:
         deadline = _deadline(budget_s)
         report = _EXECUTOR.check(_proposal(payload), deadline=deadline)

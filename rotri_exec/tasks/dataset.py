@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable
@@ -20,8 +21,18 @@ from pathlib import Path
 import numpy as np
 
 from rotri_exec.exceptions import ConfigError
+from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.base import WORLDS
+from rotri_exec.tasks.camera import default_cameras
+from rotri_exec.tasks.expert import make_planner, run_expert
+from rotri_exec.tasks.keyposes import match_keyposes
+from rotri_exec.tasks.perturb import Perturbation
 from rotri_exec.tasks.physics_world import world_identity
+from rotri_exec.tasks.recording import RecordConfig, build_episode, write
+from rotri_exec.tasks.recovery import MissedGrasp
+from rotri_exec.tasks.registry import get_task
+from rotri_exec.tasks.render import SceneRenderer
+from rotri_exec.validation import require
 
 log = logging.getLogger(__name__)
 CARD_FORMAT = "rotri-dataset-card/1"
@@ -57,8 +68,6 @@ class GenerateConfig:
     world: str = "kinematic"
 
     def __post_init__(self):
-        from rotri_exec.tasks.perturb import Perturbation
-
         Perturbation(self.perturb_pos, self.perturb_rot)  # ConfigError on bad noise levels
         if not (np.isfinite(self.miss_rate) and 0.0 <= self.miss_rate <= 1.0):
             raise ConfigError(f"`miss_rate` must be in [0, 1]. Got {self.miss_rate}")
@@ -66,23 +75,16 @@ class GenerateConfig:
             raise ConfigError(f"`world` must be one of {WORLDS}. Got {self.world!r}")
         if self.backend not in ("executor", "chain"):
             raise ConfigError(f"`backend` must be 'executor' or 'chain'. Got {self.backend!r}")
-        if self.workers < 1:
-            raise ConfigError(f"`workers` must be >= 1. Got {self.workers}")
-        if self.obs_every < 0:
-            raise ConfigError(f"`obs_every` must be >= 0. Got {self.obs_every}")
+        require(self, at_least_one=("workers",), non_negative=("obs_every",))
         if self.image_size < 8:
             raise ConfigError(f"`image_size` must be >= 8. Got {self.image_size}")
 
     @property
     def perturbation(self):
-        from rotri_exec.tasks.perturb import Perturbation
-
         return Perturbation(self.perturb_pos, self.perturb_rot)
 
     @property
     def recovery(self):
-        from rotri_exec.tasks.recovery import MissedGrasp
-
         return MissedGrasp(self.miss_rate)
 
 
@@ -105,12 +107,6 @@ class EpisodeSummary:
 def _tools(task_name: str, cfg: GenerateConfig):
     key = (task_name, cfg.image_size, cfg.obs_every, cfg.backend)
     if _WORKER.get("key") != key:
-        from rotri_exec.model import DualArmModel
-        from rotri_exec.tasks.camera import default_cameras
-        from rotri_exec.tasks.expert import make_planner
-        from rotri_exec.tasks.recording import RecordConfig
-        from rotri_exec.tasks.registry import get_task
-
         model = DualArmModel.load()
         _WORKER.update(key=key, model=model, task=get_task(task_name), planner=make_planner(model, cfg.backend),
                        record=RecordConfig(cameras=default_cameras(cfg.image_size), obs_every=cfg.obs_every),
@@ -120,11 +116,6 @@ def _tools(task_name: str, cfg: GenerateConfig):
 
 def episode(task_name: str, seed: int, out_dir: str | None, cfg: GenerateConfig = GenerateConfig()) -> EpisodeSummary:
     """Run, record and (if out_dir) write one episode."""
-    from rotri_exec.tasks.expert import run_expert
-    from rotri_exec.tasks.keyposes import match_keyposes
-    from rotri_exec.tasks.recording import build_episode, write
-    from rotri_exec.tasks.render import SceneRenderer
-
     t0 = time.perf_counter()
     w = _tools(task_name, cfg)
     task, model = w["task"], w["model"]
@@ -154,8 +145,6 @@ def _job(args):
 def generate(task_name: str, n: int, out_dir: str | Path, seed: int = 0, cfg: GenerateConfig = GenerateConfig(),
              progress: Callable[[EpisodeSummary], None] | None = None) -> dict:
     """Generate n episodes; returns the dataset card (also written to ``out_dir/dataset.json``)."""
-    from rotri_exec.tasks.registry import get_task
-
     task = get_task(task_name)  # fails early on an unknown name
     if n < 1:
         raise ConfigError(f"`episodes` must be >= 1. Got {n}")
@@ -171,8 +160,6 @@ def generate(task_name: str, n: int, out_dir: str | Path, seed: int = 0, cfg: Ge
             if progress:
                 progress(results[-1])
     else:
-        import multiprocessing as mp
-
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(cfg.workers) as pool:
             for r in pool.imap_unordered(_job, jobs):

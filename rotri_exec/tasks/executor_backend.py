@@ -20,8 +20,11 @@ import time
 
 import numpy as np
 
+from rotri_exec.config import ExecutorConfig
 from rotri_exec.model import DualArmModel
+from rotri_exec.pipeline import Executor
 from rotri_exec.tasks.motion import MotionConfig, MotionResult, MotionStatus, SegmentPlanner
+from rotri_exec.timing import TimingConfig
 from rotri_exec.types import ArmTrajectory, Proposal, RobotStateIn, Scene, SceneObject
 
 log = logging.getLogger(__name__)
@@ -65,10 +68,6 @@ class ExecutorSegmentPlanner:
     """Segments through ``Executor.plan`` (IK, checks, projection, OMPL fallback, TOPPRA, final check)."""
 
     def __init__(self, model: DualArmModel, config: MotionConfig | None = None, executor=None):
-        from rotri_exec.config import ExecutorConfig
-        from rotri_exec.pipeline import Executor
-        from rotri_exec.timing import TimingConfig
-
         config = config or MotionConfig()
         self.model = model
         self.cfg = config

@@ -23,6 +23,7 @@ from rotri_exec.exceptions import NotFound
 from rotri_exec.ik import tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.tasks.base import WORLDS, Task, TaskInstance
+from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
 from rotri_exec.tasks.motion import MotionConfig, SegmentPlanner
 from rotri_exec.tasks.perturb import Perturbation, is_free_approach, perturbation_rng
 from rotri_exec.tasks.physics_world import PhysicsWorld
@@ -119,8 +120,6 @@ def make_planner(model: DualArmModel, backend: str = "executor", motion: MotionC
     """The segment planner: ``executor`` (rotri_exec.pipeline.Executor, the default) or
     ``chain`` (IK + TOPPRA + checks of :mod:`rotri_exec.tasks.motion`, no projection/fallback)."""
     if backend == "executor":
-        from rotri_exec.tasks.executor_backend import ExecutorSegmentPlanner
-
         return ExecutorSegmentPlanner(model, motion)
     if backend == "chain":
         return SegmentPlanner(model, motion)

@@ -24,6 +24,7 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from rotri_exec import episodes
@@ -147,8 +148,6 @@ def _write_tree(group, tree: dict, compression) -> None:
 
 def write(path: str | Path, episode, gt: dict, compression: str | None = "gzip") -> Path:
     """Write the episode with rotri_exec.episodes, then add the ``gt/`` group."""
-    import h5py
-
     path = Path(path)
     episodes.write_episode(path, episode, compression=compression)
     with h5py.File(path, "a") as f:

@@ -16,6 +16,7 @@ from rotri_exec.ik import TrajectoryIK
 from rotri_exec.model import DualArmModel
 from rotri_exec.state import RobotState
 from rotri_exec.types import ArmTrajectory, Keyposes, Proposal, RobotStateIn
+from rotri_exec.viz.highlights import pair_distance
 
 RATE_HZ = 50.0
 
@@ -53,8 +54,6 @@ def demo_trajectory(model: DualArmModel, T: int = 60, gap: float = 0.08) -> np.n
 
 
 def _pair_entry(model, state, k: int, step: int, name: str, passed: bool, margin: float) -> dict:
-    from rotri_exec.viz.highlights import pair_distance
-
     cp = model.geom_model.collisionPairs[int(k)]
     g = model.geom_model.geometryObjects
     d, w = pair_distance(g[cp.first].geometry, state.geom_data.oMg[cp.first].homogeneous,

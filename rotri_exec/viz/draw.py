@@ -33,10 +33,17 @@ from rotri_exec.viz.animate import animate
 from rotri_exec.viz.held import object_trajectories
 from rotri_exec.viz.highlights import HIGHLIGHTS, highlight_pairs, pairs_from_report
 from rotri_exec.viz.overlays import show_keyposes, show_paths, show_rotri_triangle
-from rotri_exec.viz.plan_view import PlanView
+from rotri_exec.viz.plan_view import PlanView, from_plan_dict
 from rotri_exec.viz.robot import show_robot
 from rotri_exec.viz.scene import show_scene
-from rotri_exec.viz.viewer import absolute, add_checkbox, at
+from rotri_exec.viz.viewer import (
+    absolute,
+    add_checkbox,
+    at,
+    close_viewer,
+    export_html,
+    offline_viewer,
+)
 
 log = logging.getLogger(__name__)
 
@@ -188,9 +195,6 @@ def export_plan_html(model: DualArmModel, plan, proposal=None, scene=None, path=
     Returns:
         The path written.
     """
-    from rotri_exec.viz.plan_view import from_plan_dict
-    from rotri_exec.viz.viewer import close_viewer, export_html, offline_viewer
-
     d = plan.to_dict() if hasattr(plan, "to_dict") else plan
     view = from_plan_dict(d, model, proposal)
     if scene is not None:

@@ -13,8 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rotri_exec import formats
 from rotri_exec.exceptions import FormatVersionError, InvalidInput
-from rotri_exec.ik import tcp_poses
+from rotri_exec.ik import TrajectoryIK, tcp_poses
 from rotri_exec.model import DualArmModel
 from rotri_exec.types import NQ, Proposal, Scene, as_array
 from rotri_exec.viz.held import default_scene
@@ -108,8 +109,6 @@ def from_proposal(proposal: Proposal, model: DualArmModel, ik_result=None) -> Pl
         ik_result: an :class:`rotri_exec.ik.IKResult` for the dense targets (solved here
             from the proposal's start state when None).
     """
-    from rotri_exec.ik import TrajectoryIK
-
     if ik_result is None:
         ik_result = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q)
         if not ik_result.ok:
@@ -165,8 +164,6 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
         for k, v in _proposal_parts(proposal, model).items():
             setattr(view, k, v)
         if "before" in reports:
-            from rotri_exec.ik import TrajectoryIK
-
             view.q_before = TrajectoryIK(model).solve(proposal.targets(), proposal.state.q).q
             view.gripper_before = proposal.grippers()
     if d.get("scene") is not None:
@@ -182,8 +179,6 @@ def from_plan_dict(d: dict, model: DualArmModel, proposal: Proposal | None = Non
 
 def load_document(path, model: DualArmModel, proposal_path=None) -> PlanView:
     """Read a plan or proposal JSON file (decided by its ``format``)."""
-    from rotri_exec import formats
-
     d = formats.load_file(path)
     fmt = d.get("format") if isinstance(d, dict) else None
     proposal = None

@@ -15,23 +15,23 @@ import sys
 from pathlib import Path
 
 from rotri_exec.exceptions import RotriError
+from rotri_exec.model import DualArmModel
+from rotri_exec.viz import (
+    close_viewer,
+    export_html,
+    from_plan_dict,
+    load_document,
+    offline_viewer,
+    show_plan,
+)
+from rotri_exec.viz.browser import screenshot
+from rotri_exec.viz.demo import demo_plan, demo_proposal
 
 log = logging.getLogger(__name__)
 
 
 def demo_page(html: str | Path, plan: str | None = None, proposal: str | None = None, step: int | None = None):
     """Draw the demo plan (or the given files) and write the static page; returns show_plan's dict."""
-    from rotri_exec.model import DualArmModel
-    from rotri_exec.viz import (
-        close_viewer,
-        export_html,
-        from_plan_dict,
-        load_document,
-        offline_viewer,
-        show_plan,
-    )
-    from rotri_exec.viz.demo import demo_plan, demo_proposal
-
     model = DualArmModel.load()
     if plan is None:
         view = from_plan_dict(demo_plan(model), model, demo_proposal(model))
@@ -56,8 +56,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT in pixels")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
-    from rotri_exec.viz.browser import screenshot
-
     try:
         w, h = (int(x) for x in args.size.lower().split("x"))
         drawn = demo_page(args.html, args.plan, args.proposal, args.step)

@@ -43,6 +43,19 @@ def flat_material(color: int, opacity: float = 1.0) -> mg.MeshBasicMaterial:
     return mg.MeshBasicMaterial(color=color, opacity=opacity, transparent=opacity < 1.0)
 
 
+def ring_faces(rings: int, sides: int) -> np.ndarray:
+    """[2 (rings - 1) sides, 3] triangles joining ``rings`` consecutive rings of ``sides``
+    vertices each (ring i's vertices at i * sides .. i * sides + sides - 1), two per quad."""
+    faces = []
+    for i in range(rings - 1):
+        a, b = i * sides, (i + 1) * sides
+        for k in range(sides):
+            k1 = (k + 1) % sides
+            faces.append([a + k, a + k1, b + k1])
+            faces.append([a + k, b + k1, b + k])
+    return np.array(faces)
+
+
 def capsule_mesh(radius: float, length: float, sides: int = 20, rings: int = 6) -> mg.TriangularMeshGeometry:
     """A capsule along z, centred at the origin: segment ``length`` [m], ``radius`` [m]."""
     if radius <= 0 or length < 0:
@@ -56,14 +69,7 @@ def capsule_mesh(radius: float, length: float, sides: int = 20, rings: int = 6) 
         r = radius * np.cos(p)
         verts.append(np.stack([r * np.cos(th), r * np.sin(th), np.full(sides, z0 + radius * np.sin(p))], -1))
     V = np.concatenate(verts)
-    faces = []
-    for i in range(len(phi) - 1):
-        a, b = i * sides, (i + 1) * sides
-        for k in range(sides):
-            k1 = (k + 1) % sides
-            faces.append([a + k, a + k1, b + k1])
-            faces.append([a + k, b + k1, b + k])
-    return mg.TriangularMeshGeometry(V, np.array(faces))
+    return mg.TriangularMeshGeometry(V, ring_faces(len(phi), sides))
 
 
 def tube_mesh(points: np.ndarray, radius: float, sides: int = 6) -> mg.TriangularMeshGeometry:
@@ -92,14 +98,7 @@ def tube_mesh(points: np.ndarray, radius: float, sides: int = 6) -> mg.Triangula
     th = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
     ring = np.cos(th)[None, :, None] * N[:, None] + np.sin(th)[None, :, None] * B[:, None]
     V = (P[:, None] + radius * ring).reshape(-1, 3)
-    faces = []
-    for i in range(len(P) - 1):
-        a, b = i * sides, (i + 1) * sides
-        for k in range(sides):
-            k1 = (k + 1) % sides
-            faces.append([a + k, a + k1, b + k1])
-            faces.append([a + k, b + k1, b + k])
-    return mg.TriangularMeshGeometry(V, np.array(faces))
+    return mg.TriangularMeshGeometry(V, ring_faces(len(P), sides))
 
 
 def merge_meshes(meshes: list[mg.TriangularMeshGeometry]) -> mg.TriangularMeshGeometry:
@@ -181,6 +180,7 @@ def shape_geometry(shape: Shape, inflate: float = 0.0) -> tuple[mg.Geometry, np.
 
 def label_texture(text: str, px: int = 64) -> mg.ImageTexture:
     """A PNG texture with ``text`` in black on white (keypose indices)."""
+    # optional: Pillow (installed with matplotlib); only the keypose labels need it
     from PIL import Image, ImageDraw, ImageFont
 
     w = max(2, len(text)) * px // 2 + px // 4

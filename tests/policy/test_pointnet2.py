@@ -48,11 +48,16 @@ def test_ball_query_returns_neighbours_within_radius(rng):
         assert len(got) == min(16, len(inside))
 
 
-def test_encoder_shapes_and_precomputed_indices_agree(rng):
+def _encoder_and_inputs(rng, batch: int):
+    """A small seeded encoder and a batch of ``batch`` random clouds [B, 256, 3] with features."""
     torch.manual_seed(0)
     enc = PointNet2Encoder(3, 48, (64, 0.1, 8), (16, 0.2, 8), (16, 32))
-    x = torch.as_tensor(rng.random((2, 256, 3)), dtype=torch.float32)
-    f = torch.rand(2, 256, 3)
+    x = torch.as_tensor(rng.random((batch, 256, 3)), dtype=torch.float32)
+    return enc, x, torch.rand(batch, 256, 3)
+
+
+def test_encoder_shapes_and_precomputed_indices_agree(rng):
+    enc, x, f = _encoder_and_inputs(rng, 2)
     pos, tok = enc(x, f)
     assert pos.shape == (2, 16, 3) and tok.shape == (2, 16, 48)
     pos2, tok2 = enc(x, f, set_abstraction_indices(x, (64, 0.1, 8), (16, 0.2, 8)))
@@ -60,10 +65,7 @@ def test_encoder_shapes_and_precomputed_indices_agree(rng):
 
 
 def test_encoding_of_a_sample_does_not_depend_on_its_batch(rng):
-    torch.manual_seed(0)
-    enc = PointNet2Encoder(3, 48, (64, 0.1, 8), (16, 0.2, 8), (16, 32))
-    x = torch.as_tensor(rng.random((3, 256, 3)), dtype=torch.float32)
-    f = torch.rand(3, 256, 3)
+    enc, x, f = _encoder_and_inputs(rng, 3)
     _, all3 = enc(x, f)
     _, one = enc(x[1:2], f[1:2])
     assert torch.allclose(all3[1:2], one, atol=1e-6)
