@@ -21,7 +21,6 @@ CLI = ("rotri_exec/cli.py", "rotri_exec/commands/", "policy/commands/")
 
 # other work in progress: modules whose owners are moving these imports to the top now
 IN_PROGRESS = frozenset({
-    "rotri_exec/geometry/world.py",
     "rotri_exec/projection/holds.py",
     "rotri_exec/tasks/lift_tray.py",
     "rotri_exec/tasks/put_item_in_drawer.py",

@@ -24,6 +24,11 @@ from .convert import transform
 from .fk import JointFK
 from .sets import BOX, GROUPS, GeometrySet, Layout
 
+try:  # the compiled kernels need numba, an optional dependency: the Coal engine gives the same answers
+    from . import kernels as _kernels
+except ImportError:
+    _kernels = None
+
 log = logging.getLogger(__name__)
 
 
@@ -109,13 +114,9 @@ class CollisionWorld:
         self.fk = JointFK(model)
         self._req = distance_request()
         self._boxes: dict = {}  # layout -> its world-fixed boxes (see _fixed_boxes)
-        self._kernel = None
-        if self.cfg.fast:
-            try:  # numba is an optional heavy dependency: imported only when the kernel is asked for
-                from . import kernels
-                self._kernel = kernels
-            except ImportError:  # numba missing: the Coal engine gives the same answers
-                log.info("numba not available: collision distances use the Coal engine")
+        self._kernel = _kernels if self.cfg.fast else None
+        if self.cfg.fast and _kernels is None:
+            log.info("numba not available: collision distances use the Coal engine")
 
     @property
     def fast(self) -> bool:
