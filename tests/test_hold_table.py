@@ -141,7 +141,7 @@ SITUATIONS = [
     Situation("pinch 2 cm off (beside the item)", *pinch_at(0.02), {"left": None, "right": None}),
     Situation("squeeze inside the window (2 mm each)", *squeeze(0.002), {"left": "ball", "right": "ball"}),
     Situation("squeeze short of touching (3 mm gap each)", *squeeze(-0.003), {"left": None, "right": None}),
-    Situation("squeeze too deep (7 mm each)", *squeeze(0.007), {"left": None, "right": None}),
+    Situation("squeeze too deep (9 mm each)", *squeeze(0.009), {"left": None, "right": None}),
     Situation("handover", *handover(), {"left": None, "right": "item"}),
     Situation("rider on a held tray", *rider(), {"left": "tray", "right": "tray"}, {"cube": "tray"}),
 ]
@@ -223,5 +223,5 @@ def test_every_user_gives_the_expected_holds(dual_model, sit):
 def test_the_squeeze_window_is_the_rule_s():
     """The situations sit on either side of the hold rule's thresholds, not on them."""
     c = HoldConfig()
-    assert 2 * 0.002 <= c.press_max and 2 * 0.007 > c.press_max
+    assert 2 * 0.002 <= c.press_max and 2 * 0.009 > c.press_max
     assert -0.003 < -c.touch_tol

@@ -146,13 +146,12 @@ def ball_world(gap_change=0.0):
 
 
 # the hands press 2 SQUEEZE in all; the squeeze keeps while the total press stays within
-# [-slip_tol, press_max] (the hold rule's window; below the 1 cm drift that breaks a pinch)
+# [-slip_tol, press_max] (the hold rule's window; a squeeze has no closure tolerance of its own)
 @pytest.mark.parametrize("change, held", [(0.0, True), (2 * SQUEEZE + SLIP_TOL - 0.0015, True),
                                           (2 * SQUEEZE + SLIP_TOL + 0.0015, False),
                                           (-(SQUEEZE_TOL - 2 * SQUEEZE) + 0.0015, True),
                                           (-(SQUEEZE_TOL - 2 * SQUEEZE) - 0.0015, False)])
 def test_ball_drops_when_the_gap_leaves_diameter_plus_minus_tolerance(change, held):
-    assert 2 * SQUEEZE + SLIP_TOL + 0.0015 < 0.01 and SQUEEZE_TOL - 2 * SQUEEZE + 0.0015 < 0.01
     w, tcp = ball_world()
     assert len(w.holders("ball")) == 2
     t = tcp.copy()

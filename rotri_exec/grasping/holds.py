@@ -11,10 +11,10 @@ and through it the projection and the planner; the kinematic task worlds; the ki
   meet it (:func:`grip_width`). Of several candidates the one reaching deepest into the pads is held.
 * a **squeeze**: the fingertips of both hands press one object from opposite sides (a ball too wide
   for either gripper lifted between two hands). Each hand's press is the depth of its deepest
-  fingertip in the object (negative: a gap); the object is squeezed when both hands touch it (press
-  >= -``touch_tol``), their tool axes face each other through it (within ``facing_tol``), the line
-  between the TCPs passes within ``align_tol`` of its centre and the total press is at most
-  ``press_max`` (deeper, it squirts out). The gripper state does not matter (closed fingers press
+  fingertip in the object (negative: a gap); the object is squeezed when the hands' tool axes face
+  each other through it (within ``facing_tol``), the line between the TCPs passes within
+  ``align_tol`` of its centre and the total press is between -2 ``touch_tol`` (both touch, to a
+  tolerance) and ``press_max`` (deeper, it squirts out). The gripper state does not matter (closed fingers press
   with their tips, open ones with both tips). A squeeze is kept while the total press stays within
   [-``slip_tol``, ``press_max``].
 
@@ -51,28 +51,32 @@ class HoldConfig:
         closed_below: a gripper whose openness falls below this has closed.
         pad_slack: an object within this distance of the pad region is between the pads.
         finger_slack: how much wider than the opening an object may be and still fit.
-        touch_tol: a fingertip within this distance of an object touches it (squeeze onset).
+        touch_tol: a fingertip within this distance of an object touches it (squeeze onset: the
+            total press of the two hands at least -2 ``touch_tol``).
         press_max: the largest total press of a squeeze (deeper, the object squirts out).
         slip_tol: how far a squeeze's hands may part from touching before the object slips.
         align_tol: largest distance of a squeezed object's centre from the TCP-TCP line.
         facing_tol: largest angle between a squeezing hand's tool axis and the line to the other.
         grip_cone: largest angle between the closing axis and the object's surface where the pads
             meet it (beyond it the pads push the object out instead of gripping it).
+        settle_tol: along a motion, a squeeze begins where the hands have stopped pressing in:
+            from there on the total press grows by no more than this [m].
     """
 
     closed_below: float = 0.5
     pad_slack: float = 0.005
     finger_slack: float = 0.004
     touch_tol: float = 0.001
-    press_max: float = 0.010
+    press_max: float = 0.015
     slip_tol: float = 0.004
     align_tol: float = 0.01
     facing_tol: float = 0.3
     grip_cone: float = float(np.pi / 4)
+    settle_tol: float = 0.0005
 
     def __post_init__(self):
         require(self, positive=("closed_below", "press_max", "slip_tol", "align_tol", "facing_tol", "grip_cone"),
-                non_negative=("pad_slack", "finger_slack", "touch_tol"))
+                non_negative=("pad_slack", "finger_slack", "touch_tol", "settle_tol"))
 
 
 def opening_of(openness: float) -> float:
@@ -199,8 +203,11 @@ class Squeeze:
         return self.press[0] + self.press[1]
 
     def holds(self, cfg: HoldConfig) -> bool:
-        """Onset: both hands touch, facing each other through the object, not pressing too deep."""
-        return (self.aligned and min(self.press) >= -cfg.touch_tol and self.total <= cfg.press_max)
+        """Onset: the hands, facing each other through the object, press it between them (the total
+        press within [-2 ``touch_tol``, ``press_max``]). The total decides, not each hand's: a hand
+        that presses deeper pushes the object onto the other (the kinematic worlds leave it where it
+        is; physics would move it)."""
+        return self.aligned and -2.0 * cfg.touch_tol <= self.total <= cfg.press_max
 
     def keeps(self, cfg: HoldConfig) -> bool:
         """An established squeeze continues: the hands have not parted (slip) nor pressed it out.

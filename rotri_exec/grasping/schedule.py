@@ -40,7 +40,7 @@ from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, JointTrajectory, Scene
 
 from .carry import riders, tilt_of
-from .holds import HoldConfig, between_pads, opening_of, pinch, squeeze_of, squeezed
+from .holds import HoldConfig, between_pads, opening_of, pinch, squeeze_of
 
 log = logging.getLogger(__name__)
 
@@ -258,24 +258,40 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
             for j in [j for j, c in carried.items() if c[0] == k]:
                 put_down(j, t, "set_down")
 
-    def squeeze_total(t: int, k: int, P: np.ndarray) -> float:
-        sq = squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], P, hcfg)
-        return sq.total if sq.holds(hcfg) else -np.inf
-
     def squeeze_onset(t0: int, t1: int) -> tuple[int, int] | None:
-        """(step, object) of the first squeeze in [t0, t1) once the hands stop pressing in."""
+        """(step, object) of the first squeeze in [t0, t1): the first step of a run of steps the
+        rule holds from which the press grows by no more than ``settle_tol`` while the run lasts
+        (the hands have stopped pressing in; the same at any sampling rate)."""
         near = np.all(np.linalg.norm(tcp[t0:t1, :, None, :3, 3] - pose[None, None, :, :3, 3], axis=-1)
                       <= reach[None, None], axis=1)  # [n, N] both hands near the object
-        for i, t in enumerate(range(t0, t1)):
-            for k in np.flatnonzero(near[i]):
-                if k in carried:
+        best = None
+        for k in np.flatnonzero(near.any(axis=0)):
+            k = int(k)
+            if k in carried:
+                continue
+            total = np.full(t1 - t0, -np.inf)  # the press where the rule holds, -inf elsewhere
+            for i in np.flatnonzero(near[:, k]):
+                t = t0 + int(i)
+                sq = squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], pose[k], hcfg)
+                if sq.holds(hcfg):
+                    total[i] = sq.total
+            i = 0
+            while i < len(total):
+                if not np.isfinite(total[i]):
+                    i += 1
                     continue
-                k = int(k)
-                if squeezed(tcp[t], (opening[t, 0], opening[t, 1]), [scene_shapes[k]], pose[k:k + 1], hcfg) < 0:
-                    continue
-                if t + 1 >= T or squeeze_total(t + 1, k, pose[k]) <= squeeze_total(t, k, pose[k]) + 1e-4:
-                    return t, k
-        return None
+                j = i
+                while j < len(total) and np.isfinite(total[j]):
+                    j += 1
+                ahead = np.maximum.accumulate(total[i:j][::-1])[::-1]  # the largest press from each step on
+                settled = np.flatnonzero(ahead - total[i:j] <= hcfg.settle_tol)
+                if len(settled):
+                    t = t0 + i + int(settled[0])
+                    if best is None or t < best[0]:
+                        best = (t, k)
+                    break
+                i = j
+        return best
 
     for k in dict.fromkeys(h for h in held if h >= 0):
         pick_up(k, 0)

@@ -62,6 +62,13 @@ def default_checker(model: DualArmModel, check_config=None) -> FeasibilityChecke
     return FeasibilityChecker(model, check_config or CheckConfig())
 
 
+MAX_REDERIVE = 2  # how often one projection takes up the holds its own path makes
+
+
+def _hold_runs(holds) -> list[tuple[int, int, str | None]]:
+    return [(h.first, h.last, h.object) for h in holds]
+
+
 class Projector:
     """Nearest executable trajectory to a proposal (see the module docstring).
 
@@ -187,6 +194,7 @@ class Projector:
             raise ShapeError("targets", f"[{T}, 2, 7]", targets.shape)
 
         schedule = schedule_for(self.model, traj, scene, self.check_config, APPROACH_SHRINK)
+        derive = holds is None  # the holds follow the path: a projected path may make or end one
         if holds is None:
             holds = holds_from_schedule(schedule)
         for h in holds:
@@ -227,6 +235,7 @@ class Projector:
         qp_ms, qp_its, history = 0.0, 0, []
         failure, reason = None, None
         it = 0
+        rederived = 0
         while True:
             deadline.check("projection")
             self._linearise(state, q, forced)
@@ -249,6 +258,22 @@ class Projector:
                                             1e3 * (time.perf_counter() - t_start), qp_ms, qp_its,
                                             report=report, min_distance=dmin, closure_drift=drift,
                                             history=history)
+                if derive and rederived < MAX_REDERIVE:
+                    # the projected path holds differently (hands that now press an object between
+                    # them squeeze it): constrain the holds it makes, from where they begin
+                    again = schedule_for(self.model, out, scene, self.check_config, APPROACH_SHRINK)
+                    renewed = holds_from_schedule(again)
+                    if _hold_runs(renewed) != _hold_runs(holds):
+                        rederived += 1
+                        log.debug("projection: the projected path's holds differ %s -> %s: again with them",
+                                  _hold_runs(holds), _hold_runs(renewed))
+                        schedule, holds = again, renewed
+                        closures = [ClosureEquality(h.steps, h.T_lr0) for h in holds]
+                        state = TrajectoryState(self.model, proximity, cfg.trigger, held_per_step(schedule, T),
+                                                deadline=deadline)
+                        self.qp.new_problem()
+                        active_steps = np.zeros(0, int)
+                        continue
                 flagged = self._collision_steps(report)
                 new = {s for t in flagged for s in (t - 1, t) if 0 <= s < T - 1} - forced
                 if not new:

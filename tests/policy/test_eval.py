@@ -307,7 +307,7 @@ def test_a_release_in_mid_air_is_refused_by_the_executor_and_dropped_by_ik_only(
     events = [e for d in res.decisions for e in d.events]
     if mode == "executor":
         assert all(d.outcome is Outcome.INFEASIBLE and "lets go of 'item'" in d.reason for d in drops)
-        assert "grasp item left (top)" in events and not any(e.startswith(("release", "drop")) for e in events)
+        assert "grasp item left (pinch box)" in events and not any(e.startswith(("release", "drop")) for e in events)
         assert m["executed_drops"] == 0 == m["world_drops"]
     else:
         assert "drop item (onto table)" in events

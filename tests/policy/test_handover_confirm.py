@@ -1,14 +1,15 @@
 """A handover lets go only into a measured hold (``ExecutorConfig.confirm_handover``).
 
 The policy often proposes the receiving gripper's grasp and the holding gripper's release in
-one chunk. The checker sees a grasp where the object lies between the receiving pads; the
-world (like a real gripper closing off-centre on a bar's edge) may not make it; a plan that lets
-go in the same chunk then drops the item from the handover height ("held by nobody"). The
-executor ends such a plan at the release with the holding gripper still closed; the next plan,
-from the measured state, lets go.
+one chunk. The checker predicts the grasp from the hold model; a real gripper (or physics) may
+still not make it (it slips off a bar's edge); a plan that lets go in the same chunk then drops
+the item from the handover height ("held by nobody"). The executor ends such a plan at the
+release with the holding gripper still closed; the next plan, from the measured state, lets go.
 
 Real model, executor, world and the task's scripted expert: its recorded path with the right's
-grasp piece and the left's release piece merged into one proposal.
+grasp piece and the left's release piece merged into one proposal. The kinematic world uses the
+executor's own hold model, so the grasp it fails to make is staged: its right gripper closes on
+nothing (the only test double here, standing in for a real gripper's miss).
 """
 
 import dataclasses
@@ -22,11 +23,10 @@ from policy.evaluation.policies import ExpertReplayPolicy
 from rotri_exec.config import ExecutorConfig
 from rotri_exec.pipeline import Executor
 from rotri_exec.tasks.registry import get_task
-from rotri_exec.tasks.world import CLOSED_BELOW
+from rotri_exec.tasks.world import CLOSED_BELOW, World
 from rotri_exec.timing import TimingConfig
 
 SEED = 1000
-LIFT = 0.02  # [m] the right TCP raised along the bar: off the side site (pos_tol 12 mm), the bar still between the pads
 
 
 class MergedHandover(ExpertReplayPolicy):
@@ -88,7 +88,7 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     assert (deferred["arm"], deferred["receiver"], deferred["object"]) == ("left", "right", "item")
     assert 0 < deferred["received_at"] <= deferred["step"] == len(p.path) - 1  # the plan ends at the release step
     assert (p.timed.gripper[-1] < CLOSED_BELOW).all()  # both still closed at its end
-    assert d.events == ["grasp item right (side)"], d.events  # the release waited
+    assert d.events == ["grasp item right (pinch box)"], d.events  # the release waited
     assert "the left gripper would let go of 'item' into the right gripper's grasp" in d.reason
     assert d.outcome.value == ("projected" if drift else "unchanged"), d.reason
     assert bool(d.raw_closure) == bool(drift)  # the drift was in the proposal, not executed
@@ -114,11 +114,18 @@ def test_a_handover_in_one_plan_grasps_first_then_lets_go_in_the_next(dual_model
     assert not any("drop" in e for x in res.decisions for e in x.events)
 
 
-def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task):
-    """The right closes 2 cm above its site: the checker sees the bar between the pads, the world
-    holds nothing. Without the confirmation the left lets go and the bar falls; with it the left
+@pytest.fixture
+def right_gripper_misses(monkeypatch):
+    """The world's right gripper closes on nothing (a real gripper slipping off the bar)."""
+    grasp = World._try_grasp
+    monkeypatch.setattr(World, "_try_grasp", lambda self, a, arm: None if arm == "right" else grasp(self, a, arm))
+
+
+def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task, right_gripper_misses):
+    """The right closes on the bar: the checker sees it between the pads, the world's gripper
+    misses it. Without the confirmation the left lets go and the bar falls; with it the left
     still holds the bar, and the next proposal's release is refused (the right holds nothing)."""
-    pol = MergedHandover(LIFT)
+    pol = MergedHandover()
     res = _loop(dual_model, task, False, pol_decisions := 8).run_episode(pol, SEED)
     i = pol.merged
     assert i + 2 <= pol_decisions
@@ -128,7 +135,7 @@ def test_a_grasp_the_world_does_not_make_drops_nothing(dual_model, task):
     assert not d.executed_drop and d.world_drop
     assert summarize([res])["world_drops"] == 1
 
-    pol = MergedHandover(LIFT)
+    pol = MergedHandover()
     res = _loop(dual_model, task, True, i + 2).run_episode(pol, SEED)
     d, nxt = res.decisions[i], res.decisions[i + 1]
     assert d.events == [] and "that grasp is measured first" in d.reason
