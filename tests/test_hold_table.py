@@ -224,4 +224,4 @@ def test_the_squeeze_window_is_the_rule_s():
     """The situations sit on either side of the hold rule's thresholds, not on them."""
     c = HoldConfig()
     assert 2 * 0.002 <= c.press_max and 2 * 0.009 > c.press_max
-    assert -0.003 < -c.touch_tol
+    assert 2 * -0.003 < -2 * c.touch_tol <= 2 * -0.0

@@ -131,3 +131,50 @@ def test_the_walker_resolves_relative_and_function_level_imports():
 def test_no_import_cycles():
     found = cycles(import_graph())
     assert not found, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in found)
+
+
+# The layers of docs/architecture.md, lowest first: a module may import its own layer and the
+# ones below, never one above.
+LAYERS = (
+    ("foundation", ("robots", "rotri_exec.exceptions", "rotri_exec.validation", "rotri_exec.spatial",
+                    "rotri_exec.types", "rotri_exec.jsonsafe", "rotri_exec.limits", "rotri_exec.budget",
+                    "rotri_exec.rotri", "rotri_exec.kinematics", "rotri_exec.model", "rotri_exec.state",
+                    "rotri_exec.plan")),
+    ("collision geometry", ("rotri_exec.geometry",)),
+    ("holds", ("rotri_exec.grasping",)),
+    ("ik and timing", ("rotri_exec.ik", "rotri_exec.ik_kernel", "rotri_exec.anchor", "rotri_exec.timing",
+                       "rotri_exec.warmup")),
+    ("checks", ("rotri_exec.checks",)),
+    ("projection", ("rotri_exec.projection",)),
+    ("planning", ("rotri_exec.planning",)),
+    ("configuration and reasons", ("rotri_exec.config", "rotri_exec.reasons")),
+    ("executor", ("rotri_exec.pipeline",)),
+    ("around the executor", ("rotri_exec",)),  # formats, service, backends, tasks, audit, viz, CLI
+    ("policy", ("policy",)),
+)
+
+
+def layer_of(module: str) -> int:
+    best, rank = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > best:
+                best, rank = len(p), i
+    assert rank is not None, f"{module} is in no layer of docs/architecture.md"
+    return rank
+
+
+def test_imports_point_down_the_layers():
+    g = import_graph()
+    up = [f"{m} ({LAYERS[layer_of(m)][0]}) imports {d} ({LAYERS[layer_of(d)][0]})"
+          for m, deps in sorted(g.items()) for d in sorted(deps)
+          if d != "rotri_exec" and layer_of(d) > layer_of(m)]
+    assert not up, "imports pointing up the layers:\n" + "\n".join(up)
+
+
+def test_the_layers_order_the_stages_as_documented():
+    order = ["rotri_exec.spatial", "rotri_exec.geometry.world", "rotri_exec.grasping.schedule", "rotri_exec.ik",
+             "rotri_exec.checks.checker", "rotri_exec.projection.projector", "rotri_exec.planning.planner",
+             "rotri_exec.reasons", "rotri_exec.pipeline", "rotri_exec.service.app", "policy.model"]
+    ranks = [layer_of(m) for m in order]
+    assert ranks == sorted(ranks) and len(set(ranks)) == len(ranks)

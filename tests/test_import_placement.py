@@ -19,12 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("rotri_exec", "policy", "robots")
 CLI = ("rotri_exec/cli.py", "rotri_exec/commands/", "policy/commands/")
 
-# other work in progress: modules whose owners are moving these imports to the top now
-IN_PROGRESS = frozenset({
-    "rotri_exec/projection/holds.py",
-    "rotri_exec/tasks/lift_tray.py",
-    "rotri_exec/tasks/put_item_in_drawer.py",
-})
 
 
 def _project_target(node: ast.Import | ast.ImportFrom) -> str | None:
@@ -81,14 +75,8 @@ def test_project_imports_are_at_module_top_outside_the_cli():
     assert "rotri_exec/pipeline.py" in files and "policy/model.py" in files
     bad = []
     for rel in files:
-        if rel.startswith(CLI) or rel in IN_PROGRESS:
+        if rel.startswith(CLI):
             continue
         for line, target in nested_project_imports((ROOT / rel).read_text(), rel):
             bad.append(f"{rel}:{line}: {target}")
     assert not bad, "project modules imported inside a function or class (move them to the top):\n" + "\n".join(bad)
-
-
-def test_the_in_progress_list_names_only_files_that_still_need_it():
-    stale = [rel for rel in sorted(IN_PROGRESS)
-             if not (ROOT / rel).is_file() or not nested_project_imports((ROOT / rel).read_text(), rel)]
-    assert not stale, f"remove from IN_PROGRESS (no function-level project import left): {stale}"

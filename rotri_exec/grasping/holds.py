@@ -66,7 +66,7 @@ class HoldConfig:
     closed_below: float = 0.5
     pad_slack: float = 0.005
     finger_slack: float = 0.004
-    touch_tol: float = 0.001
+    touch_tol: float = 0.002
     press_max: float = 0.015
     slip_tol: float = 0.004
     align_tol: float = 0.01

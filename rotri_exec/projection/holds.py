@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rotri_exec.checks.config import CheckConfig
 from rotri_exec.exceptions import InvalidInput
+from rotri_exec.grasping.schedule import schedule_with
 
 log = logging.getLogger(__name__)
 
@@ -47,12 +49,6 @@ def schedule_for(model, traj, scene, check_config=None, approach_shrink: float =
     """The checks' grasp schedule of a trajectory, or None without a scene or the checks
     (``approach_shrink``: the allowed-touch window this much shorter than the checks')."""
     if scene is None:
-        return None
-    try:
-        from rotri_exec.checks import CheckConfig
-        from rotri_exec.grasping.schedule import schedule_with
-    except ImportError:
-        log.debug("rotri_exec.checks is not available: no grasp schedule")
         return None
     return schedule_with(model, traj, scene, check_config or CheckConfig(), approach_shrink=approach_shrink)
 

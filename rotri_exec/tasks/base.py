@@ -4,7 +4,7 @@ A task is plain data plus numpy: :meth:`Task.sample` draws a randomised
 :class:`TaskInstance` (bodies with poses and sizes, an instruction), :meth:`Task.expert`
 is a keypose-level script (a generator of :class:`Segment` that may read the world
 between segments), :meth:`Task.success` is the success predicate on the final world.
-Task-specific physics (rails, buttons, squeezes) lives in the hooks :meth:`Task.on_step`
+Task-specific physics (rails, buttons, lids) lives in the hooks :meth:`Task.on_step`
 and :meth:`Task.constrain`; the generic grasp / release / drop rules are in
 :mod:`rotri_exec.tasks.world`.
 
@@ -72,16 +72,14 @@ class Part:
 
 @dataclass(frozen=True)
 class GraspSite:
-    """Where a TCP may close on a body: the TCP pose in the body frame when grasped.
+    """Where the task's expert closes a gripper on a body: the TCP pose in the body frame.
 
-    A gripper that closes with its TCP within ``pos_tol`` of the site and its axes within
-    ``angle_tol`` of the site's (z: approach, y: closing, sign of y free) holds the body.
+    A site is where to aim, not what holds: whether a closing gripper holds the body is the hold
+    rule's answer (:mod:`rotri_exec.grasping.holds`), the same for the world and the executor.
     """
 
     name: str
     offset: np.ndarray  # [7] TCP pose in the body frame
-    pos_tol: float = 0.012  # [m]
-    angle_tol: float = 0.45  # [rad]
 
 
 @dataclass

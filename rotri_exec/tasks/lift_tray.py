@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rotri_exec.spatial import matrix_to_quat, pose_mul
+from rotri_exec.spatial import matrix_to_quat, pose_mul, quat_rotate
 from rotri_exec.tasks.base import (
     Body,
     Coordination,
@@ -72,8 +72,6 @@ class LiftTray(Task):
     def expert(self, inst: TaskInstance, world):
         tray = world.bodies["tray"]
         grasp = np.stack([tray.site_pose("end_left"), tray.site_pose("end_right")])
-        from rotri_exec.spatial import quat_rotate
-
         back = grasp.copy()
         for a in range(2):
             back[a, :3] -= PREGRASP * quat_rotate(grasp[a, 3:], np.array([0.0, 0.0, 1.0]))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from rotri_exec.spatial import matrix_to_quat, pose_inv, pose_mul, quat_rotate
+from rotri_exec.tasks import fastpose as fp
 from rotri_exec.tasks.base import (
     DOWN,
     Body,
@@ -144,8 +145,6 @@ class PutItemInDrawer(Task):
     def constrain(self, world, body, proposed):
         if body.name != "drawer":
             return proposed
-        from rotri_exec.tasks import fastpose as fp
-
         closed = world.initial["drawer"]
         local = fp.prel(closed, proposed)
         if (abs(local[1]) > 0.01 or abs(local[2]) > 0.01 or fp.angle(local[3:], (0.0, 0.0, 0.0, 1.0)) > 0.1

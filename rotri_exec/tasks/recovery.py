@@ -36,8 +36,9 @@ class MissedGrasp:
     """Attributes:
         rate: fraction of episodes whose first grasp misses (0: none; drawn per seed).
         back: (min, max) distance [m] the missing TCP stops short of its site, along the
-            approach axis (the TCP's z). The grasp rule holds within ``GraspSite.pos_tol``
-            (12 mm by default), so the default starts beyond it.
+            approach axis (the TCP's z): far enough that the hold rule
+            (:mod:`rotri_exec.grasping.holds`) finds the part short of the pads (the recovery
+            tests check it on lift_tray).
         lateral: the most [m] it is also moved along the TCP's x axis (uniform in +-lateral).
         both: probability that both arms miss (otherwise one arm, left or right alike).
     """
