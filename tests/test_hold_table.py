@@ -141,7 +141,7 @@ SITUATIONS = [
     Situation("pinch 2 cm off (beside the item)", *pinch_at(0.02), {"left": None, "right": None}),
     Situation("squeeze inside the window (2 mm each)", *squeeze(0.002), {"left": "ball", "right": "ball"}),
     Situation("squeeze short of touching (3 mm gap each)", *squeeze(-0.003), {"left": None, "right": None}),
-    Situation("squeeze too deep (9 mm each)", *squeeze(0.009), {"left": None, "right": None}),
+    Situation("squeeze too deep (11 mm each)", *squeeze(0.011), {"left": None, "right": None}),
     Situation("handover", *handover(), {"left": None, "right": "item"}),
     Situation("rider on a held tray", *rider(), {"left": "tray", "right": "tray"}, {"cube": "tray"}),
 ]
@@ -223,5 +223,36 @@ def test_every_user_gives_the_expected_holds(dual_model, sit):
 def test_the_squeeze_window_is_the_rule_s():
     """The situations sit on either side of the hold rule's thresholds, not on them."""
     c = HoldConfig()
-    assert 2 * 0.002 <= c.press_max and 2 * 0.009 > c.press_max
+    assert 2 * 0.002 <= c.press_max and 2 * 0.011 > c.press_max
+    assert c.press_max == 2 * CheckConfig().grasp_approach_depth
     assert 2 * -0.003 < -2 * c.touch_tol <= 2 * -0.0
+
+
+def _parted(at_height: float):
+    """A squeeze lifted 3 cm, lowered by ``3 cm - at_height``, then the hands part 3 cm each."""
+    objs, frames, grips = squeeze(0.002)
+    top = frames[-1]
+    low = [lift(top[0], at_height - 0.03), lift(top[1], at_height - 0.03)]
+    apart = [low[0] + np.r_[0, 0.03, 0, 0, 0, 0, 0], low[1] - np.r_[0, 0.03, 0, 0, 0, 0, 0]]
+    return Situation("parted", objs, [*frames, low, apart], [*grips, grips[-1], grips[-1]],
+                     {"left": None, "right": None})
+
+
+@pytest.mark.parametrize("height, supported", [(0.03, False), (0.0, True)])
+def test_hands_parting_a_squeeze_are_a_release_the_support_check_judges(dual_model, height, supported):
+    """Parting the hands lets go of the squeezed ball: in mid-air it would fall (the release check
+    refuses it), set down first it rests on the table."""
+    from rotri_exec.checks import FeasibilityChecker
+
+    sit = _parted(height)
+    tcp7, grip = sit.dense()
+    ik = TrajectoryIK(dual_model).solve(tcp7, dual_model.home)
+    traj = JointTrajectory(ik.q, grip, 0.05)
+    held, _, schedule = schedule_answer(dual_model, sit)
+    assert held == sit.held and [e["event"] for e in schedule.events].count("slip") == 2
+    rep = FeasibilityChecker(dual_model).evaluate(traj, sit.scene())
+    check = rep.check("release_support")
+    assert check.details["releases"] == 1
+    assert check.passed == supported, check.where
+    if not supported:
+        assert check.details["drop_height"] > CheckConfig().release_drop

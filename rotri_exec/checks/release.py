@@ -1,6 +1,7 @@
 """Release support: a gripper must not let go of an object in mid-air.
 
-When a gripper opens on the object it holds (a ``release`` of the grasp schedule) and the
+When a gripper opens on the object it holds (a ``release`` of the grasp schedule, or the hands
+of a squeeze parting: its ``slip``) and the
 other gripper does not hold that object, the object must rest on something at that step:
 its gap to the nearest support -- the table top (the height of its lowest point above it)
 or any other scene object (signed distance, Coal) -- is at most
@@ -105,7 +106,9 @@ class ReleaseSupportCheck:
             grasps = [(int(e["step"]), e["arm"], e["object"]) for e in schedule.events
                       if e["event"] == "grasp" and e["arm"] is not None]
             for e in schedule.events:
-                if e["event"] != "release" or e["arm"] is None:
+                # a gripper opening, or the hands of a squeeze parting (one let-go of the body)
+                let_go = e["event"] == "release" or (e["event"] == "slip" and e["arm"] == ARMS[0])
+                if not let_go or e["arm"] is None:
                     continue
                 t, a = int(e["step"]), ARMS.index(e["arm"])
                 k = schedule.names.index(e["object"])

@@ -67,7 +67,7 @@ class HoldConfig:
     pad_slack: float = 0.005
     finger_slack: float = 0.004
     touch_tol: float = 0.002
-    press_max: float = 0.015
+    press_max: float = 0.020
     slip_tol: float = 0.004
     align_tol: float = 0.01
     facing_tol: float = 0.3
