@@ -190,240 +190,283 @@ def grasp_schedule(model: DualArmModel, traj: JointTrajectory, scene: Scene | No
         raise ShapeError("trajectory.gripper", f"[{T}, 2]", g.shape)
     if not np.all(np.isfinite(g)):
         raise InvalidInput("trajectory.gripper", "contains NaN or infinite values")
-    names = tuple(sorted(scene.names))
-    objs = [scene.object(n) for n in names]
-    scene_shapes = [o.shape for o in objs]
-    shapes = [coal_shape(o.shape) for o in objs]
-    reach = np.array([o.shape.bounding_radius for o in objs]) + 0.05  # a hand farther away touches nothing
-    pose = np.stack([pose_to_matrix(o.pose) for o in objs]) if objs else np.zeros((0, 4, 4))
     if tcp is None:
         tcp = _fk_of(model).tcp(q)  # [T, 2, 4, 4]
-    if not names:  # nothing to hold
-        T = len(q)
-        return GraspSchedule(names, np.full((T, 2), -1, dtype=int), np.tile(np.eye(4), (T, 2, 1, 1)),
+    if not scene.names:  # nothing to hold
+        return GraspSchedule((), np.full((T, 2), -1, dtype=int), np.tile(np.eye(4), (T, 2, 1, 1)),
                              np.zeros((T, 0, 4, 4)), np.zeros(T, dtype=int), [])
-    opening = np.vectorize(opening_of)(g)  # [T, 2] m
-
-    held = [-1, -1]
-    grasp = [np.eye(4), np.eye(4)]
-    squeezing = False  # the two hands hold held[0] == held[1] by pressing it
-    given = {a: (scene.held or {}).get(arm) for a, arm in enumerate(ARMS)}
-    for a, h in given.items():
-        if h is not None and h not in names:
-            raise ObjectNotFound(h, names)
-    if given[0] is not None and given[0] == given[1]:
-        k = names.index(given[0])
-        squeezing = squeeze_of(tcp[0], (opening[0, 0], opening[0, 1]), scene_shapes[k], pose[k], hcfg).keeps(hcfg)
-    for a, arm in enumerate(ARMS):
-        h = given[a]
-        if h is None:
-            continue
-        if g[0, a] >= threshold and not squeezing:
-            raise InvalidInput(f"scene.held.{arm}", f"{arm} holds {h!r} at the start but its gripper is "
-                               f"open ({g[0, a]:g} >= grasp threshold {threshold:g})")
-        k = names.index(h)
-        if not squeezing and between_pads(tcp[0, a], [shapes[k]], pose[k:k + 1], slack) < 0:
-            log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
-        if a == 1 and held[0] >= 0 and names[held[0]] in scene.rigid_group(h):
-            k = held[0]  # two parts of one body: one hold of it (a bimanual hold, its closure checked)
-        held[a] = k
-        grasp[a] = np.linalg.inv(tcp[0, a]) @ pose[k]
-
-    carried: dict[int, tuple[int, np.ndarray, np.ndarray | None]] = {}  # rider -> (carrier, T_carrier_rider,
-    #                                                                       n in carrier; None: attached)
-    group = [{names.index(m) for m in scene.rigid_group(n)} for n in names]  # rigidly attached objects
-    events: list = []
-
-    def pick_up(k: int, t: int) -> None:
-        """From step t, what is attached to the newly grasped object k moves with it rigidly (never
-        falls off: ``n`` None), and objects resting on k or on those ride on it."""
-        free = {j for j in range(len(names)) if j not in held and j not in carried}
-        inv = np.linalg.inv(pose[k])
-        for j in sorted(group[k] & free):
-            carried[j] = (k, inv @ pose[j], None)
-            events.append({"step": int(t), "arm": None, "event": "carry", "object": names[j], "carrier": names[k]})
-        body = [k, *sorted(group[k] & free)]
-        for j, (rel, n) in riders(k, scene_shapes, pose, free - set(body), contact_tol, tilt_limit,
-                                  supports=body).items():
-            carried[j] = (k, rel, n)
-            events.append({"step": int(t), "arm": None, "event": "carry", "object": names[j], "carrier": names[k]})
-
-    def put_down(j: int, t: int, why: str) -> None:
-        k = carried.pop(j)[0]
-        events.append({"step": int(t), "arm": None, "event": why, "object": names[j], "carrier": names[k]})
-
-    def let_go(k: int, t: int) -> None:
-        """Nobody holds k any more: what rides on it stays where it is."""
-        if k not in held:
-            for j in [j for j, c in carried.items() if c[0] == k]:
-                put_down(j, t, "set_down")
-
-    def squeeze_onset(t0: int, t1: int) -> tuple[int, int] | None:
-        """(step, object) of the first squeeze in [t0, t1): the first step of a run of steps the
-        rule holds from which the press grows by no more than ``settle_tol`` while the run lasts
-        (the hands have stopped pressing in; the same at any sampling rate)."""
-        near = np.all(np.linalg.norm(tcp[t0:t1, :, None, :3, 3] - pose[None, None, :, :3, 3], axis=-1)
-                      <= reach[None, None], axis=1)  # [n, N] both hands near the object
-        best = None
-        for k in np.flatnonzero(near.any(axis=0)):
-            k = int(k)
-            if k in carried:
-                continue
-            total = np.full(t1 - t0, -np.inf)  # the press where the rule holds, -inf elsewhere
-            for i in np.flatnonzero(near[:, k]):
-                t = t0 + int(i)
-                sq = squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], pose[k], hcfg)
-                if sq.holds(hcfg):
-                    total[i] = sq.total
-            i = 0
-            while i < len(total):
-                if not np.isfinite(total[i]):
-                    i += 1
-                    continue
-                j = i
-                while j < len(total) and np.isfinite(total[j]):
-                    j += 1
-                ahead = np.maximum.accumulate(total[i:j][::-1])[::-1]  # the largest press from each step on
-                settled = np.flatnonzero(ahead - total[i:j] <= hcfg.settle_tol)
-                if len(settled):
-                    t = t0 + i + int(settled[0])
-                    if best is None or t < best[0]:
-                        best = (t, k)
-                    break
-                i = j
-        return best
-
-    for k in dict.fromkeys(h for h in held if h >= 0):
-        pick_up(k, 0)
-
-    H = np.full((T, 2), -1, dtype=int)
-    G = np.tile(np.eye(4), (T, 2, 1, 1))
-    P = np.zeros((T, len(names), 4, 4))
-    C = np.full((T, len(names)), -1, dtype=int)
-    Rel = np.tile(np.eye(4), (T, len(names), 1, 1))
-    closed = g < threshold  # [T, 2]
-    event_steps = np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1
-    bounds = list(event_steps) + [T]
-    t0, acted = 0, 0
-    pending: tuple | None = None  # ("squeeze", step, object) | ("slip", step): a hold change inside a segment
-    while t0 < T:
-        t1 = next(b for b in bounds if b > t0)
-        if t0 > acted:
-            acted = t0
-            # objects follow their TCP (riders their carrier) up to the event step, then the grippers act
-            for a in (1, 0):
-                if held[a] >= 0:
-                    pose[held[a]] = tcp[t0, a] @ grasp[a]
-            for j, (k, rel, _) in carried.items():
-                pose[j] = pose[k] @ rel
-            for a, arm in enumerate(ARMS):
-                was, now = closed[t0 - 1, a], closed[t0, a]
-                if squeezing:  # the hands press the object whatever their grippers do
-                    continue
-                if was and not now and held[a] >= 0:
-                    k = held[a]
-                    events.append({"step": int(t0), "arm": arm, "event": "release", "object": names[k]})
-                    held[a], grasp[a] = -1, np.eye(4)
-                    let_go(k, t0)
-                elif now and not was:
-                    k = pinch(tcp[t0, a], opening[t0 - 1, a], scene_shapes, shapes, pose, hcfg)
-                    if k >= 0 and k in carried and carried[k][2] is None:
-                        # a part of a body held by its other part: a hold of the body (the other
-                        # hand's part represents it; a bimanual hold whose closure is checked)
-                        k = carried[k][0]
-                    if k >= 0:
-                        new = k not in held
-                        if k in carried:  # picked off its carrier
-                            put_down(k, t0, "set_down")
-                        held[a] = k
-                        grasp[a] = np.linalg.inv(tcp[t0, a]) @ pose[k]
-                        events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k]})
-                        if new:
-                            pick_up(k, t0)
-        if pending is not None and pending[1] == t0:
-            if pending[0] == "squeeze":
-                k = pending[2]
-                squeezing = True
-                for a, arm in enumerate(ARMS):
-                    held[a], grasp[a] = k, np.linalg.inv(tcp[t0, a]) @ pose[k]
-                    events.append({"step": int(t0), "arm": arm, "event": "grasp", "object": names[k],
-                                   "hold": "squeeze"})
-                pick_up(k, t0)
-            else:
-                k = held[0]
-                pose[k] = tcp[t0, 0] @ grasp[0]
-                for a, arm in enumerate(ARMS):
-                    events.append({"step": int(t0), "arm": arm, "event": "slip", "object": names[k],
-                                   "hold": "squeeze"})
-                held, grasp, squeezing = [-1, -1], [np.eye(4), np.eye(4)], False
-                let_go(k, t0)
-            pending = None
-        elif pending is not None and pending[1] < t1:
-            t1 = pending[1]
-        if pending is None and held == [-1, -1]:
-            found = squeeze_onset(t0, t1)
-            if found is not None:
-                pending = ("squeeze", found[0], found[1])
-                if found[0] == t0:
-                    continue  # this step again: the squeeze begins here
-                t1 = found[0]
-        sl = slice(t0, t1)
-        root = np.repeat(pose[None], t1 - t0, axis=0)  # [n, N, 4, 4] held objects follow their TCP
-        for a in (1, 0):  # a bimanual hold: the object follows the left TCP
-            if held[a] >= 0:
-                root[:, held[a]] = tcp[sl, a] @ grasp[a]
-        if squeezing and pending is None:  # the first step the hands part
-            k = held[0]
-            for i, t in enumerate(range(t0, t1)):
-                if not squeeze_of(tcp[t], (opening[t, 0], opening[t, 1]), scene_shapes[k], root[i, k],
-                                  hcfg).keeps(hcfg):
-                    pending = ("slip", t)
-                    break
-            if pending is not None:
-                if pending[1] == t0:
-                    continue
-                t1 = pending[1]
-                sl = slice(t0, t1)
-                root = root[: t1 - t0]
-        # a rider falls off at the first step its support tilts beyond the limit
-        fall = {}
-        for j, (k, _, n) in carried.items():
-            if n is None:  # attached: never falls off
-                continue
-            over = tilt_of(root[:, k, :3, :3], n) > tilt_limit
-            if over.any():
-                fall[j] = int(np.argmax(over))
-        if fall:
-            s = min(fall.values())
-            if s == 0:
-                for j in [j for j, s_j in fall.items() if s_j == 0]:
-                    log.info("%s falls off at step %d (its support tilts > %.1f deg)", names[j], t0,
-                             np.degrees(tilt_limit))
-                    put_down(j, t0, "fell_off")
-                continue  # this step again, without them (the grippers have acted already)
-            t1 = t0 + s
-            sl = slice(t0, t1)
-            root = root[:s]
-        P[sl] = root
-        for j, (k, rel, _) in carried.items():
-            P[sl, j] = root[:, k] @ rel
-            C[sl, j] = k
-            Rel[sl, j] = rel
-        H[sl] = held
-        G[sl, 0], G[sl, 1] = grasp
-        pose = P[t1 - 1].copy()
-        t0 = t1
+    run = _Stepper(scene, g, tcp, hcfg, contact_tol, tilt_limit)
+    H, G, P, C, Rel = run.run()
     phase = np.where(H[:, 0] < 0, np.where(H[:, 1] < 0, GraspPhase.NONE, GraspPhase.RIGHT),
                      np.where(H[:, 1] < 0, GraspPhase.LEFT,
                               np.where(H[:, 0] == H[:, 1], GraspPhase.BOTH, GraspPhase.SEPARATE))).astype(int)
     at_start = {}
     for a in range(2 if approach_distance > 0 else 0):  # an object between the fingers at the start, not held
         if H[0, a] < 0:
-            k = between_pads(tcp[0, a], shapes, P[0], slack)
+            k = between_pads(tcp[0, a], run.geoms, P[0], slack)
             if k >= 0:
                 at_start[a] = k
-    return GraspSchedule(names, H, G, P, phase, events, C, Rel,
-                         approach_steps(events, names, H, tcp, approach_distance, ~closed, at_start))
+    return GraspSchedule(run.names, H, G, P, phase, run.events, C, Rel,
+                         approach_steps(run.events, run.names, H, tcp, approach_distance, ~run.closed, at_start))
+
+
+class _Stepper:
+    """The hold rules stepped along one trajectory: what each hand holds, what rides on it.
+
+    The trajectory is cut into segments at the grippers' events and at the steps where a squeeze
+    begins or ends or a rider falls off; inside a segment nothing changes hands, so held objects
+    follow their TCP (the left one for a bimanual hold) and riders their carrier, vectorised.
+    """
+
+    def __init__(self, scene: Scene, gripper: np.ndarray, tcp: np.ndarray, cfg: HoldConfig,
+                 contact_tol: float, tilt_limit: float):
+        self.scene, self.tcp, self.cfg = scene, tcp, cfg
+        self.contact_tol, self.tilt_limit = contact_tol, tilt_limit
+        self.names = tuple(sorted(scene.names))
+        objs = [scene.object(n) for n in self.names]
+        self.shapes = [o.shape for o in objs]
+        self.geoms = [coal_shape(o.shape) for o in objs]
+        self.reach = np.array([o.shape.bounding_radius for o in objs]) + 0.05  # farther, a hand touches nothing
+        self.pose = np.stack([pose_to_matrix(o.pose) for o in objs])  # [N, 4, 4] now
+        self.gripper = gripper
+        self.closed = gripper < cfg.closed_below  # [T, 2]
+        self.opening = np.vectorize(opening_of)(gripper)  # [T, 2] m
+        self.group = [{self.names.index(m) for m in scene.rigid_group(n)} for n in self.names]
+        self.held = [-1, -1]
+        self.grasp = [np.eye(4), np.eye(4)]
+        self.squeezing = False  # the two hands hold held[0] == held[1] by pressing it
+        self.carried: dict[int, tuple[int, np.ndarray, np.ndarray | None]] = {}  # rider -> (carrier,
+        #                                                   T_carrier_rider, n in carrier; None: attached)
+        self.events: list = []
+
+    # ---- what changes hands ------------------------------------------------------------------
+    def event(self, t: int, arm: str | None, kind: str, k: int, **extra) -> None:
+        self.events.append({"step": int(t), "arm": arm, "event": kind, "object": self.names[k], **extra})
+
+    def openings(self, t: int) -> tuple[float, float]:
+        return float(self.opening[t, 0]), float(self.opening[t, 1])
+
+    def start_holds(self) -> None:
+        """The holds the scene gives at step 0 (two parts of one body: one hold of it)."""
+        names, tcp, g = self.names, self.tcp, self.gripper
+        given = {a: (self.scene.held or {}).get(arm) for a, arm in enumerate(ARMS)}
+        for h in given.values():
+            if h is not None and h not in names:
+                raise ObjectNotFound(h, names)
+        if given[0] is not None and given[0] == given[1]:
+            k = names.index(given[0])
+            self.squeezing = squeeze_of(tcp[0], self.openings(0), self.shapes[k], self.pose[k], self.cfg).keeps(self.cfg)
+        for a, arm in enumerate(ARMS):
+            h = given[a]
+            if h is None:
+                continue
+            if not self.closed[0, a] and not self.squeezing:
+                raise InvalidInput(f"scene.held.{arm}", f"{arm} holds {h!r} at the start but its gripper is "
+                                   f"open ({g[0, a]:g} >= grasp threshold {self.cfg.closed_below:g})")
+            k = names.index(h)
+            if not self.squeezing and between_pads(tcp[0, a], [self.geoms[k]], self.pose[k:k + 1],
+                                                   self.cfg.pad_slack) < 0:
+                log.warning("scene says %s holds %r but it is not between the fingers at step 0", arm, h)
+            if a == 1 and self.held[0] >= 0 and names[self.held[0]] in self.scene.rigid_group(h):
+                k = self.held[0]  # two parts of one body: a bimanual hold of it, its closure checked
+            self.held[a] = k
+            self.grasp[a] = np.linalg.inv(tcp[0, a]) @ self.pose[k]
+        for k in dict.fromkeys(h for h in self.held if h >= 0):
+            self.pick_up(k, 0)
+
+    def pick_up(self, k: int, t: int) -> None:
+        """From step t, what is attached to the newly grasped object k moves with it rigidly (never
+        falls off: ``n`` None), and objects resting on k or on those ride on it."""
+        free = {j for j in range(len(self.names)) if j not in self.held and j not in self.carried}
+        inv = np.linalg.inv(self.pose[k])
+        for j in sorted(self.group[k] & free):
+            self.carried[j] = (k, inv @ self.pose[j], None)
+            self.event(t, None, "carry", j, carrier=self.names[k])
+        body = [k, *sorted(self.group[k] & free)]
+        for j, (rel, n) in riders(k, self.shapes, self.pose, free - set(body), self.contact_tol, self.tilt_limit,
+                                  supports=body).items():
+            self.carried[j] = (k, rel, n)
+            self.event(t, None, "carry", j, carrier=self.names[k])
+
+    def put_down(self, j: int, t: int, why: str) -> None:
+        k = self.carried.pop(j)[0]
+        self.event(t, None, why, j, carrier=self.names[k])
+
+    def let_go(self, k: int, t: int) -> None:
+        """Nobody holds k any more: what rides on it stays where it is."""
+        if k not in self.held:
+            for j in [j for j, c in self.carried.items() if c[0] == k]:
+                self.put_down(j, t, "set_down")
+
+    def act(self, t: int) -> None:
+        """At a segment's first step: the objects are where their holders took them, then the
+        grippers act (a pinch's release; a pinch where a gripper closes)."""
+        tcp = self.tcp
+        for a in (1, 0):
+            if self.held[a] >= 0:
+                self.pose[self.held[a]] = tcp[t, a] @ self.grasp[a]
+        for j, (k, rel, _) in self.carried.items():
+            self.pose[j] = self.pose[k] @ rel
+        if self.squeezing:  # the hands press the object whatever their grippers do
+            return
+        for a, arm in enumerate(ARMS):
+            was, now = self.closed[t - 1, a], self.closed[t, a]
+            if was and not now and self.held[a] >= 0:
+                k = self.held[a]
+                self.event(t, arm, "release", k)
+                self.held[a], self.grasp[a] = -1, np.eye(4)
+                self.let_go(k, t)
+            elif now and not was:
+                k = pinch(tcp[t, a], self.opening[t - 1, a], self.shapes, self.geoms, self.pose, self.cfg)
+                if k >= 0 and k in self.carried and self.carried[k][2] is None:
+                    # a part of a body held by its other part: a hold of the body (the other
+                    # hand's part represents it; a bimanual hold whose closure is checked)
+                    k = self.carried[k][0]
+                if k >= 0:
+                    new = k not in self.held
+                    if k in self.carried:  # picked off its carrier
+                        self.put_down(k, t, "set_down")
+                    self.held[a] = k
+                    self.grasp[a] = np.linalg.inv(tcp[t, a]) @ self.pose[k]
+                    self.event(t, arm, "grasp", k)
+                    if new:
+                        self.pick_up(k, t)
+
+    def begin_squeeze(self, t: int, k: int) -> None:
+        self.squeezing = True
+        for a, arm in enumerate(ARMS):
+            self.held[a], self.grasp[a] = k, np.linalg.inv(self.tcp[t, a]) @ self.pose[k]
+            self.event(t, arm, "grasp", k, hold="squeeze")
+        self.pick_up(k, t)
+
+    def end_squeeze(self, t: int) -> None:
+        k = self.held[0]
+        self.pose[k] = self.tcp[t, 0] @ self.grasp[0]
+        for arm in ARMS:
+            self.event(t, arm, "slip", k, hold="squeeze")
+        self.held, self.grasp, self.squeezing = [-1, -1], [np.eye(4), np.eye(4)], False
+        self.let_go(k, t)
+
+    # ---- where a segment ends ---------------------------------------------------------------------
+    def squeeze_onset(self, t0: int, t1: int) -> tuple[int, int] | None:
+        """(step, object) of the first squeeze in [t0, t1): the first step of a run of steps the
+        rule holds from which the press grows by no more than ``settle_tol`` while the run lasts
+        (the hands have stopped pressing in; the same at any sampling rate)."""
+        tcp, cfg = self.tcp, self.cfg
+        near = np.all(np.linalg.norm(tcp[t0:t1, :, None, :3, 3] - self.pose[None, None, :, :3, 3], axis=-1)
+                      <= self.reach[None, None], axis=1)  # [n, N] both hands near the object
+        best = None
+        for k in (int(k) for k in np.flatnonzero(near.any(axis=0))):
+            if k in self.carried:
+                continue
+            total = np.full(t1 - t0, -np.inf)  # the press where the rule holds, -inf elsewhere
+            for i in np.flatnonzero(near[:, k]):
+                sq = squeeze_of(tcp[t0 + i], self.openings(t0 + i), self.shapes[k], self.pose[k], cfg)
+                if sq.holds(cfg):
+                    total[i] = sq.total
+            for i, j in _runs(np.isfinite(total)):
+                ahead = np.maximum.accumulate(total[i:j][::-1])[::-1]  # the largest press from each step on
+                settled = np.flatnonzero(ahead - total[i:j] <= cfg.settle_tol)
+                if len(settled):
+                    t = t0 + i + int(settled[0])
+                    if best is None or t < best[0]:
+                        best = (t, k)
+                    break
+        return best
+
+    def squeeze_end(self, t0: int, root: np.ndarray) -> int | None:
+        """The first step from t0 on where the squeeze no longer keeps (the hands part), or None."""
+        k = self.held[0]
+        for i in range(len(root)):
+            sq = squeeze_of(self.tcp[t0 + i], self.openings(t0 + i), self.shapes[k], root[i, k], self.cfg)
+            if not sq.keeps(self.cfg):
+                return t0 + i
+        return None
+
+    def falls(self, root: np.ndarray) -> dict[int, int]:
+        """{rider: first step (from the segment's start) its support tilts beyond the limit}."""
+        fall = {}
+        for j, (k, _, n) in self.carried.items():
+            if n is None:  # attached: never falls off
+                continue
+            over = tilt_of(root[:, k, :3, :3], n) > self.tilt_limit
+            if over.any():
+                fall[j] = int(np.argmax(over))
+        return fall
+
+    # ---- the walk -------------------------------------------------------------------------------
+    def run(self):
+        """-> (held [T, 2], grasp [T, 2, 4, 4], object poses [T, N, 4, 4], carrier [T, N],
+        carry [T, N, 4, 4])."""
+        T, N, tcp = len(self.tcp), len(self.names), self.tcp
+        self.start_holds()
+        H = np.full((T, 2), -1, dtype=int)
+        G = np.tile(np.eye(4), (T, 2, 1, 1))
+        P = np.zeros((T, N, 4, 4))
+        C = np.full((T, N), -1, dtype=int)
+        Rel = np.tile(np.eye(4), (T, N, 1, 1))
+        closed = self.closed
+        bounds = [*(np.flatnonzero(np.any(closed[1:] != closed[:-1], axis=1)) + 1), T]
+        t0, acted = 0, 0
+        pending: tuple | None = None  # ("squeeze", step, object) | ("slip", step) inside a segment
+        while t0 < T:
+            t1 = next(b for b in bounds if b > t0)
+            if t0 > acted:
+                acted = t0
+                self.act(t0)
+            if pending is not None and pending[1] == t0:
+                if pending[0] == "squeeze":
+                    self.begin_squeeze(t0, pending[2])
+                else:
+                    self.end_squeeze(t0)
+                pending = None
+            elif pending is not None and pending[1] < t1:
+                t1 = pending[1]
+            if pending is None and self.held == [-1, -1]:
+                found = self.squeeze_onset(t0, t1)
+                if found is not None:
+                    pending = ("squeeze", *found)
+                    if found[0] == t0:
+                        continue  # this step again: the squeeze begins here
+                    t1 = found[0]
+            root = np.repeat(self.pose[None], t1 - t0, axis=0)  # [n, N, 4, 4] held objects follow their TCP
+            for a in (1, 0):  # a bimanual hold: the object follows the left TCP
+                if self.held[a] >= 0:
+                    root[:, self.held[a]] = tcp[t0:t1, a] @ self.grasp[a]
+            if self.squeezing and pending is None:
+                s = self.squeeze_end(t0, root)
+                if s is not None:
+                    pending = ("slip", s)
+                    if s == t0:
+                        continue
+                    t1, root = s, root[: s - t0]
+            fall = self.falls(root)
+            if fall:
+                s = min(fall.values())
+                if s == 0:
+                    for j in [j for j, s_j in fall.items() if s_j == 0]:
+                        log.info("%s falls off at step %d (its support tilts > %.1f deg)", self.names[j], t0,
+                                 np.degrees(self.tilt_limit))
+                        self.put_down(j, t0, "fell_off")
+                    continue  # this step again, without them (the grippers have acted already)
+                t1, root = t0 + s, root[:s]
+            sl = slice(t0, t1)
+            P[sl] = root
+            for j, (k, rel, _) in self.carried.items():
+                P[sl, j] = root[:, k] @ rel
+                C[sl, j] = k
+                Rel[sl, j] = rel
+            H[sl] = self.held
+            G[sl, 0], G[sl, 1] = self.grasp
+            self.pose = P[t1 - 1].copy()
+            t0 = t1
+        return H, G, P, C, Rel
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of the runs of True in a 1-D mask."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
 def schedule_with(model: DualArmModel, traj: JointTrajectory, scene: Scene | None, cfg,
