@@ -9,8 +9,9 @@ The rules (kinematic, no dynamics, honest about what breaks):
   (left) TCP rigidly.
 * A body pinched by both grippers is a closed chain: it breaks (the body drops) when the relative
   pose of the TCPs drifts from its value at the second grasp by more than ``closure_pos_tol`` /
-  ``closure_rot_tol``. A squeezed body drops when the hands part or squeeze it out (the squeeze
-  no longer keeps); the grippers' commands do not release it.
+  ``closure_rot_tol``. A squeezed body is let go when the hands part (a release, as a gripper
+  opening is) and breaks out of the hold when they press it too deep; the grippers' commands do
+  not release it.
 * Opening a gripper releases a pinch; a body with no holder drops straight down onto the
   highest support under its centre (the table or a body's support face) and lies flat
   (its yaw is kept). A body resting on another body's support rides with it until that
@@ -229,9 +230,14 @@ class World:
                 P = pose_to_matrix(pose_mul(carried, part.offset))
                 sq = squeeze_of(tcp, tuple(self._opening), part.shape, P, self.cfg.hold)
                 if not sq.keeps(self.cfg.hold):
-                    why = "squeezed out" if sq.total > self.cfg.hold.press_max else "slipped"
-                    self.break_hold(name, f"{why}: press {1e3 * sq.total:.1f} mm "
-                                          f"(left {1e3 * sq.press[0]:.1f}, right {1e3 * sq.press[1]:.1f})")
+                    press = (f"press {1e3 * sq.total:.1f} mm (left {1e3 * sq.press[0]:.1f}, "
+                             f"right {1e3 * sq.press[1]:.1f})")
+                    if sq.total > self.cfg.hold.press_max:  # pressed out of the hands: a broken hold
+                        self.break_hold(name, f"squeezed out: {press}")
+                    else:  # the hands parted: they let go of it (as a gripper opening does)
+                        self.squeezed.pop(name)
+                        self.release("left", drop=False)
+                        self.release("right")
                     continue
             elif len(hs) == 2:
                 rel = relative_pose(self.tcp[0], self.tcp[1])
