@@ -14,7 +14,6 @@ Each fenced block is one test case, by its info string:
 Markers, HTML comments on the lines right before a fence: ``<!-- slow -->`` (the case is marked
 slow), ``<!-- exit: N -->``, ``<!-- not-run: reason -->`` (not run; the reason is required and such
 blocks are kept few). Any other info string, or none, fails ``test_every_block_is_classified``.
-docs/notes/ holds historical records and is not checked.
 """
 
 from __future__ import annotations
@@ -203,14 +202,14 @@ def test_each_kind_is_present():
 def test_readme_is_a_front_door():
     text = (ROOT / "README.md").read_text()
     assert len(text.splitlines()) <= 200
-    for page in ("pipeline", "formats", "checks", "service", "audit", "tasks", "policy", "results"):
+    for page in ("architecture", "pipeline", "formats", "checks", "service", "audit", "tasks", "policy", "results"):
         assert (ROOT / "docs" / f"{page}.md").is_file()
         assert f"docs/{page}.md" in text, f"README does not link docs/{page}.md"
 
 
 def test_links_resolve():
     broken = []
-    for p in [*DOC_FILES, *sorted((ROOT / "docs" / "notes").glob("*.md"))]:
+    for p in DOC_FILES:
         for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", p.read_text()):
             if "://" not in target and not (p.parent / target).exists():
                 broken.append(f"{p.relative_to(ROOT)} -> {target}")
