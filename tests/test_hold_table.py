@@ -256,3 +256,24 @@ def test_hands_parting_a_squeeze_are_a_release_the_support_check_judges(dual_mod
     assert check.passed == supported, check.where
     if not supported:
         assert check.details["drop_height"] > CheckConfig().release_drop
+
+
+def test_holds_read_from_contacts_are_the_same_two_kinds():
+    """The contact reading (MuJoCo's, a robot's sensors) of pinches and squeezes."""
+    from rotri_exec.grasping.holds import held_from_contacts
+
+    none = [[set(), set()], [set(), set()]]
+    pinch_left = [[{"item"}, {"item"}], [set(), set()]]
+    y = np.array([0.0, 1.0, 0.0])
+    # both pads of the left press the item; the right only touches it: the left pinches it
+    assert held_from_contacts(pinch_left, {"item": {"left": y, "right": -y}}, {"item"}) == ["item", None]
+    # fingers closed on nothing between them pinch nothing
+    assert held_from_contacts(pinch_left, {}, set(), openings=(0.0, 0.0)) == [None, None]
+    # both hands press the ball from opposite sides, off the table: a squeeze
+    assert held_from_contacts(none, {"ball": {"left": y, "right": -y}}, set()) == ["ball", "ball"]
+    # the same on the table: it rests, the hands do not carry it yet
+    assert held_from_contacts(none, {"ball": {"left": y, "right": -y}}, {"ball"}) == [None, None]
+    # both hands on the same side push it, they do not squeeze it
+    assert held_from_contacts(none, {"ball": {"left": y, "right": y}}, set()) == [None, None]
+    # one hand pinches what the other touches: no squeeze for the other hand
+    assert held_from_contacts(pinch_left, {"item": {"left": y, "right": -y}}, set()) == ["item", None]

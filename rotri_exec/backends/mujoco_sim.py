@@ -12,10 +12,11 @@ What happened is read from the physics state, not from rules:
 * tracking: the largest joint error and TCP position error against the plan's samples;
 * contacts: every touching pair, with its deepest penetration and largest normal force;
 * holds: an object is held by a gripper while both of its finger pads touch it (a pinch),
-  or by both arms while their grippers touch it and nothing else does (a squeeze), the two
+  or by both arms while their grippers press it from opposite sides (a squeeze), the two
   holds of :mod:`rotri_exec.grasping.holds` read from contacts (:func:`held_from_contacts`): a
-  ``grasp`` event when that starts; ``release`` when it ends after the gripper opened,
-  ``slip`` when it ends with the gripper still closed;
+  ``grasp`` event when that starts; ``release`` when it ends after the gripper opened or with
+  the object resting on something again, ``slip`` when it ends in the air with the gripper
+  still closed;
 * drops: an object that falls more than ``drop_height`` below where it was let go;
 * executed collisions: contacts that no plan should make -- robot with robot, robot with
   the table, an arm link (not the gripper) with an object.
@@ -73,6 +74,7 @@ class MujocoConfig:
         feedforward: stream the plan's velocity and acceleration with the target.
         release_samples: a hold ends after its contacts have been missing for this many
             samples in a row (contacts flicker while pads settle on a surface).
+        grasp_samples: a hold begins after its contacts have been there this many samples in a row.
         objects: mass density and friction of the scene's objects.
     """
 
@@ -82,11 +84,12 @@ class MujocoConfig:
     drop_height: float = 0.03
     feedforward: bool = True
     release_samples: int = 3
+    grasp_samples: int = 3
     objects: ObjectPhysics = field(default_factory=ObjectPhysics)
 
     def __post_init__(self):
         require(self, positive=("timestep", "start_tolerance", "drop_height"), non_negative=("settle_s",),
-                at_least_one=("release_samples",))
+                at_least_one=("release_samples", "grasp_samples"))
 
 
 @dataclass
@@ -214,6 +217,8 @@ class MujocoSim(Backend):
         self._free_since: dict[str, float] = {}  # object -> z where it was let go
         self._held: list[str | None] = [None, None]
         self._missing = [0, 0]  # samples each arm's hold has been missing from the contacts
+        self._present = [0, 0]  # samples each arm's new hold has been in the contacts
+        self._supported: set[str] = set()  # objects touching something not a gripper, at the last read
         self._dropped: dict[str, float] = {}  # object -> how far it fell [m]
         self.poses_now = self.object_poses  # object -> [7] at the last streamed sample (or the reset)
 
@@ -442,34 +447,35 @@ class MujocoSim(Backend):
         return False
 
     def _held_now(self) -> list[str | None]:
-        """Per arm, the object it holds now, read from the contacts:
-
-        * a pinch: both finger pads of the gripper press on the object across the closing axis
-          (contact normals within 45 deg of the TCP's y axis; a fingertip on a button is no pinch);
-        * a squeeze: grippers of both arms touch the object and nothing else does (it is off
-          the table and off every other body: the two hands carry it).
-        """
+        """Per arm, the object it holds now, read from the contacts by the hold model
+        (:func:`~rotri_exec.grasping.holds.held_from_contacts`): a pinch (both finger pads press
+        the object across the closing axis, the fingers apart) or a squeeze (the grippers of both
+        arms press it from opposite sides, nothing else touching it: they carry it)."""
         d = self.data
         pads = [[set(), set()], [set(), set()]]
-        hands: dict[str, set[str]] = {}  # object -> arms whose gripper touches it
+        hands: dict[str, dict[str, np.ndarray]] = {}  # object -> arm -> summed normal, object to gripper
         other: set[str] = set()  # objects touched by something not a gripper
         closing = d.site_xmat[self._tcp].reshape(2, 3, 3)[:, :, 1]  # each TCP's y axis: the pads close along it
         for i in range(d.ncon):
             c = d.contact[i]
-            for g, h in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            n = np.asarray(c.frame[:3], float)  # from geom1 to geom2
+            for g, h, sign in ((c.geom1, c.geom2, -1.0), (c.geom2, c.geom1, 1.0)):
                 kind, arm, part = self._owner[g]
                 okind, _, name = self._owner[h]
                 if okind != "object":
                     continue
-                if kind == "robot" and part in GRIPPER_PARTS:
-                    hands.setdefault(name, set()).add(arm)
-                    a = ARMS.index(arm)
-                    # a pad pinches when it presses across the closing axis (not with its tip)
-                    if part in PAD_PARTS and abs(float(np.asarray(c.frame[:3]) @ closing[a])) > PINCH_COS:
-                        pads[a][PAD_PARTS.index(part)].add(name)
-                elif kind != "robot":
-                    other.add(name)
-        return held_from_contacts(pads, hands, other)
+                if kind != "robot" or part not in GRIPPER_PARTS:
+                    if kind != "robot":
+                        other.add(name)
+                    continue
+                per_arm = hands.setdefault(name, {})
+                per_arm[arm] = per_arm.get(arm, np.zeros(3)) + sign * n
+                a = ARMS.index(arm)
+                # a pad pinches when it presses across the closing axis (not with its tip)
+                if part in PAD_PARTS and abs(float(n @ closing[a])) > PINCH_COS:
+                    pads[a][PAD_PARTS.index(part)].add(name)
+        self._supported = other
+        return held_from_contacts(pads, hands, other, self._openness() * D.GRIPPER_MAX_OPENING)
 
     def _holds(self, k: int, t: float, cmd: np.ndarray, prev: np.ndarray, events: list) -> None:
         """Update who holds what from the pads' contacts; grasp / release / slip / drop events."""
@@ -479,8 +485,15 @@ class MujocoSim(Backend):
             was = self._held[a]
             now = held[a]
             if now == was:
-                self._missing[a] = 0
+                self._missing[a] = self._present[a] = 0
                 continue
+            if now is not None and was is None:
+                # likewise a hold begins once its contacts have been there `grasp_samples` in a row
+                # (a ball's fingertip press flickers on and off the table before it is lifted)
+                self._present[a] += 1
+                if self._present[a] < self.config.grasp_samples:
+                    continue
+            self._present[a] = 0
             if was is not None and now is None:
                 # contacts flicker while pads settle on a surface: a hold ends when it has been
                 # missing for `release_samples` samples in a row
@@ -490,10 +503,15 @@ class MujocoSim(Backend):
             self._missing[a] = 0
             if was is not None:
                 opened = cmd[a] > prev[a] or cmd[a] >= 0.5
-                events.append(Event(t, k, "release" if opened else "slip", arm, was,
-                                    "" if opened else "the pads lost the object with the gripper closed"))
+                if opened:
+                    events.append(Event(t, k, "release", arm, was, ""))
+                elif was in self._supported:  # it rests on something again: set down, not lost
+                    events.append(Event(t, k, "release", arm, was, "set down with the gripper closed"))
+                else:
+                    events.append(Event(t, k, "slip", arm, was, "the pads lost the object with the gripper closed"))
             if now is not None:
-                events.append(Event(t, k, "grasp", arm, now, "both pads touch it"))
+                how = "both hands press it" if held[1 - a] == now else "both pads press it"
+                events.append(Event(t, k, "grasp", arm, now, how))
             self._held[a] = now
         holding = {h for h in self._held if h is not None}
         poses = self.poses_now = self.object_poses

@@ -61,6 +61,8 @@ class HoldConfig:
             meet it (beyond it the pads push the object out instead of gripping it).
         settle_tol: along a motion, a squeeze begins where the hands have stopped pressing in:
             from there on the total press grows by no more than this [m].
+        pinch_min_width: read from contacts, a pinch needs the fingers stopped at least this far
+            apart [m] (something between them; closed fingertips pressing a ball pinch nothing).
     """
 
     closed_below: float = 0.5
@@ -73,10 +75,11 @@ class HoldConfig:
     facing_tol: float = 0.3
     grip_cone: float = float(np.pi / 4)
     settle_tol: float = 0.0005
+    pinch_min_width: float = 0.002
 
     def __post_init__(self):
         require(self, positive=("closed_below", "press_max", "slip_tol", "align_tol", "facing_tol", "grip_cone"),
-                non_negative=("pad_slack", "finger_slack", "touch_tol", "settle_tol"))
+                non_negative=("pad_slack", "finger_slack", "touch_tol", "settle_tol", "pinch_min_width"))
 
 
 def opening_of(openness: float) -> float:
@@ -247,23 +250,34 @@ def squeezed(tcp: np.ndarray, openings: tuple[float, float], shapes: list[Shape]
     return best
 
 
-def held_from_contacts(pads: list, hands: dict[str, set[str]], supported: set[str]) -> list[str | None]:
+def held_from_contacts(pads: list, hands: dict[str, dict[str, np.ndarray]], supported: set[str] = frozenset(),
+                       openings=None, cfg: HoldConfig = HoldConfig()) -> list[str | None]:
     """What each arm holds, read from measured contacts (a physics engine's, a robot's sensors):
     the same two kinds of hold as the geometric rules above.
 
     Args:
         pads: per arm, per finger pad, the objects that pad presses across the closing axis
             (its contact normal within ``grip_cone`` of the TCP's y axis): ``[[set, set], [set, set]]``.
-        hands: object -> the arms whose gripper (pads or body) touches it.
-        supported: objects touched by anything that is not a gripper (the table, another body).
+        hands: object -> arm -> the direction from the object to where that arm's gripper presses
+            it (a sum of contact normals; any length).
+        supported: objects touched by anything that is not a gripper (the table, another body):
+            pressed there, an object rests; the hands squeeze it once they carry it alone.
+        openings: [2] measured distance [m] between each gripper's fingers (None: not measured); a
+            gripper closer than ``pinch_min_width`` pinches nothing.
     Returns:
         ``[left, right]``: a pinch (both pads of that gripper press the object) first, else a squeeze
-        (the grippers of both arms touch the object and nothing else carries it), else None.
+        (the grippers of both arms press an object neither pinches from opposite sides, their
+        directions within ``facing_tol`` of opposite, and nothing else touches it), else None.
     """
-    squeeze = sorted(n for n, arms in hands.items() if set(arms) >= {"left", "right"} and n not in supported)
-    out: list[str | None] = []
+    pinched = []
     for a in range(2):
-        pinched = sorted(pads[a][0] & pads[a][1])
-        both = pinched or squeeze
-        out.append(both[0] if both else None)
-    return out
+        apart = openings is None or openings[a] >= cfg.pinch_min_width
+        pinched.append(sorted(pads[a][0] & pads[a][1]) if apart else [])
+    squeeze = []
+    for name, per_arm in sorted(hands.items()):
+        if len(per_arm) < 2 or name in supported or any(name in p for p in pinched):
+            continue
+        u, v = (per_arm[arm] / max(float(np.linalg.norm(per_arm[arm])), 1e-12) for arm in ("left", "right"))
+        if float(u @ v) <= -np.cos(cfg.facing_tol):
+            squeeze.append(name)
+    return [(pinched[a] or squeeze or [None])[0] for a in range(2)]
