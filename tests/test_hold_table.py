@@ -277,3 +277,24 @@ def test_holds_read_from_contacts_are_the_same_two_kinds():
     assert held_from_contacts(none, {"ball": {"left": y, "right": y}}, set()) == [None, None]
     # one hand pinches what the other touches: no squeeze for the other hand
     assert held_from_contacts(pinch_left, {"item": {"left": y, "right": -y}}, set()) == ["item", None]
+
+
+def test_the_vectorised_squeeze_totals_equal_the_rule_step_by_step(dual_model):
+    """squeeze_totals (the schedule's onset search) gives squeeze_of's total where the rule holds,
+    -inf elsewhere, on a ball approached, pressed, lifted and parted with changing grippers."""
+    from rotri_exec.grasping.holds import opening_of, squeeze_of, squeeze_totals
+
+    sit = _parted(0.03)
+    tcp7, grip = sit.dense()
+    grip = np.clip(grip + np.linspace(0.0, 0.6, len(grip))[:, None] * [1, 0.5], 0.0, 1.0)  # open as they go
+    tcp = np.stack([[pose_to_matrix(p) for p in step] for step in tcp7])
+    shape, pose7 = sit.objects["ball"]
+    P = pose_to_matrix(pose7)
+    openings = np.vectorize(opening_of)(grip)
+    got = squeeze_totals(tcp, openings, shape, P)
+    want = []
+    for t in range(len(tcp)):
+        sq = squeeze_of(tcp[t], tuple(openings[t]), shape, P)
+        want.append(sq.total if sq.holds(HoldConfig()) else -np.inf)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert np.isfinite(got).any() and not np.isfinite(got).all()

@@ -182,6 +182,43 @@ def point_depth(shape: Shape, pose: np.ndarray, p: np.ndarray) -> float:
     return float(-outside if outside > 0 else -np.max(q))
 
 
+def point_depths(shape: Shape, pose: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """:func:`point_depth` of many points ``p`` [..., 3] at once."""
+    local = (np.asarray(p, float) - pose[:3, 3]) @ pose[:3, :3]
+    if shape.type == "sphere":
+        return shape.size[0] - np.linalg.norm(local, axis=-1)
+    if shape.type == "box":
+        q = np.abs(local) - 0.5 * np.asarray(shape.size, float)
+    else:
+        r, length = shape.size
+        q = np.stack([np.linalg.norm(local[..., :2], axis=-1) - r, np.abs(local[..., 2]) - 0.5 * length], -1)
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+    return np.where(outside > 0, -outside, -np.max(q, axis=-1))
+
+
+def squeeze_totals(tcp: np.ndarray, openings: np.ndarray, shape: Shape, pose: np.ndarray,
+                   cfg: HoldConfig = HoldConfig()) -> np.ndarray:
+    """[n] the total press of :func:`squeeze_of` at each of n steps (``tcp``: [n, 2, 4, 4],
+    ``openings``: [n, 2] m) where the squeeze rule holds (:meth:`Squeeze.holds`), -inf elsewhere."""
+    a, b = tcp[:, 0, :3, 3], tcp[:, 1, :3, 3]
+    axis = b - a
+    n = np.linalg.norm(axis, axis=-1)
+    u = axis / np.maximum(n, 1e-12)[:, None]
+    c = pose[:3, 3]
+    along = np.einsum("nk,nk->n", c - a, u)
+    off = np.linalg.norm(c - (a + np.clip(along, 0.0, n)[:, None] * u), axis=-1)
+    cos = np.cos(cfg.facing_tol)
+    aligned = ((n >= 1e-9) & (along > 0.0) & (along < n) & (off <= cfg.align_tol)
+               & (np.einsum("nk,nk->n", tcp[:, 0, :3, 2], u) >= cos)
+               & (np.einsum("nk,nk->n", tcp[:, 1, :3, 2], -u) >= cos))
+    tip = tcp[:, :, :3, 3] + FINGERTIP * tcp[:, :, :3, 2]  # [n, 2, 3]
+    off_tip = 0.5 * np.asarray(openings, float)[..., None] * tcp[:, :, :3, 1]
+    tips = np.stack([tip + off_tip, tip - off_tip], axis=2)  # [n, 2 hands, 2 tips, 3]
+    total = point_depths(shape, pose, tips).max(axis=2).sum(axis=1)
+    ok = aligned & (total >= -2.0 * cfg.touch_tol) & (total <= cfg.press_max)
+    return np.where(ok, total, -np.inf)
+
+
 def fingertips(tcp: np.ndarray, opening: float) -> np.ndarray:
     """[2, 3] world positions of a gripper's two fingertips at ``opening`` [m]."""
     tip = tcp[:3, 3] + FINGERTIP * tcp[:3, 2]

@@ -35,12 +35,12 @@ import numpy as np
 from rotri_exec.exceptions import InvalidInput, ObjectNotFound, ShapeError
 from rotri_exec.geometry.convert import coal_shape
 from rotri_exec.geometry.fk import JointFK
-from rotri_exec.model import DualArmModel
+from rotri_exec.model import GRIPPER_MAX_OPENING, DualArmModel
 from rotri_exec.spatial import pose_to_matrix
 from rotri_exec.types import ARMS, JointTrajectory, Scene
 
 from .carry import riders, tilt_of
-from .holds import HoldConfig, between_pads, opening_of, pinch, squeeze_of
+from .holds import HoldConfig, between_pads, pinch, squeeze_of, squeeze_totals
 
 log = logging.getLogger(__name__)
 
@@ -230,7 +230,7 @@ class _Stepper:
         self.pose = np.stack([pose_to_matrix(o.pose) for o in objs])  # [N, 4, 4] now
         self.gripper = gripper
         self.closed = gripper < cfg.closed_below  # [T, 2]
-        self.opening = np.vectorize(opening_of)(gripper)  # [T, 2] m
+        self.opening = np.clip(gripper, 0.0, 1.0) * GRIPPER_MAX_OPENING  # [T, 2] m (holds.opening_of)
         self.group = [{self.names.index(m) for m in scene.rigid_group(n)} for n in self.names]
         self.held = [-1, -1]
         self.grasp = [np.eye(4), np.eye(4)]
@@ -360,10 +360,8 @@ class _Stepper:
             if k in self.carried:
                 continue
             total = np.full(t1 - t0, -np.inf)  # the press where the rule holds, -inf elsewhere
-            for i in np.flatnonzero(near[:, k]):
-                sq = squeeze_of(tcp[t0 + i], self.openings(t0 + i), self.shapes[k], self.pose[k], cfg)
-                if sq.holds(cfg):
-                    total[i] = sq.total
+            i = np.flatnonzero(near[:, k])
+            total[i] = squeeze_totals(tcp[t0 + i], self.opening[t0 + i], self.shapes[k], self.pose[k], cfg)
             for i, j in _runs(np.isfinite(total)):
                 ahead = np.maximum.accumulate(total[i:j][::-1])[::-1]  # the largest press from each step on
                 settled = np.flatnonzero(ahead - total[i:j] <= cfg.settle_tol)
