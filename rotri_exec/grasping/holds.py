@@ -106,13 +106,15 @@ def surface_normal(shape: Shape, pose: np.ndarray, p: np.ndarray, h: float = 1e-
     return grad / n if n > 0 else grad
 
 
-def grip_width(shape: Shape, pose: np.ndarray, tcp: np.ndarray, opening: float, cfg: HoldConfig) -> float | None:
+def grip_width(shape: Shape, pose: np.ndarray, tcp: np.ndarray, opening: float, cfg: HoldConfig,
+               first: bool = False) -> float | None:
     """Width [m] of the object where the closing fingers grip it, or None where they cannot.
 
     On some line along the closing axis (TCP y) through the pad region, the object's crossing lies
     between the open fingers (within ``opening / 2 + finger_slack`` of the TCP's axis) and the
     surface at both ends of it faces the pads (its normal within ``grip_cone`` of the closing axis),
-    so the pads squeeze it rather than push it away. The width is that crossing's (the narrowest).
+    so the pads squeeze it rather than push it away. The width is that crossing's (the narrowest;
+    ``first``: the first found, when only whether the fingers grip matters).
     """
     y = tcp[:3, 1]
     half = 0.5 * opening + cfg.finger_slack
@@ -132,6 +134,8 @@ def grip_width(shape: Shape, pose: np.ndarray, tcp: np.ndarray, opening: float, 
             n0 = surface_normal(shape, pose, o + iv[0] * y)
             n1 = surface_normal(shape, pose, o + iv[1] * y)
             if -(n0 @ y) >= cos and n1 @ y >= cos:
+                if first:
+                    return w
                 best = w
     return best
 
@@ -150,7 +154,7 @@ def pinch(tcp: np.ndarray, opening: float, shapes: list[Shape], geoms: list, pos
     best, best_d = -1, np.inf
     for k, (shape, geom, P) in enumerate(zip(shapes, geoms, poses)):
         d = _pad_distance(region, geom, P)
-        if d <= cfg.pad_slack and d < best_d and grip_width(shape, P, tcp, opening, cfg) is not None:
+        if d <= cfg.pad_slack and d < best_d and grip_width(shape, P, tcp, opening, cfg, first=True) is not None:
             best, best_d = k, d
     return best
 
