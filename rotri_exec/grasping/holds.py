@@ -101,7 +101,9 @@ def _pad_distance(region: coal.Transform3s, geom, pose: np.ndarray) -> float:
 
 def surface_normal(shape: Shape, pose: np.ndarray, p: np.ndarray, h: float = 1e-5) -> np.ndarray:
     """Outward unit normal [3] of the object's surface near ``p`` (the gradient of its depth)."""
-    grad = np.array([point_depth(shape, pose, p - h * e) - point_depth(shape, pose, p + h * e) for e in np.eye(3)])
+    probes = p + h * np.concatenate([-np.eye(3), np.eye(3)])
+    d = point_depths(shape, pose, probes)
+    grad = d[:3] - d[3:]
     n = float(np.linalg.norm(grad))
     return grad / n if n > 0 else grad
 
@@ -171,23 +173,10 @@ def between_pads(tcp: np.ndarray, geoms: list, poses: np.ndarray, slack: float) 
     return best
 
 
-def point_depth(shape: Shape, pose: np.ndarray, p: np.ndarray) -> float:
-    """How deep [m] the point ``p`` [3] lies inside the object (negative: its distance outside)."""
-    local = pose[:3, :3].T @ (np.asarray(p, float) - pose[:3, 3])
-    if shape.type == "sphere":
-        return float(shape.size[0] - np.linalg.norm(local))
-    if shape.type == "box":
-        q = np.abs(local) - 0.5 * np.asarray(shape.size, float)
-        outside = np.linalg.norm(np.maximum(q, 0.0))
-        return float(-outside if outside > 0 else -np.max(q))
-    r, length = shape.size
-    q = np.array([np.linalg.norm(local[:2]) - r, abs(local[2]) - 0.5 * length])
-    outside = np.linalg.norm(np.maximum(q, 0.0))
-    return float(-outside if outside > 0 else -np.max(q))
 
 
 def point_depths(shape: Shape, pose: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """:func:`point_depth` of many points ``p`` [..., 3] at once."""
+    """How deep [m] each point ``p`` [..., 3] lies inside the object (negative: its distance outside)."""
     local = (np.asarray(p, float) - pose[:3, 3]) @ pose[:3, :3]
     if shape.type == "sphere":
         return shape.size[0] - np.linalg.norm(local, axis=-1)
@@ -200,10 +189,11 @@ def point_depths(shape: Shape, pose: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.where(outside > 0, -outside, -np.max(q, axis=-1))
 
 
-def squeeze_totals(tcp: np.ndarray, openings: np.ndarray, shape: Shape, pose: np.ndarray,
-                   cfg: HoldConfig = HoldConfig()) -> np.ndarray:
-    """[n] the total press of :func:`squeeze_of` at each of n steps (``tcp``: [n, 2, 4, 4],
-    ``openings``: [n, 2] m) where the squeeze rule holds (:meth:`Squeeze.holds`), -inf elsewhere."""
+def _squeeze_rows(tcp: np.ndarray, openings: np.ndarray, shape: Shape, pose: np.ndarray,
+                  cfg: HoldConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(press [n, 2], aligned [n]) of the two hands at n steps (``tcp``: [n, 2, 4, 4], ``openings``:
+    [n, 2] m): each hand's deepest fingertip depth in the object, and whether the hands face each
+    other through its centre."""
     a, b = tcp[:, 0, :3, 3], tcp[:, 1, :3, 3]
     axis = b - a
     n = np.linalg.norm(axis, axis=-1)
@@ -218,21 +208,21 @@ def squeeze_totals(tcp: np.ndarray, openings: np.ndarray, shape: Shape, pose: np
     tip = tcp[:, :, :3, 3] + FINGERTIP * tcp[:, :, :3, 2]  # [n, 2, 3]
     off_tip = 0.5 * np.asarray(openings, float)[..., None] * tcp[:, :, :3, 1]
     tips = np.stack([tip + off_tip, tip - off_tip], axis=2)  # [n, 2 hands, 2 tips, 3]
-    total = point_depths(shape, pose, tips).max(axis=2).sum(axis=1)
+    return point_depths(shape, pose, tips).max(axis=2), aligned
+
+
+def squeeze_totals(tcp: np.ndarray, openings: np.ndarray, shape: Shape, pose: np.ndarray,
+                   cfg: HoldConfig = HoldConfig()) -> np.ndarray:
+    """[n] the total press of :func:`squeeze_of` at each of n steps (``tcp``: [n, 2, 4, 4],
+    ``openings``: [n, 2] m) where the squeeze rule holds (:meth:`Squeeze.holds`), -inf elsewhere."""
+    press, aligned = _squeeze_rows(tcp, openings, shape, pose, cfg)
+    total = press.sum(axis=1)
     ok = aligned & (total >= -2.0 * cfg.touch_tol) & (total <= cfg.press_max)
     return np.where(ok, total, -np.inf)
 
 
-def fingertips(tcp: np.ndarray, opening: float) -> np.ndarray:
-    """[2, 3] world positions of a gripper's two fingertips at ``opening`` [m]."""
-    tip = tcp[:3, 3] + FINGERTIP * tcp[:3, 2]
-    off = 0.5 * opening * tcp[:3, 1]
-    return np.stack([tip + off, tip - off])
 
 
-def hand_press(tcp: np.ndarray, opening: float, shape: Shape, pose: np.ndarray) -> float:
-    """Depth [m] of the hand's deepest fingertip in the object (negative: the gap to it)."""
-    return max(point_depth(shape, pose, p) for p in fingertips(tcp, opening))
 
 
 @dataclass(frozen=True)
@@ -264,20 +254,8 @@ class Squeeze:
 def squeeze_of(tcp: np.ndarray, openings: tuple[float, float], shape: Shape, pose: np.ndarray,
                cfg: HoldConfig = HoldConfig()) -> Squeeze:
     """The squeeze of the object by the two hands (``tcp``: [2, 4, 4], left first)."""
-    a, b = tcp[0, :3, 3], tcp[1, :3, 3]
-    axis = b - a
-    n = float(np.linalg.norm(axis))
-    if n < 1e-9:
-        return Squeeze((-np.inf, -np.inf), False)
-    u = axis / n
-    c = pose[:3, 3]
-    s = float(np.clip((c - a) @ u, 0.0, n))
-    off = float(np.linalg.norm(c - (a + s * u)))
-    cos = np.cos(cfg.facing_tol)
-    aligned = bool(0.0 < (c - a) @ u < n and off <= cfg.align_tol
-                   and tcp[0, :3, 2] @ u >= cos and tcp[1, :3, 2] @ -u >= cos)
-    press = (hand_press(tcp[0], openings[0], shape, pose), hand_press(tcp[1], openings[1], shape, pose))
-    return Squeeze(press, aligned)
+    press, aligned = _squeeze_rows(np.asarray(tcp, float)[None], np.asarray(openings, float)[None], shape, pose, cfg)
+    return Squeeze((float(press[0, 0]), float(press[0, 1])), bool(aligned[0]))
 
 
 def squeezed(tcp: np.ndarray, openings: tuple[float, float], shapes: list[Shape], poses: np.ndarray,
